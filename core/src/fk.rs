@@ -1,0 +1,639 @@
+//! Forward kinematics (model.md §5): six inputs → every assembly mode, or the one tracked
+//! from a hint pose.
+//!
+//! # Layout
+//! - position FK: closed form, two mirror branches ([`Geometry::fk_position`]);
+//! - all orientations: the spherical-mechanism resultant of degree 8 in `T = tan(t/2)`,
+//!   roots by Aberth–Ehrlich iteration, each root polished by Newton and de-duplicated
+//!   ([`Geometry::fk_all`]);
+//! - tracking: Newton on the closures from a hint, fixed iteration count, branch-free
+//!   ([`Geometry::fk_track`]).
+
+use crate::geometry::{Derived, Geometry};
+use crate::ik::{SINGULAR_EPS, limb_frame, pose_matrix, r1_axis, sel_u32};
+use crate::math::{self, V3, cross, dot, sel};
+use crate::pose::{Inputs, Pose};
+use crate::status::Status;
+use nalgebra::{Complex, Quaternion, UnitQuaternion, Vector3};
+
+/// Position branch of an assembly mode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Branch {
+    /// `z = -h + √…` (the working branch, above the base plane).
+    Up,
+    /// `z = -h - √…` (the mirror image in the base plane).
+    Down,
+}
+
+impl Branch {
+    /// `"up"` or `"down"` (the CSV form).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Branch::Up => "up",
+            Branch::Down => "down",
+        }
+    }
+}
+
+/// One assembly mode: a pose that the inputs reach.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AssemblyMode {
+    /// Which position branch.
+    pub branch: Branch,
+    /// The pose.
+    pub pose: Pose,
+    /// Flags of this solution: input limits (`out_of_stroke`, `angle_out_of_range`) and
+    /// singularity (`position_singular`, `orientation_singular`, `inverse_singular`).
+    pub status: Status,
+}
+
+/// Every real assembly mode of a set of inputs (at most 8 per branch).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FkSolutions {
+    /// The solutions, up branch first.
+    pub modes: Vec<AssemblyMode>,
+    /// `no_assembly` (with `invalid_input` where the inputs were not finite) when `modes`
+    /// is empty, else the input-limit flags.
+    pub status: Status,
+}
+
+/// Tuning of tracking FK.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrackParams {
+    /// Newton iterations (fixed: the kernel is branch-free).
+    pub iterations: usize,
+    /// Closure residual (dimensionless) below which the result counts as converged.
+    pub tolerance: f64,
+    /// Largest rotation (rad) between hint and result that is accepted; beyond it the
+    /// result is reported `not_converged` (Newton has jumped to another assembly mode).
+    pub max_rotation: f64,
+}
+
+impl Default for TrackParams {
+    fn default() -> Self {
+        TrackParams { iterations: 12, tolerance: 1e-11, max_rotation: 0.75 }
+    }
+}
+
+/// Position FK of one branch (model.md §5): `(p, radicand, status)`.
+#[inline(always)]
+pub(crate) fn position_raw(d: &Derived, h: f64, l: [f64; 3], up: bool) -> (V3, f64, Status) {
+    let rho = [d.l0[0] + l[0], d.l0[1] + l[1], d.l0[2] + l[2]];
+    let rhs = [
+        d.pos_k[0] - rho[0] * rho[0] + rho[1] * rho[1],
+        d.pos_k[1] - rho[0] * rho[0] + rho[2] * rho[2],
+    ];
+    let x = d.pos_inv[0][0] * rhs[0] + d.pos_inv[0][1] * rhs[1];
+    let y = d.pos_inv[1][0] * rhs[0] + d.pos_inv[1][1] * rhs[1];
+    let dx = x - d.q[0][0];
+    let dy = y - d.q[0][1];
+    let rad = rho[0] * rho[0] - dx * dx - dy * dy;
+    let root = rad.max(0.0).sqrt();
+    let z = sel(up, -h + root, -h - root);
+    let mut st = Status::OK;
+    let positive = rho[0] > 0.0 && rho[1] > 0.0 && rho[2] > 0.0;
+    st.set_if(!(positive && rad >= 0.0), Status::NO_ASSEMBLY);
+    st.set_if(root < SINGULAR_EPS * rho[0], Status::POSITION_SINGULAR);
+    let nan = f64::NAN;
+    let ok = positive && rad >= 0.0;
+    ([sel(ok, x, nan), sel(ok, y, nan), sel(ok, z, nan)], rad, st)
+}
+
+/// Flags for inputs outside the stroke or the rotary range.
+#[inline(always)]
+pub(crate) fn input_limit_flags(g: &Geometry, inp: &[f64; 6]) -> Status {
+    let gp = g.params();
+    let mut st = Status::OK;
+    for i in 0..3 {
+        st.set_if(!(inp[i] >= gp.l_min && inp[i] <= gp.l_max), Status::OUT_OF_STROKE);
+        let ph = inp[3 + i];
+        st.set_if(!(ph >= gp.phi_min && ph <= gp.phi_max), Status::ANGLE_OUT_OF_RANGE);
+    }
+    st
+}
+
+/// R1 axes `w_i` at position `p` for the rotary inputs `φ` (absolute `ψ = φ + ψ_home`).
+#[inline(always)]
+pub(crate) fn r1_axes(d: &Derived, p: V3, phi: [f64; 3]) -> ([V3; 3], f64) {
+    let mut w = [[0.0; 3]; 3];
+    let mut min_ua = f64::INFINITY;
+    for i in 0..3 {
+        let (_, u, e1, e2, cn) = limb_frame(d, i, p);
+        let (s, c) = math::sincos(phi[i] + d.psi_home[i]);
+        w[i] = r1_axis(d, u, e1, e2, c, s);
+        min_ua = min_ua.min(cn);
+    }
+    (w, min_ua)
+}
+
+/// Closure residuals `(R v_i')·w_i - cos α2` and the rows `(v_i × w_i)ᵀ` of `D`.
+#[inline(always)]
+fn closures(d: &Derived, r: &[V3; 3], w: &[V3; 3]) -> ([f64; 3], [V3; 3]) {
+    let mut f = [0.0; 3];
+    let mut rows = [[0.0; 3]; 3];
+    for i in 0..3 {
+        let v = math::mat_vec(r, d.vp[i]);
+        f[i] = dot(v, w[i]) - d.c_a2;
+        rows[i] = cross(v, w[i]);
+    }
+    (f, rows)
+}
+
+/// Solves `M x = b` for the 3×3 matrix with rows `m` by Cramer's rule; returns `(x, det)`.
+#[inline(always)]
+pub(crate) fn solve3(m: &[V3; 3], b: V3) -> (V3, f64) {
+    let c0 = cross(m[1], m[2]);
+    let c1 = cross(m[2], m[0]);
+    let c2 = cross(m[0], m[1]);
+    let det = dot(m[0], c0);
+    let inv = 1.0 / det;
+    // x = adj(M) b / det, adj(M) columns are c0, c1, c2.
+    let x = [
+        (c0[0] * b[0] + c1[0] * b[1] + c2[0] * b[2]) * inv,
+        (c0[1] * b[0] + c1[1] * b[1] + c2[1] * b[2]) * inv,
+        (c0[2] * b[0] + c1[2] * b[1] + c2[2] * b[2]) * inv,
+    ];
+    (x, det)
+}
+
+/// `q ← normalize(q + ½ (0, δ) ⊗ q)`: a first-order retraction of `R ← exp([δ]×) R`.
+#[inline(always)]
+fn quat_step(q: [f64; 4], dl: V3) -> [f64; 4] {
+    let h = math::scale(0.5, dl);
+    let qv = [q[1], q[2], q[3]];
+    let dw = -dot(h, qv);
+    let dv = math::add(math::scale(q[0], h), cross(h, qv));
+    let n = [q[0] + dw, q[1] + dv[0], q[2] + dv[1], q[3] + dv[2]];
+    let k = 1.0 / (n[0] * n[0] + n[1] * n[1] + n[2] * n[2] + n[3] * n[3]).sqrt();
+    [n[0] * k, n[1] * k, n[2] * k, n[3] * k]
+}
+
+/// Raw output of tracking FK for one input row.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct TrackRaw {
+    pub pose: [f64; 7],
+    pub status: Status,
+}
+
+/// Tracking FK kernel (branch-free; batch loops vectorise, the per-pose API calls it).
+#[inline(always)]
+pub(crate) fn track_raw(g: &Geometry, inp: &[f64; 6], hint: &[f64; 7], tp: &TrackParams) -> TrackRaw {
+    let d = g.d();
+    let (_, hint_ok) = pose_matrix(hint);
+    let inputs_ok = inp.iter().fold(true, |a, x| a & x.is_finite());
+    let valid = hint_ok & inputs_ok;
+    let up = hint[2] >= -g.params().h;
+    let (p, _, mut st) = position_raw(d, g.params().h, [inp[0], inp[1], inp[2]], up);
+    st |= input_limit_flags(g, inp);
+    let (w, min_ua) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
+    st.set_if(!(min_ua >= SINGULAR_EPS), Status::U_JOINT_SINGULAR);
+    let hn = 1.0 / (hint[3] * hint[3] + hint[4] * hint[4] + hint[5] * hint[5] + hint[6] * hint[6]).sqrt();
+    let q0 = [hint[3] * hn, hint[4] * hn, hint[5] * hn, hint[6] * hn];
+    let mut q = q0;
+    let mut last_step = f64::INFINITY;
+    for _ in 0..tp.iterations {
+        let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
+        let (f, rows) = closures(d, &r, &w);
+        let (dl, _) = solve3(&rows, [-f[0], -f[1], -f[2]]);
+        // Damp steps longer than 0.5 rad (far hints) to keep Newton in its basin.
+        let len = math::norm(dl);
+        let k = sel(len > 0.5, 0.5 / len, 1.0);
+        let dl = math::scale(k, dl);
+        // A singular step (NaN) leaves q unchanged; the residual test below then fails.
+        let finite = dl[0].is_finite() & dl[1].is_finite() & dl[2].is_finite();
+        let qn = quat_step(q, dl);
+        q = [sel(finite, qn[0], q[0]), sel(finite, qn[1], q[1]), sel(finite, qn[2], q[2]), sel(finite, qn[3], q[3])];
+        last_step = sel(finite, len, f64::INFINITY);
+    }
+    let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
+    let (f, rows) = closures(d, &r, &w);
+    let res = f[0].abs().max(f[1].abs()).max(f[2].abs());
+    let det_d = math::det3(rows[0], rows[1], rows[2]);
+    // Rotation between hint and result: 2 acos(|q0·q|).
+    let qd = (q0[0] * q[0] + q0[1] * q[1] + q0[2] * q[2] + q0[3] * q[3]).abs().min(1.0);
+    let rot = 2.0 * math::acos(qd);
+    let converged = (res <= tp.tolerance) & (last_step <= 1e-6) & (rot <= tp.max_rotation);
+    st.set_if(!(det_d.abs() >= SINGULAR_EPS), Status::ORIENTATION_SINGULAR);
+    let assembled = !st.intersects(Status::NO_ASSEMBLY);
+    st.set_if(assembled & !converged, Status::NOT_CONVERGED);
+    let good = valid & assembled & converged;
+    let s = sel(q[0] < 0.0, -1.0, 1.0);
+    let nan = f64::NAN;
+    let pose = [
+        sel(good, p[0], nan),
+        sel(good, p[1], nan),
+        sel(good, p[2], nan),
+        sel(good, s * q[0], nan),
+        sel(good, s * q[1], nan),
+        sel(good, s * q[2], nan),
+        sel(good, s * q[3], nan),
+    ];
+    let status = Status(sel_u32(valid, st.0, Status::INVALID_INPUT.0));
+    TrackRaw { pose, status }
+}
+
+// ---------------------------------------------------------------------------------------
+// All orientation solutions of the spherical sub-problem.
+
+/// Polynomial coefficients, lowest degree first.
+type Poly<const N: usize> = [f64; N];
+
+fn poly_mul<const A: usize, const B: usize, const C: usize>(a: &Poly<A>, b: &Poly<B>) -> Poly<C> {
+    let mut c = [0.0; C];
+    for (i, x) in a.iter().enumerate() {
+        for (j, y) in b.iter().enumerate() {
+            c[i + j] += x * y;
+        }
+    }
+    c
+}
+
+fn poly_sub<const N: usize>(a: &Poly<N>, b: &Poly<N>) -> Poly<N> {
+    let mut c = *a;
+    for (x, y) in c.iter_mut().zip(b) {
+        *x -= y;
+    }
+    c
+}
+
+/// The T-quadratic of `c_c cos t + c_s sin t + c_1` times `(1 + T²)`.
+fn half_angle_quadratic(c: [f64; 3]) -> Poly<3> {
+    [c[0] + c[2], 2.0 * c[1], c[2] - c[0]]
+}
+
+/// All complex roots of the polynomial `p` (lowest degree first, `deg` its degree, leading
+/// coefficient nonzero) by Aberth–Ehrlich iteration. Returns the number of roots.
+fn poly_roots(p: &[f64], deg: usize, out: &mut [Complex<f64>; 8]) -> usize {
+    if deg == 0 {
+        return 0;
+    }
+    let lead = p[deg];
+    // Cauchy-style bound for the initial circle.
+    let mut bound = 0.0f64;
+    for &c in &p[..deg] {
+        bound = bound.max((c / lead).abs());
+    }
+    let radius = (1.0 + bound).min(1e8).max(1e-3);
+    // Start on a circle, rotated off the axes (a generic start avoids symmetric stalls).
+    for (k, z) in out.iter_mut().enumerate().take(deg) {
+        let ang = std::f64::consts::TAU * (k as f64 + 0.25) / deg as f64 + 0.4;
+        *z = Complex::new(radius * 0.5 * ang.cos(), radius * 0.5 * ang.sin());
+    }
+    let eval = |z: Complex<f64>| {
+        let mut v = Complex::new(p[deg], 0.0);
+        let mut dv = Complex::new(0.0, 0.0);
+        for k in (0..deg).rev() {
+            dv = dv * z + v;
+            v = v * z + p[k];
+        }
+        (v, dv)
+    };
+    for _ in 0..200 {
+        let mut max_step = 0.0f64;
+        for k in 0..deg {
+            let z = out[k];
+            let (v, dv) = eval(z);
+            if v.norm() == 0.0 {
+                continue;
+            }
+            let ratio = v / dv;
+            let mut sum = Complex::new(0.0, 0.0);
+            for (j, zj) in out.iter().enumerate().take(deg) {
+                if j != k {
+                    sum += Complex::new(1.0, 0.0) / (z - zj);
+                }
+            }
+            let step = ratio / (Complex::new(1.0, 0.0) - ratio * sum);
+            if step.re.is_finite() && step.im.is_finite() {
+                out[k] = z - step;
+                max_step = max_step.max(step.norm() / (1.0 + z.norm()));
+            }
+        }
+        if max_step < 1e-15 {
+            break;
+        }
+    }
+    deg
+}
+
+/// Rotation matrix (row-major) about the unit axis `k` by angle `t` (Rodrigues).
+fn axis_angle(k: V3, c: f64, s: f64) -> [V3; 3] {
+    let t = 1.0 - c;
+    [
+        [c + t * k[0] * k[0], t * k[0] * k[1] - s * k[2], t * k[0] * k[2] + s * k[1]],
+        [t * k[0] * k[1] + s * k[2], c + t * k[1] * k[1], t * k[1] * k[2] - s * k[0]],
+        [t * k[0] * k[2] - s * k[1], t * k[1] * k[2] + s * k[0], c + t * k[2] * k[2]],
+    ]
+}
+
+fn mat_mul(a: &[V3; 3], b: &[V3; 3]) -> [V3; 3] {
+    let mut c = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            c[i][j] = a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j];
+        }
+    }
+    c
+}
+
+/// Newton polish of `R` on the three closures with the exact exponential update.
+/// Returns the polished rotation and its residual.
+fn polish(d: &Derived, w: &[V3; 3], mut r: [V3; 3]) -> ([V3; 3], f64) {
+    let mut res = f64::INFINITY;
+    for _ in 0..30 {
+        let (f, rows) = closures(d, &r, w);
+        res = f[0].abs().max(f[1].abs()).max(f[2].abs());
+        if res < 1e-15 {
+            break;
+        }
+        let (dl, det) = solve3(&rows, [-f[0], -f[1], -f[2]]);
+        if !det.is_finite() || det.abs() < 1e-14 {
+            break;
+        }
+        let len = math::norm(dl);
+        if !len.is_finite() {
+            break;
+        }
+        let len_c = len.min(0.5);
+        if len > 0.0 {
+            let k = math::scale(1.0 / len, dl);
+            r = mat_mul(&axis_angle(k, len_c.cos(), len_c.sin()), &r);
+        }
+        if len < 1e-16 {
+            break;
+        }
+    }
+    let (f, _) = closures(d, &r, w);
+    res = res.min(f[0].abs().max(f[1].abs()).max(f[2].abs()));
+    (r, res)
+}
+
+/// Closure residual below which a polished candidate is accepted as a solution.
+pub const FK_ACCEPT_RESIDUAL: f64 = 1e-11;
+
+/// Every real orientation `R` with `(R v_i')·w_i = cos α2` (model.md §5). Writes the
+/// solutions' quaternions (`w ≥ 0`) to `out` and returns how many (≤ 8).
+pub(crate) fn all_orientations(d: &Derived, w: &[V3; 3], out: &mut [[f64; 4]; 8]) -> usize {
+    let (c_a2, s_a2) = (d.c_a2, (1.0 - d.c_a2 * d.c_a2).max(0.0).sqrt());
+    let w1 = w[0];
+    // Orthonormal basis (k1, k2) of the plane normal to w1.
+    let helper = if w1[0].abs() < 0.6 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+    let k1 = {
+        let c = cross(w1, helper);
+        math::scale(1.0 / math::norm(c), c)
+    };
+    let k2 = cross(w1, k1);
+    // A generic point n1 on the cone of half-angle α2 about w1 (keeps t = π off special poses).
+    let tau: f64 = 0.917_307_942_216_105;
+    let n1 = math::add(
+        math::scale(c_a2, w1),
+        math::scale(s_a2, math::lin2(tau.cos(), k1, tau.sin(), k2)),
+    );
+    // R_b: a rotation with R_b v1' = n1.
+    let v1 = d.vp[0];
+    let axis = cross(v1, n1);
+    let an = math::norm(axis);
+    let cb = dot(v1, n1);
+    let rb = if an > 1e-12 {
+        axis_angle(math::scale(1.0 / an, axis), cb, an)
+    } else if cb > 0.0 {
+        [[1., 0., 0.], [0., 1., 0.], [0., 0., 1.]]
+    } else {
+        let h = if v1[0].abs() < 0.6 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+        let c = cross(v1, h);
+        axis_angle(math::scale(1.0 / math::norm(c), c), -1.0, 0.0)
+    };
+    // Bilinear forms of constraints 2, 3 in (cos t, sin t, 1) × (cos s, sin s, 1).
+    let mut m = [[[0.0; 3]; 3]; 2];
+    for (idx, i) in [1usize, 2].into_iter().enumerate() {
+        let mi = math::mat_vec(&rb, d.vp[i]);
+        let m0 = math::scale(dot(n1, mi), n1);
+        let mc = math::sub(mi, m0);
+        let ms = cross(n1, mi);
+        let y0 = math::scale(dot(w1, w[i]), w1);
+        let yc = math::sub(w[i], y0);
+        let ys = math::scale(-1.0, cross(w1, w[i]));
+        let ys_ = [yc, ys, y0];
+        let ms_ = [mc, ms, m0];
+        for j in 0..3 {
+            for k in 0..3 {
+                m[idx][j][k] = dot(ys_[j], ms_[k]);
+            }
+        }
+        m[idx][2][2] -= c_a2;
+    }
+    // Coefficients of U², U, 1 as T-quadratics.
+    let coef = |mm: &[[f64; 3]; 3]| {
+        let col = |f: &dyn Fn(usize) -> f64| half_angle_quadratic([f(0), f(1), f(2)]);
+        (
+            col(&|j| mm[j][2] - mm[j][0]),
+            col(&|j| 2.0 * mm[j][1]),
+            col(&|j| mm[j][0] + mm[j][2]),
+        )
+    };
+    let (a2, a1, a0) = coef(&m[0]);
+    let (b2, b1, b0) = coef(&m[1]);
+    let x: Poly<5> = poly_sub(&poly_mul(&a2, &b0), &poly_mul(&a0, &b2));
+    let y: Poly<5> = poly_sub(&poly_mul(&a2, &b1), &poly_mul(&a1, &b2));
+    let z: Poly<5> = poly_sub(&poly_mul(&a1, &b0), &poly_mul(&a0, &b1));
+    let res: Poly<9> = poly_sub(&poly_mul(&x, &x), &poly_mul(&y, &z));
+    let scale_c = res.iter().fold(0.0f64, |a, c| a.max(c.abs()));
+    // Candidate t values: the real(ish) roots, plus t = π (T = ∞) for leading terms that vanish.
+    let mut ts: [(f64, f64); 9] = [(0.0, 0.0); 9];
+    let mut nt = 0;
+    if scale_c > 0.0 && scale_c.is_finite() {
+        let p: Vec<f64> = res.iter().map(|c| c / scale_c).collect();
+        let mut deg = 8;
+        while deg > 0 && p[deg].abs() < 1e-13 {
+            deg -= 1;
+        }
+        let mut roots = [Complex::new(0.0, 0.0); 8];
+        let nr = poly_roots(&p, deg, &mut roots);
+        for z in roots.iter().take(nr) {
+            if z.im.abs() <= 1e-4 * (1.0 + z.norm()) {
+                let t = z.re;
+                let den = 1.0 + t * t;
+                ts[nt] = ((1.0 - t * t) / den, 2.0 * t / den);
+                nt += 1;
+            }
+        }
+    }
+    ts[nt] = (-1.0, 0.0);
+    nt += 1;
+    let mut count = 0usize;
+    let mut push = |r: [V3; 3], out: &mut [[f64; 4]; 8]| {
+        let (r, resid) = polish(d, w, r);
+        if resid > FK_ACCEPT_RESIDUAL {
+            return;
+        }
+        let q = math::mat_to_quat(&r);
+        if !q.iter().all(|x| x.is_finite()) {
+            return;
+        }
+        for o in out.iter().take(count) {
+            let dm = (0..4).map(|k| (o[k] - q[k]).abs()).fold(0.0, f64::max);
+            let dp = (0..4).map(|k| (o[k] + q[k]).abs()).fold(0.0, f64::max);
+            if dm.min(dp) < 1e-7 {
+                return;
+            }
+        }
+        if count < 8 {
+            out[count] = q;
+            count += 1;
+        }
+    };
+    for &(ct, st) in ts.iter().take(nt) {
+        let f = [ct, st, 1.0];
+        let lin = |mm: &[[f64; 3]; 3]| {
+            let mut o = [0.0; 3];
+            for (k, ok) in o.iter_mut().enumerate() {
+                *ok = f[0] * mm[0][k] + f[1] * mm[1][k] + f[2] * mm[2][k];
+            }
+            o
+        };
+        let [p2, q2, r2] = lin(&m[0]);
+        let [p3, q3, r3] = lin(&m[1]);
+        let det = p2 * q3 - q2 * p3;
+        let mut ss: [(f64, f64); 4] = [(0.0, 0.0); 4];
+        let mut ns = 0;
+        let norm_prod = (p2.abs() + q2.abs()) * (p3.abs() + q3.abs());
+        if det.abs() > 1e-6 * norm_prod && norm_prod > 0.0 {
+            let c = (-r2 * q3 + q2 * r3) / det;
+            let s = (-p2 * r3 + r2 * p3) / det;
+            let n = (c * c + s * s).sqrt();
+            ss[ns] = (c / n, s / n);
+            ns += 1;
+        }
+        // Also the two roots of each single equation when the pair is ill-conditioned.
+        if ns == 0 {
+            for (p, q, r) in [(p2, q2, r2), (p3, q3, r3)] {
+                let n = (p * p + q * q).sqrt();
+                if n > 0.0 {
+                    let base = q.atan2(p);
+                    let g = (-r / n).clamp(-1.0, 1.0).acos();
+                    for sgn in [1.0, -1.0] {
+                        let a = base + sgn * g;
+                        ss[ns] = (a.cos(), a.sin());
+                        ns += 1;
+                    }
+                }
+            }
+        }
+        for &(cs, sn) in ss.iter().take(ns) {
+            let r = mat_mul(&axis_angle(w1, ct, st), &mat_mul(&axis_angle(n1, cs, sn), &rb));
+            push(r, out);
+        }
+    }
+    count
+}
+
+/// Converts a quaternion array `(w, x, y, z)` and a position to a [`Pose`].
+fn to_pose(p: V3, q: [f64; 4]) -> Pose {
+    Pose::new(
+        Vector3::new(p[0], p[1], p[2]),
+        UnitQuaternion::new_unchecked(Quaternion::new(q[0], q[1], q[2], q[3])),
+    )
+}
+
+/// Solution flags of an FK orientation: det D and the b_i.
+pub(crate) fn orientation_flags(d: &Derived, p: V3, q: [f64; 4], w: &[V3; 3]) -> Status {
+    let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
+    let (_, rows) = closures(d, &r, w);
+    let mut st = Status::OK;
+    st.set_if(math::det3(rows[0], rows[1], rows[2]).abs() < SINGULAR_EPS, Status::ORIENTATION_SINGULAR);
+    for i in 0..3 {
+        let (_, u, _, _, _) = limb_frame(d, i, p);
+        let v = math::mat_vec(&r, d.vp[i]);
+        st.set_if(dot(v, cross(u, w[i])).abs() < SINGULAR_EPS, Status::INVERSE_SINGULAR);
+    }
+    st
+}
+
+/// One branch's assembly modes written into `out` as `(pose array, status)`.
+pub(crate) fn fk_branch(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64; 7], Status); 8]) -> usize {
+    let d = g.d();
+    let (p, _, st) = position_raw(d, g.params().h, [inp[0], inp[1], inp[2]], up);
+    if st.intersects(Status::NO_ASSEMBLY) {
+        return 0;
+    }
+    let (w, min_ua) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
+    if !(min_ua >= SINGULAR_EPS) {
+        return 0;
+    }
+    let mut qs = [[0.0; 4]; 8];
+    let n = all_orientations(d, &w, &mut qs);
+    let base = st | input_limit_flags(g, inp);
+    for k in 0..n {
+        let q = qs[k];
+        out[k] = ([p[0], p[1], p[2], q[0], q[1], q[2], q[3]], base | orientation_flags(d, p, q, &w));
+    }
+    n
+}
+
+impl Geometry {
+    /// Position FK (model.md §5, the paper's Eqs. 3–6) of one branch: `None` when a limb
+    /// would be of length ≤ 0 or the spheres do not meet (`no_assembly`).
+    ///
+    /// ```
+    /// use tlpm_core::{Branch, Geometry};
+    /// let g = Geometry::default();
+    /// let ik = g.ik(&tlpm_core::Pose::new(nalgebra::Vector3::new(100.0, 100.0, 100.0),
+    ///     nalgebra::UnitQuaternion::identity()));
+    /// let down = g.fk_position(ik.inputs.l, Branch::Down).unwrap();
+    /// assert!((down.z + 1280.0).abs() < 1e-9); // the paper's Table 1 mirror solution
+    /// ```
+    pub fn fk_position(&self, l: [f64; 3], branch: Branch) -> Option<Vector3<f64>> {
+        let (p, _, st) = position_raw(self.d(), self.params().h, l, branch == Branch::Up);
+        (!st.intersects(Status::NO_ASSEMBLY)).then(|| Vector3::new(p[0], p[1], p[2]))
+    }
+
+    /// Every real assembly mode of the inputs: both position branches, all (≤ 8 each)
+    /// orientations (model.md §5).
+    ///
+    /// ```
+    /// use tlpm_core::{Geometry, Pose};
+    /// let g = Geometry::default();
+    /// let sol = g.fk_all(&g.ik(&Pose::home()).inputs);
+    /// assert_eq!(sol.modes.len(), 16);
+    /// assert!(sol.modes.iter().any(|m| m.pose.orientation.angle() < 1e-9));
+    /// ```
+    pub fn fk_all(&self, inputs: &Inputs) -> FkSolutions {
+        let inp = inputs.to_array();
+        let mut modes = Vec::with_capacity(16);
+        let mut buf = [([0.0; 7], Status::OK); 8];
+        for (up, branch) in [(true, Branch::Up), (false, Branch::Down)] {
+            let n = fk_branch(self, &inp, up, &mut buf);
+            for (x, st) in buf.iter().take(n) {
+                let pose = to_pose([x[0], x[1], x[2]], [x[3], x[4], x[5], x[6]]);
+                modes.push(AssemblyMode { branch, pose, status: *st });
+            }
+        }
+        let mut status = input_limit_flags(self, &inp);
+        if !inp.iter().all(|x| x.is_finite()) {
+            status |= Status::INVALID_INPUT;
+        }
+        if modes.is_empty() {
+            status |= Status::NO_ASSEMBLY;
+        }
+        FkSolutions { modes, status }
+    }
+
+    /// Tracking FK: the assembly mode that Newton on the closures reaches from `hint`
+    /// (model.md §5). The branch is the hint's side of the base plane. Returns the pose
+    /// only when it converged within [`TrackParams::max_rotation`] of the hint; otherwise
+    /// the status says why (`not_converged`, `no_assembly`, `invalid_input`, …).
+    ///
+    /// ```
+    /// use tlpm_core::{Geometry, Pose, TrackParams};
+    /// let g = Geometry::default();
+    /// let (pose, status) = g.fk_track(&g.ik(&Pose::home()).inputs, &Pose::home(), &TrackParams::default());
+    /// assert!(status.is_ok());
+    /// assert!(pose.unwrap().position.norm() < 1e-9);
+    /// ```
+    pub fn fk_track(&self, inputs: &Inputs, hint: &Pose, params: &TrackParams) -> (Option<Pose>, Status) {
+        let raw = track_raw(self, &inputs.to_array(), &hint.to_array(), params);
+        let x = raw.pose;
+        let ok = x.iter().all(|v| v.is_finite());
+        (ok.then(|| to_pose([x[0], x[1], x[2]], [x[3], x[4], x[5], x[6]])), raw.status)
+    }
+}

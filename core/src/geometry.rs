@@ -1,0 +1,588 @@
+//! Robot geometry (model.md §2) and its TOML form (cli-contract.md).
+
+use crate::math::{self, V3};
+use std::f64::consts::PI;
+use std::fmt;
+
+/// Every parameter of model.md §2, angles in radians, lengths in millimetres, plus the
+/// quantities derived from them once at construction (`q_i`, `a_i`, `v_i'`, `l_i0`, `ψ_home`).
+///
+/// Build one with [`Geometry::default`], [`Geometry::from_toml_str`] or
+/// [`Geometry::new`] from [`GeometryParams`]; the fields are read-only through
+/// [`Geometry::params`] so the derived quantities can never go stale.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Geometry {
+    params: GeometryParams,
+    derived: Derived,
+}
+
+/// The free parameters of the geometry (model.md §2), in radians and millimetres.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GeometryParams {
+    /// Base circle radius `L`.
+    pub l_base: f64,
+    /// Height `h` of the home `p` above the base plane.
+    pub h: f64,
+    /// Base azimuths `η_i1` of `q_i`.
+    pub eta1: [f64; 3],
+    /// Platform azimuths `η_i2` of `v_i'`.
+    pub eta2: [f64; 3],
+    /// Angle `α1` between limb axis `u_i` and R1 axis `w_i`.
+    pub alpha1: f64,
+    /// Angle `α2` between R1 axis `w_i` and R2 axis `v_i`.
+    pub alpha2: f64,
+    /// Polar angle `β2` of `v_i'` from the platform `z'` axis.
+    pub beta2: f64,
+    /// Lower stroke limit of each prismatic input (relative to `l_i0`).
+    pub l_min: f64,
+    /// Upper stroke limit.
+    pub l_max: f64,
+    /// Lower limit of each rotary input (relative to home).
+    pub phi_min: f64,
+    /// Upper limit of each rotary input.
+    pub phi_max: f64,
+    /// R1 joint angle open interval, lower end.
+    pub theta1_min: f64,
+    /// R1 joint angle open interval, upper end.
+    pub theta1_max: f64,
+    /// R2 joint angle open interval, lower end.
+    pub theta2_min: f64,
+    /// R2 joint angle open interval, upper end.
+    pub theta2_max: f64,
+    /// Side `a` of the links' square cross-section.
+    pub a: f64,
+    /// Where the limb tube ends, measured back from `p` along `u_i`.
+    pub d_tip: f64,
+    /// Distance of the R1 joint body from `p` along `w_i`.
+    pub r1: f64,
+    /// Distance of the R2 joint body from `p` along `v_i`.
+    pub r2: f64,
+    /// Working mode `σ_i ∈ {+1, -1}` of each limb's IK branch.
+    pub modes: [i8; 3],
+}
+
+impl Default for GeometryParams {
+    fn default() -> Self {
+        let third = 2.0 * PI / 3.0;
+        GeometryParams {
+            l_base: 300.0,
+            h: 590.0,
+            eta1: [0.0, third, 2.0 * third],
+            eta2: [0.0, third, 2.0 * third],
+            alpha1: PI / 2.0,
+            alpha2: PI / 2.0,
+            beta2: PI / 4.0,
+            l_min: -150.0,
+            l_max: 250.0,
+            phi_min: -PI,
+            phi_max: PI,
+            theta1_min: PI / 10.0,
+            theta1_max: PI,
+            theta2_min: PI / 6.0,
+            theta2_max: PI,
+            a: 40.0,
+            d_tip: 100.0,
+            r1: 120.0,
+            r2: 120.0,
+            modes: [1, 1, 1],
+        }
+    }
+}
+
+/// Quantities derived once from the parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct Derived {
+    /// Base points `q_i`.
+    pub q: [V3; 3],
+    /// U-joint fixed axes `a_i = (-sin η_i1, cos η_i1, 0)`.
+    pub ua: [V3; 3],
+    /// Platform axes `v_i'` in the MCS.
+    pub vp: [V3; 3],
+    /// Home limb lengths `l_i0 = |q_i|`.
+    pub l0: [f64; 3],
+    /// `ψ_i` at the home pose with the configured modes.
+    pub psi_home: [f64; 3],
+    /// Modes as ±1.0.
+    pub sigma: [f64; 3],
+    /// `sin α1`, `cos α1`, `cos α2`.
+    pub s_a1: f64,
+    pub c_a1: f64,
+    pub c_a2: f64,
+    /// Inverse of the 2×2 matrix `2 (q_1 - q_i)_xy` (rows i = 2, 3) for position FK.
+    pub pos_inv: [[f64; 2]; 2],
+    /// `|q_1|² - |q_i|²` for i = 2, 3.
+    pub pos_k: [f64; 2],
+}
+
+/// Why a geometry was rejected; always names the offending key (the TOML key of
+/// cli-contract.md).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct GeometryError {
+    /// The TOML key at fault (empty for a syntax error of the whole file).
+    pub key: String,
+    /// What is wrong with it.
+    pub message: String,
+}
+
+impl fmt::Display for GeometryError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.key.is_empty() {
+            write!(f, "geometry: {}", self.message)
+        } else {
+            write!(f, "geometry key `{}`: {}", self.key, self.message)
+        }
+    }
+}
+
+impl std::error::Error for GeometryError {}
+
+fn err(key: &str, message: impl Into<String>) -> GeometryError {
+    GeometryError { key: key.to_string(), message: message.into() }
+}
+
+/// The TOML keys, in contract order.
+pub const TOML_KEYS: [&str; 20] = [
+    "L",
+    "h",
+    "eta1_deg",
+    "eta2_deg",
+    "alpha1_deg",
+    "alpha2_deg",
+    "beta2_deg",
+    "l_min",
+    "l_max",
+    "phi_min_deg",
+    "phi_max_deg",
+    "theta1_min_deg",
+    "theta1_max_deg",
+    "theta2_min_deg",
+    "theta2_max_deg",
+    "a",
+    "d_tip",
+    "r1",
+    "r2",
+    "modes",
+];
+
+impl Default for Geometry {
+    /// The project's default geometry (model.md §2).
+    fn default() -> Self {
+        Geometry::new(GeometryParams::default()).expect("the default geometry is valid")
+    }
+}
+
+impl Geometry {
+    /// Validates `params` and derives the constant quantities.
+    ///
+    /// ```
+    /// use tlpm_core::{Geometry, GeometryParams};
+    /// let g = Geometry::new(GeometryParams::default()).unwrap();
+    /// assert!((g.psi_home()[0] - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+    /// let bad = GeometryParams { l_min: 300.0, ..GeometryParams::default() };
+    /// assert_eq!(Geometry::new(bad).unwrap_err().key, "l_min");
+    /// ```
+    pub fn new(params: GeometryParams) -> Result<Geometry, GeometryError> {
+        validate(&params)?;
+        let derived = derive(&params)?;
+        Ok(Geometry { params, derived })
+    }
+
+    /// Parses the TOML geometry file format of cli-contract.md: flat keys, lengths in mm,
+    /// angles in degrees (`_deg`). Missing keys take their defaults; unknown keys, wrong
+    /// types and impossible values are errors naming the key.
+    ///
+    /// ```
+    /// use tlpm_core::Geometry;
+    /// let g = Geometry::from_toml_str("L = 250.0\nmodes = [1, -1, 1]").unwrap();
+    /// assert_eq!(g.params().l_base, 250.0);
+    /// assert_eq!(Geometry::from_toml_str("Q = 1").unwrap_err().key, "Q");
+    /// let back = Geometry::from_toml_str(&g.to_toml()).unwrap();
+    /// assert_eq!(back.params().modes, [1, -1, 1]);
+    /// assert!((back.params().alpha1 - g.params().alpha1).abs() < 1e-15);
+    /// ```
+    pub fn from_toml_str(text: &str) -> Result<Geometry, GeometryError> {
+        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            err("", format!("not valid TOML: {}", e.message().trim()))
+        })?;
+        let mut p = GeometryParams::default();
+        for (key, value) in &table {
+            match key.as_str() {
+                "L" => p.l_base = number(key, value)?,
+                "h" => p.h = number(key, value)?,
+                "eta1_deg" => p.eta1 = triple(key, value)?.map(f64::to_radians),
+                "eta2_deg" => p.eta2 = triple(key, value)?.map(f64::to_radians),
+                "alpha1_deg" => p.alpha1 = number(key, value)?.to_radians(),
+                "alpha2_deg" => p.alpha2 = number(key, value)?.to_radians(),
+                "beta2_deg" => p.beta2 = number(key, value)?.to_radians(),
+                "l_min" => p.l_min = number(key, value)?,
+                "l_max" => p.l_max = number(key, value)?,
+                "phi_min_deg" => p.phi_min = number(key, value)?.to_radians(),
+                "phi_max_deg" => p.phi_max = number(key, value)?.to_radians(),
+                "theta1_min_deg" => p.theta1_min = number(key, value)?.to_radians(),
+                "theta1_max_deg" => p.theta1_max = number(key, value)?.to_radians(),
+                "theta2_min_deg" => p.theta2_min = number(key, value)?.to_radians(),
+                "theta2_max_deg" => p.theta2_max = number(key, value)?.to_radians(),
+                "a" => p.a = number(key, value)?,
+                "d_tip" => p.d_tip = number(key, value)?,
+                "r1" => p.r1 = number(key, value)?,
+                "r2" => p.r2 = number(key, value)?,
+                "modes" => p.modes = modes(key, value)?,
+                _ => {
+                    return Err(err(
+                        key,
+                        format!("unknown key (known keys: {})", TOML_KEYS.join(", ")),
+                    ));
+                }
+            }
+        }
+        Geometry::new(p)
+    }
+
+    /// Reads and parses a geometry file; errors name the path or the key.
+    pub fn from_toml_file(path: &std::path::Path) -> Result<Geometry, GeometryError> {
+        let meta = std::fs::metadata(path)
+            .map_err(|e| err("", format!("cannot read {}: {e}", path.display())))?;
+        if !meta.is_file() {
+            return Err(err("", format!("{} is not a regular file", path.display())));
+        }
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| err("", format!("cannot read {}: {e}", path.display())))?;
+        Geometry::from_toml_str(&text).map_err(|mut e| {
+            e.message = format!("{} (in {})", e.message, path.display());
+            e
+        })
+    }
+
+    /// The TOML form of this geometry (reads back to the same values, angles to within an ulp
+    /// of the degree conversion).
+    pub fn to_toml(&self) -> String {
+        let p = &self.params;
+        let d = |x: f64| x.to_degrees();
+        let arr = |a: [f64; 3]| format!("[{:?}, {:?}, {:?}]", d(a[0]), d(a[1]), d(a[2]));
+        format!(
+            "L = {:?}\nh = {:?}\neta1_deg = {}\neta2_deg = {}\nalpha1_deg = {:?}\nalpha2_deg = {:?}\n\
+             beta2_deg = {:?}\nl_min = {:?}\nl_max = {:?}\nphi_min_deg = {:?}\nphi_max_deg = {:?}\n\
+             theta1_min_deg = {:?}\ntheta1_max_deg = {:?}\ntheta2_min_deg = {:?}\n\
+             theta2_max_deg = {:?}\na = {:?}\nd_tip = {:?}\nr1 = {:?}\nr2 = {:?}\nmodes = [{}, {}, {}]\n",
+            p.l_base,
+            p.h,
+            arr(p.eta1),
+            arr(p.eta2),
+            d(p.alpha1),
+            d(p.alpha2),
+            d(p.beta2),
+            p.l_min,
+            p.l_max,
+            d(p.phi_min),
+            d(p.phi_max),
+            d(p.theta1_min),
+            d(p.theta1_max),
+            d(p.theta2_min),
+            d(p.theta2_max),
+            p.a,
+            p.d_tip,
+            p.r1,
+            p.r2,
+            p.modes[0],
+            p.modes[1],
+            p.modes[2]
+        )
+    }
+
+    /// The parameters this geometry was built from.
+    pub fn params(&self) -> &GeometryParams {
+        &self.params
+    }
+
+    /// A copy of this geometry with other working modes (IK branches).
+    pub fn with_modes(&self, modes: [i8; 3]) -> Result<Geometry, GeometryError> {
+        Geometry::new(GeometryParams { modes, ..self.params.clone() })
+    }
+
+    /// Base points `q_i` (model.md §2).
+    pub fn base_points(&self) -> [V3; 3] {
+        self.derived.q
+    }
+
+    /// Platform axes `v_i'` in the platform frame.
+    pub fn platform_axes(&self) -> [V3; 3] {
+        self.derived.vp
+    }
+
+    /// U-joint fixed axes `a_i`.
+    pub fn u_axes(&self) -> [V3; 3] {
+        self.derived.ua
+    }
+
+    /// Home limb lengths `l_i0 = |q_i|`.
+    pub fn l0(&self) -> [f64; 3] {
+        self.derived.l0
+    }
+
+    /// `ψ_i` of the home pose with the configured modes (rotary inputs are measured from it).
+    pub fn psi_home(&self) -> [f64; 3] {
+        self.derived.psi_home
+    }
+
+    /// A 64-bit fingerprint of every parameter's exact bits (FNV-1a), so that two processes
+    /// can tell whether they use the same geometry.
+    pub fn fingerprint(&self) -> u64 {
+        let p = &self.params;
+        let mut words: Vec<u64> = vec![p.l_base.to_bits(), p.h.to_bits()];
+        words.extend(p.eta1.iter().chain(&p.eta2).map(|x| x.to_bits()));
+        for x in [
+            p.alpha1,
+            p.alpha2,
+            p.beta2,
+            p.l_min,
+            p.l_max,
+            p.phi_min,
+            p.phi_max,
+            p.theta1_min,
+            p.theta1_max,
+            p.theta2_min,
+            p.theta2_max,
+            p.a,
+            p.d_tip,
+            p.r1,
+            p.r2,
+        ] {
+            words.push(x.to_bits());
+        }
+        words.extend(p.modes.iter().map(|&m| m as i64 as u64));
+        let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+        for w in words {
+            for byte in w.to_le_bytes() {
+                hash ^= byte as u64;
+                hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        }
+        hash
+    }
+
+    pub(crate) fn d(&self) -> &Derived {
+        &self.derived
+    }
+}
+
+fn number(key: &str, v: &toml::Value) -> Result<f64, GeometryError> {
+    match v {
+        toml::Value::Float(x) => Ok(*x),
+        toml::Value::Integer(i) => Ok(*i as f64),
+        other => Err(err(key, format!("expected a number, found {}", other.type_str()))),
+    }
+}
+
+fn triple(key: &str, v: &toml::Value) -> Result<[f64; 3], GeometryError> {
+    let arr = v
+        .as_array()
+        .ok_or_else(|| err(key, format!("expected an array of 3 numbers, found {}", v.type_str())))?;
+    if arr.len() != 3 {
+        return Err(err(key, format!("expected 3 numbers, found {}", arr.len())));
+    }
+    Ok([number(key, &arr[0])?, number(key, &arr[1])?, number(key, &arr[2])?])
+}
+
+fn modes(key: &str, v: &toml::Value) -> Result<[i8; 3], GeometryError> {
+    let arr = v
+        .as_array()
+        .ok_or_else(|| err(key, format!("expected an array of 3 modes, found {}", v.type_str())))?;
+    if arr.len() != 3 {
+        return Err(err(key, format!("expected 3 modes, found {}", arr.len())));
+    }
+    let mut out = [1i8; 3];
+    for (o, x) in out.iter_mut().zip(arr) {
+        *o = match x {
+            toml::Value::Integer(1) => 1,
+            toml::Value::Integer(-1) => -1,
+            toml::Value::Float(f) if *f == 1.0 => 1,
+            toml::Value::Float(f) if *f == -1.0 => -1,
+            other => return Err(err(key, format!("each mode must be 1 or -1, found {other}"))),
+        };
+    }
+    Ok(out)
+}
+
+fn validate(p: &GeometryParams) -> Result<(), GeometryError> {
+    let finite = |key: &str, x: f64| {
+        if x.is_finite() { Ok(()) } else { Err(err(key, format!("must be finite, found {x}"))) }
+    };
+    let positive = |key: &str, x: f64| {
+        finite(key, x)?;
+        if x > 0.0 { Ok(()) } else { Err(err(key, format!("must be positive, found {x}"))) }
+    };
+    positive("L", p.l_base)?;
+    positive("h", p.h)?;
+    for (key, arr) in [("eta1_deg", p.eta1), ("eta2_deg", p.eta2)] {
+        for x in arr {
+            finite(key, x)?;
+        }
+    }
+    let open_angle = |key: &str, x: f64, lo: f64, hi: f64| {
+        finite(key, x)?;
+        if x > lo && x < hi {
+            Ok(())
+        } else {
+            Err(err(
+                key,
+                format!(
+                    "must lie strictly between {} and {} degrees, found {}",
+                    lo.to_degrees(),
+                    hi.to_degrees(),
+                    x.to_degrees()
+                ),
+            ))
+        }
+    };
+    open_angle("alpha1_deg", p.alpha1, 0.0, PI)?;
+    open_angle("alpha2_deg", p.alpha2, 0.0, PI)?;
+    open_angle("beta2_deg", p.beta2, 0.0, PI)?;
+    finite("l_min", p.l_min)?;
+    finite("l_max", p.l_max)?;
+    if p.l_min >= p.l_max {
+        return Err(err("l_min", format!("must be below l_max ({} >= {})", p.l_min, p.l_max)));
+    }
+    finite("phi_min_deg", p.phi_min)?;
+    finite("phi_max_deg", p.phi_max)?;
+    if p.phi_min < -PI - 1e-12 {
+        return Err(err("phi_min_deg", "must be at least -180 (inputs are wrapped into (-180, 180])"));
+    }
+    if p.phi_max > PI + 1e-12 {
+        return Err(err("phi_max_deg", "must be at most 180 (inputs are wrapped into (-180, 180])"));
+    }
+    if p.phi_min >= p.phi_max {
+        return Err(err("phi_min_deg", "must be below phi_max_deg"));
+    }
+    for (kmin, kmax, lo, hi) in [
+        ("theta1_min_deg", "theta1_max_deg", p.theta1_min, p.theta1_max),
+        ("theta2_min_deg", "theta2_max_deg", p.theta2_min, p.theta2_max),
+    ] {
+        finite(kmin, lo)?;
+        finite(kmax, hi)?;
+        if lo >= hi {
+            return Err(err(kmin, format!("must be below {kmax}")));
+        }
+        if lo < -PI - 1e-12 {
+            return Err(err(kmin, "must be at least -180 (joint angles lie in (-180, 180])"));
+        }
+        if hi > PI + 1e-12 {
+            return Err(err(kmax, "must be at most 180 (joint angles lie in (-180, 180])"));
+        }
+    }
+    positive("a", p.a)?;
+    finite("d_tip", p.d_tip)?;
+    if p.d_tip < 0.0 {
+        return Err(err("d_tip", format!("must not be negative, found {}", p.d_tip)));
+    }
+    positive("r1", p.r1)?;
+    positive("r2", p.r2)?;
+    for m in p.modes {
+        if m != 1 && m != -1 {
+            return Err(err("modes", format!("each mode must be 1 or -1, found {m}")));
+        }
+    }
+    Ok(())
+}
+
+fn derive(p: &GeometryParams) -> Result<Derived, GeometryError> {
+    let q = p.eta1.map(|e| [p.l_base * e.cos(), p.l_base * e.sin(), -p.h]);
+    let ua = p.eta1.map(|e| [-e.sin(), e.cos(), 0.0]);
+    let vp = p.eta2.map(|e| [p.beta2.sin() * e.cos(), p.beta2.sin() * e.sin(), p.beta2.cos()]);
+    let l0 = q.map(math::norm);
+    if p.l_min <= -l0.iter().cloned().fold(f64::INFINITY, f64::min) {
+        return Err(err(
+            "l_min",
+            format!("would make a limb shorter than zero (home lengths are {:.3} mm)", l0[0]),
+        ));
+    }
+    // Position FK: 2 (q_1 - q_i)_xy · (x, y) = |q_1|² - |q_i|² - ρ_1² + ρ_i².
+    let m = [
+        [2.0 * (q[0][0] - q[1][0]), 2.0 * (q[0][1] - q[1][1])],
+        [2.0 * (q[0][0] - q[2][0]), 2.0 * (q[0][1] - q[2][1])],
+    ];
+    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+    if det.abs() < 1e-9 * p.l_base * p.l_base {
+        return Err(err("eta1_deg", "the three base points are collinear (no position FK)"));
+    }
+    let pos_inv = [[m[1][1] / det, -m[0][1] / det], [-m[1][0] / det, m[0][0] / det]];
+    let n2 = |v: V3| math::dot(v, v);
+    let pos_k = [n2(q[0]) - n2(q[1]), n2(q[0]) - n2(q[2])];
+    let sigma = p.modes.map(|m| m as f64);
+    let mut d = Derived {
+        q,
+        ua,
+        vp,
+        l0,
+        psi_home: [0.0; 3],
+        sigma,
+        s_a1: p.alpha1.sin(),
+        c_a1: p.alpha1.cos(),
+        c_a2: p.alpha2.cos(),
+        pos_inv,
+        pos_k,
+    };
+    // ψ_home: the IK of the home pose (p = 0, R = I) with the configured modes.
+    for i in 0..3 {
+        let limb = crate::ik::limb_ik(&d, i, [0.0; 3], &[[1., 0., 0.], [0., 1., 0.], [0., 0., 1.]]);
+        if !limb.psi.is_finite() {
+            return Err(err(
+                "alpha2_deg",
+                format!("the home pose is not reachable by limb {} with this geometry", i + 1),
+            ));
+        }
+        d.psi_home[i] = limb.psi;
+    }
+    Ok(d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_geometry_has_the_model_home_quantities() {
+        let g = Geometry::default();
+        for i in 0..3 {
+            assert!((g.l0()[i] - 661.891_229_734_916_5).abs() < 1e-9);
+            assert!((g.psi_home()[i] - PI / 2.0).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn geometry_errors_name_the_key() {
+        let cases = [
+            ("bogus = 1", "bogus"),
+            ("L = -3.0", "L"),
+            ("L = \"x\"", "L"),
+            ("h = 0", "h"),
+            ("l_min = 10\nl_max = 5", "l_min"),
+            ("modes = [1, 2, 1]", "modes"),
+            ("modes = [1, 1]", "modes"),
+            ("eta1_deg = [0, 0, 0]", "eta1_deg"),
+            ("alpha1_deg = 0", "alpha1_deg"),
+            ("a = nan", "a"),
+            ("l_min = -700", "l_min"),
+            ("phi_max_deg = 270", "phi_max_deg"),
+            ("theta1_min_deg = 90\ntheta1_max_deg = 20", "theta1_min_deg"),
+            ("d_tip = -1", "d_tip"),
+        ];
+        for (text, key) in cases {
+            let e = Geometry::from_toml_str(text).unwrap_err();
+            assert_eq!(e.key, key, "{text:?} gave {e}");
+            assert!(e.to_string().contains(key));
+        }
+        assert_eq!(Geometry::from_toml_str("L = [").unwrap_err().key, "");
+    }
+
+    #[test]
+    fn toml_round_trip_and_fingerprint_tell_geometries_apart() {
+        let g = Geometry::default();
+        let a = Geometry::from_toml_str(&g.to_toml()).unwrap();
+        let b = Geometry::from_toml_str(&a.to_toml()).unwrap();
+        assert_eq!(a.fingerprint(), b.fingerprint());
+        assert!((a.params().beta2 - g.params().beta2).abs() < 1e-15);
+        let other = Geometry::from_toml_str("L = 301").unwrap();
+        assert_ne!(other.fingerprint(), g.fingerprint());
+        assert_eq!(Geometry::from_toml_str("").unwrap(), g);
+    }
+}

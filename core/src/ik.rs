@@ -1,0 +1,188 @@
+//! Inverse kinematics (model.md §3–§4): pose → six inputs.
+
+use crate::geometry::{Derived, Geometry};
+use crate::math::{self, V3, atan2, cross, dot, sel};
+use crate::pose::{Inputs, Pose, QUAT_NORM_TOL};
+use crate::status::Status;
+
+/// Threshold on dimensionless singularity measures (`|a_i × u_i|`, `|b_i|`, determinants of
+/// unit-row matrices) below which a pose is flagged singular.
+pub const SINGULAR_EPS: f64 = 1e-9;
+
+/// One limb's frame and IK at a pose (model.md §3, §4); every field is NaN-propagating.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LimbIk {
+    /// `ρ_i = |p - q_i|`.
+    pub rho: f64,
+    /// Limb axis `u_i`.
+    pub u: V3,
+    /// U-joint frame `e1_i`, `e2_i`.
+    pub e1: V3,
+    pub e2: V3,
+    /// `|a_i × u_i|`.
+    pub ua_cross: f64,
+    /// `v_i = R v_i'`.
+    pub v: V3,
+    /// Absolute rotary angle `ψ_i` (NaN when unreachable).
+    pub psi: f64,
+    /// R1 axis `w_i` (NaN when unreachable).
+    pub w: V3,
+    /// `b_i = -v_i·(u_i × w_i) = σ_i √(r² - C²)`.
+    pub b: f64,
+    /// Whether `|C| ≤ r`.
+    pub reachable: bool,
+}
+
+/// The limb frame `(u, e1, e2)` at position `p` (model.md §3) and `|a × u|`.
+#[inline(always)]
+pub(crate) fn limb_frame(d: &Derived, i: usize, p: V3) -> (f64, V3, V3, V3, f64) {
+    let dv = math::sub(p, d.q[i]);
+    let rho = math::norm(dv);
+    let u = math::scale(1.0 / rho, dv);
+    let c = cross(d.ua[i], u);
+    let cn = math::norm(c);
+    let e1 = math::scale(1.0 / cn, c);
+    let e2 = cross(u, e1);
+    (rho, u, e1, e2, cn)
+}
+
+/// `w_i = cos α1 u + sin α1 (cos ψ e1 + sin ψ e2)`.
+#[inline(always)]
+pub(crate) fn r1_axis(d: &Derived, u: V3, e1: V3, e2: V3, cos_psi: f64, sin_psi: f64) -> V3 {
+    let k1 = d.s_a1 * cos_psi;
+    let k2 = d.s_a1 * sin_psi;
+    [
+        d.c_a1 * u[0] + k1 * e1[0] + k2 * e2[0],
+        d.c_a1 * u[1] + k1 * e1[1] + k2 * e2[1],
+        d.c_a1 * u[2] + k1 * e1[2] + k2 * e2[2],
+    ]
+}
+
+/// IK of limb `i` at position `p` and orientation `r` (row-major) with the geometry's mode.
+#[inline(always)]
+pub(crate) fn limb_ik(d: &Derived, i: usize, p: V3, r: &[V3; 3]) -> LimbIk {
+    limb_ik_mode(d, i, p, r, d.sigma[i])
+}
+
+/// IK of limb `i` with working mode `sigma` (±1): `ψ = atan2(B, A) + σ acos(C / r)`.
+/// `cos ψ` and `sin ψ` are formed algebraically (no trigonometric call).
+#[inline(always)]
+pub(crate) fn limb_ik_mode(d: &Derived, i: usize, p: V3, r: &[V3; 3], sigma: f64) -> LimbIk {
+    let (rho, u, e1, e2, ua_cross) = limb_frame(d, i, p);
+    let v = math::mat_vec(r, d.vp[i]);
+    let a = d.s_a1 * dot(e1, v);
+    let b = d.s_a1 * dot(e2, v);
+    let c = d.c_a2 - d.c_a1 * dot(u, v);
+    let r2 = a * a + b * b;
+    let rr = r2.sqrt();
+    let ratio = c / rr;
+    let reachable = ratio.abs() <= 1.0;
+    let s = (r2 - c * c).max(0.0).sqrt(); // r sin(acos(C/r))
+    let nan = f64::NAN;
+    let s = sel(reachable, s, nan);
+    let psi = atan2(b, a) + sigma * math::acos(ratio);
+    // cos(θ0 + σγ), sin(θ0 + σγ) with cos θ0 = A/r, sin θ0 = B/r, cos γ = C/r, sin γ = S/r.
+    let inv_r2 = 1.0 / r2;
+    let cos_psi = (a * c - sigma * b * s) * inv_r2;
+    let sin_psi = (b * c + sigma * a * s) * inv_r2;
+    let w = r1_axis(d, u, e1, e2, cos_psi, sin_psi);
+    LimbIk { rho, u, e1, e2, ua_cross, v, psi, w, b: sigma * s, reachable }
+}
+
+/// Raw IK kernel output for one pose.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct IkRaw {
+    pub l: [f64; 3],
+    pub phi: [f64; 3],
+    pub status: Status,
+}
+
+/// Validates a pose array and returns its (renormalised) rotation matrix and validity.
+#[inline(always)]
+pub(crate) fn pose_matrix(x: &[f64; 7]) -> ([V3; 3], bool) {
+    let n2 = x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6];
+    let n = n2.sqrt();
+    let finite = x.iter().fold(true, |acc, v| acc & v.is_finite());
+    let valid = finite & ((n - 1.0).abs() <= QUAT_NORM_TOL);
+    let k = 1.0 / n;
+    (math::quat_to_mat(x[3] * k, x[4] * k, x[5] * k, x[6] * k), valid)
+}
+
+/// IK of one pose array `[x, y, z, qw, qx, qy, qz]` with modes `sigma` (model.md §4).
+/// Branch-free so that batch loops vectorise; the per-pose API calls the same function.
+#[inline(always)]
+pub(crate) fn ik_raw(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> IkRaw {
+    let d = g.d();
+    let gp = g.params();
+    let (r, valid) = pose_matrix(x);
+    let p = [x[0], x[1], x[2]];
+    let mut st = Status::OK;
+    let mut l = [0.0; 3];
+    let mut phi = [0.0; 3];
+    let nan = f64::NAN;
+    for i in 0..3 {
+        let k = limb_ik_mode(d, i, p, &r, sigma[i]);
+        let li = k.rho - d.l0[i];
+        let ph = math::wrap_angle(k.psi - d.psi_home[i]);
+        st.set_if(!(li >= gp.l_min && li <= gp.l_max), Status::OUT_OF_STROKE);
+        st.set_if(k.reachable & !(ph >= gp.phi_min && ph <= gp.phi_max), Status::ANGLE_OUT_OF_RANGE);
+        st.set_if(!k.reachable, Status::UNREACHABLE);
+        st.set_if(!(k.ua_cross >= SINGULAR_EPS), Status::U_JOINT_SINGULAR);
+        st.set_if(k.reachable & (k.b.abs() < SINGULAR_EPS), Status::INVERSE_SINGULAR);
+        st.set_if(!(k.rho > 0.0), Status::POSITION_SINGULAR);
+        l[i] = li;
+        phi[i] = sel(k.reachable, ph, nan);
+    }
+    // Invalid input: NaN results and only the invalid_input flag.
+    for i in 0..3 {
+        l[i] = sel(valid, l[i], nan);
+        phi[i] = sel(valid, phi[i], nan);
+    }
+    st = Status(sel_u32(valid, st.0, Status::INVALID_INPUT.0));
+    IkRaw { l, phi, status: st }
+}
+
+#[inline(always)]
+pub(crate) fn sel_u32(c: bool, a: u32, b: u32) -> u32 {
+    if c { a } else { b }
+}
+
+/// The result of inverse kinematics for one pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IkSolution {
+    /// The six inputs (`φ_i` is NaN for a limb that cannot reach the orientation).
+    pub inputs: Inputs,
+    /// Flags: `invalid_input`, `out_of_stroke`, `angle_out_of_range`, `unreachable`,
+    /// `u_joint_singular`, `inverse_singular`, `position_singular`.
+    pub status: Status,
+}
+
+impl Geometry {
+    /// Inverse kinematics with the configured working modes (model.md §4):
+    /// `l_i = |p - q_i| - l_i0`, `φ_i = wrap(atan2(B, A) + σ_i acos(C/r) - ψ_i^home)`.
+    ///
+    /// ```
+    /// use tlpm_core::{Geometry, Pose};
+    /// let g = Geometry::default();
+    /// let s = g.ik(&Pose::home());
+    /// assert!(s.status.is_ok());
+    /// assert!(s.inputs.l.iter().chain(&s.inputs.phi).all(|x| x.abs() < 1e-12));
+    /// ```
+    pub fn ik(&self, pose: &Pose) -> IkSolution {
+        self.ik_array(&pose.to_array())
+    }
+
+    /// Inverse kinematics with other working modes `σ_i ∈ {+1, -1}` (φ still measured from
+    /// the configured modes' home angles).
+    pub fn ik_with_modes(&self, pose: &Pose, modes: [i8; 3]) -> IkSolution {
+        let raw = ik_raw(self, &pose.to_array(), modes.map(|m| if m < 0 { -1.0 } else { 1.0 }));
+        IkSolution { inputs: Inputs { l: raw.l, phi: raw.phi }, status: raw.status }
+    }
+
+    /// Inverse kinematics of a raw `[x, y, z, qw, qx, qy, qz]` array (validated here: NaN,
+    /// infinities and non-unit quaternions give `invalid_input`).
+    pub fn ik_array(&self, pose: &[f64; 7]) -> IkSolution {
+        let raw = ik_raw(self, pose, self.d().sigma);
+        IkSolution { inputs: Inputs { l: raw.l, phi: raw.phi }, status: raw.status }
+    }
+}

@@ -1,0 +1,94 @@
+//! Link interference (model.md §7): joint angles and link distances.
+
+use crate::geometry::Geometry;
+use crate::ik::{ik_raw, limb_ik_mode, pose_matrix};
+use crate::math::{self, angle_about, sel, segment_distance};
+use crate::pose::Pose;
+use crate::status::Status;
+
+/// Raw output of the interference kernel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interference {
+    /// R1 joint angles `θ_i1 = angle(u_i → v_i about w_i)`.
+    pub theta1: [f64; 3],
+    /// R2 joint angles `θ_i2 = angle(w_i → n about v_i)`, `n = R e_z`.
+    pub theta2: [f64; 3],
+    /// Tube–tube distances `D_z` for the pairs (1,2), (2,3), (3,1).
+    pub dz: [f64; 3],
+    /// Link L_i3–L_j3 distances `D_s`.
+    pub ds: [f64; 3],
+    /// Cross distances `D_zs = min(dist(L_i2, L_j3), dist(L_j2, L_i3))`.
+    pub dzs: [f64; 3],
+    /// Every θ inside its open interval.
+    pub angle_ok: bool,
+    /// Every distance above the link side `a`.
+    pub distance_ok: bool,
+    /// IK flags plus `interference` when `!angle_ok || !distance_ok`.
+    pub status: Status,
+}
+
+/// The interference kernel (branch-free).
+#[inline(always)]
+pub(crate) fn check_raw(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> Interference {
+    let d = g.d();
+    let gp = g.params();
+    let ik = ik_raw(g, x, sigma);
+    let (r, valid) = pose_matrix(x);
+    let p = [x[0], x[1], x[2]];
+    let n = [r[0][2], r[1][2], r[2][2]];
+    let mut theta1 = [0.0; 3];
+    let mut theta2 = [0.0; 3];
+    let mut l2 = [[[0.0; 3]; 2]; 3];
+    let mut l3 = [[[0.0; 3]; 2]; 3];
+    let mut angle_ok = true;
+    for i in 0..3 {
+        let k = limb_ik_mode(d, i, p, &r, sigma[i]);
+        theta1[i] = angle_about(k.u, k.v, k.w);
+        theta2[i] = angle_about(k.w, n, k.v);
+        angle_ok &= theta1[i] > gp.theta1_min && theta1[i] < gp.theta1_max;
+        angle_ok &= theta2[i] > gp.theta2_min && theta2[i] < gp.theta2_max;
+        l2[i] = [d.q[i], math::sub(p, math::scale(gp.d_tip, k.u))];
+        l3[i] = [math::add(p, math::scale(gp.r1, k.w)), math::add(p, math::scale(gp.r2, k.v))];
+    }
+    let mut dz = [0.0; 3];
+    let mut ds = [0.0; 3];
+    let mut dzs = [0.0; 3];
+    let mut distance_ok = true;
+    for (k, (i, j)) in [(0usize, 1usize), (1, 2), (2, 0)].into_iter().enumerate() {
+        dz[k] = segment_distance(l2[i][0], l2[i][1], l2[j][0], l2[j][1]);
+        ds[k] = segment_distance(l3[i][0], l3[i][1], l3[j][0], l3[j][1]);
+        let c1 = segment_distance(l2[i][0], l2[i][1], l3[j][0], l3[j][1]);
+        let c2 = segment_distance(l2[j][0], l2[j][1], l3[i][0], l3[i][1]);
+        dzs[k] = c1.min(c2);
+        // NaN-aware: a NaN distance (unreachable limb) is not "ok".
+        distance_ok &= dz[k] > gp.a && ds[k] > gp.a && c1 > gp.a && c2 > gp.a;
+    }
+    let mut st = ik.status;
+    st.set_if(!(angle_ok && distance_ok), Status::INTERFERENCE);
+    let nan = f64::NAN;
+    let m = |a: [f64; 3]| a.map(|v| sel(valid, v, nan));
+    Interference {
+        theta1: m(theta1),
+        theta2: m(theta2),
+        dz: m(dz),
+        ds: m(ds),
+        dzs: m(dzs),
+        angle_ok: valid & angle_ok,
+        distance_ok: valid & distance_ok,
+        status: if valid { st } else { Status::INVALID_INPUT },
+    }
+}
+
+impl Geometry {
+    /// Joint angles and link distances at `pose` (model.md §7).
+    ///
+    /// ```
+    /// use tlpm_core::{Geometry, Pose};
+    /// let c = Geometry::default().check(&Pose::home());
+    /// assert!(c.angle_ok && c.distance_ok && c.status.is_ok());
+    /// assert!((c.theta2[0] - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+    /// ```
+    pub fn check(&self, pose: &Pose) -> Interference {
+        check_raw(self, &pose.to_array(), self.d().sigma)
+    }
+}

@@ -1,0 +1,350 @@
+//! Branch-free scalar math shared by the per-pose path and the batch kernels.
+//!
+//! Every function here is written without data-dependent branches or library calls (only
+//! `+ - * /`, `sqrt`, `floor`, `ceil`, `abs`, `min`, `max` and selects), so that the batch
+//! kernels, compiled inside a [`pulp`] dispatch with AVX2/AVX-512 enabled, are vectorised by
+//! the compiler, while the per-pose API runs the *same* functions one pose at a time. That is
+//! what makes batch results bit-identical to per-pose results.
+//!
+//! The transcendental functions are Cephes-style range reductions plus rational / polynomial
+//! approximations with errors of a few ulp (tested against `std` below, ≤ 1e-15 absolute).
+
+use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI, TAU};
+
+/// A 3-vector as a plain array (kernels use arrays; the per-pose API converts to nalgebra).
+pub type V3 = [f64; 3];
+
+/// Selects `a` where `c` is true, else `b` (compiles to a blend in vector loops).
+#[inline(always)]
+pub fn sel(c: bool, a: f64, b: f64) -> f64 {
+    if c { a } else { b }
+}
+
+/// Dot product.
+#[inline(always)]
+pub fn dot(a: V3, b: V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Cross product `a × b`.
+#[inline(always)]
+pub fn cross(a: V3, b: V3) -> V3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+/// `a + b`.
+#[inline(always)]
+pub fn add(a: V3, b: V3) -> V3 {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+
+/// `a - b`.
+#[inline(always)]
+pub fn sub(a: V3, b: V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+/// `k a`.
+#[inline(always)]
+pub fn scale(k: f64, a: V3) -> V3 {
+    [k * a[0], k * a[1], k * a[2]]
+}
+
+/// `ka a + kb b`.
+#[inline(always)]
+pub fn lin2(ka: f64, a: V3, kb: f64, b: V3) -> V3 {
+    [
+        ka * a[0] + kb * b[0],
+        ka * a[1] + kb * b[1],
+        ka * a[2] + kb * b[2],
+    ]
+}
+
+/// Euclidean norm.
+#[inline(always)]
+pub fn norm(a: V3) -> f64 {
+    dot(a, a).sqrt()
+}
+
+/// Determinant of the 3×3 matrix with rows `a`, `b`, `c`.
+#[inline(always)]
+pub fn det3(a: V3, b: V3, c: V3) -> f64 {
+    dot(a, cross(b, c))
+}
+
+/// Rotation matrix (row-major, MCS → FCS) of the quaternion `(w, x, y, z)`, assumed unit.
+#[inline(always)]
+pub fn quat_to_mat(w: f64, x: f64, y: f64, z: f64) -> [V3; 3] {
+    let (xx, yy, zz) = (x * x, y * y, z * z);
+    let (xy, xz, yz) = (x * y, x * z, y * z);
+    let (wx, wy, wz) = (w * x, w * y, w * z);
+    [
+        [1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)],
+        [2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)],
+        [2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)],
+    ]
+}
+
+/// `M v` for a row-major 3×3 matrix.
+#[inline(always)]
+pub fn mat_vec(m: &[V3; 3], v: V3) -> V3 {
+    [dot(m[0], v), dot(m[1], v), dot(m[2], v)]
+}
+
+/// Unit quaternion `(w, x, y, z)` with `w ≥ 0` of a row-major rotation matrix (Shepperd's
+/// method, branch-free: the four candidate pivots are computed and the largest selected).
+#[inline(always)]
+pub fn mat_to_quat(m: &[V3; 3]) -> [f64; 4] {
+    let tr = m[0][0] + m[1][1] + m[2][2];
+    // Four candidate 4·q_k² values; pick the largest for stability.
+    let c0 = 1.0 + tr;
+    let c1 = 1.0 + m[0][0] - m[1][1] - m[2][2];
+    let c2 = 1.0 - m[0][0] + m[1][1] - m[2][2];
+    let c3 = 1.0 - m[0][0] - m[1][1] + m[2][2];
+    let s21 = m[2][1] - m[1][2];
+    let s02 = m[0][2] - m[2][0];
+    let s10 = m[1][0] - m[0][1];
+    let a01 = m[0][1] + m[1][0];
+    let a02 = m[0][2] + m[2][0];
+    let a12 = m[1][2] + m[2][1];
+    let mut q = [c0, s21, s02, s10];
+    let mut best = c0;
+    if c1 > best {
+        q = [s21, c1, a01, a02];
+        best = c1;
+    }
+    if c2 > best {
+        q = [s02, a01, c2, a12];
+        best = c2;
+    }
+    if c3 > best {
+        q = [s10, a02, a12, c3];
+        best = c3;
+    }
+    let k = 0.5 / best.sqrt();
+    let sign = sel(q[0] < 0.0, -k, k);
+    [q[0] * sign, q[1] * sign, q[2] * sign, q[3] * sign]
+}
+
+// Cephes atan coefficients: atan(x) = x + x·z·P(z)/Q(z), z = x², for |x| ≤ 0.66.
+const ATAN_P: [f64; 5] = [
+    -8.750_608_600_031_904e-1,
+    -1.615_753_718_733_365e1,
+    -7.500_855_792_314_705e1,
+    -1.228_866_684_490_136e2,
+    -6.485_021_904_942_025e1,
+];
+const ATAN_Q: [f64; 5] = [
+    2.485_846_490_142_306e1,
+    1.650_270_098_316_988_5e2,
+    4.328_810_604_912_903e2,
+    4.853_903_996_359_137e2,
+    1.945_506_571_482_614e2,
+];
+
+/// `atan(t)` for `|t| ≤ 0.66`.
+#[inline(always)]
+fn atan_core(t: f64) -> f64 {
+    let z = t * t;
+    let p = (((ATAN_P[0] * z + ATAN_P[1]) * z + ATAN_P[2]) * z + ATAN_P[3]) * z + ATAN_P[4];
+    let q = ((((z + ATAN_Q[0]) * z + ATAN_Q[1]) * z + ATAN_Q[2]) * z + ATAN_Q[3]) * z + ATAN_Q[4];
+    t + t * z * p / q
+}
+
+/// Four-quadrant arctangent, branch-free; `atan2(0, 0) = 0`, NaN in → NaN out.
+/// Agrees with `f64::atan2` to a few ulp.
+#[inline(always)]
+pub fn atan2(y: f64, x: f64) -> f64 {
+    let ax = x.abs();
+    let ay = y.abs();
+    let mx = ax.max(ay);
+    let mn = ax.min(ay);
+    // Reduce the ratio mn/mx ∈ [0, 1] to |t| ≤ 0.66: above 0.66 use atan(r) = π/4 + atan((r-1)/(r+1)).
+    let big = mn > 0.66 * mx;
+    let num = sel(big, mn - mx, mn);
+    let den = sel(big, mn + mx, mx);
+    let den = sel(den == 0.0, 1.0, den);
+    let t = num / den;
+    let a = atan_core(t) + sel(big, FRAC_PI_4, 0.0);
+    let a = sel(ay > ax, FRAC_PI_2 - a, a);
+    let a = sel(x < 0.0, PI - a, a);
+    let a = sel(y < 0.0, -a, a);
+    // NaN propagation (the selects above can hide a NaN in x or y).
+    sel(x.is_nan() || y.is_nan(), f64::NAN, a)
+}
+
+/// Arc cosine for `x ∈ [-1, 1]` (NaN outside), via `atan2(√((1-x)(1+x)), x)`.
+#[inline(always)]
+pub fn acos(x: f64) -> f64 {
+    atan2(((1.0 - x) * (1.0 + x)).sqrt(), x)
+}
+
+// Cephes sin/cos coefficients on [-π/4, π/4].
+const SIN_C: [f64; 6] = [
+    1.589_623_015_765_465_7e-10,
+    -2.505_074_776_285_780_7e-8,
+    2.755_731_362_138_572_4e-6,
+    -1.984_126_982_958_953_9e-4,
+    8.333_333_333_322_118e-3,
+    -1.666_666_666_666_663_1e-1,
+];
+const COS_C: [f64; 6] = [
+    -1.135_853_652_138_768_2e-11,
+    2.087_570_084_197_473e-9,
+    -2.755_731_417_929_673_8e-7,
+    2.480_158_728_885_170_5e-5,
+    -1.388_888_888_887_305_6e-3,
+    4.166_666_666_666_659e-2,
+];
+// π/2 split in three parts (twice Cephes' π/4 split) for exact range reduction.
+const PIO2_1: f64 = 1.570_796_251_296_997_1;
+const PIO2_2: f64 = 7.549_789_415_861_596e-8;
+const PIO2_3: f64 = 5.390_302_858_158_119e-15;
+
+/// `(sin x, cos x)`, branch-free, accurate to a few ulp for `|x| ≤ 1e5` (the kernels only
+/// see angles of a few turns).
+#[inline(always)]
+pub fn sincos(x: f64) -> (f64, f64) {
+    let k = (x * (2.0 / PI) + 0.5).floor();
+    let r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_3;
+    let z = r * r;
+    let ps = ((((SIN_C[0] * z + SIN_C[1]) * z + SIN_C[2]) * z + SIN_C[3]) * z + SIN_C[4]) * z
+        + SIN_C[5];
+    let pc = ((((COS_C[0] * z + COS_C[1]) * z + COS_C[2]) * z + COS_C[3]) * z + COS_C[4]) * z
+        + COS_C[5];
+    let s = r + r * z * ps;
+    let c = 1.0 - 0.5 * z + z * z * pc;
+    let quadrant = k - 4.0 * (k * 0.25).floor(); // 0, 1, 2 or 3
+    let swap = quadrant == 1.0 || quadrant == 3.0;
+    let sin = sel(swap, c, s);
+    let cos = sel(swap, s, c);
+    let sin = sel(quadrant >= 2.0, -sin, sin);
+    let cos = sel(quadrant == 1.0 || quadrant == 2.0, -cos, cos);
+    (sin, cos)
+}
+
+/// Wraps an angle into (-π, π].
+#[inline(always)]
+pub fn wrap_angle(a: f64) -> f64 {
+    a - TAU * ((a - PI) / TAU).ceil()
+}
+
+/// Signed angle from `x` to `y` about the unit axis `k`, both projected onto the plane normal
+/// to `k` (model.md §7): `atan2(k·(x⊥ × y⊥), x⊥·y⊥)`.
+#[inline(always)]
+pub fn angle_about(x: V3, y: V3, k: V3) -> f64 {
+    let xp = sub(x, scale(dot(k, x), k));
+    let yp = sub(y, scale(dot(k, y), k));
+    atan2(dot(k, cross(xp, yp)), dot(xp, yp))
+}
+
+/// Minimum distance between the segments `[p0, p1]` and `[q0, q1]`, branch-free (clamped
+/// closest-point parameters; degenerate segments handled by the clamps).
+#[inline(always)]
+pub fn segment_distance(p0: V3, p1: V3, q0: V3, q1: V3) -> f64 {
+    let d1 = sub(p1, p0);
+    let d2 = sub(q1, q0);
+    let r = sub(p0, q0);
+    let a = dot(d1, d1);
+    let e = dot(d2, d2);
+    let f = dot(d2, r);
+    let c = dot(d1, r);
+    let b = dot(d1, d2);
+    let denom = a * e - b * b;
+    let eps = 1e-12 * (a * e).max(1e-300);
+    // s on the infinite lines (0 for parallel segments), clamped.
+    let s_raw = sel(denom > eps, (b * f - c * e) / sel(denom > eps, denom, 1.0), 0.0);
+    let s = s_raw.clamp(0.0, 1.0);
+    let e_safe = sel(e > 0.0, e, 1.0);
+    let a_safe = sel(a > 0.0, a, 1.0);
+    let t_raw = sel(e > 0.0, (b * s + f) / e_safe, 0.0);
+    let t = t_raw.clamp(0.0, 1.0);
+    // Recompute s for the clamped t.
+    let s2 = sel(a > 0.0, ((b * t - c) / a_safe).clamp(0.0, 1.0), 0.0);
+    let s = sel(t_raw < 0.0 || t_raw > 1.0, s2, s);
+    let c1 = add(p0, scale(s, d1));
+    let c2 = add(q0, scale(t, d2));
+    norm(sub(c1, c2))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sweep(n: usize, lo: f64, hi: f64) -> impl Iterator<Item = f64> {
+        (0..=n).map(move |k| lo + (hi - lo) * k as f64 / n as f64)
+    }
+
+    #[test]
+    fn atan2_matches_std_to_a_few_ulp_on_all_quadrants() {
+        let mut worst = 0.0f64;
+        for a in sweep(20_000, -PI, PI) {
+            for r in [1e-300, 1e-8, 0.3, 1.0, 7.0, 1e12] {
+                let (y, x) = (r * a.sin(), r * a.cos());
+                worst = worst.max((atan2(y, x) - y.atan2(x)).abs());
+            }
+        }
+        assert!(worst < 1e-15, "worst atan2 error {worst:e}");
+        assert_eq!(atan2(0.0, 0.0), 0.0);
+        assert!(atan2(f64::NAN, 1.0).is_nan());
+        assert!(atan2(1.0, f64::NAN).is_nan());
+        assert!((atan2(1.0, 0.0) - FRAC_PI_2).abs() < 1e-16);
+        assert!((atan2(0.0, -1.0) - PI).abs() < 1e-15);
+    }
+
+    #[test]
+    fn acos_matches_std_including_the_ends() {
+        let mut worst = 0.0f64;
+        for x in sweep(200_000, -1.0, 1.0) {
+            worst = worst.max((acos(x) - x.acos()).abs());
+        }
+        assert!(worst < 1e-15, "worst acos error {worst:e}");
+        assert!(acos(1.0 + 1e-12).is_nan());
+        assert_eq!(acos(1.0), 0.0);
+    }
+
+    #[test]
+    fn sincos_matches_std_over_several_turns() {
+        let mut worst = 0.0f64;
+        for x in sweep(400_000, -40.0, 40.0) {
+            let (s, c) = sincos(x);
+            worst = worst.max((s - x.sin()).abs()).max((c - x.cos()).abs());
+        }
+        assert!(worst < 1e-15, "worst sincos error {worst:e}");
+    }
+
+    #[test]
+    fn wrap_angle_maps_into_the_half_open_interval() {
+        assert_eq!(wrap_angle(-PI), PI);
+        assert_eq!(wrap_angle(PI), PI);
+        assert!((wrap_angle(3.0 * PI + 0.25) - (-PI + 0.25)).abs() < 1e-14);
+        assert!((wrap_angle(-0.5) + 0.5).abs() < 1e-16);
+    }
+
+    #[test]
+    fn quaternion_matrix_round_trip() {
+        let n = (0.3f64 * 0.3 + 0.5 * 0.5 + 0.1 * 0.1 + 0.8 * 0.8).sqrt();
+        let q = [-0.3 / n, 0.5 / n, 0.1 / n, 0.8 / n];
+        let m = quat_to_mat(q[0], q[1], q[2], q[3]);
+        let back = mat_to_quat(&m);
+        for k in 0..4 {
+            assert!((back[k] + q[k]).abs() < 1e-15, "{back:?} vs -{q:?}");
+        }
+    }
+
+    #[test]
+    fn segment_distance_of_crossing_parallel_and_point_segments() {
+        let d = segment_distance([0., 0., 0.], [1., 0., 0.], [0.5, -1., 2.], [0.5, 1., 2.]);
+        assert!((d - 2.0).abs() < 1e-15);
+        let d = segment_distance([0., 0., 0.], [1., 0., 0.], [2., 1., 0.], [3., 1., 0.]);
+        assert!((d - 2f64.sqrt()).abs() < 1e-15);
+        let d = segment_distance([0., 0., 0.], [0., 0., 0.], [3., 4., 0.], [3., 4., 0.]);
+        assert!((d - 5.0).abs() < 1e-15);
+        let d = segment_distance([0., 0., 0.], [4., 0., 0.], [1., 3., 0.], [2., 3., 0.]);
+        assert!((d - 3.0).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,1 @@
+//! Workspace (model.md §8).

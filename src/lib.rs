@@ -1,0 +1,1 @@
+//! Process tests and system benchmarks live in `tests/` and `benches/`.
