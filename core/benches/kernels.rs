@@ -1,1 +1,315 @@
-fn main(){}
+//! Criterion benchmarks of the batch kernels (poses/s), with two baselines in the same run:
+//! a memcpy of the same bytes (input + output) and the scalar per-pose path.
+//!
+//! `cargo bench -p tlpm-core --bench kernels`; `scripts/bench-table` turns the results into
+//! the README table.
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use faer::{MatMut, MatRef};
+use std::hint::black_box;
+use std::time::Duration;
+use tlpm_core::batch::{self, Dispatch};
+use tlpm_core::testdata::{pose_columns, sample_poses};
+use tlpm_core::{Geometry, Inputs, Pose, TrackParams};
+
+const SIZES: [usize; 4] = [1, 64, 4096, 65536];
+
+struct Data {
+    n: usize,
+    poses: Vec<Pose>,
+    pose_cols: Vec<f64>,
+    input_cols: Vec<f64>,
+    inputs: Vec<Inputs>,
+}
+
+fn data(g: &Geometry, n: usize) -> Data {
+    let poses = sample_poses(n, 7, 120.0, 0.3);
+    let pose_cols = pose_columns(&poses);
+    let inputs: Vec<Inputs> = poses.iter().map(|p| g.ik(p).inputs).collect();
+    let mut input_cols = vec![0.0; 6 * n];
+    for (r, i) in inputs.iter().enumerate() {
+        for (k, x) in i.to_array().into_iter().enumerate() {
+            input_cols[k * n + r] = x;
+        }
+    }
+    Data { n, poses, pose_cols, input_cols, inputs }
+}
+
+fn memcpy_baseline(c: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>, n: usize, cols: usize) {
+    let src = vec![1.0f64; cols * n];
+    let mut dst = vec![0.0f64; cols * n];
+    c.bench_with_input(BenchmarkId::new("memcpy", n), &n, |b, _| {
+        b.iter(|| {
+            dst.copy_from_slice(black_box(&src));
+            black_box(&mut dst);
+        })
+    });
+}
+
+fn group<'a>(
+    c: &'a mut Criterion,
+    name: &str,
+    n: usize,
+) -> criterion::BenchmarkGroup<'a, criterion::measurement::WallTime> {
+    let mut grp = c.benchmark_group(name);
+    grp.throughput(Throughput::Elements(n as u64));
+    grp.warm_up_time(Duration::from_millis(300));
+    grp.measurement_time(Duration::from_millis(if n >= 4096 { 1500 } else { 800 }));
+    grp.sample_size(20);
+    grp
+}
+
+fn bench_ik(c: &mut Criterion) {
+    let g = Geometry::default();
+    for n in SIZES {
+        let d = data(&g, n);
+        let mut out = vec![0.0; 6 * n];
+        let mut st = vec![0u32; n];
+        let mut grp = group(c, "ik", n);
+        grp.bench_with_input(BenchmarkId::new("batch", n), &n, |b, _| {
+            b.iter(|| {
+                batch::ik(
+                    &g,
+                    MatRef::from_column_major_slice(&d.pose_cols, d.n, 7),
+                    MatMut::from_column_major_slice_mut(&mut out, d.n, 6),
+                    &mut st,
+                )
+                .unwrap();
+            })
+        });
+        grp.bench_with_input(BenchmarkId::new("batch_scalar_isa", n), &n, |b, _| {
+            b.iter(|| {
+                batch::ik_with(
+                    &g,
+                    MatRef::from_column_major_slice(&d.pose_cols, d.n, 7),
+                    MatMut::from_column_major_slice_mut(&mut out, d.n, 6),
+                    &mut st,
+                    Dispatch { scalar: true },
+                )
+                .unwrap();
+            })
+        });
+        grp.bench_with_input(BenchmarkId::new("per_pose", n), &n, |b, _| {
+            b.iter(|| {
+                for p in &d.poses {
+                    black_box(g.ik(black_box(p)));
+                }
+            })
+        });
+        memcpy_baseline(&mut grp, n, 7 + 6);
+        grp.finish();
+    }
+}
+
+fn bench_fk_position(c: &mut Criterion) {
+    let g = Geometry::default();
+    for n in SIZES {
+        let d = data(&g, n);
+        let mut out = vec![0.0; 3 * n];
+        let mut st = vec![0u32; n];
+        let mut grp = group(c, "fk_position", n);
+        grp.bench_with_input(BenchmarkId::new("batch", n), &n, |b, _| {
+            b.iter(|| {
+                batch::fk_position(
+                    &g,
+                    MatRef::from_column_major_slice(&d.input_cols, d.n, 6),
+                    true,
+                    MatMut::from_column_major_slice_mut(&mut out, d.n, 3),
+                    &mut st,
+                )
+                .unwrap();
+            })
+        });
+        grp.bench_with_input(BenchmarkId::new("per_pose", n), &n, |b, _| {
+            b.iter(|| {
+                for i in &d.inputs {
+                    black_box(g.fk_position(black_box(i.l), tlpm_core::Branch::Up));
+                }
+            })
+        });
+        memcpy_baseline(&mut grp, n, 3 + 3);
+        grp.finish();
+    }
+}
+
+fn bench_fk_all(c: &mut Criterion) {
+    let g = Geometry::default();
+    for n in SIZES {
+        let d = data(&g, n);
+        let mut out = vec![0.0; 16 * 7 * n];
+        let mut slot = vec![0u32; 16 * n];
+        let mut st = vec![0u32; n];
+        let mut grp = group(c, "fk_all", n);
+        grp.sample_size(10);
+        grp.bench_with_input(BenchmarkId::new("batch", n), &n, |b, _| {
+            b.iter(|| {
+                batch::fk_all(
+                    &g,
+                    MatRef::from_column_major_slice(&d.input_cols, d.n, 6),
+                    MatMut::from_column_major_slice_mut(&mut out, 16 * d.n, 7),
+                    &mut slot,
+                    &mut st,
+                )
+                .unwrap();
+            })
+        });
+        if n <= 4096 {
+            grp.bench_with_input(BenchmarkId::new("per_pose", n), &n, |b, _| {
+                b.iter(|| {
+                    for i in &d.inputs {
+                        black_box(g.fk_all(black_box(i)));
+                    }
+                })
+            });
+        }
+        memcpy_baseline(&mut grp, n, 6 + 16 * 7);
+        grp.finish();
+    }
+}
+
+fn bench_fk_track(c: &mut Criterion) {
+    let g = Geometry::default();
+    let tp = TrackParams::default();
+    for n in SIZES {
+        let d = data(&g, n);
+        // Hints: the true poses perturbed by ~0.01 rad, as from the previous control cycle.
+        let hints: Vec<Pose> = d
+            .poses
+            .iter()
+            .map(|p| {
+                Pose::new(
+                    p.position,
+                    nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(0.01, -0.007, 0.004))
+                        * p.orientation,
+                )
+            })
+            .collect();
+        let hint_cols = pose_columns(&hints);
+        let mut out = vec![0.0; 7 * n];
+        let mut st = vec![0u32; n];
+        let mut grp = group(c, "fk_track", n);
+        grp.bench_with_input(BenchmarkId::new("batch", n), &n, |b, _| {
+            b.iter(|| {
+                batch::fk_track(
+                    &g,
+                    MatRef::from_column_major_slice(&d.input_cols, d.n, 6),
+                    MatRef::from_column_major_slice(&hint_cols, d.n, 7),
+                    &tp,
+                    MatMut::from_column_major_slice_mut(&mut out, d.n, 7),
+                    &mut st,
+                )
+                .unwrap();
+            })
+        });
+        grp.bench_with_input(BenchmarkId::new("batch_scalar_isa", n), &n, |b, _| {
+            b.iter(|| {
+                batch::fk_track_with(
+                    &g,
+                    MatRef::from_column_major_slice(&d.input_cols, d.n, 6),
+                    MatRef::from_column_major_slice(&hint_cols, d.n, 7),
+                    &tp,
+                    MatMut::from_column_major_slice_mut(&mut out, d.n, 7),
+                    &mut st,
+                    Dispatch { scalar: true },
+                )
+                .unwrap();
+            })
+        });
+        grp.bench_with_input(BenchmarkId::new("per_pose", n), &n, |b, _| {
+            b.iter(|| {
+                for (i, h) in d.inputs.iter().zip(&hints) {
+                    black_box(g.fk_track(black_box(i), h, &tp));
+                }
+            })
+        });
+        memcpy_baseline(&mut grp, n, 6 + 7 + 7);
+        grp.finish();
+    }
+}
+
+fn bench_jacobian(c: &mut Criterion) {
+    let g = Geometry::default();
+    for n in SIZES {
+        let d = data(&g, n);
+        let mut out = vec![0.0; 41 * n];
+        let mut st = vec![0u32; n];
+        let mut grp = group(c, "jacobian", n);
+        grp.bench_with_input(BenchmarkId::new("batch", n), &n, |b, _| {
+            b.iter(|| {
+                batch::jacobian(
+                    &g,
+                    MatRef::from_column_major_slice(&d.pose_cols, d.n, 7),
+                    MatMut::from_column_major_slice_mut(&mut out, d.n, 41),
+                    &mut st,
+                )
+                .unwrap();
+            })
+        });
+        grp.bench_with_input(BenchmarkId::new("batch_scalar_isa", n), &n, |b, _| {
+            b.iter(|| {
+                batch::jacobian_with(
+                    &g,
+                    MatRef::from_column_major_slice(&d.pose_cols, d.n, 7),
+                    MatMut::from_column_major_slice_mut(&mut out, d.n, 41),
+                    &mut st,
+                    Dispatch { scalar: true },
+                )
+                .unwrap();
+            })
+        });
+        grp.bench_with_input(BenchmarkId::new("per_pose", n), &n, |b, _| {
+            b.iter(|| {
+                for p in &d.poses {
+                    black_box(g.jacobian(black_box(p)));
+                }
+            })
+        });
+        memcpy_baseline(&mut grp, n, 7 + 41);
+        grp.finish();
+    }
+}
+
+fn bench_check(c: &mut Criterion) {
+    let g = Geometry::default();
+    for n in SIZES {
+        let d = data(&g, n);
+        let mut out = vec![0.0; 17 * n];
+        let mut st = vec![0u32; n];
+        let mut grp = group(c, "check", n);
+        grp.bench_with_input(BenchmarkId::new("batch", n), &n, |b, _| {
+            b.iter(|| {
+                batch::check(
+                    &g,
+                    MatRef::from_column_major_slice(&d.pose_cols, d.n, 7),
+                    MatMut::from_column_major_slice_mut(&mut out, d.n, 17),
+                    &mut st,
+                )
+                .unwrap();
+            })
+        });
+        grp.bench_with_input(BenchmarkId::new("batch_scalar_isa", n), &n, |b, _| {
+            b.iter(|| {
+                batch::check_with(
+                    &g,
+                    MatRef::from_column_major_slice(&d.pose_cols, d.n, 7),
+                    MatMut::from_column_major_slice_mut(&mut out, d.n, 17),
+                    &mut st,
+                    Dispatch { scalar: true },
+                )
+                .unwrap();
+            })
+        });
+        grp.bench_with_input(BenchmarkId::new("per_pose", n), &n, |b, _| {
+            b.iter(|| {
+                for p in &d.poses {
+                    black_box(g.check(black_box(p)));
+                }
+            })
+        });
+        memcpy_baseline(&mut grp, n, 7 + 17);
+        grp.finish();
+    }
+}
+
+criterion_group!(benches, bench_ik, bench_fk_position, bench_fk_track, bench_jacobian, bench_check, bench_fk_all);
+criterion_main!(benches);

@@ -1,1 +1,475 @@
-//! Batch kernels.
+//! Batch kernels over structure-of-arrays columns.
+//!
+//! Every kernel takes its inputs as an `n × k` [`MatRef`] and writes its outputs into an
+//! `n × m` [`MatMut`] plus a status slice of length `n`, so that a server can run them in
+//! place on shared memory. Each column must be contiguous (unit row stride: the SoA layout
+//! `MatRef::from_column_major_slice` gives); the column stride is free.
+//!
+//! The loops run inside a [`pulp::Arch::dispatch`]: the body is compiled once per
+//! instruction set (AVX-512 / AVX2+FMA / scalar) and the best one available is picked at run
+//! time, so the branch-free kernel functions (see [`crate::math`]) are vectorised by the
+//! compiler without `target-cpu=native`. The per-pose API runs the very same kernel
+//! functions, so batch results equal per-pose results bit for bit. Kernels never allocate.
+//!
+//! Column layouts (constants below name the widths):
+//! - poses: `x, y, z, qw, qx, qy, qz`; inputs: `l1, l2, l3, phi1, phi2, phi3`;
+//! - [`ik`] → `l1, l2, l3, phi1, phi2, phi3`;
+//! - [`fk_position`] → `x, y, z` of one branch;
+//! - [`fk_track`] → a pose;
+//! - [`fk_all`] → `16 n` pose rows: input `r`'s up-branch solutions in rows `16r .. 16r+8`,
+//!   down-branch in `16r+8 .. 16r+16`, unused slots NaN with status `no_assembly`;
+//! - [`jacobian`] → `J` row-major (36), `det_jdir, det_d, det_b, cond_jdir, cond_orient`;
+//! - [`check`] → `theta1_1..3, theta2_1..3, dz_12, dz_23, dz_31, ds_…, dzs_…, angle_ok,
+//!   distance_ok` (the two booleans as 1.0 / 0.0).
+
+use crate::fk::{TrackParams, fk_branch, position_raw, track_raw};
+use crate::geometry::Geometry;
+use crate::interference::check_raw;
+use crate::jacobian::jacobian_raw;
+use crate::status::Status;
+use faer::{MatMut, MatRef};
+use pulp::{Arch, Simd, WithSimd};
+use std::fmt;
+
+/// Columns of a pose.
+pub const POSE_COLS: usize = 7;
+/// Columns of the six inputs.
+pub const INPUT_COLS: usize = 6;
+/// Output columns of [`ik`].
+pub const IK_COLS: usize = 6;
+/// Output columns of [`fk_position`].
+pub const FK_POSITION_COLS: usize = 3;
+/// Output rows of [`fk_all`] per input row.
+pub const FK_SLOTS: usize = 16;
+/// Output columns of [`jacobian`].
+pub const JACOBIAN_COLS: usize = 41;
+/// Output columns of [`check`].
+pub const CHECK_COLS: usize = 17;
+
+/// Why a batch call was refused (nothing was written).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BatchError {
+    /// A matrix has the wrong shape.
+    Shape {
+        /// Which argument.
+        what: &'static str,
+        /// Expected rows and columns.
+        expected: (usize, usize),
+        /// Actual rows and columns.
+        found: (usize, usize),
+    },
+    /// A column of the named argument is not contiguous.
+    NotContiguous {
+        /// Which argument.
+        what: &'static str,
+    },
+}
+
+impl fmt::Display for BatchError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            BatchError::Shape { what, expected, found } => {
+                write!(f, "{what}: expected {}×{}, found {}×{}", expected.0, expected.1, found.0, found.1)
+            }
+            BatchError::NotContiguous { what } => {
+                write!(f, "{what}: columns must be contiguous (structure of arrays)")
+            }
+        }
+    }
+}
+
+impl std::error::Error for BatchError {}
+
+fn shape(what: &'static str, nrows: usize, ncols: usize, rows: usize, cols: usize) -> Result<(), BatchError> {
+    if nrows == rows && ncols == cols {
+        Ok(())
+    } else {
+        Err(BatchError::Shape { what, expected: (rows, cols), found: (nrows, ncols) })
+    }
+}
+
+fn in_cols<'a, const K: usize>(m: MatRef<'a, f64>, what: &'static str, n: usize) -> Result<[&'a [f64]; K], BatchError> {
+    shape(what, m.nrows(), m.ncols(), n, K)?;
+    let mut ok = true;
+    let cols = std::array::from_fn(|j| match m.col(j).try_as_col_major() {
+        Some(c) => c.as_slice(),
+        None => {
+            ok = false;
+            &[][..]
+        }
+    });
+    if ok { Ok(cols) } else { Err(BatchError::NotContiguous { what }) }
+}
+
+fn out_cols<'a, const K: usize>(
+    m: MatMut<'a, f64>,
+    what: &'static str,
+    n: usize,
+) -> Result<[&'a mut [f64]; K], BatchError> {
+    shape(what, m.nrows(), m.ncols(), n, K)?;
+    let mut ok = true;
+    let mut it = m.col_iter_mut();
+    let cols = std::array::from_fn(|_| match it.next().and_then(|c| c.try_as_col_major_mut()) {
+        Some(c) => c.as_slice_mut(),
+        None => {
+            ok = false;
+            &mut [][..]
+        }
+    });
+    if ok { Ok(cols) } else { Err(BatchError::NotContiguous { what }) }
+}
+
+/// One row of a batch kernel: `I` + `J` input values → `O` outputs and a status.
+/// Implementations are `#[inline(always)]` so that the body is compiled inside the SIMD
+/// dispatch with the chosen instruction set.
+trait RowKernel<const I: usize, const J: usize, const O: usize> {
+    fn row(&self, a: &[f64; I], b: &[f64; J]) -> ([f64; O], Status);
+}
+
+/// A row-wise kernel run over SoA columns inside a SIMD dispatch.
+struct Rows<'a, const I: usize, const J: usize, const O: usize, F> {
+    a: [&'a [f64]; I],
+    b: [&'a [f64]; J],
+    out: [&'a mut [f64]; O],
+    st: &'a mut [u32],
+    f: F,
+}
+
+impl<const I: usize, const J: usize, const O: usize, F> WithSimd for Rows<'_, I, J, O, F>
+where
+    F: RowKernel<I, J, O>,
+{
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, _simd: S) {
+        let Rows { a, b, mut out, st, f } = self;
+        let n = st.len();
+        // Re-slice to exactly n so that the compiler drops the bounds checks and vectorises.
+        let a = a.map(|c| &c[..n]);
+        let b = b.map(|c| &c[..n]);
+        for c in out.iter_mut() {
+            assert_eq!(c.len(), n);
+        }
+        // Lanes are gathered into local arrays (which cannot alias the outputs), so that the
+        // compiler vectorises the kernel across LANES rows at a time.
+        let full = n / LANES * LANES;
+        let mut base = 0;
+        while base < full {
+            let mut xa = [[0.0f64; LANES]; I];
+            let mut xb = [[0.0f64; LANES]; J];
+            for k in 0..I {
+                xa[k].copy_from_slice(&a[k][base..base + LANES]);
+            }
+            for k in 0..J {
+                xb[k].copy_from_slice(&b[k][base..base + LANES]);
+            }
+            let mut yo = [[0.0f64; LANES]; O];
+            let mut so = [0u32; LANES];
+            for l in 0..LANES {
+                let x: [f64; I] = std::array::from_fn(|k| xa[k][l]);
+                let y: [f64; J] = std::array::from_fn(|k| xb[k][l]);
+                let (o, s) = f.row(&x, &y);
+                for k in 0..O {
+                    yo[k][l] = o[k];
+                }
+                so[l] = s.0;
+            }
+            for k in 0..O {
+                out[k][base..base + LANES].copy_from_slice(&yo[k]);
+            }
+            st[base..base + LANES].copy_from_slice(&so);
+            base += LANES;
+        }
+        for r in full..n {
+            let x: [f64; I] = std::array::from_fn(|k| a[k][r]);
+            let y: [f64; J] = std::array::from_fn(|k| b[k][r]);
+            let (o, s) = f.row(&x, &y);
+            for k in 0..O {
+                out[k][r] = o[k];
+            }
+            st[r] = s.0;
+        }
+    }
+}
+
+/// Rows processed together by the vectorised loops (one AVX-512 register of f64).
+const LANES: usize = 8;
+
+/// Runs a row kernel with the best instruction set of this CPU (or scalar if `scalar`).
+fn run<const I: usize, const J: usize, const O: usize, F>(rows: Rows<'_, I, J, O, F>, scalar: bool)
+where
+    F: RowKernel<I, J, O>,
+{
+    if scalar {
+        rows.with_simd(pulp::Scalar::new());
+    } else {
+        Arch::new().dispatch(rows);
+    }
+}
+
+/// Whether the dispatched kernels run without vector instructions (for baselines in
+/// benchmarks). Defaults to false: the best instruction set is used.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Dispatch {
+    /// Force the scalar instruction set.
+    pub scalar: bool,
+}
+
+/// The instruction set the dispatched kernels use on this CPU (`"x86-64-v4"`,
+/// `"x86-64-v3"`, or `"scalar"`).
+pub fn instruction_set() -> &'static str {
+    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+    match Arch::new() {
+        Arch::V4(_) => "x86-64-v4 (AVX-512)",
+        Arch::V3(_) => "x86-64-v3 (AVX2+FMA)",
+        _ => "scalar",
+    }
+    #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+    "native"
+}
+
+/// Batch IK (model.md §4): `poses` n×7 → `out` n×6 (`l`, `φ`), `status` n.
+///
+/// ```
+/// use faer::Mat;
+/// use tlpm_core::{Geometry, Pose, batch};
+/// let g = Geometry::default();
+/// let mut poses = Mat::<f64>::zeros(2, 7);
+/// poses[(0, 3)] = 1.0; // the home pose
+/// poses[(1, 2)] = 50.0; poses[(1, 3)] = 1.0;
+/// let mut out = Mat::<f64>::zeros(2, 6);
+/// let mut status = [0u32; 2];
+/// batch::ik(&g, poses.as_ref(), out.as_mut(), &mut status).unwrap();
+/// let one = g.ik_array(&[0.0, 0.0, 50.0, 1.0, 0.0, 0.0, 0.0]);
+/// assert_eq!(out[(1, 0)], one.inputs.l[0]);
+/// assert_eq!(status, [0, one.status.0]);
+/// ```
+pub fn ik(g: &Geometry, poses: MatRef<'_, f64>, out: MatMut<'_, f64>, status: &mut [u32]) -> Result<(), BatchError> {
+    ik_with(g, poses, out, status, Dispatch::default())
+}
+
+/// [`ik`] with an explicit [`Dispatch`].
+pub fn ik_with(
+    g: &Geometry,
+    poses: MatRef<'_, f64>,
+    out: MatMut<'_, f64>,
+    status: &mut [u32],
+    d: Dispatch,
+) -> Result<(), BatchError> {
+    let n = status.len();
+    let a = in_cols::<POSE_COLS>(poses, "poses", n)?;
+    let out = out_cols::<IK_COLS>(out, "out", n)?;
+    run(Rows { a, b: [], out, st: status, f: IkKernel(g, g.d().sigma) }, d.scalar);
+    Ok(())
+}
+
+/// [`ik`] with other working modes `σ_i ∈ {+1, -1}` (φ still measured from the configured
+/// modes' home angles).
+pub fn ik_with_modes(
+    g: &Geometry,
+    poses: MatRef<'_, f64>,
+    out: MatMut<'_, f64>,
+    status: &mut [u32],
+    modes: [i8; 3],
+) -> Result<(), BatchError> {
+    let n = status.len();
+    let a = in_cols::<POSE_COLS>(poses, "poses", n)?;
+    let out = out_cols::<IK_COLS>(out, "out", n)?;
+    let sigma = modes.map(|m| if m < 0 { -1.0 } else { 1.0 });
+    run(Rows { a, b: [], out, st: status, f: IkKernel(g, sigma) }, false);
+    Ok(())
+}
+
+/// Batch position FK of one branch: `inputs` n×3 (`l`) or n×6 (only `l` is read) →
+/// `out` n×3, `status` n (`no_assembly`, `position_singular`).
+pub fn fk_position(
+    g: &Geometry,
+    inputs: MatRef<'_, f64>,
+    up: bool,
+    out: MatMut<'_, f64>,
+    status: &mut [u32],
+) -> Result<(), BatchError> {
+    let n = status.len();
+    let inputs = inputs.subcols(0, inputs.ncols().min(3));
+    let a = in_cols::<3>(inputs, "inputs", n)?;
+    let out = out_cols::<FK_POSITION_COLS>(out, "out", n)?;
+    run(Rows { a, b: [], out, st: status, f: PositionKernel(g, up) }, false);
+    Ok(())
+}
+
+/// Batch tracking FK: `inputs` n×6, `hints` n×7 → `out` n×7, `status` n.
+pub fn fk_track(
+    g: &Geometry,
+    inputs: MatRef<'_, f64>,
+    hints: MatRef<'_, f64>,
+    params: &TrackParams,
+    out: MatMut<'_, f64>,
+    status: &mut [u32],
+) -> Result<(), BatchError> {
+    fk_track_with(g, inputs, hints, params, out, status, Dispatch::default())
+}
+
+/// [`fk_track`] with an explicit [`Dispatch`].
+pub fn fk_track_with(
+    g: &Geometry,
+    inputs: MatRef<'_, f64>,
+    hints: MatRef<'_, f64>,
+    params: &TrackParams,
+    out: MatMut<'_, f64>,
+    status: &mut [u32],
+    d: Dispatch,
+) -> Result<(), BatchError> {
+    let n = status.len();
+    let a = in_cols::<INPUT_COLS>(inputs, "inputs", n)?;
+    let b = in_cols::<POSE_COLS>(hints, "hints", n)?;
+    let out = out_cols::<POSE_COLS>(out, "out", n)?;
+    run(Rows { a, b, out, st: status, f: TrackKernel(g, params) }, d.scalar);
+    Ok(())
+}
+
+/// Batch all-solution FK: `inputs` n×6 → `out` (16n)×7 and `slot_status` 16n (see the
+/// module docs for the slot layout), `status` n (the input's flags; `no_assembly` when it
+/// has no solution). Returns the total number of solutions.
+pub fn fk_all(
+    g: &Geometry,
+    inputs: MatRef<'_, f64>,
+    out: MatMut<'_, f64>,
+    slot_status: &mut [u32],
+    status: &mut [u32],
+) -> Result<usize, BatchError> {
+    let n = status.len();
+    let a = in_cols::<INPUT_COLS>(inputs, "inputs", n)?;
+    let out = out_cols::<POSE_COLS>(out, "out", FK_SLOTS * n)?;
+    shape("slot_status", slot_status.len(), 1, FK_SLOTS * n, 1)?;
+    let mut total = 0;
+    let mut buf = [([0.0; 7], Status::OK); 8];
+    for r in 0..n {
+        let x: [f64; 6] = std::array::from_fn(|k| a[k][r]);
+        let mut count = 0;
+        for (half, up) in [(0usize, true), (1, false)] {
+            let m = fk_branch(g, &x, up, &mut buf);
+            for slot in 0..8 {
+                let row = FK_SLOTS * r + 8 * half + slot;
+                let (pose, st) = if slot < m { buf[slot] } else { ([f64::NAN; 7], Status::NO_ASSEMBLY) };
+                for k in 0..7 {
+                    out[k][row] = pose[k];
+                }
+                slot_status[row] = st.0;
+            }
+            count += m;
+        }
+        let mut st = crate::fk::input_limit_flags(g, &x);
+        st.set_if(!x.iter().all(|v| v.is_finite()), Status::INVALID_INPUT);
+        st.set_if(count == 0, Status::NO_ASSEMBLY);
+        status[r] = st.0;
+        total += count;
+    }
+    Ok(total)
+}
+
+/// Batch Jacobian: `poses` n×7 → `out` n×41 (`J` row-major, then `det_jdir, det_d, det_b,
+/// cond_jdir, cond_orient`), `status` n.
+pub fn jacobian(
+    g: &Geometry,
+    poses: MatRef<'_, f64>,
+    out: MatMut<'_, f64>,
+    status: &mut [u32],
+) -> Result<(), BatchError> {
+    jacobian_with(g, poses, out, status, Dispatch::default())
+}
+
+/// [`jacobian`] with an explicit [`Dispatch`].
+pub fn jacobian_with(
+    g: &Geometry,
+    poses: MatRef<'_, f64>,
+    out: MatMut<'_, f64>,
+    status: &mut [u32],
+    d: Dispatch,
+) -> Result<(), BatchError> {
+    let n = status.len();
+    let a = in_cols::<POSE_COLS>(poses, "poses", n)?;
+    let out = out_cols::<JACOBIAN_COLS>(out, "out", n)?;
+    run(Rows { a, b: [], out, st: status, f: JacobianKernel(g) }, d.scalar);
+    Ok(())
+}
+
+/// Batch interference check: `poses` n×7 → `out` n×17, `status` n.
+pub fn check(g: &Geometry, poses: MatRef<'_, f64>, out: MatMut<'_, f64>, status: &mut [u32]) -> Result<(), BatchError> {
+    check_with(g, poses, out, status, Dispatch::default())
+}
+
+/// [`check`] with an explicit [`Dispatch`].
+pub fn check_with(
+    g: &Geometry,
+    poses: MatRef<'_, f64>,
+    out: MatMut<'_, f64>,
+    status: &mut [u32],
+    d: Dispatch,
+) -> Result<(), BatchError> {
+    let n = status.len();
+    let a = in_cols::<POSE_COLS>(poses, "poses", n)?;
+    let out = out_cols::<CHECK_COLS>(out, "out", n)?;
+    run(Rows { a, b: [], out, st: status, f: CheckKernel(g) }, d.scalar);
+    Ok(())
+}
+
+struct IkKernel<'a>(&'a Geometry, [f64; 3]);
+impl RowKernel<POSE_COLS, 0, IK_COLS> for IkKernel<'_> {
+    #[inline(always)]
+    fn row(&self, x: &[f64; 7], _: &[f64; 0]) -> ([f64; IK_COLS], Status) {
+        let r = crate::ik::ik_raw(self.0, x, self.1);
+        ([r.l[0], r.l[1], r.l[2], r.phi[0], r.phi[1], r.phi[2]], r.status)
+    }
+}
+
+struct PositionKernel<'a>(&'a Geometry, bool);
+impl RowKernel<3, 0, FK_POSITION_COLS> for PositionKernel<'_> {
+    #[inline(always)]
+    fn row(&self, x: &[f64; 3], _: &[f64; 0]) -> ([f64; 3], Status) {
+        let (p, _, st) = position_raw(self.0.d(), self.0.params().h, *x, self.1);
+        (p, st)
+    }
+}
+
+struct TrackKernel<'a>(&'a Geometry, &'a TrackParams);
+impl RowKernel<INPUT_COLS, POSE_COLS, POSE_COLS> for TrackKernel<'_> {
+    #[inline(always)]
+    fn row(&self, x: &[f64; 6], h: &[f64; 7]) -> ([f64; 7], Status) {
+        let r = track_raw(self.0, x, h, self.1);
+        (r.pose, r.status)
+    }
+}
+
+struct JacobianKernel<'a>(&'a Geometry);
+impl RowKernel<POSE_COLS, 0, JACOBIAN_COLS> for JacobianKernel<'_> {
+    #[inline(always)]
+    fn row(&self, x: &[f64; 7], _: &[f64; 0]) -> ([f64; JACOBIAN_COLS], Status) {
+        let r = jacobian_raw(self.0, x, self.0.d().sigma);
+        let mut o = [0.0; JACOBIAN_COLS];
+        o[..36].copy_from_slice(&r.j);
+        o[36] = r.det_jdir;
+        o[37] = r.det_d;
+        o[38] = r.det_b;
+        o[39] = r.cond_jdir;
+        o[40] = r.cond_orient;
+        (o, r.status)
+    }
+}
+
+struct CheckKernel<'a>(&'a Geometry);
+impl RowKernel<POSE_COLS, 0, CHECK_COLS> for CheckKernel<'_> {
+    #[inline(always)]
+    fn row(&self, x: &[f64; 7], _: &[f64; 0]) -> ([f64; CHECK_COLS], Status) {
+        let r = check_raw(self.0, x, self.0.d().sigma);
+        let mut o = [0.0; CHECK_COLS];
+        o[0..3].copy_from_slice(&r.theta1);
+        o[3..6].copy_from_slice(&r.theta2);
+        o[6..9].copy_from_slice(&r.dz);
+        o[9..12].copy_from_slice(&r.ds);
+        o[12..15].copy_from_slice(&r.dzs);
+        o[15] = r.angle_ok as u8 as f64;
+        o[16] = r.distance_ok as u8 as f64;
+        (o, r.status)
+    }
+}

@@ -79,10 +79,7 @@ impl Default for TrackParams {
 #[inline(always)]
 pub(crate) fn position_raw(d: &Derived, h: f64, l: [f64; 3], up: bool) -> (V3, f64, Status) {
     let rho = [d.l0[0] + l[0], d.l0[1] + l[1], d.l0[2] + l[2]];
-    let rhs = [
-        d.pos_k[0] - rho[0] * rho[0] + rho[1] * rho[1],
-        d.pos_k[1] - rho[0] * rho[0] + rho[2] * rho[2],
-    ];
+    let rhs = [d.pos_k[0] - rho[0] * rho[0] + rho[1] * rho[1], d.pos_k[1] - rho[0] * rho[0] + rho[2] * rho[2]];
     let x = d.pos_inv[0][0] * rhs[0] + d.pos_inv[0][1] * rhs[1];
     let y = d.pos_inv[1][0] * rhs[0] + d.pos_inv[1][1] * rhs[1];
     let dx = x - d.q[0][0];
@@ -273,7 +270,7 @@ fn poly_roots(p: &[f64], deg: usize, out: &mut [Complex<f64>; 8]) -> usize {
     for &c in &p[..deg] {
         bound = bound.max((c / lead).abs());
     }
-    let radius = (1.0 + bound).min(1e8).max(1e-3);
+    let radius = (1.0 + bound).clamp(1e-3, 1e8);
     // Start on a circle, rotated off the axes (a generic start avoids symmetric stalls).
     for (k, z) in out.iter_mut().enumerate().take(deg) {
         let ang = std::f64::consts::TAU * (k as f64 + 0.25) / deg as f64 + 0.4;
@@ -385,10 +382,7 @@ pub(crate) fn all_orientations(d: &Derived, w: &[V3; 3], out: &mut [[f64; 4]; 8]
     let k2 = cross(w1, k1);
     // A generic point n1 on the cone of half-angle α2 about w1 (keeps t = π off special poses).
     let tau: f64 = 0.917_307_942_216_105;
-    let n1 = math::add(
-        math::scale(c_a2, w1),
-        math::scale(s_a2, math::lin2(tau.cos(), k1, tau.sin(), k2)),
-    );
+    let n1 = math::add(math::scale(c_a2, w1), math::scale(s_a2, math::lin2(tau.cos(), k1, tau.sin(), k2)));
     // R_b: a rotation with R_b v1' = n1.
     let v1 = d.vp[0];
     let axis = cross(v1, n1);
@@ -425,11 +419,7 @@ pub(crate) fn all_orientations(d: &Derived, w: &[V3; 3], out: &mut [[f64; 4]; 8]
     // Coefficients of U², U, 1 as T-quadratics.
     let coef = |mm: &[[f64; 3]; 3]| {
         let col = |f: &dyn Fn(usize) -> f64| half_angle_quadratic([f(0), f(1), f(2)]);
-        (
-            col(&|j| mm[j][2] - mm[j][0]),
-            col(&|j| 2.0 * mm[j][1]),
-            col(&|j| mm[j][0] + mm[j][2]),
-        )
+        (col(&|j| mm[j][2] - mm[j][0]), col(&|j| 2.0 * mm[j][1]), col(&|j| mm[j][0] + mm[j][2]))
     };
     let (a2, a1, a0) = coef(&m[0]);
     let (b2, b1, b0) = coef(&m[1]);
@@ -529,10 +519,7 @@ pub(crate) fn all_orientations(d: &Derived, w: &[V3; 3], out: &mut [[f64; 4]; 8]
 
 /// Converts a quaternion array `(w, x, y, z)` and a position to a [`Pose`].
 fn to_pose(p: V3, q: [f64; 4]) -> Pose {
-    Pose::new(
-        Vector3::new(p[0], p[1], p[2]),
-        UnitQuaternion::new_unchecked(Quaternion::new(q[0], q[1], q[2], q[3])),
-    )
+    Pose::new(Vector3::new(p[0], p[1], p[2]), UnitQuaternion::new_unchecked(Quaternion::new(q[0], q[1], q[2], q[3])))
 }
 
 /// Solution flags of an FK orientation: det D and the b_i.
@@ -635,5 +622,31 @@ impl Geometry {
         let x = raw.pose;
         let ok = x.iter().all(|v| v.is_finite());
         (ok.then(|| to_pose([x[0], x[1], x[2]], [x[3], x[4], x[5], x[6]])), raw.status)
+    }
+}
+
+impl Geometry {
+    /// The three closure residuals `(R v_i')·w_i - cos α2` of `pose` for `inputs` (model.md
+    /// §3, §5), with `w_i` built from `φ_i` at the pose's position. Zero for every assembly
+    /// mode that the inputs reach (the lengths are checked separately: see
+    /// [`Geometry::length_residuals`]).
+    pub fn closure_residuals(&self, inputs: &Inputs, pose: &Pose) -> [f64; 3] {
+        let d = self.d();
+        let a = pose.to_array();
+        let p = [a[0], a[1], a[2]];
+        let (w, _) = r1_axes(d, p, inputs.phi);
+        let r = math::quat_to_mat(a[3], a[4], a[5], a[6]);
+        closures(d, &r, &w).0
+    }
+
+    /// `|p - q_i| - l_i0 - l_i` for each limb: zero when the pose's position matches the
+    /// prismatic inputs.
+    pub fn length_residuals(&self, inputs: &Inputs, pose: &Pose) -> [f64; 3] {
+        let d = self.d();
+        let p = pose.position;
+        std::array::from_fn(|i| {
+            let q = d.q[i];
+            ((p.x - q[0]).powi(2) + (p.y - q[1]).powi(2) + (p.z - q[2]).powi(2)).sqrt() - d.l0[i] - inputs.l[i]
+        })
     }
 }

@@ -201,9 +201,8 @@ impl Geometry {
     /// assert!((back.params().alpha1 - g.params().alpha1).abs() < 1e-15);
     /// ```
     pub fn from_toml_str(text: &str) -> Result<Geometry, GeometryError> {
-        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-            err("", format!("not valid TOML: {}", e.message().trim()))
-        })?;
+        let table: toml::Table =
+            text.parse().map_err(|e: toml::de::Error| err("", format!("not valid TOML: {}", e.message().trim())))?;
         let mut p = GeometryParams::default();
         for (key, value) in &table {
             match key.as_str() {
@@ -228,10 +227,7 @@ impl Geometry {
                 "r2" => p.r2 = number(key, value)?,
                 "modes" => p.modes = modes(key, value)?,
                 _ => {
-                    return Err(err(
-                        key,
-                        format!("unknown key (known keys: {})", TOML_KEYS.join(", ")),
-                    ));
+                    return Err(err(key, format!("unknown key (known keys: {})", TOML_KEYS.join(", "))));
                 }
             }
         }
@@ -240,13 +236,12 @@ impl Geometry {
 
     /// Reads and parses a geometry file; errors name the path or the key.
     pub fn from_toml_file(path: &std::path::Path) -> Result<Geometry, GeometryError> {
-        let meta = std::fs::metadata(path)
-            .map_err(|e| err("", format!("cannot read {}: {e}", path.display())))?;
+        let meta = std::fs::metadata(path).map_err(|e| err("", format!("cannot read {}: {e}", path.display())))?;
         if !meta.is_file() {
             return Err(err("", format!("{} is not a regular file", path.display())));
         }
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| err("", format!("cannot read {}: {e}", path.display())))?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| err("", format!("cannot read {}: {e}", path.display())))?;
         Geometry::from_toml_str(&text).map_err(|mut e| {
             e.message = format!("{} (in {})", e.message, path.display());
             e
@@ -374,9 +369,8 @@ fn number(key: &str, v: &toml::Value) -> Result<f64, GeometryError> {
 }
 
 fn triple(key: &str, v: &toml::Value) -> Result<[f64; 3], GeometryError> {
-    let arr = v
-        .as_array()
-        .ok_or_else(|| err(key, format!("expected an array of 3 numbers, found {}", v.type_str())))?;
+    let arr =
+        v.as_array().ok_or_else(|| err(key, format!("expected an array of 3 numbers, found {}", v.type_str())))?;
     if arr.len() != 3 {
         return Err(err(key, format!("expected 3 numbers, found {}", arr.len())));
     }
@@ -384,9 +378,7 @@ fn triple(key: &str, v: &toml::Value) -> Result<[f64; 3], GeometryError> {
 }
 
 fn modes(key: &str, v: &toml::Value) -> Result<[i8; 3], GeometryError> {
-    let arr = v
-        .as_array()
-        .ok_or_else(|| err(key, format!("expected an array of 3 modes, found {}", v.type_str())))?;
+    let arr = v.as_array().ok_or_else(|| err(key, format!("expected an array of 3 modes, found {}", v.type_str())))?;
     if arr.len() != 3 {
         return Err(err(key, format!("expected 3 modes, found {}", arr.len())));
     }
@@ -490,10 +482,7 @@ fn derive(p: &GeometryParams) -> Result<Derived, GeometryError> {
     let vp = p.eta2.map(|e| [p.beta2.sin() * e.cos(), p.beta2.sin() * e.sin(), p.beta2.cos()]);
     let l0 = q.map(math::norm);
     if p.l_min <= -l0.iter().cloned().fold(f64::INFINITY, f64::min) {
-        return Err(err(
-            "l_min",
-            format!("would make a limb shorter than zero (home lengths are {:.3} mm)", l0[0]),
-        ));
+        return Err(err("l_min", format!("would make a limb shorter than zero (home lengths are {:.3} mm)", l0[0])));
     }
     // Position FK: 2 (q_1 - q_i)_xy · (x, y) = |q_1|² - |q_i|² - ρ_1² + ρ_i².
     let m = [

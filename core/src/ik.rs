@@ -75,18 +75,42 @@ pub(crate) fn limb_ik_mode(d: &Derived, i: usize, p: V3, r: &[V3; 3], sigma: f64
     let c = d.c_a2 - d.c_a1 * dot(u, v);
     let r2 = a * a + b * b;
     let rr = r2.sqrt();
-    let ratio = c / rr;
-    let reachable = ratio.abs() <= 1.0;
+    let reachable = (c.abs() <= rr) & (r2 > 0.0);
     let s = (r2 - c * c).max(0.0).sqrt(); // r sin(acos(C/r))
     let nan = f64::NAN;
     let s = sel(reachable, s, nan);
-    let psi = atan2(b, a) + sigma * math::acos(ratio);
     // cos(θ0 + σγ), sin(θ0 + σγ) with cos θ0 = A/r, sin θ0 = B/r, cos γ = C/r, sin γ = S/r.
+    let yn = b * c + sigma * a * s;
+    let xn = a * c - sigma * b * s;
+    let psi = atan2(yn, xn);
     let inv_r2 = 1.0 / r2;
-    let cos_psi = (a * c - sigma * b * s) * inv_r2;
-    let sin_psi = (b * c + sigma * a * s) * inv_r2;
+    let cos_psi = xn * inv_r2;
+    let sin_psi = yn * inv_r2;
     let w = r1_axis(d, u, e1, e2, cos_psi, sin_psi);
     LimbIk { rho, u, e1, e2, ua_cross, v, psi, w, b: sigma * s, reachable }
+}
+
+/// Full IK of all three limbs at a pose (frames, axes, `b_i`) with the IK status flags, for
+/// the Jacobian and interference kernels: `(limbs, R, status, valid)`.
+#[inline(always)]
+pub(crate) fn ik_full(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> ([LimbIk; 3], [V3; 3], Status, bool) {
+    let d = g.d();
+    let gp = g.params();
+    let (r, valid) = pose_matrix(x);
+    let p = [x[0], x[1], x[2]];
+    let limbs = [0, 1, 2].map(|i| limb_ik_mode(d, i, p, &r, sigma[i]));
+    let mut st = Status::OK;
+    for (i, k) in limbs.iter().enumerate() {
+        let li = k.rho - d.l0[i];
+        let ph = math::wrap_angle(k.psi - d.psi_home[i]);
+        st.set_if(!(li >= gp.l_min && li <= gp.l_max), Status::OUT_OF_STROKE);
+        st.set_if(k.reachable & !(ph >= gp.phi_min && ph <= gp.phi_max), Status::ANGLE_OUT_OF_RANGE);
+        st.set_if(!k.reachable, Status::UNREACHABLE);
+        st.set_if(!(k.ua_cross >= SINGULAR_EPS), Status::U_JOINT_SINGULAR);
+        st.set_if(k.reachable & (k.b.abs() < SINGULAR_EPS), Status::INVERSE_SINGULAR);
+        st.set_if(!(k.rho > 0.0), Status::POSITION_SINGULAR);
+    }
+    (limbs, r, st, valid)
 }
 
 /// Raw IK kernel output for one pose.
@@ -97,15 +121,46 @@ pub(crate) struct IkRaw {
     pub status: Status,
 }
 
-/// Validates a pose array and returns its (renormalised) rotation matrix and validity.
+/// Validates a pose array and returns its rotation matrix and validity. A quaternion within
+/// [`QUAT_NORM_TOL`] of unit norm is renormalised (through the `2/|q|²` form of the matrix,
+/// which needs no square root).
 #[inline(always)]
 pub(crate) fn pose_matrix(x: &[f64; 7]) -> ([V3; 3], bool) {
     let n2 = x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6];
-    let n = n2.sqrt();
     let finite = x.iter().fold(true, |acc, v| acc & v.is_finite());
-    let valid = finite & ((n - 1.0).abs() <= QUAT_NORM_TOL);
-    let k = 1.0 / n;
-    (math::quat_to_mat(x[3] * k, x[4] * k, x[5] * k, x[6] * k), valid)
+    // |n - 1| ≤ tol  ⇔  (1 - tol)² ≤ n² ≤ (1 + tol)².
+    let lo = (1.0 - QUAT_NORM_TOL) * (1.0 - QUAT_NORM_TOL);
+    let hi = (1.0 + QUAT_NORM_TOL) * (1.0 + QUAT_NORM_TOL);
+    let valid = finite & (n2 >= lo) & (n2 <= hi);
+    (math::quat_to_mat_scaled(x[3], x[4], x[5], x[6], 2.0 / n2), valid)
+}
+
+/// The lean IK of one limb: `(ρ_i, ψ_i, reachable, U joint regular, inverse regular)`.
+///
+/// Every quantity of model.md §4 is scaled by `K = ρ |a × d|` (`d = p - q_i`), which removes
+/// all divisions: `A_K = sin α1 ρ (a×d)·v`, `B_K = sin α1 (d × (a×d))·v`,
+/// `C_K = (cos α2 ρ - cos α1 d·v) |a×d|`, and `ψ = atan2(B, A) + σ acos(C/r)` is evaluated as
+/// the single `atan2(B C + σ A S, A C - σ B S)` with `S = √(A² + B² - C²)` (the same angle:
+/// both arguments are `r²` times `sin ψ`, `cos ψ`).
+#[inline(always)]
+pub(crate) fn limb_ik_lean(d: &Derived, i: usize, p: V3, r: &[V3; 3], sigma: f64) -> (f64, f64, bool, bool, bool) {
+    let dv = math::sub(p, d.q[i]);
+    let rho = dot(dv, dv).sqrt();
+    let cd = cross(d.ua[i], dv);
+    let cn = dot(cd, cd).sqrt();
+    let v = math::mat_vec(r, d.vp[i]);
+    let ak = d.s_a1 * rho * dot(cd, v);
+    let bk = d.s_a1 * dot(cross(dv, cd), v);
+    let ck = (d.c_a2 * rho - d.c_a1 * dot(dv, v)) * cn;
+    let r2 = ak * ak + bk * bk;
+    let s2 = r2 - ck * ck;
+    let reachable = (s2 >= 0.0) & (r2 > 0.0);
+    let sk = s2.max(0.0).sqrt();
+    let psi = atan2(bk * ck + sigma * ak * sk, ak * ck - sigma * bk * sk);
+    let ua_ok = cn >= SINGULAR_EPS * rho;
+    // |b| = S / r_unscaled … in unscaled units S/K; regular when S_K ≥ eps K.
+    let inv_ok = sk >= SINGULAR_EPS * rho * cn;
+    (rho, psi, reachable, ua_ok, inv_ok)
 }
 
 /// IK of one pose array `[x, y, z, qw, qx, qy, qz]` with modes `sigma` (model.md §4).
@@ -121,23 +176,19 @@ pub(crate) fn ik_raw(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> IkRaw {
     let mut phi = [0.0; 3];
     let nan = f64::NAN;
     for i in 0..3 {
-        let k = limb_ik_mode(d, i, p, &r, sigma[i]);
-        let li = k.rho - d.l0[i];
-        let ph = math::wrap_angle(k.psi - d.psi_home[i]);
+        let (rho, psi, reachable, ua_ok, inv_ok) = limb_ik_lean(d, i, p, &r, sigma[i]);
+        let li = rho - d.l0[i];
+        let ph = math::wrap_angle(psi - d.psi_home[i]);
         st.set_if(!(li >= gp.l_min && li <= gp.l_max), Status::OUT_OF_STROKE);
-        st.set_if(k.reachable & !(ph >= gp.phi_min && ph <= gp.phi_max), Status::ANGLE_OUT_OF_RANGE);
-        st.set_if(!k.reachable, Status::UNREACHABLE);
-        st.set_if(!(k.ua_cross >= SINGULAR_EPS), Status::U_JOINT_SINGULAR);
-        st.set_if(k.reachable & (k.b.abs() < SINGULAR_EPS), Status::INVERSE_SINGULAR);
-        st.set_if(!(k.rho > 0.0), Status::POSITION_SINGULAR);
-        l[i] = li;
-        phi[i] = sel(k.reachable, ph, nan);
+        st.set_if(reachable & !(ph >= gp.phi_min && ph <= gp.phi_max), Status::ANGLE_OUT_OF_RANGE);
+        st.set_if(!reachable, Status::UNREACHABLE);
+        st.set_if(!ua_ok, Status::U_JOINT_SINGULAR);
+        st.set_if(reachable & !inv_ok, Status::INVERSE_SINGULAR);
+        st.set_if(!(rho > 0.0), Status::POSITION_SINGULAR);
+        l[i] = sel(valid, li, nan);
+        phi[i] = sel(valid & reachable, ph, nan);
     }
     // Invalid input: NaN results and only the invalid_input flag.
-    for i in 0..3 {
-        l[i] = sel(valid, l[i], nan);
-        phi[i] = sel(valid, phi[i], nan);
-    }
     st = Status(sel_u32(valid, st.0, Status::INVALID_INPUT.0));
     IkRaw { l, phi, status: st }
 }

@@ -1,8 +1,8 @@
 //! Link interference (model.md §7): joint angles and link distances.
 
 use crate::geometry::Geometry;
-use crate::ik::{ik_raw, limb_ik_mode, pose_matrix};
-use crate::math::{self, angle_about, sel, segment_distance};
+use crate::ik::ik_full;
+use crate::math::{self, angle_about, segment_distance, sel};
 use crate::pose::Pose;
 use crate::status::Status;
 
@@ -32,8 +32,7 @@ pub struct Interference {
 pub(crate) fn check_raw(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> Interference {
     let d = g.d();
     let gp = g.params();
-    let ik = ik_raw(g, x, sigma);
-    let (r, valid) = pose_matrix(x);
+    let (limbs, r, ik_status, valid) = ik_full(g, x, sigma);
     let p = [x[0], x[1], x[2]];
     let n = [r[0][2], r[1][2], r[2][2]];
     let mut theta1 = [0.0; 3];
@@ -42,7 +41,7 @@ pub(crate) fn check_raw(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> Interfer
     let mut l3 = [[[0.0; 3]; 2]; 3];
     let mut angle_ok = true;
     for i in 0..3 {
-        let k = limb_ik_mode(d, i, p, &r, sigma[i]);
+        let k = &limbs[i];
         theta1[i] = angle_about(k.u, k.v, k.w);
         theta2[i] = angle_about(k.w, n, k.v);
         angle_ok &= theta1[i] > gp.theta1_min && theta1[i] < gp.theta1_max;
@@ -63,7 +62,7 @@ pub(crate) fn check_raw(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> Interfer
         // NaN-aware: a NaN distance (unreachable limb) is not "ok".
         distance_ok &= dz[k] > gp.a && ds[k] > gp.a && c1 > gp.a && c2 > gp.a;
     }
-    let mut st = ik.status;
+    let mut st = ik_status;
     st.set_if(!(angle_ok && distance_ok), Status::INTERFERENCE);
     let nan = f64::NAN;
     let m = |a: [f64; 3]| a.map(|v| sel(valid, v, nan));

@@ -1,7 +1,7 @@
 //! Velocity kinematics and singularity measures (model.md §6).
 
 use crate::geometry::{Derived, Geometry};
-use crate::ik::{LimbIk, SINGULAR_EPS, ik_raw, limb_ik_mode, pose_matrix};
+use crate::ik::{LimbIk, SINGULAR_EPS, ik_full};
 use crate::math::{self, V3, cross, dot, sel};
 use crate::pose::Pose;
 use crate::status::Status;
@@ -91,20 +91,18 @@ pub(crate) struct JacobianRaw {
 #[inline(always)]
 pub(crate) fn jacobian_raw(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> JacobianRaw {
     let d = g.d();
-    let ik = ik_raw(g, x, sigma);
-    let (r, valid) = pose_matrix(x);
-    let p = [x[0], x[1], x[2]];
+    let (limbs, _, ik_status, valid) = ik_full(g, x, sigma);
     let mut jdir = [[0.0; 3]; 3];
     let mut gm = [[0.0; 3]; 3];
     let mut dm = [[0.0; 3]; 3];
     let mut b = [0.0; 3];
     for i in 0..3 {
-        let k = limb_ik_mode(d, i, p, &r, sigma[i]);
+        let k = &limbs[i];
         // cos ψ, sin ψ recovered from w: w = c_a1 u + s_a1 (cos ψ e1 + sin ψ e2).
         let cpsi = dot(k.w, k.e1) / d.s_a1;
         let spsi = dot(k.w, k.e2) / d.s_a1;
         jdir[i] = k.u;
-        gm[i] = grad_w_dot_v(d, i, &k, cpsi, spsi);
+        gm[i] = grad_w_dot_v(d, i, k, cpsi, spsi);
         dm[i] = cross(k.v, k.w);
         b[i] = k.b;
     }
@@ -155,18 +153,15 @@ pub(crate) fn jacobian_raw(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> Jacob
         }
     }
     let cond_jdir = cond3(&jdir);
-    let scaled = [
-        math::scale(1.0 / b[0], dm[0]),
-        math::scale(1.0 / b[1], dm[1]),
-        math::scale(1.0 / b[2], dm[2]),
-    ];
+    let scaled = [math::scale(1.0 / b[0], dm[0]), math::scale(1.0 / b[1], dm[1]), math::scale(1.0 / b[2], dm[2])];
     let cond_orient = cond3(&scaled);
-    let mut st = ik.status;
+    let mut st = ik_status;
     st.set_if(!(det_jdir.abs() >= SINGULAR_EPS), Status::POSITION_SINGULAR);
     st.set_if(!(det_d.abs() >= SINGULAR_EPS), Status::ORIENTATION_SINGULAR);
     // J is written only where A is regular; J⁻¹ only where B is regular too.
     let a_ok = valid & (det_jdir.abs() >= SINGULAR_EPS) & (det_d.abs() >= SINGULAR_EPS);
-    let b_ok = valid & (det_b.abs() >= SINGULAR_EPS * SINGULAR_EPS * SINGULAR_EPS) & !st.intersects(Status::UNREACHABLE);
+    let b_ok =
+        valid & (det_b.abs() >= SINGULAR_EPS * SINGULAR_EPS * SINGULAR_EPS) & !st.intersects(Status::UNREACHABLE);
     let nan = f64::NAN;
     for k in 0..36 {
         j[k] = sel(a_ok, j[k], nan);

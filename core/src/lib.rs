@@ -37,6 +37,7 @@ pub mod jacobian;
 pub mod math;
 pub mod pose;
 pub mod status;
+pub mod testdata;
 pub mod workspace;
 
 pub use fk::{AssemblyMode, Branch, FkSolutions, TrackParams};

@@ -29,11 +29,7 @@ pub fn dot(a: V3, b: V3) -> f64 {
 /// Cross product `a × b`.
 #[inline(always)]
 pub fn cross(a: V3, b: V3) -> V3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 
 /// `a + b`.
@@ -57,11 +53,7 @@ pub fn scale(k: f64, a: V3) -> V3 {
 /// `ka a + kb b`.
 #[inline(always)]
 pub fn lin2(ka: f64, a: V3, kb: f64, b: V3) -> V3 {
-    [
-        ka * a[0] + kb * b[0],
-        ka * a[1] + kb * b[1],
-        ka * a[2] + kb * b[2],
-    ]
+    [ka * a[0] + kb * b[0], ka * a[1] + kb * b[1], ka * a[2] + kb * b[2]]
 }
 
 /// Euclidean norm.
@@ -86,6 +78,20 @@ pub fn quat_to_mat(w: f64, x: f64, y: f64, z: f64) -> [V3; 3] {
         [1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)],
         [2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)],
         [2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)],
+    ]
+}
+
+/// Rotation matrix of a quaternion of any nonzero norm, with `s = 2 / |q|²` supplied
+/// (equals [`quat_to_mat`] for `s = 2` and a unit quaternion).
+#[inline(always)]
+pub fn quat_to_mat_scaled(w: f64, x: f64, y: f64, z: f64, s: f64) -> [V3; 3] {
+    let (xx, yy, zz) = (x * x, y * y, z * z);
+    let (xy, xz, yz) = (x * y, x * z, y * z);
+    let (wx, wy, wz) = (w * x, w * y, w * z);
+    [
+        [1.0 - s * (yy + zz), s * (xy - wz), s * (xz + wy)],
+        [s * (xy + wz), 1.0 - s * (xx + zz), s * (yz - wx)],
+        [s * (xz - wy), s * (yz + wx), 1.0 - s * (xx + yy)],
     ]
 }
 
@@ -131,20 +137,10 @@ pub fn mat_to_quat(m: &[V3; 3]) -> [f64; 4] {
 }
 
 // Cephes atan coefficients: atan(x) = x + x·z·P(z)/Q(z), z = x², for |x| ≤ 0.66.
-const ATAN_P: [f64; 5] = [
-    -8.750_608_600_031_904e-1,
-    -1.615_753_718_733_365e1,
-    -7.500_855_792_314_705e1,
-    -1.228_866_684_490_136e2,
-    -6.485_021_904_942_025e1,
-];
-const ATAN_Q: [f64; 5] = [
-    2.485_846_490_142_306e1,
-    1.650_270_098_316_988_5e2,
-    4.328_810_604_912_903e2,
-    4.853_903_996_359_137e2,
-    1.945_506_571_482_614e2,
-];
+const ATAN_P: [f64; 5] =
+    [-0.8750608600031904, -16.15753718733365, -75.00855792314705, -122.8866684490136, -64.85021904942025];
+const ATAN_Q: [f64; 5] =
+    [24.85846490142306, 165.02700983169885, 432.8810604912903, 485.3903996359137, 194.5506571482614];
 
 /// `atan(t)` for `|t| ≤ 0.66`.
 #[inline(always)]
@@ -188,20 +184,20 @@ const SIN_C: [f64; 6] = [
     1.589_623_015_765_465_7e-10,
     -2.505_074_776_285_780_7e-8,
     2.755_731_362_138_572_4e-6,
-    -1.984_126_982_958_953_9e-4,
+    -1.984126982958954e-4,
     8.333_333_333_322_118e-3,
-    -1.666_666_666_666_663_1e-1,
+    -0.1666666666666663,
 ];
 const COS_C: [f64; 6] = [
     -1.135_853_652_138_768_2e-11,
     2.087_570_084_197_473e-9,
-    -2.755_731_417_929_673_8e-7,
+    -2.755731417929674e-7,
     2.480_158_728_885_170_5e-5,
     -1.388_888_888_887_305_6e-3,
-    4.166_666_666_666_659e-2,
+    0.04166666666666659,
 ];
 // π/2 split in three parts (twice Cephes' π/4 split) for exact range reduction.
-const PIO2_1: f64 = 1.570_796_251_296_997_1;
+const PIO2_1: f64 = 1.570796251296997;
 const PIO2_2: f64 = 7.549_789_415_861_596e-8;
 const PIO2_3: f64 = 5.390_302_858_158_119e-15;
 
@@ -212,10 +208,8 @@ pub fn sincos(x: f64) -> (f64, f64) {
     let k = (x * (2.0 / PI) + 0.5).floor();
     let r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_3;
     let z = r * r;
-    let ps = ((((SIN_C[0] * z + SIN_C[1]) * z + SIN_C[2]) * z + SIN_C[3]) * z + SIN_C[4]) * z
-        + SIN_C[5];
-    let pc = ((((COS_C[0] * z + COS_C[1]) * z + COS_C[2]) * z + COS_C[3]) * z + COS_C[4]) * z
-        + COS_C[5];
+    let ps = ((((SIN_C[0] * z + SIN_C[1]) * z + SIN_C[2]) * z + SIN_C[3]) * z + SIN_C[4]) * z + SIN_C[5];
+    let pc = ((((COS_C[0] * z + COS_C[1]) * z + COS_C[2]) * z + COS_C[3]) * z + COS_C[4]) * z + COS_C[5];
     let s = r + r * z * ps;
     let c = 1.0 - 0.5 * z + z * z * pc;
     let quadrant = k - 4.0 * (k * 0.25).floor(); // 0, 1, 2 or 3
@@ -230,7 +224,10 @@ pub fn sincos(x: f64) -> (f64, f64) {
 /// Wraps an angle into (-π, π].
 #[inline(always)]
 pub fn wrap_angle(a: f64) -> f64 {
-    a - TAU * ((a - PI) / TAU).ceil()
+    let r = a - TAU * ((a - PI) * (1.0 / TAU)).ceil();
+    // The reciprocal's rounding can leave -π (or just above π) at the edges.
+    let r = sel(r <= -PI, r + TAU, r);
+    sel(r > PI, r - TAU, r)
 }
 
 /// Signed angle from `x` to `y` about the unit axis `k`, both projected onto the plane normal
@@ -265,7 +262,7 @@ pub fn segment_distance(p0: V3, p1: V3, q0: V3, q1: V3) -> f64 {
     let t = t_raw.clamp(0.0, 1.0);
     // Recompute s for the clamped t.
     let s2 = sel(a > 0.0, ((b * t - c) / a_safe).clamp(0.0, 1.0), 0.0);
-    let s = sel(t_raw < 0.0 || t_raw > 1.0, s2, s);
+    let s = sel(!(0.0..=1.0).contains(&t_raw), s2, s);
     let c1 = add(p0, scale(s, d1));
     let c2 = add(q0, scale(t, d2));
     norm(sub(c1, c2))

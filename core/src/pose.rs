@@ -49,10 +49,7 @@ impl Pose {
             return None;
         }
         let q = Quaternion::new(a[3], a[4], a[5], a[6]);
-        Some(Pose {
-            position: Vector3::new(a[0], a[1], a[2]),
-            orientation: UnitQuaternion::from_quaternion(q),
-        })
+        Some(Pose { position: Vector3::new(a[0], a[1], a[2]), orientation: UnitQuaternion::from_quaternion(q) })
     }
 }
 

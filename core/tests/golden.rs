@@ -21,7 +21,12 @@ fn ik_matches_every_reference_case() {
             if c["orientation_reachable"].as_bool().unwrap() {
                 let phi = arr::<3>(&c["phi"]);
                 for i in 0..3 {
-                    assert!(angdiff(s.inputs.phi[i], phi[i]) <= 1e-9, "{set} case {n} phi{i}: {} vs {}", s.inputs.phi[i], phi[i]);
+                    assert!(
+                        angdiff(s.inputs.phi[i], phi[i]) <= 1e-9,
+                        "{set} case {n} phi{i}: {} vs {}",
+                        s.inputs.phi[i],
+                        phi[i]
+                    );
                 }
                 assert!(!s.status.contains(Status::UNREACHABLE), "{set} case {n}");
             } else {
@@ -49,7 +54,12 @@ fn fk_finds_exactly_the_reference_solutions() {
             let phi = arr::<3>(&c["phi"]);
             let sol = g.fk_all(&Inputs { l, phi });
             let exp = c["solutions"].as_array().unwrap();
-            assert_eq!(sol.modes.len(), exp.len(), "{set} case {n}: {:?}", sol.modes.iter().map(|m| (m.branch, m.pose.to_array())).collect::<Vec<_>>());
+            assert_eq!(
+                sol.modes.len(),
+                exp.len(),
+                "{set} case {n}: {:?}",
+                sol.modes.iter().map(|m| (m.branch, m.pose.to_array())).collect::<Vec<_>>()
+            );
             if exp.is_empty() {
                 assert!(sol.status.contains(Status::NO_ASSEMBLY));
             }
@@ -84,7 +94,12 @@ fn jacobian_matches_every_reference_case() {
             for r in 0..6 {
                 let row = arr::<6>(&a[r]);
                 for s in 0..6 {
-                    assert!((jac.a[(r, s)] - row[s]).abs() <= 1e-6 * scale_a, "{set} case {n} A{r}{s}: {} vs {}", jac.a[(r, s)], row[s]);
+                    assert!(
+                        (jac.a[(r, s)] - row[s]).abs() <= 1e-6 * scale_a,
+                        "{set} case {n} A{r}{s}: {} vs {}",
+                        jac.a[(r, s)],
+                        row[s]
+                    );
                 }
             }
             if let Some(jref) = c.get("J") {
@@ -94,7 +109,12 @@ fn jacobian_matches_every_reference_case() {
                 for r in 0..6 {
                     let row = arr::<6>(&rows[r]);
                     for s in 0..6 {
-                        assert!((j[(r, s)] - row[s]).abs() <= 1e-6 * scale, "{set} case {n} J{r}{s}: {} vs {}", j[(r, s)], row[s]);
+                        assert!(
+                            (j[(r, s)] - row[s]).abs() <= 1e-6 * scale,
+                            "{set} case {n} J{r}{s}: {} vs {}",
+                            j[(r, s)],
+                            row[s]
+                        );
                     }
                 }
             }

@@ -1,0 +1,315 @@
+//! Property tests (proptest) of the model: FK∘IK = id, FK solutions satisfy the closures,
+//! no FK solution is missed (brute-force multi-start Newton), Jacobians match central
+//! differences, J·J⁻¹ = I, batch = per-pose, and no input (any f64 bits) panics.
+
+mod common;
+use common::*;
+use faer::{MatMut, MatRef};
+use nalgebra::{Matrix6, UnitQuaternion, Vector3, Vector6};
+use proptest::prelude::*;
+use tlpm_core::testdata::SplitMix;
+use tlpm_core::{Geometry, Inputs, Pose, Status, TrackParams, batch};
+
+fn geometries() -> Vec<Geometry> {
+    SETS.iter().map(|s| geometry(&vectors(s, "ik"))).collect()
+}
+
+/// A random pose well inside the workspace (strokes and orientation reachable, not singular).
+fn pose_strategy() -> impl Strategy<Value = Pose> {
+    (-120.0..120.0f64, -120.0..120.0f64, -100.0..150.0f64, prop::array::uniform3(-1.0..1.0f64), 0.0..0.5f64)
+        .prop_filter("axis", |(_, _, _, a, _)| a.iter().map(|x| x * x).sum::<f64>() > 1e-3)
+        .prop_map(|(x, y, z, a, ang)| {
+            let axis = Vector3::new(a[0], a[1], a[2]).normalize();
+            Pose::new(Vector3::new(x, y, z), UnitQuaternion::from_scaled_axis(axis * ang))
+        })
+}
+
+fn same_pose(a: &Pose, b: &Pose, tol_p: f64, tol_r: f64) -> bool {
+    (a.position - b.position).norm() <= tol_p && a.orientation.angle_to(&b.orientation) <= tol_r
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+
+    #[test]
+    fn fk_of_ik_contains_the_pose_and_every_solution_closes(pose in pose_strategy(), which in 0usize..2) {
+        let g = &geometries()[which];
+        let ik = g.ik(&pose);
+        prop_assume!(!ik.status.intersects(Status::UNREACHABLE | Status::INVALID_INPUT));
+        let fk = g.fk_all(&ik.inputs);
+        prop_assert!(fk.modes.iter().any(|m| same_pose(&m.pose, &pose, 1e-7, 1e-8)),
+            "pose {:?} not among {} solutions", pose.to_array(), fk.modes.len());
+        prop_assert!(fk.modes.len() <= 16);
+        for m in &fk.modes {
+            let c = g.closure_residuals(&ik.inputs, &m.pose);
+            let l = g.length_residuals(&ik.inputs, &m.pose);
+            prop_assert!(c.iter().all(|r| r.abs() <= 1e-10), "closure residuals {c:?}");
+            prop_assert!(l.iter().all(|r| r.abs() <= 1e-8), "length residuals {l:?}");
+        }
+    }
+
+    #[test]
+    fn jacobians_match_central_differences_and_invert_each_other(pose in pose_strategy(), which in 0usize..2) {
+        let g = &geometries()[which];
+        let jac = g.jacobian(&pose);
+        prop_assume!(jac.status.is_ok() && jac.cond_jdir < 50.0 && jac.cond_orient < 50.0);
+        let j = jac.j.unwrap();
+        let ji = jac.j_inv.unwrap();
+        prop_assert!((j * ji - Matrix6::identity()).norm() < 1e-9);
+        // J⁻¹ against IK: perturb the pose along each twist direction.
+        let h = 1e-5;
+        let mut num_ji = Matrix6::zeros();
+        for k in 0..6 {
+            let mut tw = Vector6::zeros();
+            tw[k] = 1.0;
+            let step = |s: f64| {
+                let p = pose.position + Vector3::new(tw[0], tw[1], tw[2]) * s;
+                let r = UnitQuaternion::from_scaled_axis(Vector3::new(tw[3], tw[4], tw[5]) * s) * pose.orientation;
+                g.ik(&Pose::new(p, r)).inputs.to_array()
+            };
+            let (a, b) = (step(h), step(-h));
+            for r in 0..6 {
+                let mut d = a[r] - b[r];
+                if r >= 3 { d = (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI; }
+                num_ji[(r, k)] = d / (2.0 * h);
+            }
+        }
+        let scale = ji.abs().max();
+        prop_assert!((num_ji - ji).abs().max() <= 1e-6 * scale.max(1.0), "J⁻¹ vs IK differences:\n{ji}\n{num_ji}");
+        // J against tracking FK: perturb each input.
+        let inp = g.ik(&pose).inputs.to_array();
+        let mut num_j = Matrix6::zeros();
+        let tp = TrackParams::default();
+        for k in 0..6 {
+            let step = |s: f64| {
+                let mut x = inp;
+                x[k] += s;
+                let (p, st) = g.fk_track(&Inputs::from_array(x), &pose, &tp);
+                assert!(st.is_ok() || !st.intersects(Status::NOT_CONVERGED), "{st}");
+                p.unwrap()
+            };
+            let (a, b) = (step(h), step(-h));
+            let dp = (a.position - b.position) / (2.0 * h);
+            let dr = (a.orientation * b.orientation.inverse()).scaled_axis() / (2.0 * h);
+            for r in 0..3 { num_j[(r, k)] = dp[r]; num_j[(3 + r, k)] = dr[r]; }
+        }
+        let scale = j.abs().max();
+        prop_assert!((num_j - j).abs().max() <= 1e-6 * scale.max(1.0), "J vs FK differences:\n{j}\n{num_j}");
+    }
+
+    #[test]
+    fn tracking_fk_returns_the_pose_from_a_nearby_hint(pose in pose_strategy(), which in 0usize..2,
+                                                       dx in prop::array::uniform3(-0.05..0.05f64)) {
+        let g = &geometries()[which];
+        let ik = g.ik(&pose);
+        prop_assume!(ik.status.is_ok());
+        let hint = Pose::new(pose.position + Vector3::new(3.0, -2.0, 1.0),
+            UnitQuaternion::from_scaled_axis(Vector3::new(dx[0], dx[1], dx[2])) * pose.orientation);
+        let (got, st) = g.fk_track(&ik.inputs, &hint, &TrackParams::default());
+        prop_assert!(st.is_ok(), "{st}");
+        prop_assert!(same_pose(&got.unwrap(), &pose, 1e-7, 1e-9));
+    }
+
+    #[test]
+    fn tracking_fk_never_returns_a_pose_that_does_not_close(pose in pose_strategy(), which in 0usize..2,
+                                                           axis in prop::array::uniform3(-3.0..3.0f64)) {
+        let g = &geometries()[which];
+        let ik = g.ik(&pose);
+        prop_assume!(ik.status.is_ok());
+        // A hint up to ~5 rad away: Newton may fail, but must then say so.
+        let hint = Pose::new(pose.position, UnitQuaternion::from_scaled_axis(Vector3::new(axis[0], axis[1], axis[2])) * pose.orientation);
+        let (got, st) = g.fk_track(&ik.inputs, &hint, &TrackParams::default());
+        match got {
+            Some(p) => {
+                prop_assert!(!st.contains(Status::NOT_CONVERGED));
+                let c = g.closure_residuals(&ik.inputs, &p);
+                prop_assert!(c.iter().all(|r| r.abs() <= 1e-10), "{c:?}");
+                prop_assert!(p.orientation.angle_to(&hint.orientation) <= TrackParams::default().max_rotation + 1e-12);
+            }
+            None => prop_assert!(st.contains(Status::NOT_CONVERGED), "{st}"),
+        }
+    }
+
+    #[test]
+    fn no_input_bits_panic_and_non_finite_rows_are_flagged(bits in prop::array::uniform7(any::<u64>()), which in 0usize..2) {
+        let g = &geometries()[which];
+        let x: [f64; 7] = bits.map(f64::from_bits);
+        let ik = g.ik_array(&x);
+        if x.iter().any(|v| !v.is_finite()) {
+            prop_assert_eq!(ik.status, Status::INVALID_INPUT);
+        }
+        let pose = Pose::new(Vector3::new(x[0], x[1], x[2]), UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(x[3], x[4], x[5], x[6])));
+        let _ = g.jacobian(&pose);
+        let _ = g.check(&pose);
+        let inp = Inputs::from_array([x[0], x[1], x[2], x[3], x[4], x[5]]);
+        let fk = g.fk_all(&inp);
+        for m in &fk.modes { prop_assert!(m.pose.to_array().iter().all(|v| v.is_finite())); }
+        let (p, st) = g.fk_track(&inp, &pose, &TrackParams::default());
+        prop_assert!(p.is_some() == (!st.intersects(Status::NOT_CONVERGED | Status::NO_ASSEMBLY | Status::INVALID_INPUT)));
+    }
+}
+
+fn brute_force_orientations(g: &Geometry, inp: &Inputs, branch: tlpm_core::Branch, rng: &mut SplitMix) -> Vec<Pose> {
+    let Some(p) = g.fk_position(inp.l, branch) else { return vec![] };
+    let mut found: Vec<Pose> = Vec::new();
+    let tp = TrackParams { iterations: 60, tolerance: 1e-11, max_rotation: 10.0 };
+    for _ in 0..400 {
+        // Uniform random rotation (Shoemake).
+        let (u1, u2, u3) = (rng.uniform(0.0, 1.0), rng.uniform(0.0, 1.0), rng.uniform(0.0, 1.0));
+        let tau = std::f64::consts::TAU;
+        let q = nalgebra::Quaternion::new(
+            (1.0 - u1).sqrt() * (tau * u2).sin(),
+            (1.0 - u1).sqrt() * (tau * u2).cos(),
+            u1.sqrt() * (tau * u3).sin(),
+            u1.sqrt() * (tau * u3).cos(),
+        );
+        let start = Pose::new(p, UnitQuaternion::from_quaternion(q));
+        if let (Some(sol), _) = g.fk_track(inp, &start, &tp)
+            && !found.iter().any(|f| f.orientation.angle_to(&sol.orientation) < 1e-6)
+        {
+            found.push(sol);
+        }
+    }
+    found
+}
+
+#[test]
+fn fk_misses_no_solution_that_multi_start_newton_finds() {
+    let gs = geometries();
+    let mut rng = SplitMix(2024);
+    let mut inputs_checked = 0;
+    let mut brute_total = 0;
+    for k in 0..220 {
+        let g = &gs[k % 2];
+        // Random inputs from random poses, plus some wide random rotary inputs.
+        let poses = tlpm_core::testdata::sample_poses(1, 1000 + k as u64, 130.0, 1.2);
+        let mut inp = g.ik(&poses[0]).inputs;
+        if k % 3 == 0 {
+            for v in inp.phi.iter_mut() {
+                *v = rng.uniform(-3.0, 3.0);
+            }
+        }
+        if inp.phi.iter().any(|v| !v.is_finite()) {
+            continue;
+        }
+        inputs_checked += 1;
+        let fk = g.fk_all(&inp);
+        for branch in [tlpm_core::Branch::Up, tlpm_core::Branch::Down] {
+            let brute = brute_force_orientations(g, &inp, branch, &mut rng);
+            brute_total += brute.len();
+            for b in &brute {
+                assert!(
+                    fk.modes.iter().any(|m| m.branch == branch && same_pose(&m.pose, b, 1e-6, 1e-6)),
+                    "input {k} {:?}: brute-force solution {:?} ({branch:?}) missed; fk has {}",
+                    inp.to_array(),
+                    b.to_array(),
+                    fk.modes.len()
+                );
+            }
+        }
+    }
+    eprintln!("brute force: {inputs_checked} inputs, {brute_total} solutions");
+    assert!(inputs_checked >= 200, "{inputs_checked}");
+    assert!(brute_total > 2 * inputs_checked, "brute force found only {brute_total} solutions");
+}
+
+#[test]
+fn batch_results_equal_the_per_pose_path_bit_for_bit() {
+    for g in geometries() {
+        let mut poses = tlpm_core::testdata::sample_poses(203, 5, 200.0, 1.0);
+        // Garbage rows in the batch: NaN, infinite, non-unit quaternion.
+        poses[7].position.x = f64::NAN;
+        poses[50].position.z = f64::INFINITY;
+        let mut cols = tlpm_core::testdata::pose_columns(&poses);
+        let n = poses.len();
+        cols[3 * n + 99] = 1.5; // qw of row 99: not a unit quaternion
+        let pm = MatRef::from_column_major_slice(&cols, n, 7);
+        let row = |r: usize| -> [f64; 7] { std::array::from_fn(|k| cols[k * n + r]) };
+
+        let mut out = vec![0.0; 6 * n];
+        let mut st = vec![0u32; n];
+        batch::ik(&g, pm, MatMut::from_column_major_slice_mut(&mut out, n, 6), &mut st).unwrap();
+        for r in 0..n {
+            let one = g.ik_array(&row(r));
+            let a = one.inputs.to_array();
+            for k in 0..6 {
+                assert_eq!(out[k * n + r].to_bits(), a[k].to_bits(), "ik row {r} col {k}");
+            }
+            assert_eq!(st[r], one.status.0);
+        }
+        assert_eq!(Status(st[7]), Status::INVALID_INPUT);
+        assert_eq!(Status(st[99]), Status::INVALID_INPUT);
+
+        let mut out = vec![0.0; batch::JACOBIAN_COLS * n];
+        batch::jacobian(&g, pm, MatMut::from_column_major_slice_mut(&mut out, n, batch::JACOBIAN_COLS), &mut st)
+            .unwrap();
+        for r in [0, 1, 7, 8, 99, 150, 202] {
+            let Some(p) = Pose::from_array(row(r)) else {
+                assert_eq!(Status(st[r]), Status::INVALID_INPUT);
+                continue;
+            };
+            let one = g.jacobian(&p);
+            if let Some(j) = one.j {
+                for k in 0..36 {
+                    let v = out[k * n + r];
+                    let e = j[(k / 6, k % 6)];
+                    assert!((v - e).abs() <= 1e-12 * e.abs().max(1.0), "jacobian row {r} entry {k}: {v} vs {e}");
+                }
+            }
+            assert!((out[39 * n + r] - one.cond_jdir).abs() <= 1e-12 * one.cond_jdir.abs().max(1.0));
+        }
+
+        let mut out = vec![0.0; batch::CHECK_COLS * n];
+        batch::check(&g, pm, MatMut::from_column_major_slice_mut(&mut out, n, batch::CHECK_COLS), &mut st).unwrap();
+        for r in (0..n).step_by(17) {
+            if let Some(p) = Pose::from_array(row(r)) {
+                let one = g.check(&p);
+                let rel = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a - b).abs() <= 1e-12 * b.abs().max(1.0);
+                assert!(rel(out[r], one.theta1[0]) && rel(out[8 * n + r], one.dz[2]), "check row {r}");
+                assert_eq!(st[r], one.status.0);
+            }
+        }
+
+        // Tracking FK batch vs per-pose.
+        let inputs: Vec<f64> = {
+            let mut v = vec![0.0; 6 * n];
+            for r in 0..n {
+                let a = g.ik_array(&row(r)).inputs.to_array();
+                for k in 0..6 {
+                    v[k * n + r] = a[k];
+                }
+            }
+            v
+        };
+        let mut out = vec![0.0; 7 * n];
+        let tp = TrackParams::default();
+        batch::fk_track(
+            &g,
+            MatRef::from_column_major_slice(&inputs, n, 6),
+            pm,
+            &tp,
+            MatMut::from_column_major_slice_mut(&mut out, n, 7),
+            &mut st,
+        )
+        .unwrap();
+        let mut converged = 0;
+        for r in 0..n {
+            let inp = Inputs::from_array(std::array::from_fn(|k| inputs[k * n + r]));
+            let x = row(r);
+            let hint = Pose::new(
+                Vector3::new(x[0], x[1], x[2]),
+                UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(x[3], x[4], x[5], x[6])),
+            );
+            let (p, s) = g.fk_track(&inp, &hint, &tp);
+            assert_eq!(st[r], s.0, "track row {r}");
+            if let Some(p) = p {
+                converged += 1;
+                let a = p.to_array();
+                for k in 0..7 {
+                    assert_eq!(out[k * n + r].to_bits(), a[k].to_bits(), "track row {r} col {k}");
+                }
+            }
+        }
+        assert!(converged > n / 2);
+    }
+}
