@@ -145,7 +145,8 @@ proptest! {
         let fk = g.fk_all(&inp);
         for m in &fk.modes { prop_assert!(m.pose.to_array().iter().all(|v| v.is_finite())); }
         let (p, st) = g.fk_track(&inp, &pose, &TrackParams::default());
-        prop_assert!(p.is_some() == (!st.intersects(Status::NOT_CONVERGED | Status::NO_ASSEMBLY | Status::INVALID_INPUT)));
+        let failed = st.intersects(Status::NOT_CONVERGED | Status::NO_ASSEMBLY | Status::INVALID_INPUT);
+        prop_assert_eq!(p.is_some(), !failed);
     }
 }
 

@@ -1,0 +1,189 @@
+//! Process tests of the `tlpm` binary: the contract's CSV in and out, flagged bad rows,
+//! exit codes, and the reference vectors through `check-vectors`.
+
+use std::io::Write;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn tlpm() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_tlpm"))
+}
+
+/// Runs `cmd` with `stdin`, killing it if it takes more than 60 s (a watchdog against hangs).
+fn run(mut cmd: Command, stdin: &str) -> Output {
+    let mut child = cmd.stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    // The command may exit before reading its input (e.g. exit 2): ignore a broken pipe.
+    let _ = child.stdin.take().unwrap().write_all(stdin.as_bytes());
+    let start = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if start.elapsed() > Duration::from_secs(60) {
+            child.kill().unwrap();
+            panic!("tlpm hung: {cmd:?}");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8(o.stdout.clone()).unwrap()
+}
+
+fn shared() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared")
+}
+
+#[test]
+fn ik_flags_bad_rows_and_answers_the_rest() {
+    let input = "x,y,z,qw,qx,qy,qz\n0,0,0,1,0,0,0\nnan,0,0,1,0,0,0\n0,0,0,2,0,0,0\n0,0,600,1,0,0,0\n0,0,inf,1,0,0,0\n";
+    let mut cmd = tlpm();
+    cmd.args(["ik", "--local"]);
+    let o = run(cmd, input);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = stdout(&o);
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines[0], "l1,l2,l3,phi1,phi2,phi3,status");
+    assert_eq!(lines.len(), 6);
+    assert!(lines[1].ends_with(",ok") && lines[1].starts_with("0.0,0.0,0.0,"), "{}", lines[1]);
+    assert_eq!(lines[2], "nan,nan,nan,nan,nan,nan,invalid_input");
+    assert_eq!(lines[3], "nan,nan,nan,nan,nan,nan,invalid_input");
+    assert!(lines[4].ends_with(",out_of_stroke"), "{}", lines[4]);
+    assert!(lines[5].ends_with(",invalid_input"));
+}
+
+#[test]
+fn unreadable_input_exits_1_naming_line_and_column() {
+    let mut cmd = tlpm();
+    cmd.args(["ik", "--local"]);
+    let o = run(cmd, "x,y,z,qw,qx,qy,qz\n0,0,0,1,0,0,0\n0,0,zz,1,0,0,0\n");
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("line 3") && err.contains("column 3"), "{err}");
+    let mut cmd = tlpm();
+    cmd.args(["fk", "--local"]);
+    let o = run(cmd, "l1,l2\n0,0\n");
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("l3"));
+}
+
+#[test]
+fn a_bad_geometry_file_exits_1_naming_the_key() {
+    let dir = std::env::temp_dir().join(format!("tlpm-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("g.toml");
+    std::fs::write(&path, "L = 300\nl_min = 500\n").unwrap();
+    let mut cmd = tlpm();
+    cmd.args(["ik", "--local", "--geometry"]).arg(&path);
+    let o = run(cmd, "x,y,z,qw,qx,qy,qz\n");
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("l_min"));
+    let mut cmd = tlpm();
+    cmd.args(["ik", "--local", "--geometry"]).arg(&dir);
+    let o = run(cmd, "x,y,z,qw,qx,qy,qz\n");
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not a regular file"));
+}
+
+#[test]
+fn without_a_server_the_service_mode_exits_2_clearly() {
+    for args in [vec!["ik"], vec!["ik", "--service", "nobody-here"]] {
+        let mut cmd = tlpm();
+        cmd.args(&args);
+        let o = run(cmd, "x,y,z,qw,qx,qy,qz\n0,0,0,1,0,0,0\n");
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(String::from_utf8_lossy(&o.stderr).contains("no tlpm-server answers"));
+    }
+}
+
+#[test]
+fn fk_writes_every_mode_and_tracks_from_hints() {
+    // Table 1: the lengths of (100, 100, 100) with R = I.
+    let mut cmd = tlpm();
+    cmd.args(["ik", "--local"]);
+    let ik = stdout(&run(cmd, "x,y,z,qw,qx,qy,qz\n100,100,100,1,0,0,0\n"));
+    let row = ik.lines().nth(1).unwrap();
+    let inputs: Vec<&str> = row.split(',').take(6).collect();
+    let fk_in = format!("l1,l2,l3,phi1,phi2,phi3\n{}\n-500,0,0,0,0,0\n", inputs.join(","));
+    let mut cmd = tlpm();
+    cmd.args(["fk", "--local"]);
+    let out = stdout(&run(cmd, &fk_in));
+    let rows: Vec<Vec<&str>> = out.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let first: Vec<_> = rows.iter().filter(|r| r[0] == "0").collect();
+    assert!(first.len() >= 2 && first.len() <= 16);
+    let near = |r: &Vec<&str>, z: f64| {
+        (r[2].parse::<f64>().unwrap() - 100.0).abs() < 1e-9 && (r[4].parse::<f64>().unwrap() - z).abs() < 1e-9
+    };
+    assert!(first.iter().any(|r| r[1] == "up" && near(r, 100.0)));
+    assert!(first.iter().any(|r| r[1] == "down" && near(r, -1280.0)));
+    let second: Vec<_> = rows.iter().filter(|r| r[0] == "1").collect();
+    assert_eq!(second.len(), 1);
+    assert_eq!(*second[0].last().unwrap(), "out_of_stroke|no_assembly");
+
+    let dir = std::env::temp_dir().join(format!("tlpm-cli-hint-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let hint = dir.join("hint.csv");
+    std::fs::write(&hint, "x,y,z,qw,qx,qy,qz\n99,101,100,0.99995,0.01,0,0\n0,0,0,1,0,0,0\n").unwrap();
+    let mut cmd = tlpm();
+    cmd.args(["fk", "--local", "--hint"]).arg(&hint);
+    let out = stdout(&run(cmd, &fk_in));
+    let rows: Vec<Vec<&str>> = out.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 2);
+    assert!(near(&rows[0], 100.0) && rows[0][9] == "ok", "{:?}", rows[0]);
+    // Position exists but no orientation closes: tracking must say it did not converge.
+    assert_eq!(rows[1][9], "out_of_stroke|not_converged");
+    assert_eq!(rows[1][2], "nan");
+}
+
+#[test]
+fn jacobian_and_check_write_the_contract_columns() {
+    let mut cmd = tlpm();
+    cmd.args(["jacobian", "--local"]);
+    let out = stdout(&run(cmd, "x,y,z,qw,qx,qy,qz\n0,0,0,1,0,0,0\n0,0,-590,1,0,0,0\n"));
+    let mut lines = out.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header.len(), 42);
+    assert_eq!(header[0], "j11");
+    assert_eq!(header[35], "j66");
+    assert_eq!(&header[36..], ["det_jdir", "det_d", "det_b", "cond_jdir", "cond_orient", "status"]);
+    let home: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(home[41], "ok");
+    let singular: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(singular[0], "nan");
+    assert!(singular[41].contains("position_singular"), "{}", singular[41]);
+
+    let mut cmd = tlpm();
+    cmd.args(["check", "--local"]);
+    let out = stdout(&run(cmd, "x,y,z,qw,qx,qy,qz\n0,0,0,1,0,0,0\n"));
+    let row: Vec<&str> = out.lines().nth(1).unwrap().split(',').collect();
+    assert_eq!(row.len(), 18);
+    assert_eq!(&row[15..], ["true", "true", "ok"]);
+}
+
+#[test]
+fn check_vectors_pass_on_both_public_sets_through_the_cli() {
+    for set in ["default", "alt"] {
+        let o = Command::new("python3")
+            .arg(shared().join("tools/check-vectors"))
+            .arg(shared().join("vectors").join(set))
+            .arg(env!("CARGO_BIN_EXE_tlpm"))
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "{set}: {text}{}", String::from_utf8_lossy(&o.stderr));
+        assert!(text.contains("4/4 ops match"), "{text}");
+    }
+}
+
+#[test]
+fn demo_prints_table_1_with_both_branches() {
+    let mut cmd = tlpm();
+    cmd.args(["demo", "--local"]);
+    let o = run(cmd, "");
+    assert_eq!(o.status.code(), Some(0));
+    let out = stdout(&o);
+    assert!(out.contains("Table 1"));
+    assert!(out.contains("-1280.000"), "{out}");
+    assert!(out.contains("<- the IK pose"));
+}
