@@ -26,6 +26,7 @@ use crate::fk::{TrackParams, fk_branch, position_raw, track_raw};
 use crate::geometry::Geometry;
 use crate::interference::check_raw;
 use crate::jacobian::jacobian_raw;
+use crate::lanes::{B8, F8, LANES, Real};
 use crate::status::Status;
 use faer::{MatMut, MatRef};
 use pulp::{Arch, Simd, WithSimd};
@@ -124,6 +125,24 @@ fn out_cols<'a, const K: usize>(
 /// dispatch with the chosen instruction set.
 trait RowKernel<const I: usize, const J: usize, const O: usize> {
     fn row(&self, a: &[f64; I], b: &[f64; J]) -> ([f64; O], Status);
+
+    /// Eight rows at once; by default the scalar row eight times (kernels with a lane-generic
+    /// implementation override it).
+    #[inline(always)]
+    fn row8(&self, a: &[F8; I], b: &[F8; J]) -> ([F8; O], B8) {
+        let mut o = [F8([0.0; LANES]); O];
+        let mut s = B8([0; LANES]);
+        for l in 0..LANES {
+            let x: [f64; I] = std::array::from_fn(|k| a[k].0[l]);
+            let y: [f64; J] = std::array::from_fn(|k| b[k].0[l]);
+            let (r, st) = self.row(&x, &y);
+            for k in 0..O {
+                o[k].0[l] = r[k];
+            }
+            s.0[l] = st.0;
+        }
+        (o, s)
+    }
 }
 
 /// A row-wise kernel run over SoA columns inside a SIMD dispatch.
@@ -156,29 +175,13 @@ where
         let full = n / LANES * LANES;
         let mut base = 0;
         while base < full {
-            let mut xa = [[0.0f64; LANES]; I];
-            let mut xb = [[0.0f64; LANES]; J];
-            for k in 0..I {
-                xa[k].copy_from_slice(&a[k][base..base + LANES]);
-            }
-            for k in 0..J {
-                xb[k].copy_from_slice(&b[k][base..base + LANES]);
-            }
-            let mut yo = [[0.0f64; LANES]; O];
-            let mut so = [0u32; LANES];
-            for l in 0..LANES {
-                let x: [f64; I] = std::array::from_fn(|k| xa[k][l]);
-                let y: [f64; J] = std::array::from_fn(|k| xb[k][l]);
-                let (o, s) = f.row(&x, &y);
-                for k in 0..O {
-                    yo[k][l] = o[k];
-                }
-                so[l] = s.0;
-            }
+            let xa: [F8; I] = std::array::from_fn(|k| F8(a[k][base..base + LANES].try_into().unwrap()));
+            let xb: [F8; J] = std::array::from_fn(|k| F8(b[k][base..base + LANES].try_into().unwrap()));
+            let (yo, so) = f.row8(&xa, &xb);
             for k in 0..O {
-                out[k][base..base + LANES].copy_from_slice(&yo[k]);
+                out[k][base..base + LANES].copy_from_slice(&yo[k].0);
             }
-            st[base..base + LANES].copy_from_slice(&so);
+            st[base..base + LANES].copy_from_slice(&so.0);
             base += LANES;
         }
         for r in full..n {
@@ -192,9 +195,6 @@ where
         }
     }
 }
-
-/// Rows processed together by the vectorised loops (one AVX-512 register of f64).
-const LANES: usize = 8;
 
 /// Runs a row kernel with the best instruction set of this CPU (or scalar if `scalar`).
 fn run<const I: usize, const J: usize, const O: usize, F>(rows: Rows<'_, I, J, O, F>, scalar: bool)
@@ -421,6 +421,11 @@ impl RowKernel<POSE_COLS, 0, IK_COLS> for IkKernel<'_> {
         let r = crate::ik::ik_raw(self.0, x, self.1);
         ([r.l[0], r.l[1], r.l[2], r.phi[0], r.phi[1], r.phi[2]], r.status)
     }
+    #[inline(always)]
+    fn row8(&self, x: &[F8; 7], _: &[F8; 0]) -> ([F8; IK_COLS], B8) {
+        let (l, phi, st) = crate::ik::ik_lanes::<F8>(self.0, x, self.1);
+        ([l[0], l[1], l[2], phi[0], phi[1], phi[2]], st)
+    }
 }
 
 struct PositionKernel<'a>(&'a Geometry, bool);
@@ -430,6 +435,11 @@ impl RowKernel<3, 0, FK_POSITION_COLS> for PositionKernel<'_> {
         let (p, _, st) = position_raw(self.0.d(), self.0.params().h, *x, self.1);
         (p, st)
     }
+    #[inline(always)]
+    fn row8(&self, x: &[F8; 3], _: &[F8; 0]) -> ([F8; 3], B8) {
+        let up = if self.1 { F8::all_true() } else { !F8::all_true() };
+        crate::fk::position_lanes::<F8>(self.0.d(), self.0.params().h, *x, up)
+    }
 }
 
 struct TrackKernel<'a>(&'a Geometry, &'a TrackParams);
@@ -438,6 +448,10 @@ impl RowKernel<INPUT_COLS, POSE_COLS, POSE_COLS> for TrackKernel<'_> {
     fn row(&self, x: &[f64; 6], h: &[f64; 7]) -> ([f64; 7], Status) {
         let r = track_raw(self.0, x, h, self.1);
         (r.pose, r.status)
+    }
+    #[inline(always)]
+    fn row8(&self, x: &[F8; 6], h: &[F8; 7]) -> ([F8; 7], B8) {
+        crate::fk::track_lanes::<F8>(self.0, x, h, self.1)
     }
 }
 

@@ -10,8 +10,9 @@
 //!   ([`Geometry::fk_track`]).
 
 use crate::geometry::{Derived, Geometry};
-use crate::ik::{SINGULAR_EPS, limb_frame, pose_matrix, r1_axis, sel_u32};
-use crate::math::{self, V3, cross, dot, sel};
+use crate::ik::{SINGULAR_EPS, limb_frame, pose_matrix, r1_axis};
+use crate::lanes::Real;
+use crate::math::{self, V, V3, cross, dot};
 use crate::pose::{Inputs, Pose};
 use crate::status::Status;
 use nalgebra::{Complex, Quaternion, UnitQuaternion, Vector3};
@@ -75,48 +76,67 @@ impl Default for TrackParams {
     }
 }
 
-/// Position FK of one branch (model.md §5): `(p, radicand, status)`.
+/// Position FK of one branch per lane (model.md §5): `(p, status bits)`; `up` selects the
+/// branch per lane.
+#[inline(always)]
+pub(crate) fn position_lanes<T: Real>(d: &Derived, h: f64, l: [T; 3], up: T::Mask) -> (V<T>, T::Bits) {
+    let c = T::splat;
+    let rho = [c(d.l0[0]) + l[0], c(d.l0[1]) + l[1], c(d.l0[2]) + l[2]];
+    let rhs = [c(d.pos_k[0]) - rho[0] * rho[0] + rho[1] * rho[1], c(d.pos_k[1]) - rho[0] * rho[0] + rho[2] * rho[2]];
+    let x = c(d.pos_inv[0][0]) * rhs[0] + c(d.pos_inv[0][1]) * rhs[1];
+    let y = c(d.pos_inv[1][0]) * rhs[0] + c(d.pos_inv[1][1]) * rhs[1];
+    let dx = x - c(d.q[0][0]);
+    let dy = y - c(d.q[0][1]);
+    let rad = rho[0] * rho[0] - dx * dx - dy * dy;
+    let root = rad.max(c(0.0)).sqrt();
+    let z = T::select(up, c(-h) + root, c(-h) - root);
+    let zero = c(0.0);
+    let ok = rho[0].gt(zero) & rho[1].gt(zero) & rho[2].gt(zero) & rad.ge(zero);
+    let mut st = T::bits_if(!ok, Status::NO_ASSEMBLY.0);
+    st = st | T::bits_if(root.lt(c(SINGULAR_EPS) * rho[0]), Status::POSITION_SINGULAR.0);
+    let nan = c(f64::NAN);
+    ([T::select(ok, x, nan), T::select(ok, y, nan), T::select(ok, z, nan)], st)
+}
+
+/// Position FK of one branch for one input: `(p, radicand ≥ 0, status)`.
 #[inline(always)]
 pub(crate) fn position_raw(d: &Derived, h: f64, l: [f64; 3], up: bool) -> (V3, f64, Status) {
-    let rho = [d.l0[0] + l[0], d.l0[1] + l[1], d.l0[2] + l[2]];
-    let rhs = [d.pos_k[0] - rho[0] * rho[0] + rho[1] * rho[1], d.pos_k[1] - rho[0] * rho[0] + rho[2] * rho[2]];
-    let x = d.pos_inv[0][0] * rhs[0] + d.pos_inv[0][1] * rhs[1];
-    let y = d.pos_inv[1][0] * rhs[0] + d.pos_inv[1][1] * rhs[1];
-    let dx = x - d.q[0][0];
-    let dy = y - d.q[0][1];
-    let rad = rho[0] * rho[0] - dx * dx - dy * dy;
-    let root = rad.max(0.0).sqrt();
-    let z = sel(up, -h + root, -h - root);
-    let mut st = Status::OK;
-    let positive = rho[0] > 0.0 && rho[1] > 0.0 && rho[2] > 0.0;
-    st.set_if(!(positive && rad >= 0.0), Status::NO_ASSEMBLY);
-    st.set_if(root < SINGULAR_EPS * rho[0], Status::POSITION_SINGULAR);
-    let nan = f64::NAN;
-    let ok = positive && rad >= 0.0;
-    ([sel(ok, x, nan), sel(ok, y, nan), sel(ok, z, nan)], rad, st)
+    let (p, st) = position_lanes::<f64>(d, h, l, up);
+    (p, 0.0, Status(st))
+}
+
+/// Flags for inputs outside the stroke or the rotary range, per lane.
+#[inline(always)]
+pub(crate) fn input_limit_bits<T: Real>(g: &Geometry, inp: &[T; 6]) -> T::Bits {
+    let gp = g.params();
+    let c = T::splat;
+    let mut st = T::no_bits();
+    for i in 0..3 {
+        let l_ok = inp[i].ge(c(gp.l_min)) & inp[i].le(c(gp.l_max));
+        st = st | T::bits_if(!l_ok, Status::OUT_OF_STROKE.0);
+        let ph = inp[3 + i];
+        let p_ok = ph.ge(c(gp.phi_min)) & ph.le(c(gp.phi_max));
+        st = st | T::bits_if(!p_ok, Status::ANGLE_OUT_OF_RANGE.0);
+    }
+    st
 }
 
 /// Flags for inputs outside the stroke or the rotary range.
 #[inline(always)]
 pub(crate) fn input_limit_flags(g: &Geometry, inp: &[f64; 6]) -> Status {
-    let gp = g.params();
-    let mut st = Status::OK;
-    for i in 0..3 {
-        st.set_if(!(inp[i] >= gp.l_min && inp[i] <= gp.l_max), Status::OUT_OF_STROKE);
-        let ph = inp[3 + i];
-        st.set_if(!(ph >= gp.phi_min && ph <= gp.phi_max), Status::ANGLE_OUT_OF_RANGE);
-    }
-    st
+    Status(input_limit_bits::<f64>(g, inp))
 }
 
-/// R1 axes `w_i` at position `p` for the rotary inputs `φ` (absolute `ψ = φ + ψ_home`).
+/// R1 axes `w_i` at position `p` for the rotary inputs `φ` (absolute `ψ = φ + ψ_home`), and
+/// the smallest `|a_i × u_i|`.
 #[inline(always)]
-pub(crate) fn r1_axes(d: &Derived, p: V3, phi: [f64; 3]) -> ([V3; 3], f64) {
-    let mut w = [[0.0; 3]; 3];
-    let mut min_ua = f64::INFINITY;
+pub(crate) fn r1_axes<T: Real>(d: &Derived, p: V<T>, phi: [T; 3]) -> ([V<T>; 3], T) {
+    let z = T::splat(0.0);
+    let mut w = [[z; 3]; 3];
+    let mut min_ua = T::splat(f64::INFINITY);
     for i in 0..3 {
         let (_, u, e1, e2, cn) = limb_frame(d, i, p);
-        let (s, c) = math::sincos(phi[i] + d.psi_home[i]);
+        let (s, c) = math::sincos(phi[i] + T::splat(d.psi_home[i]));
         w[i] = r1_axis(d, u, e1, e2, c, s);
         min_ua = min_ua.min(cn);
     }
@@ -125,12 +145,13 @@ pub(crate) fn r1_axes(d: &Derived, p: V3, phi: [f64; 3]) -> ([V3; 3], f64) {
 
 /// Closure residuals `(R v_i')·w_i - cos α2` and the rows `(v_i × w_i)ᵀ` of `D`.
 #[inline(always)]
-fn closures(d: &Derived, r: &[V3; 3], w: &[V3; 3]) -> ([f64; 3], [V3; 3]) {
-    let mut f = [0.0; 3];
-    let mut rows = [[0.0; 3]; 3];
+fn closures<T: Real>(d: &Derived, r: &[V<T>; 3], w: &[V<T>; 3]) -> ([T; 3], [V<T>; 3]) {
+    let z = T::splat(0.0);
+    let mut f = [z; 3];
+    let mut rows = [[z; 3]; 3];
     for i in 0..3 {
-        let v = math::mat_vec(r, d.vp[i]);
-        f[i] = dot(v, w[i]) - d.c_a2;
+        let v = math::mat_vec(r, math::splat3(d.vp[i]));
+        f[i] = dot(v, w[i]) - T::splat(d.c_a2);
         rows[i] = cross(v, w[i]);
     }
     (f, rows)
@@ -138,12 +159,12 @@ fn closures(d: &Derived, r: &[V3; 3], w: &[V3; 3]) -> ([f64; 3], [V3; 3]) {
 
 /// Solves `M x = b` for the 3×3 matrix with rows `m` by Cramer's rule; returns `(x, det)`.
 #[inline(always)]
-pub(crate) fn solve3(m: &[V3; 3], b: V3) -> (V3, f64) {
+pub(crate) fn solve3<T: Real>(m: &[V<T>; 3], b: V<T>) -> (V<T>, T) {
     let c0 = cross(m[1], m[2]);
     let c1 = cross(m[2], m[0]);
     let c2 = cross(m[0], m[1]);
     let det = dot(m[0], c0);
-    let inv = 1.0 / det;
+    let inv = T::splat(1.0) / det;
     // x = adj(M) b / det, adj(M) columns are c0, c1, c2.
     let x = [
         (c0[0] * b[0] + c1[0] * b[1] + c2[0] * b[2]) * inv,
@@ -155,13 +176,13 @@ pub(crate) fn solve3(m: &[V3; 3], b: V3) -> (V3, f64) {
 
 /// `q ← normalize(q + ½ (0, δ) ⊗ q)`: a first-order retraction of `R ← exp([δ]×) R`.
 #[inline(always)]
-fn quat_step(q: [f64; 4], dl: V3) -> [f64; 4] {
-    let h = math::scale(0.5, dl);
+fn quat_step<T: Real>(q: [T; 4], dl: V<T>) -> [T; 4] {
+    let h = math::scale(T::splat(0.5), dl);
     let qv = [q[1], q[2], q[3]];
     let dw = -dot(h, qv);
     let dv = math::add(math::scale(q[0], h), cross(h, qv));
     let n = [q[0] + dw, q[1] + dv[0], q[2] + dv[1], q[3] + dv[2]];
-    let k = 1.0 / (n[0] * n[0] + n[1] * n[1] + n[2] * n[2] + n[3] * n[3]).sqrt();
+    let k = T::splat(1.0) / (n[0] * n[0] + n[1] * n[1] + n[2] * n[2] + n[3] * n[3]).sqrt();
     [n[0] * k, n[1] * k, n[2] * k, n[3] * k]
 }
 
@@ -172,61 +193,76 @@ pub(crate) struct TrackRaw {
     pub status: Status,
 }
 
-/// Tracking FK kernel (branch-free; batch loops vectorise, the per-pose API calls it).
+/// Tracking FK per lane (branch-free, generic over the lane type: the batch kernel runs it
+/// on eight rows at once, the per-pose API on one, with identical results).
 #[inline(always)]
-pub(crate) fn track_raw(g: &Geometry, inp: &[f64; 6], hint: &[f64; 7], tp: &TrackParams) -> TrackRaw {
+pub(crate) fn track_lanes<T: Real>(g: &Geometry, inp: &[T; 6], hint: &[T; 7], tp: &TrackParams) -> ([T; 7], T::Bits) {
     let d = g.d();
+    let c = T::splat;
     let (_, hint_ok) = pose_matrix(hint);
-    let inputs_ok = inp.iter().fold(true, |a, x| a & x.is_finite());
+    let inputs_ok = inp.iter().fold(T::all_true(), |a, x| a & x.is_finite());
     let valid = hint_ok & inputs_ok;
-    let up = hint[2] >= -g.params().h;
-    let (p, _, mut st) = position_raw(d, g.params().h, [inp[0], inp[1], inp[2]], up);
-    st |= input_limit_flags(g, inp);
+    let up = hint[2].ge(c(-g.params().h));
+    let (p, mut st) = position_lanes(d, g.params().h, [inp[0], inp[1], inp[2]], up);
+    st = st | input_limit_bits(g, inp);
     let (w, min_ua) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
-    st.set_if(!(min_ua >= SINGULAR_EPS), Status::U_JOINT_SINGULAR);
-    let hn = 1.0 / (hint[3] * hint[3] + hint[4] * hint[4] + hint[5] * hint[5] + hint[6] * hint[6]).sqrt();
+    st = st | T::bits_if(!min_ua.ge(c(SINGULAR_EPS)), Status::U_JOINT_SINGULAR.0);
+    let hn = c(1.0) / (hint[3] * hint[3] + hint[4] * hint[4] + hint[5] * hint[5] + hint[6] * hint[6]).sqrt();
     let q0 = [hint[3] * hn, hint[4] * hn, hint[5] * hn, hint[6] * hn];
     let mut q = q0;
-    let mut last_step = f64::INFINITY;
+    let mut last_step = c(f64::INFINITY);
     for _ in 0..tp.iterations {
         let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
         let (f, rows) = closures(d, &r, &w);
         let (dl, _) = solve3(&rows, [-f[0], -f[1], -f[2]]);
         // Damp steps longer than 0.5 rad (far hints) to keep Newton in its basin.
         let len = math::norm(dl);
-        let k = sel(len > 0.5, 0.5 / len, 1.0);
+        let k = T::select(len.gt(c(0.5)), c(0.5) / len, c(1.0));
         let dl = math::scale(k, dl);
         // A singular step (NaN) leaves q unchanged; the residual test below then fails.
         let finite = dl[0].is_finite() & dl[1].is_finite() & dl[2].is_finite();
         let qn = quat_step(q, dl);
-        q = [sel(finite, qn[0], q[0]), sel(finite, qn[1], q[1]), sel(finite, qn[2], q[2]), sel(finite, qn[3], q[3])];
-        last_step = sel(finite, len, f64::INFINITY);
+        q = [0, 1, 2, 3].map(|k| T::select(finite, qn[k], q[k]));
+        last_step = T::select(finite, len, c(f64::INFINITY));
     }
     let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
     let (f, rows) = closures(d, &r, &w);
     let res = f[0].abs().max(f[1].abs()).max(f[2].abs());
     let det_d = math::det3(rows[0], rows[1], rows[2]);
     // Rotation between hint and result: 2 acos(|q0·q|).
-    let qd = (q0[0] * q[0] + q0[1] * q[1] + q0[2] * q[2] + q0[3] * q[3]).abs().min(1.0);
-    let rot = 2.0 * math::acos(qd);
-    let converged = (res <= tp.tolerance) & (last_step <= 1e-6) & (rot <= tp.max_rotation);
-    st.set_if(!(det_d.abs() >= SINGULAR_EPS), Status::ORIENTATION_SINGULAR);
-    let assembled = !st.intersects(Status::NO_ASSEMBLY);
-    st.set_if(assembled & !converged, Status::NOT_CONVERGED);
+    let qd = (q0[0] * q[0] + q0[1] * q[1] + q0[2] * q[2] + q0[3] * q[3]).abs().min(c(1.0));
+    let rot = c(2.0) * math::acos(qd);
+    let converged = res.le(c(tp.tolerance)) & last_step.le(c(1e-6)) & rot.le(c(tp.max_rotation));
+    st = st | T::bits_if(!det_d.abs().ge(c(SINGULAR_EPS)), Status::ORIENTATION_SINGULAR.0);
+    let assembled = position_ok::<T>(p[0]);
+    st = st | T::bits_if(assembled & !converged, Status::NOT_CONVERGED.0);
     let good = valid & assembled & converged;
-    let s = sel(q[0] < 0.0, -1.0, 1.0);
-    let nan = f64::NAN;
+    let s = T::select(q[0].lt(c(0.0)), c(-1.0), c(1.0));
+    let nan = c(f64::NAN);
     let pose = [
-        sel(good, p[0], nan),
-        sel(good, p[1], nan),
-        sel(good, p[2], nan),
-        sel(good, s * q[0], nan),
-        sel(good, s * q[1], nan),
-        sel(good, s * q[2], nan),
-        sel(good, s * q[3], nan),
+        T::select(good, p[0], nan),
+        T::select(good, p[1], nan),
+        T::select(good, p[2], nan),
+        T::select(good, s * q[0], nan),
+        T::select(good, s * q[1], nan),
+        T::select(good, s * q[2], nan),
+        T::select(good, s * q[3], nan),
     ];
-    let status = Status(sel_u32(valid, st.0, Status::INVALID_INPUT.0));
-    TrackRaw { pose, status }
+    let status = T::select_bits(valid, st, T::bits_if(T::all_true(), Status::INVALID_INPUT.0));
+    (pose, status)
+}
+
+/// A position FK lane assembled (its coordinates are not NaN).
+#[inline(always)]
+fn position_ok<T: Real>(x: T) -> T::Mask {
+    !x.is_nan()
+}
+
+/// Tracking FK for one input row.
+#[inline(always)]
+pub(crate) fn track_raw(g: &Geometry, inp: &[f64; 6], hint: &[f64; 7], tp: &TrackParams) -> TrackRaw {
+    let (pose, st) = track_lanes::<f64>(g, inp, hint, tp);
+    TrackRaw { pose, status: Status(st) }
 }
 
 // ---------------------------------------------------------------------------------------

@@ -1,7 +1,8 @@
 //! Inverse kinematics (model.md §3–§4): pose → six inputs.
 
 use crate::geometry::{Derived, Geometry};
-use crate::math::{self, V3, atan2, cross, dot, sel};
+use crate::lanes::Real;
+use crate::math::{self, V, V3, atan2, cross, dot, sel};
 use crate::pose::{Inputs, Pose, QUAT_NORM_TOL};
 use crate::status::Status;
 
@@ -35,27 +36,25 @@ pub(crate) struct LimbIk {
 
 /// The limb frame `(u, e1, e2)` at position `p` (model.md §3) and `|a × u|`.
 #[inline(always)]
-pub(crate) fn limb_frame(d: &Derived, i: usize, p: V3) -> (f64, V3, V3, V3, f64) {
-    let dv = math::sub(p, d.q[i]);
+pub(crate) fn limb_frame<T: Real>(d: &Derived, i: usize, p: V<T>) -> (T, V<T>, V<T>, V<T>, T) {
+    let one = T::splat(1.0);
+    let dv = math::sub(p, math::splat3(d.q[i]));
     let rho = math::norm(dv);
-    let u = math::scale(1.0 / rho, dv);
-    let c = cross(d.ua[i], u);
+    let u = math::scale(one / rho, dv);
+    let c = cross(math::splat3(d.ua[i]), u);
     let cn = math::norm(c);
-    let e1 = math::scale(1.0 / cn, c);
+    let e1 = math::scale(one / cn, c);
     let e2 = cross(u, e1);
     (rho, u, e1, e2, cn)
 }
 
 /// `w_i = cos α1 u + sin α1 (cos ψ e1 + sin ψ e2)`.
 #[inline(always)]
-pub(crate) fn r1_axis(d: &Derived, u: V3, e1: V3, e2: V3, cos_psi: f64, sin_psi: f64) -> V3 {
-    let k1 = d.s_a1 * cos_psi;
-    let k2 = d.s_a1 * sin_psi;
-    [
-        d.c_a1 * u[0] + k1 * e1[0] + k2 * e2[0],
-        d.c_a1 * u[1] + k1 * e1[1] + k2 * e2[1],
-        d.c_a1 * u[2] + k1 * e1[2] + k2 * e2[2],
-    ]
+pub(crate) fn r1_axis<T: Real>(d: &Derived, u: V<T>, e1: V<T>, e2: V<T>, cos_psi: T, sin_psi: T) -> V<T> {
+    let k0 = T::splat(d.c_a1);
+    let k1 = T::splat(d.s_a1) * cos_psi;
+    let k2 = T::splat(d.s_a1) * sin_psi;
+    [k0 * u[0] + k1 * e1[0] + k2 * e2[0], k0 * u[1] + k1 * e1[1] + k2 * e2[1], k0 * u[2] + k1 * e1[2] + k2 * e2[2]]
 }
 
 /// IK of limb `i` at position `p` and orientation `r` (row-major) with the geometry's mode.
@@ -125,14 +124,14 @@ pub(crate) struct IkRaw {
 /// [`QUAT_NORM_TOL`] of unit norm is renormalised (through the `2/|q|²` form of the matrix,
 /// which needs no square root).
 #[inline(always)]
-pub(crate) fn pose_matrix(x: &[f64; 7]) -> ([V3; 3], bool) {
+pub(crate) fn pose_matrix<T: Real>(x: &[T; 7]) -> ([V<T>; 3], T::Mask) {
     let n2 = x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6];
-    let finite = x.iter().fold(true, |acc, v| acc & v.is_finite());
+    let finite = x.iter().fold(T::all_true(), |acc, v| acc & v.is_finite());
     // |n - 1| ≤ tol  ⇔  (1 - tol)² ≤ n² ≤ (1 + tol)².
-    let lo = (1.0 - QUAT_NORM_TOL) * (1.0 - QUAT_NORM_TOL);
-    let hi = (1.0 + QUAT_NORM_TOL) * (1.0 + QUAT_NORM_TOL);
-    let valid = finite & (n2 >= lo) & (n2 <= hi);
-    (math::quat_to_mat_scaled(x[3], x[4], x[5], x[6], 2.0 / n2), valid)
+    let lo = T::splat((1.0 - QUAT_NORM_TOL) * (1.0 - QUAT_NORM_TOL));
+    let hi = T::splat((1.0 + QUAT_NORM_TOL) * (1.0 + QUAT_NORM_TOL));
+    let valid = finite & n2.ge(lo) & n2.le(hi);
+    (math::quat_to_mat_scaled(x[3], x[4], x[5], x[6], T::splat(2.0) / n2), valid)
 }
 
 /// The lean IK of one limb: `(ρ_i, ψ_i, reachable, U joint regular, inverse regular)`.
@@ -143,59 +142,73 @@ pub(crate) fn pose_matrix(x: &[f64; 7]) -> ([V3; 3], bool) {
 /// the single `atan2(B C + σ A S, A C - σ B S)` with `S = √(A² + B² - C²)` (the same angle:
 /// both arguments are `r²` times `sin ψ`, `cos ψ`).
 #[inline(always)]
-pub(crate) fn limb_ik_lean(d: &Derived, i: usize, p: V3, r: &[V3; 3], sigma: f64) -> (f64, f64, bool, bool, bool) {
-    let dv = math::sub(p, d.q[i]);
+pub(crate) fn limb_ik_lean<T: Real>(
+    d: &Derived,
+    i: usize,
+    p: V<T>,
+    r: &[V<T>; 3],
+    sigma: f64,
+) -> (T, T, T::Mask, T::Mask, T::Mask) {
+    let c = T::splat;
+    let dv = math::sub(p, math::splat3(d.q[i]));
     let rho = dot(dv, dv).sqrt();
-    let cd = cross(d.ua[i], dv);
+    let cd = cross(math::splat3(d.ua[i]), dv);
     let cn = dot(cd, cd).sqrt();
-    let v = math::mat_vec(r, d.vp[i]);
-    let ak = d.s_a1 * rho * dot(cd, v);
-    let bk = d.s_a1 * dot(cross(dv, cd), v);
-    let ck = (d.c_a2 * rho - d.c_a1 * dot(dv, v)) * cn;
+    let v = math::mat_vec(r, math::splat3(d.vp[i]));
+    let ak = c(d.s_a1) * rho * dot(cd, v);
+    let bk = c(d.s_a1) * dot(cross(dv, cd), v);
+    let ck = (c(d.c_a2) * rho - c(d.c_a1) * dot(dv, v)) * cn;
     let r2 = ak * ak + bk * bk;
     let s2 = r2 - ck * ck;
-    let reachable = (s2 >= 0.0) & (r2 > 0.0);
-    let sk = s2.max(0.0).sqrt();
-    let psi = atan2(bk * ck + sigma * ak * sk, ak * ck - sigma * bk * sk);
-    let ua_ok = cn >= SINGULAR_EPS * rho;
-    // |b| = S / r_unscaled … in unscaled units S/K; regular when S_K ≥ eps K.
-    let inv_ok = sk >= SINGULAR_EPS * rho * cn;
+    let reachable = s2.ge(c(0.0)) & r2.gt(c(0.0));
+    let sk = s2.max(c(0.0)).sqrt();
+    let sg = c(sigma);
+    let psi = atan2(bk * ck + sg * ak * sk, ak * ck - sg * bk * sk);
+    let ua_ok = cn.ge(c(SINGULAR_EPS) * rho);
+    // |b| = S / K in unscaled units: regular when S_K ≥ eps K.
+    let inv_ok = sk.ge(c(SINGULAR_EPS) * rho * cn);
     (rho, psi, reachable, ua_ok, inv_ok)
 }
 
-/// IK of one pose array `[x, y, z, qw, qx, qy, qz]` with modes `sigma` (model.md §4).
-/// Branch-free so that batch loops vectorise; the per-pose API calls the same function.
+/// IK of one pose `[x, y, z, qw, qx, qy, qz]` per lane with modes `sigma` (model.md §4):
+/// `(l, φ, status bits)`. Branch-free and generic over the lane type, so the batch kernels
+/// run it on eight poses at once and the per-pose API on one, with identical results.
 #[inline(always)]
-pub(crate) fn ik_raw(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> IkRaw {
+pub(crate) fn ik_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> ([T; 3], [T; 3], T::Bits) {
     let d = g.d();
     let gp = g.params();
+    let c = T::splat;
     let (r, valid) = pose_matrix(x);
     let p = [x[0], x[1], x[2]];
-    let mut st = Status::OK;
-    let mut l = [0.0; 3];
-    let mut phi = [0.0; 3];
-    let nan = f64::NAN;
+    let mut st = T::no_bits();
+    let nan = c(f64::NAN);
+    let mut l = [nan; 3];
+    let mut phi = [nan; 3];
     for i in 0..3 {
         let (rho, psi, reachable, ua_ok, inv_ok) = limb_ik_lean(d, i, p, &r, sigma[i]);
-        let li = rho - d.l0[i];
-        let ph = math::wrap_angle(psi - d.psi_home[i]);
-        st.set_if(!(li >= gp.l_min && li <= gp.l_max), Status::OUT_OF_STROKE);
-        st.set_if(reachable & !(ph >= gp.phi_min && ph <= gp.phi_max), Status::ANGLE_OUT_OF_RANGE);
-        st.set_if(!reachable, Status::UNREACHABLE);
-        st.set_if(!ua_ok, Status::U_JOINT_SINGULAR);
-        st.set_if(reachable & !inv_ok, Status::INVERSE_SINGULAR);
-        st.set_if(!(rho > 0.0), Status::POSITION_SINGULAR);
-        l[i] = sel(valid, li, nan);
-        phi[i] = sel(valid & reachable, ph, nan);
+        let li = rho - c(d.l0[i]);
+        let ph = math::wrap_angle(psi - c(d.psi_home[i]));
+        let stroke_ok = li.ge(c(gp.l_min)) & li.le(c(gp.l_max));
+        let range_ok = ph.ge(c(gp.phi_min)) & ph.le(c(gp.phi_max));
+        st = st | T::bits_if(!stroke_ok, Status::OUT_OF_STROKE.0);
+        st = st | T::bits_if(reachable & !range_ok, Status::ANGLE_OUT_OF_RANGE.0);
+        st = st | T::bits_if(!reachable, Status::UNREACHABLE.0);
+        st = st | T::bits_if(!ua_ok, Status::U_JOINT_SINGULAR.0);
+        st = st | T::bits_if(reachable & !inv_ok, Status::INVERSE_SINGULAR.0);
+        st = st | T::bits_if(!rho.gt(c(0.0)), Status::POSITION_SINGULAR.0);
+        l[i] = T::select(valid, li, nan);
+        phi[i] = T::select(valid & reachable, ph, nan);
     }
     // Invalid input: NaN results and only the invalid_input flag.
-    st = Status(sel_u32(valid, st.0, Status::INVALID_INPUT.0));
-    IkRaw { l, phi, status: st }
+    let st = T::select_bits(valid, st, T::bits_if(T::all_true(), Status::INVALID_INPUT.0));
+    (l, phi, st)
 }
 
+/// [`ik_lanes`] for one pose.
 #[inline(always)]
-pub(crate) fn sel_u32(c: bool, a: u32, b: u32) -> u32 {
-    if c { a } else { b }
+pub(crate) fn ik_raw(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> IkRaw {
+    let (l, phi, st) = ik_lanes::<f64>(g, x, sigma);
+    IkRaw { l, phi, status: Status(st) }
 }
 
 /// The result of inverse kinematics for one pose.

@@ -34,6 +34,7 @@ pub mod geometry;
 pub mod ik;
 pub mod interference;
 pub mod jacobian;
+pub mod lanes;
 pub mod math;
 pub mod pose;
 pub mod status;

@@ -9,6 +9,7 @@
 //! The transcendental functions are Cephes-style range reductions plus rational / polynomial
 //! approximations with errors of a few ulp (tested against `std` below, ≤ 1e-15 absolute).
 
+use crate::lanes::Real;
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI, TAU};
 
 /// A 3-vector as a plain array (kernels use arrays; the per-pose API converts to nalgebra).
@@ -20,84 +21,87 @@ pub fn sel(c: bool, a: f64, b: f64) -> f64 {
     if c { a } else { b }
 }
 
+/// A 3-vector of any [`Real`] lane type.
+pub type V<T> = [T; 3];
+
 /// Dot product.
 #[inline(always)]
-pub fn dot(a: V3, b: V3) -> f64 {
+pub fn dot<T: Real>(a: V<T>, b: V<T>) -> T {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
 /// Cross product `a × b`.
 #[inline(always)]
-pub fn cross(a: V3, b: V3) -> V3 {
+pub fn cross<T: Real>(a: V<T>, b: V<T>) -> V<T> {
     [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 
 /// `a + b`.
 #[inline(always)]
-pub fn add(a: V3, b: V3) -> V3 {
+pub fn add<T: Real>(a: V<T>, b: V<T>) -> V<T> {
     [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
 }
 
 /// `a - b`.
 #[inline(always)]
-pub fn sub(a: V3, b: V3) -> V3 {
+pub fn sub<T: Real>(a: V<T>, b: V<T>) -> V<T> {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
 /// `k a`.
 #[inline(always)]
-pub fn scale(k: f64, a: V3) -> V3 {
+pub fn scale<T: Real>(k: T, a: V<T>) -> V<T> {
     [k * a[0], k * a[1], k * a[2]]
 }
 
 /// `ka a + kb b`.
 #[inline(always)]
-pub fn lin2(ka: f64, a: V3, kb: f64, b: V3) -> V3 {
+pub fn lin2<T: Real>(ka: T, a: V<T>, kb: T, b: V<T>) -> V<T> {
     [ka * a[0] + kb * b[0], ka * a[1] + kb * b[1], ka * a[2] + kb * b[2]]
 }
 
 /// Euclidean norm.
 #[inline(always)]
-pub fn norm(a: V3) -> f64 {
+pub fn norm<T: Real>(a: V<T>) -> T {
     dot(a, a).sqrt()
 }
 
 /// Determinant of the 3×3 matrix with rows `a`, `b`, `c`.
 #[inline(always)]
-pub fn det3(a: V3, b: V3, c: V3) -> f64 {
+pub fn det3<T: Real>(a: V<T>, b: V<T>, c: V<T>) -> T {
     dot(a, cross(b, c))
+}
+
+/// A constant vector broadcast to every lane.
+#[inline(always)]
+pub fn splat3<T: Real>(v: V3) -> V<T> {
+    [T::splat(v[0]), T::splat(v[1]), T::splat(v[2])]
 }
 
 /// Rotation matrix (row-major, MCS → FCS) of the quaternion `(w, x, y, z)`, assumed unit.
 #[inline(always)]
-pub fn quat_to_mat(w: f64, x: f64, y: f64, z: f64) -> [V3; 3] {
-    let (xx, yy, zz) = (x * x, y * y, z * z);
-    let (xy, xz, yz) = (x * y, x * z, y * z);
-    let (wx, wy, wz) = (w * x, w * y, w * z);
-    [
-        [1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)],
-        [2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)],
-        [2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)],
-    ]
+pub fn quat_to_mat<T: Real>(w: T, x: T, y: T, z: T) -> [V<T>; 3] {
+    quat_to_mat_scaled(w, x, y, z, T::splat(2.0))
 }
 
 /// Rotation matrix of a quaternion of any nonzero norm, with `s = 2 / |q|²` supplied
 /// (equals [`quat_to_mat`] for `s = 2` and a unit quaternion).
 #[inline(always)]
-pub fn quat_to_mat_scaled(w: f64, x: f64, y: f64, z: f64, s: f64) -> [V3; 3] {
+pub fn quat_to_mat_scaled<T: Real>(w: T, x: T, y: T, z: T, s: T) -> [V<T>; 3] {
+    let one = T::splat(1.0);
     let (xx, yy, zz) = (x * x, y * y, z * z);
     let (xy, xz, yz) = (x * y, x * z, y * z);
     let (wx, wy, wz) = (w * x, w * y, w * z);
     [
-        [1.0 - s * (yy + zz), s * (xy - wz), s * (xz + wy)],
-        [s * (xy + wz), 1.0 - s * (xx + zz), s * (yz - wx)],
-        [s * (xz - wy), s * (yz + wx), 1.0 - s * (xx + yy)],
+        [one - s * (yy + zz), s * (xy - wz), s * (xz + wy)],
+        [s * (xy + wz), one - s * (xx + zz), s * (yz - wx)],
+        [s * (xz - wy), s * (yz + wx), one - s * (xx + yy)],
     ]
 }
 
 /// `M v` for a row-major 3×3 matrix.
 #[inline(always)]
-pub fn mat_vec(m: &[V3; 3], v: V3) -> V3 {
+pub fn mat_vec<T: Real>(m: &[V<T>; 3], v: V<T>) -> V<T> {
     [dot(m[0], v), dot(m[1], v), dot(m[2], v)]
 }
 
@@ -144,39 +148,43 @@ const ATAN_Q: [f64; 5] =
 
 /// `atan(t)` for `|t| ≤ 0.66`.
 #[inline(always)]
-fn atan_core(t: f64) -> f64 {
+fn atan_core<T: Real>(t: T) -> T {
+    let c = T::splat;
     let z = t * t;
-    let p = (((ATAN_P[0] * z + ATAN_P[1]) * z + ATAN_P[2]) * z + ATAN_P[3]) * z + ATAN_P[4];
-    let q = ((((z + ATAN_Q[0]) * z + ATAN_Q[1]) * z + ATAN_Q[2]) * z + ATAN_Q[3]) * z + ATAN_Q[4];
+    let p = (((c(ATAN_P[0]) * z + c(ATAN_P[1])) * z + c(ATAN_P[2])) * z + c(ATAN_P[3])) * z + c(ATAN_P[4]);
+    let q = ((((z + c(ATAN_Q[0])) * z + c(ATAN_Q[1])) * z + c(ATAN_Q[2])) * z + c(ATAN_Q[3])) * z + c(ATAN_Q[4]);
     t + t * z * p / q
 }
 
 /// Four-quadrant arctangent, branch-free; `atan2(0, 0) = 0`, NaN in → NaN out.
 /// Agrees with `f64::atan2` to a few ulp.
 #[inline(always)]
-pub fn atan2(y: f64, x: f64) -> f64 {
+pub fn atan2<T: Real>(y: T, x: T) -> T {
+    let c = T::splat;
+    let zero = c(0.0);
     let ax = x.abs();
     let ay = y.abs();
     let mx = ax.max(ay);
     let mn = ax.min(ay);
     // Reduce the ratio mn/mx ∈ [0, 1] to |t| ≤ 0.66: above 0.66 use atan(r) = π/4 + atan((r-1)/(r+1)).
-    let big = mn > 0.66 * mx;
-    let num = sel(big, mn - mx, mn);
-    let den = sel(big, mn + mx, mx);
-    let den = sel(den == 0.0, 1.0, den);
+    let big = mn.gt(c(0.66) * mx);
+    let num = T::select(big, mn - mx, mn);
+    let den = T::select(big, mn + mx, mx);
+    let den = T::select(den.le(zero) & den.ge(zero), c(1.0), den);
     let t = num / den;
-    let a = atan_core(t) + sel(big, FRAC_PI_4, 0.0);
-    let a = sel(ay > ax, FRAC_PI_2 - a, a);
-    let a = sel(x < 0.0, PI - a, a);
-    let a = sel(y < 0.0, -a, a);
+    let a = atan_core(t) + T::select(big, c(FRAC_PI_4), zero);
+    let a = T::select(ay.gt(ax), c(FRAC_PI_2) - a, a);
+    let a = T::select(x.lt(zero), c(PI) - a, a);
+    let a = T::select(y.lt(zero), -a, a);
     // NaN propagation (the selects above can hide a NaN in x or y).
-    sel(x.is_nan() || y.is_nan(), f64::NAN, a)
+    T::select(x.is_nan() | y.is_nan(), c(f64::NAN), a)
 }
 
 /// Arc cosine for `x ∈ [-1, 1]` (NaN outside), via `atan2(√((1-x)(1+x)), x)`.
 #[inline(always)]
-pub fn acos(x: f64) -> f64 {
-    atan2(((1.0 - x) * (1.0 + x)).sqrt(), x)
+pub fn acos<T: Real>(x: T) -> T {
+    let one = T::splat(1.0);
+    atan2(((one - x) * (one + x)).sqrt(), x)
 }
 
 // Cephes sin/cos coefficients on [-π/4, π/4].
@@ -204,36 +212,41 @@ const PIO2_3: f64 = 5.390_302_858_158_119e-15;
 /// `(sin x, cos x)`, branch-free, accurate to a few ulp for `|x| ≤ 1e5` (the kernels only
 /// see angles of a few turns).
 #[inline(always)]
-pub fn sincos(x: f64) -> (f64, f64) {
-    let k = (x * (2.0 / PI) + 0.5).floor();
-    let r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_3;
+pub fn sincos<T: Real>(x: T) -> (T, T) {
+    let c = T::splat;
+    let k = (x * c(2.0 / PI) + c(0.5)).floor();
+    let r = ((x - k * c(PIO2_1)) - k * c(PIO2_2)) - k * c(PIO2_3);
     let z = r * r;
-    let ps = ((((SIN_C[0] * z + SIN_C[1]) * z + SIN_C[2]) * z + SIN_C[3]) * z + SIN_C[4]) * z + SIN_C[5];
-    let pc = ((((COS_C[0] * z + COS_C[1]) * z + COS_C[2]) * z + COS_C[3]) * z + COS_C[4]) * z + COS_C[5];
+    let ps =
+        ((((c(SIN_C[0]) * z + c(SIN_C[1])) * z + c(SIN_C[2])) * z + c(SIN_C[3])) * z + c(SIN_C[4])) * z + c(SIN_C[5]);
+    let pc =
+        ((((c(COS_C[0]) * z + c(COS_C[1])) * z + c(COS_C[2])) * z + c(COS_C[3])) * z + c(COS_C[4])) * z + c(COS_C[5]);
     let s = r + r * z * ps;
-    let c = 1.0 - 0.5 * z + z * z * pc;
-    let quadrant = k - 4.0 * (k * 0.25).floor(); // 0, 1, 2 or 3
-    let swap = quadrant == 1.0 || quadrant == 3.0;
-    let sin = sel(swap, c, s);
-    let cos = sel(swap, s, c);
-    let sin = sel(quadrant >= 2.0, -sin, sin);
-    let cos = sel(quadrant == 1.0 || quadrant == 2.0, -cos, cos);
+    let co = c(1.0) - c(0.5) * z + z * z * pc;
+    let quadrant = k - c(4.0) * (k * c(0.25)).floor(); // 0, 1, 2 or 3
+    let is = |v: f64| quadrant.ge(c(v)) & quadrant.le(c(v));
+    let swap = is(1.0) | is(3.0);
+    let sin = T::select(swap, co, s);
+    let cos = T::select(swap, s, co);
+    let sin = T::select(quadrant.ge(c(2.0)), -sin, sin);
+    let cos = T::select(is(1.0) | is(2.0), -cos, cos);
     (sin, cos)
 }
 
 /// Wraps an angle into (-π, π].
 #[inline(always)]
-pub fn wrap_angle(a: f64) -> f64 {
-    let r = a - TAU * ((a - PI) * (1.0 / TAU)).ceil();
+pub fn wrap_angle<T: Real>(a: T) -> T {
+    let c = T::splat;
+    let r = a - c(TAU) * ((a - c(PI)) * c(1.0 / TAU)).ceil();
     // The reciprocal's rounding can leave -π (or just above π) at the edges.
-    let r = sel(r <= -PI, r + TAU, r);
-    sel(r > PI, r - TAU, r)
+    let r = T::select(r.le(c(-PI)), r + c(TAU), r);
+    T::select(r.gt(c(PI)), r - c(TAU), r)
 }
 
 /// Signed angle from `x` to `y` about the unit axis `k`, both projected onto the plane normal
 /// to `k` (model.md §7): `atan2(k·(x⊥ × y⊥), x⊥·y⊥)`.
 #[inline(always)]
-pub fn angle_about(x: V3, y: V3, k: V3) -> f64 {
+pub fn angle_about<T: Real>(x: V<T>, y: V<T>, k: V<T>) -> T {
     let xp = sub(x, scale(dot(k, x), k));
     let yp = sub(y, scale(dot(k, y), k));
     atan2(dot(k, cross(xp, yp)), dot(xp, yp))
