@@ -139,10 +139,10 @@ impl Real for f64 {
 #[repr(C, align(64))]
 pub struct F8(pub [f64; LANES]);
 
-/// Eight lane masks (all ones or all zeros per lane).
+/// Eight lane masks (`[bool; 8]` maps onto AVX-512 mask registers; measured faster here
+/// than all-ones `u64` lanes).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[repr(C, align(64))]
-pub struct M8(pub [u64; LANES]);
+pub struct M8(pub [bool; LANES]);
 
 /// Eight status words.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -185,8 +185,8 @@ impl Not for M8 {
 }
 
 #[inline(always)]
-fn mask(b: bool) -> u64 {
-    (b as u64).wrapping_neg()
+fn mask(b: bool) -> bool {
+    b
 }
 
 impl Real for F8 {
@@ -246,11 +246,11 @@ impl Real for F8 {
     }
     #[inline(always)]
     fn select(m: M8, a: Self, b: Self) -> Self {
-        F8(std::array::from_fn(|i| f64::from_bits((a.0[i].to_bits() & m.0[i]) | (b.0[i].to_bits() & !m.0[i]))))
+        F8(std::array::from_fn(|i| if m.0[i] { a.0[i] } else { b.0[i] }))
     }
     #[inline(always)]
     fn all_true() -> M8 {
-        M8([!0; LANES])
+        M8([true; LANES])
     }
     #[inline(always)]
     fn no_bits() -> B8 {
@@ -258,10 +258,10 @@ impl Real for F8 {
     }
     #[inline(always)]
     fn bits_if(m: M8, bit: u32) -> B8 {
-        B8(std::array::from_fn(|i| bit & m.0[i] as u32))
+        B8(std::array::from_fn(|i| if m.0[i] { bit } else { 0 }))
     }
     #[inline(always)]
     fn select_bits(m: M8, a: B8, b: B8) -> B8 {
-        B8(std::array::from_fn(|i| (a.0[i] & m.0[i] as u32) | (b.0[i] & !(m.0[i] as u32))))
+        B8(std::array::from_fn(|i| if m.0[i] { a.0[i] } else { b.0[i] }))
     }
 }
