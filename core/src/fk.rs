@@ -321,28 +321,40 @@ fn poly_roots(p: &[f64], deg: usize, out: &mut [Complex<f64>; 8]) -> usize {
         }
         (v, dv)
     };
-    for _ in 0..200 {
-        let mut max_step = 0.0f64;
+    // Each root is frozen once its relative step is below 1e-12 (the SO(3) Newton polish that
+    // follows supplies the last digits); the iteration ends when all are frozen.
+    let mut done = [false; 8];
+    for _ in 0..100 {
+        let mut all_done = true;
         for k in 0..deg {
+            if done[k] {
+                continue;
+            }
             let z = out[k];
             let (v, dv) = eval(z);
-            if v.norm() == 0.0 {
+            if v.norm_sqr() == 0.0 {
+                done[k] = true;
                 continue;
             }
             let ratio = v / dv;
             let mut sum = Complex::new(0.0, 0.0);
             for (j, zj) in out.iter().enumerate().take(deg) {
                 if j != k {
-                    sum += Complex::new(1.0, 0.0) / (z - zj);
+                    sum += (z - zj).inv();
                 }
             }
             let step = ratio / (Complex::new(1.0, 0.0) - ratio * sum);
             if step.re.is_finite() && step.im.is_finite() {
                 out[k] = z - step;
-                max_step = max_step.max(step.norm() / (1.0 + z.norm()));
+                if step.norm_sqr() < 1e-24 * (1.0 + z.norm_sqr()) {
+                    done[k] = true;
+                }
+            } else {
+                done[k] = true;
             }
+            all_done &= done[k];
         }
-        if max_step < 1e-15 {
+        if all_done {
             break;
         }
     }
@@ -468,7 +480,7 @@ pub(crate) fn all_orientations(d: &Derived, w: &[V3; 3], out: &mut [[f64; 4]; 8]
     let mut ts: [(f64, f64); 9] = [(0.0, 0.0); 9];
     let mut nt = 0;
     if scale_c > 0.0 && scale_c.is_finite() {
-        let p: Vec<f64> = res.iter().map(|c| c / scale_c).collect();
+        let p: [f64; 9] = res.map(|c| c / scale_c);
         let mut deg = 8;
         while deg > 0 && p[deg].abs() < 1e-13 {
             deg -= 1;
