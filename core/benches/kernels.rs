@@ -59,46 +59,55 @@ fn group<'a>(
     grp
 }
 
-fn bench_ik(c: &mut Criterion) {
+/// A batch kernel on poses with an explicit dispatch (`batch::ik_with`, `jacobian_with`, …).
+type PoseBatch = fn(&Geometry, MatRef<'_, f64>, MatMut<'_, f64>, &mut [u32], Dispatch) -> Result<(), batch::BatchError>;
+
+/// Benchmarks a pose-input kernel with `cols` outputs: dispatched batch, scalar-ISA batch,
+/// the per-pose API in a loop, and a memcpy of the same bytes.
+fn bench_pose_kernel<R>(
+    c: &mut Criterion,
+    name: &str,
+    cols: usize,
+    kernel: PoseBatch,
+    per_pose: impl Fn(&Geometry, &Pose) -> R,
+) {
     let g = Geometry::default();
     for n in SIZES {
         let d = data(&g, n);
-        let mut out = vec![0.0; 6 * n];
+        let mut out = vec![0.0; cols * n];
         let mut st = vec![0u32; n];
-        let mut grp = group(c, "ik", n);
-        grp.bench_with_input(BenchmarkId::new("batch", n), &n, |b, _| {
-            b.iter(|| {
-                batch::ik(
-                    &g,
-                    MatRef::from_column_major_slice(&d.pose_cols, d.n, 7),
-                    MatMut::from_column_major_slice_mut(&mut out, d.n, 6),
-                    &mut st,
-                )
-                .unwrap();
-            })
-        });
-        grp.bench_with_input(BenchmarkId::new("batch_scalar_isa", n), &n, |b, _| {
-            b.iter(|| {
-                batch::ik_with(
-                    &g,
-                    MatRef::from_column_major_slice(&d.pose_cols, d.n, 7),
-                    MatMut::from_column_major_slice_mut(&mut out, d.n, 6),
-                    &mut st,
-                    Dispatch { scalar: true },
-                )
-                .unwrap();
-            })
-        });
+        let mut grp = group(c, name, n);
+        for (id, scalar) in [("batch", false), ("batch_scalar_isa", true)] {
+            grp.bench_with_input(BenchmarkId::new(id, n), &n, |b, _| {
+                b.iter(|| {
+                    let poses = MatRef::from_column_major_slice(&d.pose_cols, d.n, 7);
+                    let o = MatMut::from_column_major_slice_mut(&mut out, d.n, cols);
+                    kernel(&g, poses, o, &mut st, Dispatch { scalar }).unwrap();
+                })
+            });
+        }
         grp.bench_with_input(BenchmarkId::new("per_pose", n), &n, |b, _| {
             b.iter(|| {
                 for p in &d.poses {
-                    black_box(g.ik(black_box(p)));
+                    black_box(per_pose(&g, black_box(p)));
                 }
             })
         });
-        memcpy_baseline(&mut grp, n, 7 + 6);
+        memcpy_baseline(&mut grp, n, 7 + cols);
         grp.finish();
     }
+}
+
+fn bench_ik(c: &mut Criterion) {
+    bench_pose_kernel(c, "ik", batch::IK_COLS, batch::ik_with, |g, p| g.ik(p));
+}
+
+fn bench_jacobian(c: &mut Criterion) {
+    bench_pose_kernel(c, "jacobian", batch::JACOBIAN_COLS, batch::jacobian_with, |g, p| g.jacobian(p));
+}
+
+fn bench_check(c: &mut Criterion) {
+    bench_pose_kernel(c, "check", batch::CHECK_COLS, batch::check_with, |g, p| g.check(p));
 }
 
 fn bench_fk_position(c: &mut Criterion) {
@@ -223,90 +232,6 @@ fn bench_fk_track(c: &mut Criterion) {
             })
         });
         memcpy_baseline(&mut grp, n, 6 + 7 + 7);
-        grp.finish();
-    }
-}
-
-fn bench_jacobian(c: &mut Criterion) {
-    let g = Geometry::default();
-    for n in SIZES {
-        let d = data(&g, n);
-        let mut out = vec![0.0; 41 * n];
-        let mut st = vec![0u32; n];
-        let mut grp = group(c, "jacobian", n);
-        grp.bench_with_input(BenchmarkId::new("batch", n), &n, |b, _| {
-            b.iter(|| {
-                batch::jacobian(
-                    &g,
-                    MatRef::from_column_major_slice(&d.pose_cols, d.n, 7),
-                    MatMut::from_column_major_slice_mut(&mut out, d.n, 41),
-                    &mut st,
-                )
-                .unwrap();
-            })
-        });
-        grp.bench_with_input(BenchmarkId::new("batch_scalar_isa", n), &n, |b, _| {
-            b.iter(|| {
-                batch::jacobian_with(
-                    &g,
-                    MatRef::from_column_major_slice(&d.pose_cols, d.n, 7),
-                    MatMut::from_column_major_slice_mut(&mut out, d.n, 41),
-                    &mut st,
-                    Dispatch { scalar: true },
-                )
-                .unwrap();
-            })
-        });
-        grp.bench_with_input(BenchmarkId::new("per_pose", n), &n, |b, _| {
-            b.iter(|| {
-                for p in &d.poses {
-                    black_box(g.jacobian(black_box(p)));
-                }
-            })
-        });
-        memcpy_baseline(&mut grp, n, 7 + 41);
-        grp.finish();
-    }
-}
-
-fn bench_check(c: &mut Criterion) {
-    let g = Geometry::default();
-    for n in SIZES {
-        let d = data(&g, n);
-        let mut out = vec![0.0; 17 * n];
-        let mut st = vec![0u32; n];
-        let mut grp = group(c, "check", n);
-        grp.bench_with_input(BenchmarkId::new("batch", n), &n, |b, _| {
-            b.iter(|| {
-                batch::check(
-                    &g,
-                    MatRef::from_column_major_slice(&d.pose_cols, d.n, 7),
-                    MatMut::from_column_major_slice_mut(&mut out, d.n, 17),
-                    &mut st,
-                )
-                .unwrap();
-            })
-        });
-        grp.bench_with_input(BenchmarkId::new("batch_scalar_isa", n), &n, |b, _| {
-            b.iter(|| {
-                batch::check_with(
-                    &g,
-                    MatRef::from_column_major_slice(&d.pose_cols, d.n, 7),
-                    MatMut::from_column_major_slice_mut(&mut out, d.n, 17),
-                    &mut st,
-                    Dispatch { scalar: true },
-                )
-                .unwrap();
-            })
-        });
-        grp.bench_with_input(BenchmarkId::new("per_pose", n), &n, |b, _| {
-            b.iter(|| {
-                for p in &d.poses {
-                    black_box(g.check(black_box(p)));
-                }
-            })
-        });
-        memcpy_baseline(&mut grp, n, 7 + 17);
         grp.finish();
     }
 }

@@ -208,6 +208,21 @@ where
     }
 }
 
+/// Checks the shapes of a pose-input kernel's arguments and runs it.
+fn run_on_poses<const O: usize, K: RowKernel<POSE_COLS, 0, O>>(
+    poses: MatRef<'_, f64>,
+    out: MatMut<'_, f64>,
+    status: &mut [u32],
+    kernel: K,
+    scalar: bool,
+) -> Result<(), BatchError> {
+    let n = status.len();
+    let a = in_cols::<POSE_COLS>(poses, "poses", n)?;
+    let out = out_cols::<O>(out, "out", n)?;
+    run(Rows { a, b: [], out, st: status, f: kernel }, scalar);
+    Ok(())
+}
+
 /// Whether the dispatched kernels run without vector instructions (for baselines in
 /// benchmarks). Defaults to false: the best instruction set is used.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -257,11 +272,7 @@ pub fn ik_with(
     status: &mut [u32],
     d: Dispatch,
 ) -> Result<(), BatchError> {
-    let n = status.len();
-    let a = in_cols::<POSE_COLS>(poses, "poses", n)?;
-    let out = out_cols::<IK_COLS>(out, "out", n)?;
-    run(Rows { a, b: [], out, st: status, f: IkKernel(g, g.d().sigma) }, d.scalar);
-    Ok(())
+    run_on_poses(poses, out, status, IkKernel(g, g.d().sigma), d.scalar)
 }
 
 /// [`ik`] with other working modes `σ_i ∈ {+1, -1}` (φ still measured from the configured
@@ -273,12 +284,8 @@ pub fn ik_with_modes(
     status: &mut [u32],
     modes: [i8; 3],
 ) -> Result<(), BatchError> {
-    let n = status.len();
-    let a = in_cols::<POSE_COLS>(poses, "poses", n)?;
-    let out = out_cols::<IK_COLS>(out, "out", n)?;
     let sigma = modes.map(|m| if m < 0 { -1.0 } else { 1.0 });
-    run(Rows { a, b: [], out, st: status, f: IkKernel(g, sigma) }, false);
-    Ok(())
+    run_on_poses(poses, out, status, IkKernel(g, sigma), false)
 }
 
 /// Batch position FK of one branch: `inputs` n×3 (`l`) or n×6 (only `l` is read) →
@@ -387,11 +394,7 @@ pub fn jacobian_with(
     status: &mut [u32],
     d: Dispatch,
 ) -> Result<(), BatchError> {
-    let n = status.len();
-    let a = in_cols::<POSE_COLS>(poses, "poses", n)?;
-    let out = out_cols::<JACOBIAN_COLS>(out, "out", n)?;
-    run(Rows { a, b: [], out, st: status, f: JacobianKernel(g) }, d.scalar);
-    Ok(())
+    run_on_poses(poses, out, status, JacobianKernel(g), d.scalar)
 }
 
 /// Batch interference check: `poses` n×7 → `out` n×17, `status` n.
@@ -407,11 +410,7 @@ pub fn check_with(
     status: &mut [u32],
     d: Dispatch,
 ) -> Result<(), BatchError> {
-    let n = status.len();
-    let a = in_cols::<POSE_COLS>(poses, "poses", n)?;
-    let out = out_cols::<CHECK_COLS>(out, "out", n)?;
-    run(Rows { a, b: [], out, st: status, f: CheckKernel(g) }, d.scalar);
-    Ok(())
+    run_on_poses(poses, out, status, CheckKernel(g), d.scalar)
 }
 
 struct IkKernel<'a>(&'a Geometry, [f64; 3]);
