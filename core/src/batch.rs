@@ -26,7 +26,7 @@ use crate::fk::{TrackParams, fk_branch, position_raw, track_raw};
 use crate::geometry::Geometry;
 use crate::interference::check_raw;
 use crate::jacobian::jacobian_raw;
-use crate::lanes::{B8, F8, LANES, Real};
+use crate::lanes::{Lane, LaneBits, Real};
 use crate::status::Status;
 use faer::{MatMut, MatRef};
 use pulp::{Arch, Simd, WithSimd};
@@ -126,22 +126,31 @@ fn out_cols<'a, const K: usize>(
 trait RowKernel<const I: usize, const J: usize, const O: usize> {
     fn row(&self, a: &[f64; I], b: &[f64; J]) -> ([f64; O], Status);
 
-    /// Eight rows at once; by default the scalar row eight times (kernels with a lane-generic
-    /// implementation override it).
+    /// One register of rows at once; by default the scalar row lane by lane (kernels with a
+    /// lane-generic implementation override it).
     #[inline(always)]
-    fn row8(&self, a: &[F8; I], b: &[F8; J]) -> ([F8; O], B8) {
-        let mut o = [F8([0.0; LANES]); O];
-        let mut s = B8([0; LANES]);
-        for l in 0..LANES {
-            let x: [f64; I] = std::array::from_fn(|k| a[k].0[l]);
-            let y: [f64; J] = std::array::from_fn(|k| b[k].0[l]);
-            let (r, st) = self.row(&x, &y);
-            for k in 0..O {
-                o[k].0[l] = r[k];
-            }
-            s.0[l] = st.0;
+    fn row_simd<S: Simd>(&self, simd: S, a: &[Lane<S>; I], b: &[Lane<S>; J]) -> ([Lane<S>; O], LaneBits<S>) {
+        let w = Lane::<S>::WIDTH;
+        let mut xa = [[0.0f64; 16]; I];
+        let mut xb = [[0.0f64; 16]; J];
+        for k in 0..I {
+            a[k].store(&mut xa[k][..w]);
         }
-        (o, s)
+        for k in 0..J {
+            b[k].store(&mut xb[k][..w]);
+        }
+        let mut o = [[0.0f64; 16]; O];
+        let mut st = [0u32; 16];
+        for l in 0..w {
+            let x: [f64; I] = std::array::from_fn(|k| xa[k][l]);
+            let y: [f64; J] = std::array::from_fn(|k| xb[k][l]);
+            let (r, s) = self.row(&x, &y);
+            for k in 0..O {
+                o[k][l] = r[k];
+            }
+            st[l] = s.0;
+        }
+        (std::array::from_fn(|k| Lane::load(simd, &o[k][..w])), LaneBits::load(simd, &st[..w]))
     }
 }
 
@@ -161,28 +170,27 @@ where
     type Output = ();
 
     #[inline(always)]
-    fn with_simd<S: Simd>(self, _simd: S) {
+    fn with_simd<S: Simd>(self, simd: S) {
         let Rows { a, b, mut out, st, f } = self;
         let n = st.len();
-        // Re-slice to exactly n so that the compiler drops the bounds checks and vectorises.
         let a = a.map(|c| &c[..n]);
         let b = b.map(|c| &c[..n]);
         for c in out.iter_mut() {
             assert_eq!(c.len(), n);
         }
-        // Lanes are gathered into local arrays (which cannot alias the outputs), so that the
-        // compiler vectorises the kernel across LANES rows at a time.
-        let full = n / LANES * LANES;
+        // Full registers of rows through the lane kernel, the tail row by row.
+        let w = Lane::<S>::WIDTH;
+        let full = n / w * w;
         let mut base = 0;
         while base < full {
-            let xa: [F8; I] = std::array::from_fn(|k| F8(a[k][base..base + LANES].try_into().unwrap()));
-            let xb: [F8; J] = std::array::from_fn(|k| F8(b[k][base..base + LANES].try_into().unwrap()));
-            let (yo, so) = f.row8(&xa, &xb);
+            let xa: [Lane<S>; I] = std::array::from_fn(|k| Lane::load(simd, &a[k][base..base + w]));
+            let xb: [Lane<S>; J] = std::array::from_fn(|k| Lane::load(simd, &b[k][base..base + w]));
+            let (yo, so) = f.row_simd(simd, &xa, &xb);
             for k in 0..O {
-                out[k][base..base + LANES].copy_from_slice(&yo[k].0);
+                yo[k].store(&mut out[k][base..base + w]);
             }
-            st[base..base + LANES].copy_from_slice(&so.0);
-            base += LANES;
+            so.store(&mut st[base..base + w]);
+            base += w;
         }
         for r in full..n {
             let x: [f64; I] = std::array::from_fn(|k| a[k][r]);
@@ -421,8 +429,8 @@ impl RowKernel<POSE_COLS, 0, IK_COLS> for IkKernel<'_> {
         ([r.l[0], r.l[1], r.l[2], r.phi[0], r.phi[1], r.phi[2]], r.status)
     }
     #[inline(always)]
-    fn row8(&self, x: &[F8; 7], _: &[F8; 0]) -> ([F8; IK_COLS], B8) {
-        let (l, phi, st) = crate::ik::ik_lanes::<F8>(self.0, x, self.1);
+    fn row_simd<S: Simd>(&self, _: S, x: &[Lane<S>; 7], _: &[Lane<S>; 0]) -> ([Lane<S>; IK_COLS], LaneBits<S>) {
+        let (l, phi, st) = crate::ik::ik_lanes(self.0, x, self.1);
         ([l[0], l[1], l[2], phi[0], phi[1], phi[2]], st)
     }
 }
@@ -435,9 +443,10 @@ impl RowKernel<3, 0, FK_POSITION_COLS> for PositionKernel<'_> {
         (p, st)
     }
     #[inline(always)]
-    fn row8(&self, x: &[F8; 3], _: &[F8; 0]) -> ([F8; 3], B8) {
-        let up = if self.1 { F8::all_true() } else { !F8::all_true() };
-        crate::fk::position_lanes::<F8>(self.0.d(), self.0.params().h, *x, up)
+    fn row_simd<S: Simd>(&self, _: S, x: &[Lane<S>; 3], _: &[Lane<S>; 0]) -> ([Lane<S>; 3], LaneBits<S>) {
+        let t = x[0].true_mask();
+        let up = if self.1 { t } else { !t };
+        crate::fk::position_lanes(self.0.d(), self.0.params().h, *x, up)
     }
 }
 
@@ -449,8 +458,8 @@ impl RowKernel<INPUT_COLS, POSE_COLS, POSE_COLS> for TrackKernel<'_> {
         (r.pose, r.status)
     }
     #[inline(always)]
-    fn row8(&self, x: &[F8; 6], h: &[F8; 7]) -> ([F8; 7], B8) {
-        crate::fk::track_lanes::<F8>(self.0, x, h, self.1)
+    fn row_simd<S: Simd>(&self, _: S, x: &[Lane<S>; 6], h: &[Lane<S>; 7]) -> ([Lane<S>; 7], LaneBits<S>) {
+        crate::fk::track_lanes(self.0, x, h, self.1)
     }
 }
 

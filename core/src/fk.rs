@@ -80,7 +80,7 @@ impl Default for TrackParams {
 /// branch per lane.
 #[inline(always)]
 pub(crate) fn position_lanes<T: Real>(d: &Derived, h: f64, l: [T; 3], up: T::Mask) -> (V<T>, T::Bits) {
-    let c = T::splat;
+    let c = |v: f64| l[0].k(v);
     let rho = [c(d.l0[0]) + l[0], c(d.l0[1]) + l[1], c(d.l0[2]) + l[2]];
     let rhs = [c(d.pos_k[0]) - rho[0] * rho[0] + rho[1] * rho[1], c(d.pos_k[1]) - rho[0] * rho[0] + rho[2] * rho[2]];
     let x = c(d.pos_inv[0][0]) * rhs[0] + c(d.pos_inv[0][1]) * rhs[1];
@@ -109,8 +109,8 @@ pub(crate) fn position_raw(d: &Derived, h: f64, l: [f64; 3], up: bool) -> (V3, f
 #[inline(always)]
 pub(crate) fn input_limit_bits<T: Real>(g: &Geometry, inp: &[T; 6]) -> T::Bits {
     let gp = g.params();
-    let c = T::splat;
-    let mut st = T::no_bits();
+    let c = |v: f64| inp[0].k(v);
+    let mut st = inp[0].zero_bits();
     for i in 0..3 {
         let l_ok = inp[i].ge(c(gp.l_min)) & inp[i].le(c(gp.l_max));
         st = st | T::bits_if(!l_ok, Status::OUT_OF_STROKE.0);
@@ -131,12 +131,13 @@ pub(crate) fn input_limit_flags(g: &Geometry, inp: &[f64; 6]) -> Status {
 /// the smallest `|a_i × u_i|`.
 #[inline(always)]
 pub(crate) fn r1_axes<T: Real>(d: &Derived, p: V<T>, phi: [T; 3]) -> ([V<T>; 3], T) {
-    let z = T::splat(0.0);
+    let kc = |v: f64| p[0].k(v);
+    let z = kc(0.0);
     let mut w = [[z; 3]; 3];
-    let mut min_ua = T::splat(f64::INFINITY);
+    let mut min_ua = kc(f64::INFINITY);
     for i in 0..3 {
         let (_, u, e1, e2, cn) = limb_frame(d, i, p);
-        let (s, c) = math::sincos(phi[i] + T::splat(d.psi_home[i]));
+        let (s, c) = math::sincos(phi[i] + kc(d.psi_home[i]));
         w[i] = r1_axis(d, u, e1, e2, c, s);
         min_ua = min_ua.min(cn);
     }
@@ -146,12 +147,13 @@ pub(crate) fn r1_axes<T: Real>(d: &Derived, p: V<T>, phi: [T; 3]) -> ([V<T>; 3],
 /// Closure residuals `(R v_i')·w_i - cos α2` and the rows `(v_i × w_i)ᵀ` of `D`.
 #[inline(always)]
 fn closures<T: Real>(d: &Derived, r: &[V<T>; 3], w: &[V<T>; 3]) -> ([T; 3], [V<T>; 3]) {
-    let z = T::splat(0.0);
+    let kc = |v: f64| w[0][0].k(v);
+    let z = kc(0.0);
     let mut f = [z; 3];
     let mut rows = [[z; 3]; 3];
     for i in 0..3 {
-        let v = math::mat_vec(r, math::splat3(d.vp[i]));
-        f[i] = dot(v, w[i]) - T::splat(d.c_a2);
+        let v = math::mat_vec(r, math::splat3(w[0][0], d.vp[i]));
+        f[i] = dot(v, w[i]) - kc(d.c_a2);
         rows[i] = cross(v, w[i]);
     }
     (f, rows)
@@ -160,11 +162,12 @@ fn closures<T: Real>(d: &Derived, r: &[V<T>; 3], w: &[V<T>; 3]) -> ([T; 3], [V<T
 /// Solves `M x = b` for the 3×3 matrix with rows `m` by Cramer's rule; returns `(x, det)`.
 #[inline(always)]
 pub(crate) fn solve3<T: Real>(m: &[V<T>; 3], b: V<T>) -> (V<T>, T) {
+    let kc = |v: f64| b[0].k(v);
     let c0 = cross(m[1], m[2]);
     let c1 = cross(m[2], m[0]);
     let c2 = cross(m[0], m[1]);
     let det = dot(m[0], c0);
-    let inv = T::splat(1.0) / det;
+    let inv = kc(1.0) / det;
     // x = adj(M) b / det, adj(M) columns are c0, c1, c2.
     let x = [
         (c0[0] * b[0] + c1[0] * b[1] + c2[0] * b[2]) * inv,
@@ -177,12 +180,13 @@ pub(crate) fn solve3<T: Real>(m: &[V<T>; 3], b: V<T>) -> (V<T>, T) {
 /// `q ← normalize(q + ½ (0, δ) ⊗ q)`: a first-order retraction of `R ← exp([δ]×) R`.
 #[inline(always)]
 fn quat_step<T: Real>(q: [T; 4], dl: V<T>) -> [T; 4] {
-    let h = math::scale(T::splat(0.5), dl);
+    let kc = |v: f64| q[0].k(v);
+    let h = math::scale(kc(0.5), dl);
     let qv = [q[1], q[2], q[3]];
     let dw = -dot(h, qv);
     let dv = math::add(math::scale(q[0], h), cross(h, qv));
     let n = [q[0] + dw, q[1] + dv[0], q[2] + dv[1], q[3] + dv[2]];
-    let k = T::splat(1.0) / (n[0] * n[0] + n[1] * n[1] + n[2] * n[2] + n[3] * n[3]).sqrt();
+    let k = kc(1.0) / (n[0] * n[0] + n[1] * n[1] + n[2] * n[2] + n[3] * n[3]).sqrt();
     [n[0] * k, n[1] * k, n[2] * k, n[3] * k]
 }
 
@@ -198,9 +202,9 @@ pub(crate) struct TrackRaw {
 #[inline(always)]
 pub(crate) fn track_lanes<T: Real>(g: &Geometry, inp: &[T; 6], hint: &[T; 7], tp: &TrackParams) -> ([T; 7], T::Bits) {
     let d = g.d();
-    let c = T::splat;
+    let c = |v: f64| inp[0].k(v);
     let (_, hint_ok) = pose_matrix(hint);
-    let inputs_ok = inp.iter().fold(T::all_true(), |a, x| a & x.is_finite());
+    let inputs_ok = inp.iter().fold(inp[0].true_mask(), |a, x| a & x.is_finite());
     let valid = hint_ok & inputs_ok;
     let up = hint[2].ge(c(-g.params().h));
     let (p, mut st) = position_lanes(d, g.params().h, [inp[0], inp[1], inp[2]], up);
@@ -248,7 +252,7 @@ pub(crate) fn track_lanes<T: Real>(g: &Geometry, inp: &[T; 6], hint: &[T; 7], tp
         T::select(good, s * q[2], nan),
         T::select(good, s * q[3], nan),
     ];
-    let status = T::select_bits(valid, st, T::bits_if(T::all_true(), Status::INVALID_INPUT.0));
+    let status = T::select_bits(valid, st, T::bits_if(inp[0].true_mask(), Status::INVALID_INPUT.0));
     (pose, status)
 }
 

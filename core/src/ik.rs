@@ -37,11 +37,12 @@ pub(crate) struct LimbIk {
 /// The limb frame `(u, e1, e2)` at position `p` (model.md §3) and `|a × u|`.
 #[inline(always)]
 pub(crate) fn limb_frame<T: Real>(d: &Derived, i: usize, p: V<T>) -> (T, V<T>, V<T>, V<T>, T) {
-    let one = T::splat(1.0);
-    let dv = math::sub(p, math::splat3(d.q[i]));
+    let kc = |v: f64| p[0].k(v);
+    let one = kc(1.0);
+    let dv = math::sub(p, math::splat3(p[0], d.q[i]));
     let rho = math::norm(dv);
     let u = math::scale(one / rho, dv);
-    let c = cross(math::splat3(d.ua[i]), u);
+    let c = cross(math::splat3(p[0], d.ua[i]), u);
     let cn = math::norm(c);
     let e1 = math::scale(one / cn, c);
     let e2 = cross(u, e1);
@@ -51,9 +52,10 @@ pub(crate) fn limb_frame<T: Real>(d: &Derived, i: usize, p: V<T>) -> (T, V<T>, V
 /// `w_i = cos α1 u + sin α1 (cos ψ e1 + sin ψ e2)`.
 #[inline(always)]
 pub(crate) fn r1_axis<T: Real>(d: &Derived, u: V<T>, e1: V<T>, e2: V<T>, cos_psi: T, sin_psi: T) -> V<T> {
-    let k0 = T::splat(d.c_a1);
-    let k1 = T::splat(d.s_a1) * cos_psi;
-    let k2 = T::splat(d.s_a1) * sin_psi;
+    let kc = |v: f64| u[0].k(v);
+    let k0 = kc(d.c_a1);
+    let k1 = kc(d.s_a1) * cos_psi;
+    let k2 = kc(d.s_a1) * sin_psi;
     [k0 * u[0] + k1 * e1[0] + k2 * e2[0], k0 * u[1] + k1 * e1[1] + k2 * e2[1], k0 * u[2] + k1 * e1[2] + k2 * e2[2]]
 }
 
@@ -125,13 +127,14 @@ pub(crate) struct IkRaw {
 /// which needs no square root).
 #[inline(always)]
 pub(crate) fn pose_matrix<T: Real>(x: &[T; 7]) -> ([V<T>; 3], T::Mask) {
+    let kc = |v: f64| x[0].k(v);
     let n2 = x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6];
-    let finite = x.iter().fold(T::all_true(), |acc, v| acc & v.is_finite());
+    let finite = x.iter().fold(x[0].true_mask(), |acc, v| acc & v.is_finite());
     // |n - 1| ≤ tol  ⇔  (1 - tol)² ≤ n² ≤ (1 + tol)².
-    let lo = T::splat((1.0 - QUAT_NORM_TOL) * (1.0 - QUAT_NORM_TOL));
-    let hi = T::splat((1.0 + QUAT_NORM_TOL) * (1.0 + QUAT_NORM_TOL));
+    let lo = kc((1.0 - QUAT_NORM_TOL) * (1.0 - QUAT_NORM_TOL));
+    let hi = kc((1.0 + QUAT_NORM_TOL) * (1.0 + QUAT_NORM_TOL));
     let valid = finite & n2.ge(lo) & n2.le(hi);
-    (math::quat_to_mat_scaled(x[3], x[4], x[5], x[6], T::splat(2.0) / n2), valid)
+    (math::quat_to_mat_scaled(x[3], x[4], x[5], x[6], kc(2.0) / n2), valid)
 }
 
 /// The lean IK of one limb: `(ρ_i, ψ_i, reachable, U joint regular, inverse regular)`.
@@ -149,12 +152,12 @@ pub(crate) fn limb_ik_lean<T: Real>(
     r: &[V<T>; 3],
     sigma: f64,
 ) -> (T, T, T::Mask, T::Mask, T::Mask) {
-    let c = T::splat;
-    let dv = math::sub(p, math::splat3(d.q[i]));
+    let c = |v: f64| p[0].k(v);
+    let dv = math::sub(p, math::splat3(p[0], d.q[i]));
     let rho = dot(dv, dv).sqrt();
-    let cd = cross(math::splat3(d.ua[i]), dv);
+    let cd = cross(math::splat3(p[0], d.ua[i]), dv);
     let cn = dot(cd, cd).sqrt();
-    let v = math::mat_vec(r, math::splat3(d.vp[i]));
+    let v = math::mat_vec(r, math::splat3(p[0], d.vp[i]));
     let ak = c(d.s_a1) * rho * dot(cd, v);
     let bk = c(d.s_a1) * dot(cross(dv, cd), v);
     let ck = (c(d.c_a2) * rho - c(d.c_a1) * dot(dv, v)) * cn;
@@ -177,10 +180,10 @@ pub(crate) fn limb_ik_lean<T: Real>(
 pub(crate) fn ik_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> ([T; 3], [T; 3], T::Bits) {
     let d = g.d();
     let gp = g.params();
-    let c = T::splat;
+    let c = |v: f64| x[0].k(v);
     let (r, valid) = pose_matrix(x);
     let p = [x[0], x[1], x[2]];
-    let mut st = T::no_bits();
+    let mut st = x[0].zero_bits();
     let nan = c(f64::NAN);
     let mut l = [nan; 3];
     let mut phi = [nan; 3];
@@ -200,7 +203,7 @@ pub(crate) fn ik_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> ([
         phi[i] = T::select(valid & reachable, ph, nan);
     }
     // Invalid input: NaN results and only the invalid_input flag.
-    let st = T::select_bits(valid, st, T::bits_if(T::all_true(), Status::INVALID_INPUT.0));
+    let st = T::select_bits(valid, st, T::bits_if(x[0].true_mask(), Status::INVALID_INPUT.0));
     (l, phi, st)
 }
 

@@ -1,15 +1,16 @@
-//! The number type the kernels are generic over: `f64` for one pose, [`F8`] for eight.
+//! The number type the kernels are generic over: `f64` for one pose, [`Lane<S>`] for one SIMD
+//! register of poses (8 with AVX-512, 4 with AVX2, 1 on the scalar instruction set).
 //!
-//! [`F8`] is eight `f64` lanes whose every operation is an element-wise loop over a fixed
-//! array; compiled inside a [`pulp`] dispatch with AVX-512 (or AVX2) enabled, each becomes one
-//! (or two) vector instructions. IEEE arithmetic, `sqrt`, `floor` and `ceil` are exact per
-//! element, and Rust never fuses multiply-adds on its own, so a kernel run on `F8` gives bit
-//! for bit the results of the same kernel run on `f64` eight times.
+//! [`Lane`] wraps a [`pulp`] vector together with its instruction-set token `S` (a zero-sized
+//! proof that the instructions exist), so the same kernel source is compiled once per
+//! instruction set and picked at run time by [`pulp::Arch::dispatch`], without `unsafe`.
+//! Constants are made from a value of the lane type ([`Real::k`]) because a token cannot be
+//! conjured out of nothing. IEEE `+ - * /` and `sqrt` are correctly rounded per lane,
+//! `floor`/`ceil` exact, and no multiply-add is fused, so a kernel on `Lane<S>` gives bit for
+//! bit the results of the same kernel on `f64`, lane by lane.
 
+use pulp::Simd;
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
-
-/// Lanes processed together by the batch kernels.
-pub const LANES: usize = 8;
 
 /// A real number type of one or more lanes.
 pub trait Real:
@@ -19,15 +20,19 @@ pub trait Real:
     type Mask: Copy + BitAnd<Output = Self::Mask> + BitOr<Output = Self::Mask> + Not<Output = Self::Mask>;
     /// Per-lane status words.
     type Bits: Copy + BitOr<Output = Self::Bits>;
-    /// Every lane `x`.
-    fn splat(x: f64) -> Self;
+    /// The constant `x` in every lane (of the same instruction set as `self`).
+    fn k(self, x: f64) -> Self;
+    /// All lanes true.
+    fn true_mask(self) -> Self::Mask;
+    /// No flag in any lane.
+    fn zero_bits(self) -> Self::Bits;
     /// Square root.
     fn sqrt(self) -> Self;
     /// Absolute value.
     fn abs(self) -> Self;
-    /// Minimum (the other operand where one is NaN, as `f64::min`).
+    /// Minimum: `o` where `o < self` or `self` is NaN, else `self`.
     fn min(self, o: Self) -> Self;
-    /// Maximum (as `f64::max`).
+    /// Maximum: `o` where `o > self` or `self` is NaN, else `self`.
     fn max(self, o: Self) -> Self;
     /// Floor.
     fn floor(self) -> Self;
@@ -47,10 +52,6 @@ pub trait Real:
     fn is_finite(self) -> Self::Mask;
     /// `a` where `m`, else `b`.
     fn select(m: Self::Mask, a: Self, b: Self) -> Self;
-    /// All lanes true.
-    fn all_true() -> Self::Mask;
-    /// No flag in any lane.
-    fn no_bits() -> Self::Bits;
     /// `bit` in the lanes where `m`, else 0.
     fn bits_if(m: Self::Mask, bit: u32) -> Self::Bits;
     /// `a` where `m`, else `b`.
@@ -61,8 +62,16 @@ impl Real for f64 {
     type Mask = bool;
     type Bits = u32;
     #[inline(always)]
-    fn splat(x: f64) -> Self {
+    fn k(self, x: f64) -> Self {
         x
+    }
+    #[inline(always)]
+    fn true_mask(self) -> bool {
+        true
+    }
+    #[inline(always)]
+    fn zero_bits(self) -> u32 {
+        0
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
@@ -74,11 +83,12 @@ impl Real for f64 {
     }
     #[inline(always)]
     fn min(self, o: Self) -> Self {
-        f64::min(self, o)
+        // Spelled out (not `f64::min`) so that signed zeros resolve as in the lanes.
+        if o < self || self.is_nan() { o } else { self }
     }
     #[inline(always)]
     fn max(self, o: Self) -> Self {
-        f64::max(self, o)
+        if o > self || self.is_nan() { o } else { self }
     }
     #[inline(always)]
     fn floor(self) -> Self {
@@ -117,14 +127,6 @@ impl Real for f64 {
         if m { a } else { b }
     }
     #[inline(always)]
-    fn all_true() -> bool {
-        true
-    }
-    #[inline(always)]
-    fn no_bits() -> u32 {
-        0
-    }
-    #[inline(always)]
     fn bits_if(m: bool, bit: u32) -> u32 {
         bit * m as u32
     }
@@ -134,134 +136,257 @@ impl Real for f64 {
     }
 }
 
-/// Eight `f64` lanes.
-#[derive(Clone, Copy, Debug, PartialEq)]
-#[repr(C, align(64))]
-pub struct F8(pub [f64; LANES]);
+/// One SIMD register of `f64` lanes on the instruction set `S`.
+#[derive(Clone, Copy, Debug)]
+pub struct Lane<S: Simd>(pub S, pub S::f64s);
 
-/// Eight lane masks (`[bool; 8]` maps onto AVX-512 mask registers; measured faster here
-/// than all-ones `u64` lanes).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct M8(pub [bool; LANES]);
+/// Lane masks on the instruction set `S`.
+#[derive(Clone, Copy, Debug)]
+pub struct LaneMask<S: Simd>(pub S, pub S::m64s);
 
-/// Eight status words.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[repr(C, align(32))]
-pub struct B8(pub [u32; LANES]);
+/// Per-lane status words, carried as the raw bits of `f64` lanes (small integers as bit
+/// patterns: they are only or-ed, selected and stored, never computed with).
+#[derive(Clone, Copy, Debug)]
+pub struct LaneBits<S: Simd>(pub S, pub S::f64s);
 
-macro_rules! lanewise {
-    ($t:ident, $tr:ident, $f:ident, $op:tt) => {
-        impl $tr for $t {
-            type Output = $t;
+impl<S: Simd> Lane<S> {
+    /// Lanes per register.
+    pub const WIDTH: usize = core::mem::size_of::<S::f64s>() / 8;
+
+    /// Loads `WIDTH` values from the front of `x`.
+    #[inline(always)]
+    pub fn load(simd: S, x: &[f64]) -> Self {
+        Lane(simd, simd.partial_load_f64s(x))
+    }
+
+    /// Stores the lanes to the front of `x`.
+    #[inline(always)]
+    pub fn store(self, x: &mut [f64]) {
+        self.0.partial_store_f64s(x, self.1)
+    }
+}
+
+impl<S: Simd> LaneBits<S> {
+    /// Stores the status words of the lanes to the front of `out`.
+    #[inline(always)]
+    pub fn store(self, out: &mut [u32]) {
+        let mut tmp = [0.0f64; 16];
+        let w = Lane::<S>::WIDTH;
+        self.0.partial_store_f64s(&mut tmp[..w], self.1);
+        for (o, t) in out.iter_mut().zip(&tmp[..w]) {
+            *o = t.to_bits() as u32;
+        }
+    }
+
+    /// Status words from per-lane `u32`s.
+    #[inline(always)]
+    pub fn load(simd: S, bits: &[u32]) -> Self {
+        let mut tmp = [0.0f64; 16];
+        for (t, b) in tmp.iter_mut().zip(bits) {
+            *t = f64::from_bits(*b as u64);
+        }
+        LaneBits(simd, simd.partial_load_f64s(&tmp[..Lane::<S>::WIDTH]))
+    }
+}
+
+macro_rules! lane_binop {
+    ($tr:ident, $f:ident, $op:ident) => {
+        impl<S: Simd> $tr for Lane<S> {
+            type Output = Lane<S>;
             #[inline(always)]
-            fn $f(self, o: $t) -> $t {
-                $t(std::array::from_fn(|i| self.0[i] $op o.0[i]))
+            fn $f(self, o: Lane<S>) -> Lane<S> {
+                Lane(self.0, self.0.$op(self.1, o.1))
             }
         }
     };
 }
-lanewise!(F8, Add, add, +);
-lanewise!(F8, Sub, sub, -);
-lanewise!(F8, Mul, mul, *);
-lanewise!(F8, Div, div, /);
-lanewise!(M8, BitAnd, bitand, &);
-lanewise!(M8, BitOr, bitor, |);
-lanewise!(B8, BitOr, bitor, |);
+lane_binop!(Add, add, add_f64s);
+lane_binop!(Sub, sub, sub_f64s);
+lane_binop!(Mul, mul, mul_f64s);
+lane_binop!(Div, div, div_f64s);
 
-impl Neg for F8 {
-    type Output = F8;
+impl<S: Simd> Neg for Lane<S> {
+    type Output = Lane<S>;
     #[inline(always)]
-    fn neg(self) -> F8 {
-        F8(self.0.map(|x| -x))
+    fn neg(self) -> Lane<S> {
+        Lane(self.0, self.0.neg_f64s(self.1))
     }
 }
 
-impl Not for M8 {
-    type Output = M8;
+impl<S: Simd> BitAnd for LaneMask<S> {
+    type Output = LaneMask<S>;
     #[inline(always)]
-    fn not(self) -> M8 {
-        M8(self.0.map(|x| !x))
+    fn bitand(self, o: Self) -> Self {
+        LaneMask(self.0, self.0.and_m64s(self.1, o.1))
     }
 }
 
-#[inline(always)]
-fn mask(b: bool) -> bool {
-    b
+impl<S: Simd> BitOr for LaneMask<S> {
+    type Output = LaneMask<S>;
+    #[inline(always)]
+    fn bitor(self, o: Self) -> Self {
+        LaneMask(self.0, self.0.or_m64s(self.1, o.1))
+    }
 }
 
-impl Real for F8 {
-    type Mask = M8;
-    type Bits = B8;
+impl<S: Simd> Not for LaneMask<S> {
+    type Output = LaneMask<S>;
     #[inline(always)]
-    fn splat(x: f64) -> Self {
-        F8([x; LANES])
+    fn not(self) -> Self {
+        LaneMask(self.0, self.0.not_m64s(self.1))
+    }
+}
+
+impl<S: Simd> BitOr for LaneBits<S> {
+    type Output = LaneBits<S>;
+    #[inline(always)]
+    fn bitor(self, o: Self) -> Self {
+        LaneBits(self.0, self.0.or_f64s(self.1, o.1))
+    }
+}
+
+/// 2⁵²: for `|x| < 2⁵²`, `(|x| + 2⁵²) - 2⁵²` is `|x|` rounded to an integer.
+const TWO52: f64 = 4_503_599_627_370_496.0;
+
+impl<S: Simd> Lane<S> {
+    /// Rounds to an integer (ties to even), exact; `|x| ≥ 2⁵²` and NaN pass through.
+    #[inline(always)]
+    fn round_int(self) -> Self {
+        let s = self.0;
+        let ax = s.abs_f64s(self.1);
+        let t = s.splat_f64s(TWO52);
+        let r = s.sub_f64s(s.add_f64s(ax, t), t);
+        let small = s.less_than_f64s(ax, t);
+        let r = s.select_f64s(small, r, ax);
+        let sign = s.and_f64s(self.1, s.splat_f64s(-0.0));
+        Lane(s, s.or_f64s(r, sign))
+    }
+}
+
+impl<S: Simd> Real for Lane<S> {
+    type Mask = LaneMask<S>;
+    type Bits = LaneBits<S>;
+    #[inline(always)]
+    fn k(self, x: f64) -> Self {
+        Lane(self.0, self.0.splat_f64s(x))
+    }
+    #[inline(always)]
+    fn true_mask(self) -> Self::Mask {
+        let s = self.0;
+        LaneMask(s, s.equal_f64s(s.splat_f64s(0.0), s.splat_f64s(0.0)))
+    }
+    #[inline(always)]
+    fn zero_bits(self) -> Self::Bits {
+        LaneBits(self.0, self.0.splat_f64s(0.0))
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
-        F8(self.0.map(f64::sqrt))
+        Lane(self.0, self.0.sqrt_f64s(self.1))
     }
     #[inline(always)]
     fn abs(self) -> Self {
-        F8(self.0.map(f64::abs))
+        Lane(self.0, self.0.abs_f64s(self.1))
     }
     #[inline(always)]
     fn min(self, o: Self) -> Self {
-        F8(std::array::from_fn(|i| self.0[i].min(o.0[i])))
+        // f64::min: the smaller, or the non-NaN operand.
+        let s = self.0;
+        let take_o = s.or_m64s(s.less_than_f64s(o.1, self.1), s.not_m64s(s.equal_f64s(self.1, self.1)));
+        Lane(s, s.select_f64s(take_o, o.1, self.1))
     }
     #[inline(always)]
     fn max(self, o: Self) -> Self {
-        F8(std::array::from_fn(|i| self.0[i].max(o.0[i])))
+        let s = self.0;
+        let take_o = s.or_m64s(s.greater_than_f64s(o.1, self.1), s.not_m64s(s.equal_f64s(self.1, self.1)));
+        Lane(s, s.select_f64s(take_o, o.1, self.1))
     }
     #[inline(always)]
     fn floor(self) -> Self {
-        F8(self.0.map(f64::floor))
+        let s = self.0;
+        let r = self.round_int();
+        let over = s.greater_than_f64s(r.1, self.1);
+        Lane(s, s.select_f64s(over, s.sub_f64s(r.1, s.splat_f64s(1.0)), r.1))
     }
     #[inline(always)]
     fn ceil(self) -> Self {
-        F8(self.0.map(f64::ceil))
+        let s = self.0;
+        let r = self.round_int();
+        let under = s.less_than_f64s(r.1, self.1);
+        Lane(s, s.select_f64s(under, s.add_f64s(r.1, s.splat_f64s(1.0)), r.1))
     }
     #[inline(always)]
-    fn lt(self, o: Self) -> M8 {
-        M8(std::array::from_fn(|i| mask(self.0[i] < o.0[i])))
+    fn lt(self, o: Self) -> Self::Mask {
+        LaneMask(self.0, self.0.less_than_f64s(self.1, o.1))
     }
     #[inline(always)]
-    fn le(self, o: Self) -> M8 {
-        M8(std::array::from_fn(|i| mask(self.0[i] <= o.0[i])))
+    fn le(self, o: Self) -> Self::Mask {
+        LaneMask(self.0, self.0.less_than_or_equal_f64s(self.1, o.1))
     }
     #[inline(always)]
-    fn gt(self, o: Self) -> M8 {
-        M8(std::array::from_fn(|i| mask(self.0[i] > o.0[i])))
+    fn gt(self, o: Self) -> Self::Mask {
+        LaneMask(self.0, self.0.greater_than_f64s(self.1, o.1))
     }
     #[inline(always)]
-    fn ge(self, o: Self) -> M8 {
-        M8(std::array::from_fn(|i| mask(self.0[i] >= o.0[i])))
+    fn ge(self, o: Self) -> Self::Mask {
+        LaneMask(self.0, self.0.greater_than_or_equal_f64s(self.1, o.1))
     }
     #[inline(always)]
-    fn is_nan(self) -> M8 {
-        M8(self.0.map(|x| mask(x.is_nan())))
+    fn is_nan(self) -> Self::Mask {
+        LaneMask(self.0, self.0.not_m64s(self.0.equal_f64s(self.1, self.1)))
     }
     #[inline(always)]
-    fn is_finite(self) -> M8 {
-        M8(self.0.map(|x| mask(x.is_finite())))
+    fn is_finite(self) -> Self::Mask {
+        let s = self.0;
+        LaneMask(s, s.less_than_or_equal_f64s(s.abs_f64s(self.1), s.splat_f64s(f64::MAX)))
     }
     #[inline(always)]
-    fn select(m: M8, a: Self, b: Self) -> Self {
-        F8(std::array::from_fn(|i| if m.0[i] { a.0[i] } else { b.0[i] }))
+    fn select(m: Self::Mask, a: Self, b: Self) -> Self {
+        Lane(a.0, a.0.select_f64s(m.1, a.1, b.1))
     }
     #[inline(always)]
-    fn all_true() -> M8 {
-        M8([true; LANES])
+    fn bits_if(m: Self::Mask, bit: u32) -> Self::Bits {
+        let s = m.0;
+        LaneBits(s, s.select_f64s(m.1, s.splat_f64s(f64::from_bits(bit as u64)), s.splat_f64s(0.0)))
     }
     #[inline(always)]
-    fn no_bits() -> B8 {
-        B8([0; LANES])
+    fn select_bits(m: Self::Mask, a: Self::Bits, b: Self::Bits) -> Self::Bits {
+        LaneBits(a.0, a.0.select_f64s(m.1, a.1, b.1))
     }
-    #[inline(always)]
-    fn bits_if(m: M8, bit: u32) -> B8 {
-        B8(std::array::from_fn(|i| if m.0[i] { bit } else { 0 }))
-    }
-    #[inline(always)]
-    fn select_bits(m: M8, a: B8, b: B8) -> B8 {
-        B8(std::array::from_fn(|i| if m.0[i] { a.0[i] } else { b.0[i] }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lane_floor_ceil_min_max_match_f64_on_every_instruction_set() {
+        let xs = [-2.5, -1.0, -0.5, -0.0, 0.0, 0.3, 0.5, 1.5, 2.0, 1e17, -1e300, f64::NAN, f64::INFINITY, -7.0000001];
+        struct Check<'a>(&'a [f64]);
+        impl pulp::WithSimd for Check<'_> {
+            type Output = ();
+            #[inline(always)]
+            fn with_simd<S: Simd>(self, simd: S) {
+                let w = Lane::<S>::WIDTH;
+                for chunk in self.0.windows(w) {
+                    let a = Lane::load(simd, chunk);
+                    let b = Lane::load(simd, &chunk.iter().rev().copied().collect::<Vec<_>>());
+                    let mut out = [0.0; 16];
+                    let rev: Vec<f64> = chunk.iter().rev().copied().collect();
+                    for (f, g) in [
+                        (a.floor(), chunk.iter().map(|x| x.floor()).collect::<Vec<_>>()),
+                        (a.ceil(), chunk.iter().map(|x| x.ceil()).collect()),
+                        (a.min(b), chunk.iter().zip(&rev).map(|(x, y)| Real::min(*x, *y)).collect()),
+                        (a.max(b), chunk.iter().zip(&rev).map(|(x, y)| Real::max(*x, *y)).collect()),
+                    ] {
+                        f.store(&mut out[..w]);
+                        for (o, e) in out[..w].iter().zip(&g) {
+                            assert!(o.to_bits() == e.to_bits() || (o.is_nan() && e.is_nan()), "{o} vs {e}");
+                        }
+                    }
+                }
+            }
+        }
+        pulp::Arch::new().dispatch(Check(&xs));
+        pulp::WithSimd::with_simd(Check(&xs), pulp::Scalar::new());
     }
 }

@@ -74,21 +74,23 @@ pub fn det3<T: Real>(a: V<T>, b: V<T>, c: V<T>) -> T {
 
 /// A constant vector broadcast to every lane.
 #[inline(always)]
-pub fn splat3<T: Real>(v: V3) -> V<T> {
-    [T::splat(v[0]), T::splat(v[1]), T::splat(v[2])]
+pub fn splat3<T: Real>(proto: T, v: V3) -> V<T> {
+    [proto.k(v[0]), proto.k(v[1]), proto.k(v[2])]
 }
 
 /// Rotation matrix (row-major, MCS → FCS) of the quaternion `(w, x, y, z)`, assumed unit.
 #[inline(always)]
 pub fn quat_to_mat<T: Real>(w: T, x: T, y: T, z: T) -> [V<T>; 3] {
-    quat_to_mat_scaled(w, x, y, z, T::splat(2.0))
+    let kc = |v: f64| w.k(v);
+    quat_to_mat_scaled(w, x, y, z, kc(2.0))
 }
 
 /// Rotation matrix of a quaternion of any nonzero norm, with `s = 2 / |q|²` supplied
 /// (equals [`quat_to_mat`] for `s = 2` and a unit quaternion).
 #[inline(always)]
 pub fn quat_to_mat_scaled<T: Real>(w: T, x: T, y: T, z: T, s: T) -> [V<T>; 3] {
-    let one = T::splat(1.0);
+    let kc = |v: f64| w.k(v);
+    let one = kc(1.0);
     let (xx, yy, zz) = (x * x, y * y, z * z);
     let (xy, xz, yz) = (x * y, x * z, y * z);
     let (wx, wy, wz) = (w * x, w * y, w * z);
@@ -149,7 +151,7 @@ const ATAN_Q: [f64; 5] =
 /// `atan(t)` for `|t| ≤ 0.66`.
 #[inline(always)]
 fn atan_core<T: Real>(t: T) -> T {
-    let c = T::splat;
+    let c = |v: f64| t.k(v);
     let z = t * t;
     let p = (((c(ATAN_P[0]) * z + c(ATAN_P[1])) * z + c(ATAN_P[2])) * z + c(ATAN_P[3])) * z + c(ATAN_P[4]);
     let q = ((((z + c(ATAN_Q[0])) * z + c(ATAN_Q[1])) * z + c(ATAN_Q[2])) * z + c(ATAN_Q[3])) * z + c(ATAN_Q[4]);
@@ -160,7 +162,7 @@ fn atan_core<T: Real>(t: T) -> T {
 /// Agrees with `f64::atan2` to a few ulp.
 #[inline(always)]
 pub fn atan2<T: Real>(y: T, x: T) -> T {
-    let c = T::splat;
+    let c = |v: f64| y.k(v);
     let zero = c(0.0);
     let ax = x.abs();
     let ay = y.abs();
@@ -183,7 +185,8 @@ pub fn atan2<T: Real>(y: T, x: T) -> T {
 /// Arc cosine for `x ∈ [-1, 1]` (NaN outside), via `atan2(√((1-x)(1+x)), x)`.
 #[inline(always)]
 pub fn acos<T: Real>(x: T) -> T {
-    let one = T::splat(1.0);
+    let kc = |v: f64| x.k(v);
+    let one = kc(1.0);
     atan2(((one - x) * (one + x)).sqrt(), x)
 }
 
@@ -213,7 +216,7 @@ const PIO2_3: f64 = 5.390_302_858_158_119e-15;
 /// see angles of a few turns).
 #[inline(always)]
 pub fn sincos<T: Real>(x: T) -> (T, T) {
-    let c = T::splat;
+    let c = |v: f64| x.k(v);
     let k = (x * c(2.0 / PI) + c(0.5)).floor();
     let r = ((x - k * c(PIO2_1)) - k * c(PIO2_2)) - k * c(PIO2_3);
     let z = r * r;
@@ -236,7 +239,7 @@ pub fn sincos<T: Real>(x: T) -> (T, T) {
 /// Wraps an angle into (-π, π].
 #[inline(always)]
 pub fn wrap_angle<T: Real>(a: T) -> T {
-    let c = T::splat;
+    let c = |v: f64| a.k(v);
     let r = a - c(TAU) * ((a - c(PI)) * c(1.0 / TAU)).ceil();
     // The reciprocal's rounding can leave -π (or just above π) at the edges.
     let r = T::select(r.le(c(-PI)), r + c(TAU), r);
