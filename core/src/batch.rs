@@ -24,8 +24,8 @@
 
 use crate::fk::{TrackParams, fk_branch, position_raw, track_raw};
 use crate::geometry::Geometry;
-use crate::interference::check_raw;
-use crate::jacobian::jacobian_raw;
+use crate::interference::check_lanes;
+use crate::jacobian::jacobian_lanes;
 use crate::lanes::{Lane, LaneBits, Real};
 use crate::status::Status;
 use faer::{MatMut, MatRef};
@@ -464,34 +464,55 @@ impl RowKernel<INPUT_COLS, POSE_COLS, POSE_COLS> for TrackKernel<'_> {
 }
 
 struct JacobianKernel<'a>(&'a Geometry);
+impl JacobianKernel<'_> {
+    #[inline(always)]
+    fn pack<T: Real>(&self, x: &[T; 7]) -> ([T; JACOBIAN_COLS], T::Bits) {
+        let r = jacobian_lanes(self.0, x, self.0.d().sigma);
+        let o = std::array::from_fn(|k| match k {
+            0..36 => r.j[k],
+            36 => r.det_jdir,
+            37 => r.det_d,
+            38 => r.det_b,
+            39 => r.cond_jdir,
+            _ => r.cond_orient,
+        });
+        (o, r.status)
+    }
+}
 impl RowKernel<POSE_COLS, 0, JACOBIAN_COLS> for JacobianKernel<'_> {
     #[inline(always)]
     fn row(&self, x: &[f64; 7], _: &[f64; 0]) -> ([f64; JACOBIAN_COLS], Status) {
-        let r = jacobian_raw(self.0, x, self.0.d().sigma);
-        let mut o = [0.0; JACOBIAN_COLS];
-        o[..36].copy_from_slice(&r.j);
-        o[36] = r.det_jdir;
-        o[37] = r.det_d;
-        o[38] = r.det_b;
-        o[39] = r.cond_jdir;
-        o[40] = r.cond_orient;
-        (o, r.status)
+        let (o, st) = self.pack(x);
+        (o, Status(st))
+    }
+    #[inline(always)]
+    fn row_simd<S: Simd>(&self, _: S, x: &[Lane<S>; 7], _: &[Lane<S>; 0]) -> ([Lane<S>; JACOBIAN_COLS], LaneBits<S>) {
+        self.pack(x)
     }
 }
 
 struct CheckKernel<'a>(&'a Geometry);
+impl CheckKernel<'_> {
+    #[inline(always)]
+    fn pack<T: Real>(&self, x: &[T; 7]) -> ([T; CHECK_COLS], T::Bits) {
+        let (v, angle_ok, distance_ok, st) = check_lanes(self.0, x, self.0.d().sigma);
+        let (one, zero) = (x[0].k(1.0), x[0].k(0.0));
+        let o = std::array::from_fn(|k| match k {
+            0..15 => v[k / 3][k % 3],
+            15 => T::select(angle_ok, one, zero),
+            _ => T::select(distance_ok, one, zero),
+        });
+        (o, st)
+    }
+}
 impl RowKernel<POSE_COLS, 0, CHECK_COLS> for CheckKernel<'_> {
     #[inline(always)]
     fn row(&self, x: &[f64; 7], _: &[f64; 0]) -> ([f64; CHECK_COLS], Status) {
-        let r = check_raw(self.0, x, self.0.d().sigma);
-        let mut o = [0.0; CHECK_COLS];
-        o[0..3].copy_from_slice(&r.theta1);
-        o[3..6].copy_from_slice(&r.theta2);
-        o[6..9].copy_from_slice(&r.dz);
-        o[9..12].copy_from_slice(&r.ds);
-        o[12..15].copy_from_slice(&r.dzs);
-        o[15] = r.angle_ok as u8 as f64;
-        o[16] = r.distance_ok as u8 as f64;
-        (o, r.status)
+        let (o, st) = self.pack(x);
+        (o, Status(st))
+    }
+    #[inline(always)]
+    fn row_simd<S: Simd>(&self, _: S, x: &[Lane<S>; 7], _: &[Lane<S>; 0]) -> ([Lane<S>; CHECK_COLS], LaneBits<S>) {
+        self.pack(x)
     }
 }

@@ -2,7 +2,7 @@
 
 use crate::geometry::{Derived, Geometry};
 use crate::lanes::Real;
-use crate::math::{self, V, V3, atan2, cross, dot, sel};
+use crate::math::{self, V, V3, atan2, cross, dot};
 use crate::pose::{Inputs, Pose, QUAT_NORM_TOL};
 use crate::status::Status;
 
@@ -10,28 +10,30 @@ use crate::status::Status;
 /// unit-row matrices) below which a pose is flagged singular.
 pub const SINGULAR_EPS: f64 = 1e-9;
 
-/// One limb's frame and IK at a pose (model.md §3, §4); every field is NaN-propagating.
+/// One limb's frame and IK at a pose (model.md §3, §4), per lane; NaN-propagating.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct LimbIk {
+pub(crate) struct LimbIk<T: Real> {
     /// `ρ_i = |p - q_i|`.
-    pub rho: f64,
+    pub rho: T,
     /// Limb axis `u_i`.
-    pub u: V3,
-    /// U-joint frame `e1_i`, `e2_i`.
-    pub e1: V3,
-    pub e2: V3,
+    pub u: V<T>,
+    /// U-joint frame axis `e1_i`.
+    pub e1: V<T>,
     /// `|a_i × u_i|`.
-    pub ua_cross: f64,
+    pub ua_cross: T,
     /// `v_i = R v_i'`.
-    pub v: V3,
+    pub v: V<T>,
     /// Absolute rotary angle `ψ_i` (NaN when unreachable).
-    pub psi: f64,
+    pub psi: T,
+    /// `cos ψ_i`, `sin ψ_i`.
+    pub cos_psi: T,
+    pub sin_psi: T,
     /// R1 axis `w_i` (NaN when unreachable).
-    pub w: V3,
+    pub w: V<T>,
     /// `b_i = -v_i·(u_i × w_i) = σ_i √(r² - C²)`.
-    pub b: f64,
+    pub b: T,
     /// Whether `|C| ≤ r`.
-    pub reachable: bool,
+    pub reachable: T::Mask,
 }
 
 /// The limb frame `(u, e1, e2)` at position `p` (model.md §3) and `|a × u|`.
@@ -61,55 +63,64 @@ pub(crate) fn r1_axis<T: Real>(d: &Derived, u: V<T>, e1: V<T>, e2: V<T>, cos_psi
 
 /// IK of limb `i` at position `p` and orientation `r` (row-major) with the geometry's mode.
 #[inline(always)]
-pub(crate) fn limb_ik(d: &Derived, i: usize, p: V3, r: &[V3; 3]) -> LimbIk {
+pub(crate) fn limb_ik(d: &Derived, i: usize, p: V3, r: &[V3; 3]) -> LimbIk<f64> {
     limb_ik_mode(d, i, p, r, d.sigma[i])
 }
 
-/// IK of limb `i` with working mode `sigma` (±1): `ψ = atan2(B, A) + σ acos(C / r)`.
-/// `cos ψ` and `sin ψ` are formed algebraically (no trigonometric call).
+/// IK of limb `i` with working mode `sigma` (±1), with the full frame:
+/// `ψ = atan2(B, A) + σ acos(C / r)` evaluated as `atan2(BC + σAS, AC - σBS)`, and `cos ψ`,
+/// `sin ψ` formed algebraically (no trigonometric call).
 #[inline(always)]
-pub(crate) fn limb_ik_mode(d: &Derived, i: usize, p: V3, r: &[V3; 3], sigma: f64) -> LimbIk {
+pub(crate) fn limb_ik_mode<T: Real>(d: &Derived, i: usize, p: V<T>, r: &[V<T>; 3], sigma: f64) -> LimbIk<T> {
+    let c0 = |v: f64| p[0].k(v);
     let (rho, u, e1, e2, ua_cross) = limb_frame(d, i, p);
-    let v = math::mat_vec(r, d.vp[i]);
-    let a = d.s_a1 * dot(e1, v);
-    let b = d.s_a1 * dot(e2, v);
-    let c = d.c_a2 - d.c_a1 * dot(u, v);
+    let v = math::mat_vec(r, math::splat3(p[0], d.vp[i]));
+    let a = c0(d.s_a1) * dot(e1, v);
+    let b = c0(d.s_a1) * dot(e2, v);
+    let c = c0(d.c_a2) - c0(d.c_a1) * dot(u, v);
     let r2 = a * a + b * b;
     let rr = r2.sqrt();
-    let reachable = (c.abs() <= rr) & (r2 > 0.0);
-    let s = (r2 - c * c).max(0.0).sqrt(); // r sin(acos(C/r))
-    let nan = f64::NAN;
-    let s = sel(reachable, s, nan);
+    let reachable = c.abs().le(rr) & r2.gt(c0(0.0));
+    let s = (r2 - c * c).max(c0(0.0)).sqrt(); // r sin(acos(C/r))
+    let s = T::select(reachable, s, c0(f64::NAN));
     // cos(θ0 + σγ), sin(θ0 + σγ) with cos θ0 = A/r, sin θ0 = B/r, cos γ = C/r, sin γ = S/r.
-    let yn = b * c + sigma * a * s;
-    let xn = a * c - sigma * b * s;
+    let sg = c0(sigma);
+    let yn = b * c + sg * a * s;
+    let xn = a * c - sg * b * s;
     let psi = atan2(yn, xn);
-    let inv_r2 = 1.0 / r2;
+    let inv_r2 = c0(1.0) / r2;
     let cos_psi = xn * inv_r2;
     let sin_psi = yn * inv_r2;
     let w = r1_axis(d, u, e1, e2, cos_psi, sin_psi);
-    LimbIk { rho, u, e1, e2, ua_cross, v, psi, w, b: sigma * s, reachable }
+    LimbIk { rho, u, e1, ua_cross, v, psi, cos_psi, sin_psi, w, b: sg * s, reachable }
 }
 
 /// Full IK of all three limbs at a pose (frames, axes, `b_i`) with the IK status flags, for
-/// the Jacobian and interference kernels: `(limbs, R, status, valid)`.
+/// the Jacobian and interference kernels: `(limbs, R, status bits, valid)`.
 #[inline(always)]
-pub(crate) fn ik_full(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> ([LimbIk; 3], [V3; 3], Status, bool) {
+pub(crate) fn ik_full<T: Real>(
+    g: &Geometry,
+    x: &[T; 7],
+    sigma: [f64; 3],
+) -> ([LimbIk<T>; 3], [V<T>; 3], T::Bits, T::Mask) {
     let d = g.d();
     let gp = g.params();
+    let c = |v: f64| x[0].k(v);
     let (r, valid) = pose_matrix(x);
     let p = [x[0], x[1], x[2]];
     let limbs = [0, 1, 2].map(|i| limb_ik_mode(d, i, p, &r, sigma[i]));
-    let mut st = Status::OK;
+    let mut st = x[0].zero_bits();
     for (i, k) in limbs.iter().enumerate() {
-        let li = k.rho - d.l0[i];
-        let ph = math::wrap_angle(k.psi - d.psi_home[i]);
-        st.set_if(!(li >= gp.l_min && li <= gp.l_max), Status::OUT_OF_STROKE);
-        st.set_if(k.reachable & !(ph >= gp.phi_min && ph <= gp.phi_max), Status::ANGLE_OUT_OF_RANGE);
-        st.set_if(!k.reachable, Status::UNREACHABLE);
-        st.set_if(!(k.ua_cross >= SINGULAR_EPS), Status::U_JOINT_SINGULAR);
-        st.set_if(k.reachable & (k.b.abs() < SINGULAR_EPS), Status::INVERSE_SINGULAR);
-        st.set_if(!(k.rho > 0.0), Status::POSITION_SINGULAR);
+        let li = k.rho - c(d.l0[i]);
+        let ph = math::wrap_angle(k.psi - c(d.psi_home[i]));
+        let stroke_ok = li.ge(c(gp.l_min)) & li.le(c(gp.l_max));
+        let range_ok = ph.ge(c(gp.phi_min)) & ph.le(c(gp.phi_max));
+        st = st | T::bits_if(!stroke_ok, Status::OUT_OF_STROKE.0);
+        st = st | T::bits_if(k.reachable & !range_ok, Status::ANGLE_OUT_OF_RANGE.0);
+        st = st | T::bits_if(!k.reachable, Status::UNREACHABLE.0);
+        st = st | T::bits_if(!k.ua_cross.ge(c(SINGULAR_EPS)), Status::U_JOINT_SINGULAR.0);
+        st = st | T::bits_if(k.reachable & k.b.abs().lt(c(SINGULAR_EPS)), Status::INVERSE_SINGULAR.0);
+        st = st | T::bits_if(!k.rho.gt(c(0.0)), Status::POSITION_SINGULAR.0);
     }
     (limbs, r, st, valid)
 }

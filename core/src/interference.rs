@@ -2,7 +2,8 @@
 
 use crate::geometry::Geometry;
 use crate::ik::ik_full;
-use crate::math::{self, angle_about, segment_distance, sel};
+use crate::lanes::Real;
+use crate::math::{self, angle_about, segment_distance};
 use crate::pose::Pose;
 use crate::status::Status;
 
@@ -27,32 +28,38 @@ pub struct Interference {
     pub status: Status,
 }
 
-/// The interference kernel (branch-free).
+/// Raw interference output per lane: `(θ1, θ2, Dz, Ds, Dzs, angle_ok, distance_ok, status)`.
+pub(crate) type CheckLanes<T> = ([[T; 3]; 5], <T as Real>::Mask, <T as Real>::Mask, <T as Real>::Bits);
+
+/// The interference kernel (branch-free, lane-generic).
 #[inline(always)]
-pub(crate) fn check_raw(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> Interference {
+pub(crate) fn check_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> CheckLanes<T> {
     let d = g.d();
     let gp = g.params();
+    let c = |v: f64| x[0].k(v);
+    let zero = c(0.0);
     let (limbs, r, ik_status, valid) = ik_full(g, x, sigma);
     let p = [x[0], x[1], x[2]];
     let n = [r[0][2], r[1][2], r[2][2]];
-    let mut theta1 = [0.0; 3];
-    let mut theta2 = [0.0; 3];
-    let mut l2 = [[[0.0; 3]; 2]; 3];
-    let mut l3 = [[[0.0; 3]; 2]; 3];
-    let mut angle_ok = true;
+    let mut theta1 = [zero; 3];
+    let mut theta2 = [zero; 3];
+    let mut l2 = [[[zero; 3]; 2]; 3];
+    let mut l3 = [[[zero; 3]; 2]; 3];
+    let mut angle_ok = x[0].true_mask();
     for i in 0..3 {
         let k = &limbs[i];
         theta1[i] = angle_about(k.u, k.v, k.w);
         theta2[i] = angle_about(k.w, n, k.v);
-        angle_ok &= theta1[i] > gp.theta1_min && theta1[i] < gp.theta1_max;
-        angle_ok &= theta2[i] > gp.theta2_min && theta2[i] < gp.theta2_max;
-        l2[i] = [d.q[i], math::sub(p, math::scale(gp.d_tip, k.u))];
-        l3[i] = [math::add(p, math::scale(gp.r1, k.w)), math::add(p, math::scale(gp.r2, k.v))];
+        angle_ok = angle_ok & theta1[i].gt(c(gp.theta1_min)) & theta1[i].lt(c(gp.theta1_max));
+        angle_ok = angle_ok & theta2[i].gt(c(gp.theta2_min)) & theta2[i].lt(c(gp.theta2_max));
+        l2[i] = [math::splat3(x[0], d.q[i]), math::sub(p, math::scale(c(gp.d_tip), k.u))];
+        l3[i] = [math::add(p, math::scale(c(gp.r1), k.w)), math::add(p, math::scale(c(gp.r2), k.v))];
     }
-    let mut dz = [0.0; 3];
-    let mut ds = [0.0; 3];
-    let mut dzs = [0.0; 3];
-    let mut distance_ok = true;
+    let mut dz = [zero; 3];
+    let mut ds = [zero; 3];
+    let mut dzs = [zero; 3];
+    let mut distance_ok = x[0].true_mask();
+    let a = c(gp.a);
     for (k, (i, j)) in [(0usize, 1usize), (1, 2), (2, 0)].into_iter().enumerate() {
         dz[k] = segment_distance(l2[i][0], l2[i][1], l2[j][0], l2[j][1]);
         ds[k] = segment_distance(l3[i][0], l3[i][1], l3[j][0], l3[j][1]);
@@ -60,22 +67,20 @@ pub(crate) fn check_raw(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> Interfer
         let c2 = segment_distance(l2[j][0], l2[j][1], l3[i][0], l3[i][1]);
         dzs[k] = c1.min(c2);
         // NaN-aware: a NaN distance (unreachable limb) is not "ok".
-        distance_ok &= dz[k] > gp.a && ds[k] > gp.a && c1 > gp.a && c2 > gp.a;
+        distance_ok = distance_ok & dz[k].gt(a) & ds[k].gt(a) & c1.gt(a) & c2.gt(a);
     }
-    let mut st = ik_status;
-    st.set_if(!(angle_ok && distance_ok), Status::INTERFERENCE);
-    let nan = f64::NAN;
-    let m = |a: [f64; 3]| a.map(|v| sel(valid, v, nan));
-    Interference {
-        theta1: m(theta1),
-        theta2: m(theta2),
-        dz: m(dz),
-        ds: m(ds),
-        dzs: m(dzs),
-        angle_ok: valid & angle_ok,
-        distance_ok: valid & distance_ok,
-        status: if valid { st } else { Status::INVALID_INPUT },
-    }
+    let st = ik_status | T::bits_if(!(angle_ok & distance_ok), Status::INTERFERENCE.0);
+    let nan = c(f64::NAN);
+    let m = |v: [T; 3]| v.map(|e| T::select(valid, e, nan));
+    let status = T::select_bits(valid, st, T::bits_if(valid | !valid, Status::INVALID_INPUT.0));
+    ([m(theta1), m(theta2), m(dz), m(ds), m(dzs)], valid & angle_ok, valid & distance_ok, status)
+}
+
+/// The interference kernel for one pose.
+#[inline(always)]
+pub(crate) fn check_raw(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> Interference {
+    let ([theta1, theta2, dz, ds, dzs], angle_ok, distance_ok, status) = check_lanes::<f64>(g, x, sigma);
+    Interference { theta1, theta2, dz, ds, dzs, angle_ok, distance_ok, status: Status(status) }
 }
 
 impl Geometry {
@@ -88,6 +93,12 @@ impl Geometry {
     /// assert!((c.theta2[0] - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
     /// ```
     pub fn check(&self, pose: &Pose) -> Interference {
-        check_raw(self, &pose.to_array(), self.d().sigma)
+        self.check_array(&pose.to_array())
+    }
+
+    /// [`Geometry::check`] of a raw `[x, y, z, qw, qx, qy, qz]` array (validated here); the
+    /// batch kernel's exact per-pose counterpart.
+    pub fn check_array(&self, pose: &[f64; 7]) -> Interference {
+        check_raw(self, pose, self.d().sigma)
     }
 }

@@ -2,7 +2,8 @@
 
 use crate::geometry::{Derived, Geometry};
 use crate::ik::{LimbIk, SINGULAR_EPS, ik_full};
-use crate::math::{self, V3, cross, dot, sel};
+use crate::lanes::Real;
+use crate::math::{self, V, cross, dot};
 use crate::pose::Pose;
 use crate::status::Status;
 use nalgebra::Matrix6;
@@ -10,99 +11,101 @@ use nalgebra::Matrix6;
 /// `gᵢ = vᵢᵀ ∂wᵢ/∂p` at fixed `ψᵢ` (row 3+i of `A`, first block), by vector–Jacobian
 /// products of `u = d/ρ`, `e1 = (a×u)/|a×u|`, `e2 = u×e1`.
 #[inline(always)]
-pub(crate) fn grad_w_dot_v(d: &Derived, i: usize, k: &LimbIk, cos_psi: f64, sin_psi: f64) -> V3 {
-    let (u, e1, rho) = (k.u, k.e1, k.rho);
-    let ut = |y: V3| math::scale(1.0 / rho, math::sub(y, math::scale(dot(u, y), u)));
-    let e1t = |y: V3| {
+pub(crate) fn grad_w_dot_v<T: Real>(d: &Derived, i: usize, k: &LimbIk<T>) -> V<T> {
+    let c = |v: f64| k.rho.k(v);
+    let (u, e1) = (k.u, k.e1);
+    let inv_rho = c(1.0) / k.rho;
+    let inv_cn = c(1.0) / k.ua_cross;
+    let ua = math::splat3(k.rho, d.ua[i]);
+    let ut = |y: V<T>| math::scale(inv_rho, math::sub(y, math::scale(dot(u, y), u)));
+    let e1t = |y: V<T>| {
         let yp = math::sub(y, math::scale(dot(e1, y), e1));
-        ut(math::scale(1.0 / k.ua_cross, cross(yp, d.ua[i])))
+        ut(math::scale(inv_cn, cross(yp, ua)))
     };
     let v = k.v;
     let gu = ut(v);
     let g1 = e1t(v);
     let g2 = math::sub(e1t(cross(v, u)), ut(cross(v, e1)));
-    let (a, b) = (d.s_a1 * cos_psi, d.s_a1 * sin_psi);
-    [
-        d.c_a1 * gu[0] + a * g1[0] + b * g2[0],
-        d.c_a1 * gu[1] + a * g1[1] + b * g2[1],
-        d.c_a1 * gu[2] + a * g1[2] + b * g2[2],
-    ]
+    let (a, b, c1) = (c(d.s_a1) * k.cos_psi, c(d.s_a1) * k.sin_psi, c(d.c_a1));
+    [c1 * gu[0] + a * g1[0] + b * g2[0], c1 * gu[1] + a * g1[1] + b * g2[1], c1 * gu[2] + a * g1[2] + b * g2[2]]
 }
 
 /// Largest eigenvalue of a symmetric 3×3 matrix (closed form, branch-free).
 #[inline(always)]
-fn sym3_max_eig(s: [V3; 3]) -> f64 {
+fn sym3_max_eig<T: Real>(s: [V<T>; 3]) -> T {
+    let k = |v: f64| s[0][0].k(v);
     let p1 = s[0][1] * s[0][1] + s[0][2] * s[0][2] + s[1][2] * s[1][2];
-    let q = (s[0][0] + s[1][1] + s[2][2]) / 3.0;
+    let q = (s[0][0] + s[1][1] + s[2][2]) * k(1.0 / 3.0);
     let (a, b, c) = (s[0][0] - q, s[1][1] - q, s[2][2] - q);
-    let p2 = a * a + b * b + c * c + 2.0 * p1;
-    let p = (p2 / 6.0).sqrt();
-    let ip = sel(p > 0.0, 1.0 / p, 0.0);
+    let p2 = a * a + b * b + c * c + k(2.0) * p1;
+    let p = (p2 * k(1.0 / 6.0)).sqrt();
+    let pos = p.gt(k(0.0));
+    let ip = T::select(pos, k(1.0) / p, k(0.0));
     let m = [
         [a * ip, s[0][1] * ip, s[0][2] * ip],
         [s[0][1] * ip, b * ip, s[1][2] * ip],
         [s[0][2] * ip, s[1][2] * ip, c * ip],
     ];
-    let r = (0.5 * math::det3(m[0], m[1], m[2])).clamp(-1.0, 1.0);
-    let (_, cphi) = math::sincos(math::acos(r) / 3.0);
-    sel(p > 0.0, q + 2.0 * p * cphi, q)
+    let r = (k(0.5) * math::det3(m[0], m[1], m[2])).max(k(-1.0)).min(k(1.0));
+    let (_, cphi) = math::sincos(math::acos(r) * k(1.0 / 3.0));
+    T::select(pos, q + k(2.0) * p * cphi, q)
 }
 
 /// Largest singular value of the matrix with rows `m`.
 #[inline(always)]
-fn sigma_max(m: &[V3; 3]) -> f64 {
+fn sigma_max<T: Real>(m: &[V<T>; 3]) -> T {
     let g = [
         [dot(m[0], m[0]), dot(m[0], m[1]), dot(m[0], m[2])],
         [dot(m[1], m[0]), dot(m[1], m[1]), dot(m[1], m[2])],
         [dot(m[2], m[0]), dot(m[2], m[1]), dot(m[2], m[2])],
     ];
-    sym3_max_eig(g).max(0.0).sqrt()
+    sym3_max_eig(g).max(m[0][0].k(0.0)).sqrt()
 }
 
 /// 2-norm condition number `σ_max/σ_min = σ_max(M) σ_max(adj M) / |det M|` of the 3×3
 /// matrix with rows `m` (accurate even when M is nearly singular; ∞ when singular).
 #[inline(always)]
-pub(crate) fn cond3(m: &[V3; 3]) -> f64 {
+pub(crate) fn cond3<T: Real>(m: &[V<T>; 3]) -> T {
     let cof = [cross(m[1], m[2]), cross(m[2], m[0]), cross(m[0], m[1])];
     let det = dot(m[0], cof[0]);
     sigma_max(m) * sigma_max(&cof) / det.abs()
 }
 
-/// Raw output of the Jacobian kernel for one pose.
+/// Raw output of the Jacobian kernel, per lane.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct JacobianRaw {
+pub(crate) struct JacobianRaw<T: Real> {
     /// `J = A⁻¹B`, row-major.
-    pub j: [f64; 36],
+    pub j: [T; 36],
     /// `J⁻¹ = B⁻¹A`, row-major.
-    pub j_inv: [f64; 36],
+    pub j_inv: [T; 36],
     /// `A`, row-major.
-    pub a: [f64; 36],
+    pub a: [T; 36],
     /// Diagonal of `B`.
-    pub b: [f64; 6],
-    pub det_jdir: f64,
-    pub det_d: f64,
-    pub det_b: f64,
-    pub cond_jdir: f64,
-    pub cond_orient: f64,
-    pub status: Status,
+    pub b: [T; 6],
+    pub det_jdir: T,
+    pub det_d: T,
+    pub det_b: T,
+    pub cond_jdir: T,
+    pub cond_orient: T,
+    pub status: T::Bits,
 }
 
-/// The Jacobian kernel (branch-free): A, B, J, J⁻¹, determinants and condition numbers.
+/// The Jacobian kernel (branch-free, lane-generic): A, B, J, J⁻¹, determinants, condition
+/// numbers.
 #[inline(always)]
-pub(crate) fn jacobian_raw(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> JacobianRaw {
+pub(crate) fn jacobian_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> JacobianRaw<T> {
     let d = g.d();
+    let c = |v: f64| x[0].k(v);
+    let zero = c(0.0);
     let (limbs, _, ik_status, valid) = ik_full(g, x, sigma);
-    let mut jdir = [[0.0; 3]; 3];
-    let mut gm = [[0.0; 3]; 3];
-    let mut dm = [[0.0; 3]; 3];
-    let mut b = [0.0; 3];
+    let mut jdir = [[zero; 3]; 3];
+    let mut gm = [[zero; 3]; 3];
+    let mut dm = [[zero; 3]; 3];
+    let mut b = [zero; 3];
     for i in 0..3 {
         let k = &limbs[i];
-        // cos ψ, sin ψ recovered from w: w = c_a1 u + s_a1 (cos ψ e1 + sin ψ e2).
-        let cpsi = dot(k.w, k.e1) / d.s_a1;
-        let spsi = dot(k.w, k.e2) / d.s_a1;
         jdir[i] = k.u;
-        gm[i] = grad_w_dot_v(d, i, k, cpsi, spsi);
+        gm[i] = grad_w_dot_v(d, i, k);
         dm[i] = cross(k.v, k.w);
         b[i] = k.b;
     }
@@ -112,9 +115,9 @@ pub(crate) fn jacobian_raw(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> Jacob
     let det_d = dot(dm[0], cof_d[0]);
     let det_b = b[0] * b[1] * b[2];
     // Inverses: M⁻¹[r][c] = cof[c][r] / det.
-    let inv = |cof: &[V3; 3], det: f64| {
-        let k = 1.0 / det;
-        let mut m = [[0.0; 3]; 3];
+    let inv = |cof: &[V<T>; 3], det: T| {
+        let k = c(1.0) / det;
+        let mut m = [[zero; 3]; 3];
         for rr in 0..3 {
             for cc in 0..3 {
                 m[rr][cc] = cof[cc][rr] * k;
@@ -125,61 +128,61 @@ pub(crate) fn jacobian_raw(g: &Geometry, x: &[f64; 7], sigma: [f64; 3]) -> Jacob
     let jinv3 = inv(&cof_j, det_jdir);
     let dinv = inv(&cof_d, det_d);
     // Lower-left block: -D⁻¹ G Jdir⁻¹.
-    let mut gj = [[0.0; 3]; 3];
+    let mut gj = [[zero; 3]; 3];
     for rr in 0..3 {
         for cc in 0..3 {
             gj[rr][cc] = gm[rr][0] * jinv3[0][cc] + gm[rr][1] * jinv3[1][cc] + gm[rr][2] * jinv3[2][cc];
         }
     }
-    let mut j = [0.0; 36];
-    let mut j_inv = [0.0; 36];
-    let mut a = [0.0; 36];
+    let ib = [c(1.0) / b[0], c(1.0) / b[1], c(1.0) / b[2]];
+    let mut j = [zero; 36];
+    let mut j_inv = [zero; 36];
+    let mut a = [zero; 36];
     for rr in 0..3 {
         for cc in 0..3 {
             j[rr * 6 + cc] = jinv3[rr][cc];
-            j[rr * 6 + 3 + cc] = 0.0;
-            let ll = -(dinv[rr][0] * gj[0][cc] + dinv[rr][1] * gj[1][cc] + dinv[rr][2] * gj[2][cc]);
-            j[(3 + rr) * 6 + cc] = ll;
+            j[(3 + rr) * 6 + cc] = -(dinv[rr][0] * gj[0][cc] + dinv[rr][1] * gj[1][cc] + dinv[rr][2] * gj[2][cc]);
             j[(3 + rr) * 6 + 3 + cc] = dinv[rr][cc] * b[cc];
             a[rr * 6 + cc] = jdir[rr][cc];
-            a[rr * 6 + 3 + cc] = 0.0;
             a[(3 + rr) * 6 + cc] = gm[rr][cc];
             a[(3 + rr) * 6 + 3 + cc] = dm[rr][cc];
-            let ib = 1.0 / b[rr];
             j_inv[rr * 6 + cc] = jdir[rr][cc];
-            j_inv[rr * 6 + 3 + cc] = 0.0;
-            j_inv[(3 + rr) * 6 + cc] = gm[rr][cc] * ib;
-            j_inv[(3 + rr) * 6 + 3 + cc] = dm[rr][cc] * ib;
+            j_inv[(3 + rr) * 6 + cc] = gm[rr][cc] * ib[rr];
+            j_inv[(3 + rr) * 6 + 3 + cc] = dm[rr][cc] * ib[rr];
         }
     }
     let cond_jdir = cond3(&jdir);
-    let scaled = [math::scale(1.0 / b[0], dm[0]), math::scale(1.0 / b[1], dm[1]), math::scale(1.0 / b[2], dm[2])];
+    let scaled = [math::scale(ib[0], dm[0]), math::scale(ib[1], dm[1]), math::scale(ib[2], dm[2])];
     let cond_orient = cond3(&scaled);
+    let eps = c(SINGULAR_EPS);
+    let jdir_ok = det_jdir.abs().ge(eps);
+    let d_ok = det_d.abs().ge(eps);
     let mut st = ik_status;
-    st.set_if(!(det_jdir.abs() >= SINGULAR_EPS), Status::POSITION_SINGULAR);
-    st.set_if(!(det_d.abs() >= SINGULAR_EPS), Status::ORIENTATION_SINGULAR);
+    st = st | T::bits_if(!jdir_ok, Status::POSITION_SINGULAR.0);
+    st = st | T::bits_if(!d_ok, Status::ORIENTATION_SINGULAR.0);
     // J is written only where A is regular; J⁻¹ only where B is regular too.
-    let a_ok = valid & (det_jdir.abs() >= SINGULAR_EPS) & (det_d.abs() >= SINGULAR_EPS);
-    let b_ok =
-        valid & (det_b.abs() >= SINGULAR_EPS * SINGULAR_EPS * SINGULAR_EPS) & !st.intersects(Status::UNREACHABLE);
-    let nan = f64::NAN;
+    let reachable = limbs[0].reachable & limbs[1].reachable & limbs[2].reachable;
+    let a_ok = valid & jdir_ok & d_ok;
+    let b_ok = valid & det_b.abs().ge(c(SINGULAR_EPS * SINGULAR_EPS * SINGULAR_EPS)) & reachable;
+    let nan = c(f64::NAN);
     for k in 0..36 {
-        j[k] = sel(a_ok, j[k], nan);
-        j_inv[k] = sel(b_ok, j_inv[k], nan);
-        a[k] = sel(valid, a[k], nan);
+        j[k] = T::select(a_ok, j[k], nan);
+        j_inv[k] = T::select(b_ok, j_inv[k], nan);
+        a[k] = T::select(valid, a[k], nan);
     }
-    let bd = [1.0, 1.0, 1.0, b[0], b[1], b[2]].map(|x| sel(valid, x, nan));
-    let status = if valid { st } else { Status::INVALID_INPUT };
+    let one = c(1.0);
+    let bd = [one, one, one, b[0], b[1], b[2]].map(|v| T::select(valid, v, nan));
+    let status = T::select_bits(valid, st, T::bits_if(valid | !valid, Status::INVALID_INPUT.0));
     JacobianRaw {
         j,
         j_inv,
         a,
         b: bd,
-        det_jdir: sel(valid, det_jdir, nan),
-        det_d: sel(valid, det_d, nan),
-        det_b: sel(valid, det_b, nan),
-        cond_jdir: sel(valid, cond_jdir, nan),
-        cond_orient: sel(valid, cond_orient, nan),
+        det_jdir: T::select(valid, det_jdir, nan),
+        det_d: T::select(valid, det_d, nan),
+        det_b: T::select(valid, det_b, nan),
+        cond_jdir: T::select(valid, cond_jdir, nan),
+        cond_orient: T::select(valid, cond_orient, nan),
         status,
     }
 }
@@ -220,7 +223,14 @@ impl Geometry {
     /// assert!((j * ji - nalgebra::Matrix6::identity()).norm() < 1e-12);
     /// ```
     pub fn jacobian(&self, pose: &Pose) -> JacobianInfo {
-        let raw = jacobian_raw(self, &pose.to_array(), self.d().sigma);
+        self.jacobian_array(&pose.to_array())
+    }
+
+    /// [`Geometry::jacobian`] of a raw `[x, y, z, qw, qx, qy, qz]` array (validated here: NaN,
+    /// infinities and non-unit quaternions give `invalid_input`); the batch kernel's exact
+    /// per-pose counterpart.
+    pub fn jacobian_array(&self, pose: &[f64; 7]) -> JacobianInfo {
+        let raw = jacobian_lanes::<f64>(self, pose, self.d().sigma);
         let m = |x: &[f64; 36]| Matrix6::from_row_slice(x);
         let ok = |x: &[f64; 36]| x.iter().all(|v| v.is_finite()).then(|| m(x));
         JacobianInfo {
@@ -233,7 +243,7 @@ impl Geometry {
             det_b: raw.det_b,
             cond_jdir: raw.cond_jdir,
             cond_orient: raw.cond_orient,
-            status: raw.status,
+            status: Status(raw.status),
         }
     }
 }

@@ -258,27 +258,31 @@ pub fn angle_about<T: Real>(x: V<T>, y: V<T>, k: V<T>) -> T {
 /// Minimum distance between the segments `[p0, p1]` and `[q0, q1]`, branch-free (clamped
 /// closest-point parameters; degenerate segments handled by the clamps).
 #[inline(always)]
-pub fn segment_distance(p0: V3, p1: V3, q0: V3, q1: V3) -> f64 {
+pub fn segment_distance<T: Real>(p0: V<T>, p1: V<T>, q0: V<T>, q1: V<T>) -> T {
+    let c = |v: f64| p0[0].k(v);
+    let (zero, one) = (c(0.0), c(1.0));
+    let clamp01 = |x: T| x.max(zero).min(one);
     let d1 = sub(p1, p0);
     let d2 = sub(q1, q0);
     let r = sub(p0, q0);
     let a = dot(d1, d1);
     let e = dot(d2, d2);
     let f = dot(d2, r);
-    let c = dot(d1, r);
+    let cc = dot(d1, r);
     let b = dot(d1, d2);
     let denom = a * e - b * b;
-    let eps = 1e-12 * (a * e).max(1e-300);
+    let eps = c(1e-12) * (a * e).max(c(1e-300));
     // s on the infinite lines (0 for parallel segments), clamped.
-    let s_raw = sel(denom > eps, (b * f - c * e) / sel(denom > eps, denom, 1.0), 0.0);
-    let s = s_raw.clamp(0.0, 1.0);
-    let e_safe = sel(e > 0.0, e, 1.0);
-    let a_safe = sel(a > 0.0, a, 1.0);
-    let t_raw = sel(e > 0.0, (b * s + f) / e_safe, 0.0);
-    let t = t_raw.clamp(0.0, 1.0);
+    let nonpar = denom.gt(eps);
+    let s_raw = T::select(nonpar, (b * f - cc * e) / T::select(nonpar, denom, one), zero);
+    let s = clamp01(s_raw);
+    let e_pos = e.gt(zero);
+    let a_pos = a.gt(zero);
+    let t_raw = T::select(e_pos, (b * s + f) / T::select(e_pos, e, one), zero);
+    let t = clamp01(t_raw);
     // Recompute s for the clamped t.
-    let s2 = sel(a > 0.0, ((b * t - c) / a_safe).clamp(0.0, 1.0), 0.0);
-    let s = sel(!(0.0..=1.0).contains(&t_raw), s2, s);
+    let s2 = T::select(a_pos, clamp01((b * t - cc) / T::select(a_pos, a, one)), zero);
+    let s = T::select(t_raw.lt(zero) | t_raw.gt(one), s2, s);
     let c1 = add(p0, scale(s, d1));
     let c2 = add(q0, scale(t, d2));
     norm(sub(c1, c2))

@@ -216,6 +216,7 @@ fn fk_misses_no_solution_that_multi_start_newton_finds() {
 
 #[test]
 fn batch_results_equal_the_per_pose_path_bit_for_bit() {
+    // Rows are compared with the `*_array` per-pose calls on the very same f64 values.
     for g in geometries() {
         let mut poses = tlpm_core::testdata::sample_poses(203, 5, 200.0, 1.0);
         // Garbage rows in the batch: NaN, infinite, non-unit quaternion.
@@ -244,29 +245,31 @@ fn batch_results_equal_the_per_pose_path_bit_for_bit() {
         let mut out = vec![0.0; batch::JACOBIAN_COLS * n];
         batch::jacobian(&g, pm, MatMut::from_column_major_slice_mut(&mut out, n, batch::JACOBIAN_COLS), &mut st)
             .unwrap();
-        for r in [0, 1, 7, 8, 99, 150, 202] {
-            let Some(p) = Pose::from_array(row(r)) else {
-                assert_eq!(Status(st[r]), Status::INVALID_INPUT);
-                continue;
-            };
-            let one = g.jacobian(&p);
+        for r in 0..n {
+            let one = g.jacobian_array(&row(r));
             if let Some(j) = one.j {
                 for k in 0..36 {
                     let v = out[k * n + r];
                     let e = j[(k / 6, k % 6)];
-                    assert!((v - e).abs() <= 1e-12 * e.abs().max(1.0), "jacobian row {r} entry {k}: {v} vs {e}");
+                    assert_eq!(v.to_bits(), e.to_bits(), "jacobian row {r} entry {k}: {v} vs {e}");
                 }
             }
-            assert!((out[39 * n + r] - one.cond_jdir).abs() <= 1e-12 * one.cond_jdir.abs().max(1.0));
+            assert_eq!(out[39 * n + r].to_bits(), one.cond_jdir.to_bits());
+            assert_eq!(out[40 * n + r].to_bits(), one.cond_orient.to_bits());
+            assert_eq!(st[r], one.status.0);
         }
 
         let mut out = vec![0.0; batch::CHECK_COLS * n];
         batch::check(&g, pm, MatMut::from_column_major_slice_mut(&mut out, n, batch::CHECK_COLS), &mut st).unwrap();
-        for r in (0..n).step_by(17) {
-            if let Some(p) = Pose::from_array(row(r)) {
-                let one = g.check(&p);
-                let rel = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a - b).abs() <= 1e-12 * b.abs().max(1.0);
-                assert!(rel(out[r], one.theta1[0]) && rel(out[8 * n + r], one.dz[2]), "check row {r}");
+        for r in 0..n {
+            {
+                let one = g.check_array(&row(r));
+                let all = [one.theta1, one.theta2, one.dz, one.ds, one.dzs].concat();
+                for (k, e) in all.iter().enumerate() {
+                    assert_eq!(out[k * n + r].to_bits(), e.to_bits(), "check row {r} col {k}");
+                }
+                assert_eq!(out[15 * n + r] == 1.0, one.angle_ok);
+                assert_eq!(out[16 * n + r] == 1.0, one.distance_ok);
                 assert_eq!(st[r], one.status.0);
             }
         }
