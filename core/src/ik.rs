@@ -95,6 +95,9 @@ pub(crate) fn limb_ik_mode<T: Real>(d: &Derived, i: usize, p: V<T>, r: &[V<T>; 3
     LimbIk { rho, u, e1, ua_cross, v, psi, cos_psi, sin_psi, w, b: sg * s, reachable }
 }
 
+/// `(limbs, R, status bits, valid)` of [`ik_full`].
+pub(crate) type IkFull<T> = ([LimbIk<T>; 3], [V<T>; 3], <T as Real>::Bits, <T as Real>::Mask);
+
 /// Full IK of all three limbs at a pose (frames, axes, `b_i`) with the IK status flags, for
 /// the Jacobian and interference kernels: `(limbs, R, status bits, valid)`.
 #[inline(always)]
@@ -102,7 +105,7 @@ pub(crate) fn ik_full<T: Real>(
     g: &Geometry,
     x: &[T; 7],
     sigma: [f64; 3],
-) -> ([LimbIk<T>; 3], [V<T>; 3], T::Bits, T::Mask) {
+) -> IkFull<T> {
     let d = g.d();
     let gp = g.params();
     let c = |v: f64| x[0].k(v);
