@@ -468,14 +468,12 @@ impl JacobianKernel<'_> {
     #[inline(always)]
     fn pack<T: Real>(&self, x: &[T; 7]) -> ([T; JACOBIAN_COLS], T::Bits) {
         let r = jacobian_lanes(self.0, x, self.0.d().sigma);
-        let o = std::array::from_fn(|k| match k {
-            0..36 => r.j[k],
-            36 => r.det_jdir,
-            37 => r.det_d,
-            38 => r.det_b,
-            39 => r.cond_jdir,
-            _ => r.cond_orient,
-        });
+        let mut o = [r.det_jdir; JACOBIAN_COLS];
+        o[..36].copy_from_slice(&r.j);
+        o[37] = r.det_d;
+        o[38] = r.det_b;
+        o[39] = r.cond_jdir;
+        o[40] = r.cond_orient;
         (o, r.status)
     }
 }
@@ -497,11 +495,12 @@ impl CheckKernel<'_> {
     fn pack<T: Real>(&self, x: &[T; 7]) -> ([T; CHECK_COLS], T::Bits) {
         let (v, angle_ok, distance_ok, st) = check_lanes(self.0, x, self.0.d().sigma);
         let (one, zero) = (x[0].k(1.0), x[0].k(0.0));
-        let o = std::array::from_fn(|k| match k {
-            0..15 => v[k / 3][k % 3],
-            15 => T::select(angle_ok, one, zero),
-            _ => T::select(distance_ok, one, zero),
-        });
+        let mut o = [zero; CHECK_COLS];
+        for k in 0..15 {
+            o[k] = v[k / 3][k % 3];
+        }
+        o[15] = T::select(angle_ok, one, zero);
+        o[16] = T::select(distance_ok, one, zero);
         (o, st)
     }
 }

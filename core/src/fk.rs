@@ -226,7 +226,9 @@ pub(crate) fn track_lanes<T: Real>(g: &Geometry, inp: &[T; 6], hint: &[T; 7], tp
         // A singular step (NaN) leaves q unchanged; the residual test below then fails.
         let finite = dl[0].is_finite() & dl[1].is_finite() & dl[2].is_finite();
         let qn = quat_step(q, dl);
-        q = [0, 1, 2, 3].map(|k| T::select(finite, qn[k], q[k]));
+        for k in 0..4 {
+            q[k] = T::select(finite, qn[k], q[k]);
+        }
         last_step = T::select(finite, len, c(f64::INFINITY));
     }
     let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);

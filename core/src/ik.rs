@@ -101,17 +101,14 @@ pub(crate) type IkFull<T> = ([LimbIk<T>; 3], [V<T>; 3], <T as Real>::Bits, <T as
 /// Full IK of all three limbs at a pose (frames, axes, `b_i`) with the IK status flags, for
 /// the Jacobian and interference kernels: `(limbs, R, status bits, valid)`.
 #[inline(always)]
-pub(crate) fn ik_full<T: Real>(
-    g: &Geometry,
-    x: &[T; 7],
-    sigma: [f64; 3],
-) -> IkFull<T> {
+pub(crate) fn ik_full<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> IkFull<T> {
     let d = g.d();
     let gp = g.params();
     let c = |v: f64| x[0].k(v);
     let (r, valid) = pose_matrix(x);
     let p = [x[0], x[1], x[2]];
-    let limbs = [0, 1, 2].map(|i| limb_ik_mode(d, i, p, &r, sigma[i]));
+    let limbs =
+        [limb_ik_mode(d, 0, p, &r, sigma[0]), limb_ik_mode(d, 1, p, &r, sigma[1]), limb_ik_mode(d, 2, p, &r, sigma[2])];
     let mut st = x[0].zero_bits();
     for (i, k) in limbs.iter().enumerate() {
         let li = k.rho - c(d.l0[i]);

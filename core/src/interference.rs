@@ -71,9 +71,14 @@ pub(crate) fn check_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) ->
     }
     let st = ik_status | T::bits_if(!(angle_ok & distance_ok), Status::INTERFERENCE.0);
     let nan = c(f64::NAN);
-    let m = |v: [T; 3]| v.map(|e| T::select(valid, e, nan));
+    let mut v = [theta1, theta2, dz, ds, dzs];
+    for row in v.iter_mut() {
+        for e in row.iter_mut() {
+            *e = T::select(valid, *e, nan);
+        }
+    }
     let status = T::select_bits(valid, st, T::bits_if(valid | !valid, Status::INVALID_INPUT.0));
-    ([m(theta1), m(theta2), m(dz), m(ds), m(dzs)], valid & angle_ok, valid & distance_ok, status)
+    (v, valid & angle_ok, valid & distance_ok, status)
 }
 
 /// The interference kernel for one pose.

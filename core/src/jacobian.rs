@@ -17,17 +17,36 @@ pub(crate) fn grad_w_dot_v<T: Real>(d: &Derived, i: usize, k: &LimbIk<T>) -> V<T
     let inv_rho = c(1.0) / k.rho;
     let inv_cn = c(1.0) / k.ua_cross;
     let ua = math::splat3(k.rho, d.ua[i]);
-    let ut = |y: V<T>| math::scale(inv_rho, math::sub(y, math::scale(dot(u, y), u)));
-    let e1t = |y: V<T>| {
-        let yp = math::sub(y, math::scale(dot(e1, y), e1));
-        ut(math::scale(inv_cn, cross(yp, ua)))
-    };
     let v = k.v;
-    let gu = ut(v);
-    let g1 = e1t(v);
-    let g2 = math::sub(e1t(cross(v, u)), ut(cross(v, e1)));
+    let gu = u_vjp(u, inv_rho, v);
+    let g1 = e1_vjp(u, e1, ua, inv_rho, inv_cn, v);
+    let g2 = math::sub(e1_vjp(u, e1, ua, inv_rho, inv_cn, cross(v, u)), u_vjp(u, inv_rho, cross(v, e1)));
     let (a, b, c1) = (c(d.s_a1) * k.cos_psi, c(d.s_a1) * k.sin_psi, c(d.c_a1));
     [c1 * gu[0] + a * g1[0] + b * g2[0], c1 * gu[1] + a * g1[1] + b * g2[1], c1 * gu[2] + a * g1[2] + b * g2[2]]
+}
+
+/// `(∂u/∂p)ᵀ y = (y - (u·y) u) / ρ`.
+#[inline(always)]
+fn u_vjp<T: Real>(u: V<T>, inv_rho: T, y: V<T>) -> V<T> {
+    math::scale(inv_rho, math::sub(y, math::scale(dot(u, y), u)))
+}
+
+/// `(∂e1/∂p)ᵀ y = (∂u/∂p)ᵀ (((y - (e1·y) e1) × a) / |a × u|)`.
+#[inline(always)]
+fn e1_vjp<T: Real>(u: V<T>, e1: V<T>, ua: V<T>, inv_rho: T, inv_cn: T, y: V<T>) -> V<T> {
+    let yp = math::sub(y, math::scale(dot(e1, y), e1));
+    u_vjp(u, inv_rho, math::scale(inv_cn, cross(yp, ua)))
+}
+
+/// `M⁻¹` from the cofactor rows of `M` and `det M`: `M⁻¹[r][c] = cof[c][r] / det`.
+#[inline(always)]
+fn inverse_from_cofactors<T: Real>(cof: &[V<T>; 3], det: T) -> [V<T>; 3] {
+    let k = det.k(1.0) / det;
+    [
+        [cof[0][0] * k, cof[1][0] * k, cof[2][0] * k],
+        [cof[0][1] * k, cof[1][1] * k, cof[2][1] * k],
+        [cof[0][2] * k, cof[1][2] * k, cof[2][2] * k],
+    ]
 }
 
 /// Largest eigenvalue of a symmetric 3×3 matrix (closed form, branch-free).
@@ -114,19 +133,8 @@ pub(crate) fn jacobian_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3])
     let cof_d = [cross(dm[1], dm[2]), cross(dm[2], dm[0]), cross(dm[0], dm[1])];
     let det_d = dot(dm[0], cof_d[0]);
     let det_b = b[0] * b[1] * b[2];
-    // Inverses: M⁻¹[r][c] = cof[c][r] / det.
-    let inv = |cof: &[V<T>; 3], det: T| {
-        let k = c(1.0) / det;
-        let mut m = [[zero; 3]; 3];
-        for rr in 0..3 {
-            for cc in 0..3 {
-                m[rr][cc] = cof[cc][rr] * k;
-            }
-        }
-        m
-    };
-    let jinv3 = inv(&cof_j, det_jdir);
-    let dinv = inv(&cof_d, det_d);
+    let jinv3 = inverse_from_cofactors(&cof_j, det_jdir);
+    let dinv = inverse_from_cofactors(&cof_d, det_d);
     // Lower-left block: -D⁻¹ G Jdir⁻¹.
     let mut gj = [[zero; 3]; 3];
     for rr in 0..3 {
@@ -171,7 +179,10 @@ pub(crate) fn jacobian_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3])
         a[k] = T::select(valid, a[k], nan);
     }
     let one = c(1.0);
-    let bd = [one, one, one, b[0], b[1], b[2]].map(|v| T::select(valid, v, nan));
+    let mut bd = [one, one, one, b[0], b[1], b[2]];
+    for v in bd.iter_mut() {
+        *v = T::select(valid, *v, nan);
+    }
     let status = T::select_bits(valid, st, T::bits_if(valid | !valid, Status::INVALID_INPUT.0));
     JacobianRaw {
         j,

@@ -255,13 +255,18 @@ pub fn angle_about<T: Real>(x: V<T>, y: V<T>, k: V<T>) -> T {
     atan2(dot(k, cross(xp, yp)), dot(xp, yp))
 }
 
+/// `x` clamped to `[0, 1]`.
+#[inline(always)]
+fn clamp01_<T: Real>(zero: T, one: T, x: T) -> T {
+    x.max(zero).min(one)
+}
+
 /// Minimum distance between the segments `[p0, p1]` and `[q0, q1]`, branch-free (clamped
 /// closest-point parameters; degenerate segments handled by the clamps).
 #[inline(always)]
 pub fn segment_distance<T: Real>(p0: V<T>, p1: V<T>, q0: V<T>, q1: V<T>) -> T {
     let c = |v: f64| p0[0].k(v);
     let (zero, one) = (c(0.0), c(1.0));
-    let clamp01 = |x: T| x.max(zero).min(one);
     let d1 = sub(p1, p0);
     let d2 = sub(q1, q0);
     let r = sub(p0, q0);
@@ -275,13 +280,13 @@ pub fn segment_distance<T: Real>(p0: V<T>, p1: V<T>, q0: V<T>, q1: V<T>) -> T {
     // s on the infinite lines (0 for parallel segments), clamped.
     let nonpar = denom.gt(eps);
     let s_raw = T::select(nonpar, (b * f - cc * e) / T::select(nonpar, denom, one), zero);
-    let s = clamp01(s_raw);
+    let s = clamp01_(zero, one, s_raw);
     let e_pos = e.gt(zero);
     let a_pos = a.gt(zero);
     let t_raw = T::select(e_pos, (b * s + f) / T::select(e_pos, e, one), zero);
-    let t = clamp01(t_raw);
+    let t = clamp01_(zero, one, t_raw);
     // Recompute s for the clamped t.
-    let s2 = T::select(a_pos, clamp01((b * t - cc) / T::select(a_pos, a, one)), zero);
+    let s2 = T::select(a_pos, clamp01_(zero, one, (b * t - cc) / T::select(a_pos, a, one)), zero);
     let s = T::select(t_raw.lt(zero) | t_raw.gt(one), s2, s);
     let c1 = add(p0, scale(s, d1));
     let c2 = add(q0, scale(t, d2));
