@@ -61,7 +61,7 @@ pub struct FkSolutions {
 /// Tuning of tracking FK.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TrackParams {
-    /// Newton iterations (fixed: the kernel is branch-free).
+    /// Most Newton iterations (each lane stops once its step is below 1e-10 rad).
     pub iterations: usize,
     /// Closure residual (dimensionless) below which the result counts as converged.
     pub tolerance: f64,
@@ -190,6 +190,9 @@ fn quat_step<T: Real>(q: [T; 4], dl: V<T>) -> [T; 4] {
     [n[0] * k, n[1] * k, n[2] * k, n[3] * k]
 }
 
+/// Newton step (rad) below which a tracking lane stops iterating.
+const FREEZE_STEP: f64 = 1e-10;
+
 /// Raw output of tracking FK for one input row.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct TrackRaw {
@@ -215,7 +218,14 @@ pub(crate) fn track_lanes<T: Real>(g: &Geometry, inp: &[T; 6], hint: &[T; 7], tp
     let q0 = [hint[3] * hn, hint[4] * hn, hint[5] * hn, hint[6] * hn];
     let mut q = q0;
     let mut last_step = c(f64::INFINITY);
+    // A lane freezes once its step is below FREEZE_STEP (the next would be ~its square): the
+    // register stops when every lane has frozen, and a lane's result does not depend on its
+    // neighbours, so batch and per-pose results stay identical.
+    let mut active = valid;
     for _ in 0..tp.iterations {
+        if !T::any(active) {
+            break;
+        }
         let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
         let (f, rows) = closures(d, &r, &w);
         let (dl, _) = solve3(&rows, [-f[0], -f[1], -f[2]]);
@@ -223,13 +233,16 @@ pub(crate) fn track_lanes<T: Real>(g: &Geometry, inp: &[T; 6], hint: &[T; 7], tp
         let len = math::norm(dl);
         let k = T::select(len.gt(c(0.5)), c(0.5) / len, c(1.0));
         let dl = math::scale(k, dl);
-        // A singular step (NaN) leaves q unchanged; the residual test below then fails.
+        // A singular step (NaN) leaves q unchanged and stops the lane; the residual test
+        // below then fails.
         let finite = dl[0].is_finite() & dl[1].is_finite() & dl[2].is_finite();
+        let take = active & finite;
         let qn = quat_step(q, dl);
         for k in 0..4 {
-            q[k] = T::select(finite, qn[k], q[k]);
+            q[k] = T::select(take, qn[k], q[k]);
         }
-        last_step = T::select(finite, len, c(f64::INFINITY));
+        last_step = T::select(active, T::select(finite, len, c(f64::INFINITY)), last_step);
+        active = take & len.gt(c(FREEZE_STEP));
     }
     let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
     let (f, rows) = closures(d, &r, &w);

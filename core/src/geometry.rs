@@ -513,13 +513,14 @@ fn derive(p: &GeometryParams) -> Result<Derived, GeometryError> {
     // ψ_home: the IK of the home pose (p = 0, R = I) with the configured modes.
     for i in 0..3 {
         let limb = crate::ik::limb_ik(&d, i, [0.0; 3], &[[1., 0., 0.], [0., 1., 0.], [0., 0., 1.]]);
-        if !limb.psi.is_finite() {
+        let psi = crate::math::atan2(limb.sin_psi, limb.cos_psi);
+        if !psi.is_finite() {
             return Err(err(
                 "alpha2_deg",
                 format!("the home pose is not reachable by limb {} with this geometry", i + 1),
             ));
         }
-        d.psi_home[i] = limb.psi;
+        d.psi_home[i] = psi;
     }
     Ok(d)
 }

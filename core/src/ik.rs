@@ -23,9 +23,7 @@ pub(crate) struct LimbIk<T: Real> {
     pub ua_cross: T,
     /// `v_i = R v_i'`.
     pub v: V<T>,
-    /// Absolute rotary angle `ψ_i` (NaN when unreachable).
-    pub psi: T,
-    /// `cos ψ_i`, `sin ψ_i`.
+    /// `cos ψ_i`, `sin ψ_i` of the absolute rotary angle (NaN when unreachable).
     pub cos_psi: T,
     pub sin_psi: T,
     /// R1 axis `w_i` (NaN when unreachable).
@@ -87,12 +85,11 @@ pub(crate) fn limb_ik_mode<T: Real>(d: &Derived, i: usize, p: V<T>, r: &[V<T>; 3
     let sg = c0(sigma);
     let yn = b * c + sg * a * s;
     let xn = a * c - sg * b * s;
-    let psi = atan2(yn, xn);
     let inv_r2 = c0(1.0) / r2;
     let cos_psi = xn * inv_r2;
     let sin_psi = yn * inv_r2;
     let w = r1_axis(d, u, e1, e2, cos_psi, sin_psi);
-    LimbIk { rho, u, e1, ua_cross, v, psi, cos_psi, sin_psi, w, b: sg * s, reachable }
+    LimbIk { rho, u, e1, ua_cross, v, cos_psi, sin_psi, w, b: sg * s, reachable }
 }
 
 /// `(limbs, R, status bits, valid)` of [`ik_full`].
@@ -110,13 +107,17 @@ pub(crate) fn ik_full<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> IkF
     let limbs =
         [limb_ik_mode(d, 0, p, &r, sigma[0]), limb_ik_mode(d, 1, p, &r, sigma[1]), limb_ik_mode(d, 2, p, &r, sigma[2])];
     let mut st = x[0].zero_bits();
+    // Wrapped inputs lie in (-π, π]: with the full range no angle is needed for the flag.
+    let full_range = gp.phi_min <= -std::f64::consts::PI && gp.phi_max >= std::f64::consts::PI;
     for (i, k) in limbs.iter().enumerate() {
         let li = k.rho - c(d.l0[i]);
-        let ph = math::wrap_angle(k.psi - c(d.psi_home[i]));
         let stroke_ok = li.ge(c(gp.l_min)) & li.le(c(gp.l_max));
-        let range_ok = ph.ge(c(gp.phi_min)) & ph.le(c(gp.phi_max));
         st = st | T::bits_if(!stroke_ok, Status::OUT_OF_STROKE.0);
-        st = st | T::bits_if(k.reachable & !range_ok, Status::ANGLE_OUT_OF_RANGE.0);
+        if !full_range {
+            let ph = math::wrap_angle(atan2(k.sin_psi, k.cos_psi) - c(d.psi_home[i]));
+            let range_ok = ph.ge(c(gp.phi_min)) & ph.le(c(gp.phi_max));
+            st = st | T::bits_if(k.reachable & !range_ok, Status::ANGLE_OUT_OF_RANGE.0);
+        }
         st = st | T::bits_if(!k.reachable, Status::UNREACHABLE.0);
         st = st | T::bits_if(!k.ua_cross.ge(c(SINGULAR_EPS)), Status::U_JOINT_SINGULAR.0);
         st = st | T::bits_if(k.reachable & k.b.abs().lt(c(SINGULAR_EPS)), Status::INVERSE_SINGULAR.0);

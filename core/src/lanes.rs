@@ -52,6 +52,8 @@ pub trait Real:
     fn is_finite(self) -> Self::Mask;
     /// `a` where `m`, else `b`.
     fn select(m: Self::Mask, a: Self, b: Self) -> Self;
+    /// Whether any lane of `m` is true.
+    fn any(m: Self::Mask) -> bool;
     /// `bit` in the lanes where `m`, else 0.
     fn bits_if(m: Self::Mask, bit: u32) -> Self::Bits;
     /// `a` where `m`, else `b`.
@@ -125,6 +127,10 @@ impl Real for f64 {
     #[inline(always)]
     fn select(m: bool, a: Self, b: Self) -> Self {
         if m { a } else { b }
+    }
+    #[inline(always)]
+    fn any(m: bool) -> bool {
+        m
     }
     #[inline(always)]
     fn bits_if(m: bool, bit: u32) -> u32 {
@@ -342,6 +348,10 @@ impl<S: Simd> Real for Lane<S> {
     #[inline(always)]
     fn select(m: Self::Mask, a: Self, b: Self) -> Self {
         Lane(a.0, a.0.select_f64s(m.1, a.1, b.1))
+    }
+    #[inline(always)]
+    fn any(m: Self::Mask) -> bool {
+        m.0.first_true_m64s(m.1) < Lane::<S>::WIDTH
     }
     #[inline(always)]
     fn bits_if(m: Self::Mask, bit: u32) -> Self::Bits {

@@ -317,3 +317,21 @@ fn batch_results_equal_the_per_pose_path_bit_for_bit() {
         assert!(converged > n / 2);
     }
 }
+
+#[test]
+fn a_restricted_rotary_range_is_flagged_alike_by_ik_jacobian_and_check() {
+    let g = Geometry::from_toml_str("phi_min_deg = -10\nphi_max_deg = 10").unwrap();
+    let mut flagged = 0;
+    for p in tlpm_core::testdata::sample_poses(300, 9, 100.0, 0.6) {
+        let ik = g.ik(&p);
+        let out = ik.inputs.phi.iter().any(|f| f.abs() > 10f64.to_radians());
+        if !ik.status.contains(Status::UNREACHABLE) {
+            assert_eq!(ik.status.contains(Status::ANGLE_OUT_OF_RANGE), out);
+        }
+        let want = ik.status.contains(Status::ANGLE_OUT_OF_RANGE);
+        assert_eq!(g.jacobian(&p).status.contains(Status::ANGLE_OUT_OF_RANGE), want);
+        assert_eq!(g.check(&p).status.contains(Status::ANGLE_OUT_OF_RANGE), want);
+        flagged += want as usize;
+    }
+    assert!(flagged > 10 && flagged < 290, "{flagged}");
+}
