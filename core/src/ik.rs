@@ -13,14 +13,16 @@ pub const SINGULAR_EPS: f64 = 1e-9;
 /// One limb's frame and IK at a pose (model.md §3, §4), per lane; NaN-propagating.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct LimbIk<T: Real> {
-    /// `ρ_i = |p - q_i|`.
+    /// `ρ_i = |p - q_i|` and its reciprocal.
     pub rho: T,
+    pub inv_rho: T,
     /// Limb axis `u_i`.
     pub u: V<T>,
     /// U-joint frame axis `e1_i`.
     pub e1: V<T>,
-    /// `|a_i × u_i|`.
+    /// `|a_i × u_i|` and its reciprocal.
     pub ua_cross: T,
+    pub inv_cn: T,
     /// `v_i = R v_i'`.
     pub v: V<T>,
     /// `cos ψ_i`, `sin ψ_i` of the absolute rotary angle (NaN when unreachable).
@@ -71,7 +73,16 @@ pub(crate) fn limb_ik(d: &Derived, i: usize, p: V3, r: &[V3; 3]) -> LimbIk<f64> 
 #[inline(always)]
 pub(crate) fn limb_ik_mode<T: Real>(d: &Derived, i: usize, p: V<T>, r: &[V<T>; 3], sigma: f64) -> LimbIk<T> {
     let c0 = |v: f64| p[0].k(v);
-    let (rho, u, e1, e2, ua_cross) = limb_frame(d, i, p);
+    // The frame of `limb_frame`, keeping the reciprocals for the Jacobian.
+    let dv = math::sub(p, math::splat3(p[0], d.q[i]));
+    let rho = math::norm(dv);
+    let inv_rho = c0(1.0) / rho;
+    let u = math::scale(inv_rho, dv);
+    let cu = cross(math::splat3(p[0], d.ua[i]), u);
+    let ua_cross = math::norm(cu);
+    let inv_cn = c0(1.0) / ua_cross;
+    let e1 = math::scale(inv_cn, cu);
+    let e2 = cross(u, e1);
     let v = math::mat_vec(r, math::splat3(p[0], d.vp[i]));
     let a = c0(d.s_a1) * dot(e1, v);
     let b = c0(d.s_a1) * dot(e2, v);
@@ -89,7 +100,7 @@ pub(crate) fn limb_ik_mode<T: Real>(d: &Derived, i: usize, p: V<T>, r: &[V<T>; 3
     let cos_psi = xn * inv_r2;
     let sin_psi = yn * inv_r2;
     let w = r1_axis(d, u, e1, e2, cos_psi, sin_psi);
-    LimbIk { rho, u, e1, ua_cross, v, cos_psi, sin_psi, w, b: sg * s, reachable }
+    LimbIk { rho, inv_rho, u, e1, ua_cross, inv_cn, v, cos_psi, sin_psi, w, b: sg * s, reachable }
 }
 
 /// `(limbs, R, status bits, valid)` of [`ik_full`].
@@ -195,25 +206,32 @@ pub(crate) fn ik_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> ([
     let c = |v: f64| x[0].k(v);
     let (r, valid) = pose_matrix(x);
     let p = [x[0], x[1], x[2]];
-    let mut st = x[0].zero_bits();
     let nan = c(f64::NAN);
     let mut l = [nan; 3];
     let mut phi = [nan; 3];
+    // Per-flag masks over the three limbs, turned into status bits once at the end.
+    let f = !x[0].true_mask();
+    let (mut stroke_bad, mut range_bad, mut unreach, mut ua_bad, mut inv_bad, mut rho_bad) = (f, f, f, f, f, f);
     for i in 0..3 {
         let (rho, psi, reachable, ua_ok, inv_ok) = limb_ik_lean(d, i, p, &r, sigma[i]);
         let li = rho - c(d.l0[i]);
-        let ph = math::wrap_angle(psi - c(d.psi_home[i]));
-        let stroke_ok = li.ge(c(gp.l_min)) & li.le(c(gp.l_max));
-        let range_ok = ph.ge(c(gp.phi_min)) & ph.le(c(gp.phi_max));
-        st = st | T::bits_if(!stroke_ok, Status::OUT_OF_STROKE.0);
-        st = st | T::bits_if(reachable & !range_ok, Status::ANGLE_OUT_OF_RANGE.0);
-        st = st | T::bits_if(!reachable, Status::UNREACHABLE.0);
-        st = st | T::bits_if(!ua_ok, Status::U_JOINT_SINGULAR.0);
-        st = st | T::bits_if(reachable & !inv_ok, Status::INVERSE_SINGULAR.0);
-        st = st | T::bits_if(!rho.gt(c(0.0)), Status::POSITION_SINGULAR.0);
+        // ψ ∈ [-π, π] and ψ_home ∈ (-π, π]: their difference wraps with two selects.
+        let ph = math::wrap_angle_small(psi - c(d.psi_home[i]));
+        stroke_bad = stroke_bad | !(li.ge(c(gp.l_min)) & li.le(c(gp.l_max)));
+        range_bad = range_bad | (reachable & !(ph.ge(c(gp.phi_min)) & ph.le(c(gp.phi_max))));
+        unreach = unreach | !reachable;
+        ua_bad = ua_bad | !ua_ok;
+        inv_bad = inv_bad | (reachable & !inv_ok);
+        rho_bad = rho_bad | !rho.gt(c(0.0));
         l[i] = T::select(valid, li, nan);
         phi[i] = T::select(valid & reachable, ph, nan);
     }
+    let st = T::bits_if(stroke_bad, Status::OUT_OF_STROKE.0)
+        | T::bits_if(range_bad, Status::ANGLE_OUT_OF_RANGE.0)
+        | T::bits_if(unreach, Status::UNREACHABLE.0)
+        | T::bits_if(ua_bad, Status::U_JOINT_SINGULAR.0)
+        | T::bits_if(inv_bad, Status::INVERSE_SINGULAR.0)
+        | T::bits_if(rho_bad, Status::POSITION_SINGULAR.0);
     // Invalid input: NaN results and only the invalid_input flag.
     let st = T::select_bits(valid, st, T::bits_if(x[0].true_mask(), Status::INVALID_INPUT.0));
     (l, phi, st)

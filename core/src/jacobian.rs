@@ -14,8 +14,7 @@ use nalgebra::Matrix6;
 pub(crate) fn grad_w_dot_v<T: Real>(d: &Derived, i: usize, k: &LimbIk<T>) -> V<T> {
     let c = |v: f64| k.rho.k(v);
     let (u, e1) = (k.u, k.e1);
-    let inv_rho = c(1.0) / k.rho;
-    let inv_cn = c(1.0) / k.ua_cross;
+    let (inv_rho, inv_cn) = (k.inv_rho, k.inv_cn);
     let ua = math::splat3(k.rho, d.ua[i]);
     let v = k.v;
     let gu = u_vjp(u, inv_rho, v);

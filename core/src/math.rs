@@ -246,6 +246,15 @@ pub fn wrap_angle<T: Real>(a: T) -> T {
     T::select(r.gt(c(PI)), r - c(TAU), r)
 }
 
+/// Wraps an angle of `(-3π, 3π]` (a difference of two angles of `[-π, π]`) into (-π, π]
+/// with two selects; equals [`wrap_angle`] there.
+#[inline(always)]
+pub fn wrap_angle_small<T: Real>(a: T) -> T {
+    let c = |v: f64| a.k(v);
+    let r = T::select(a.gt(c(PI)), a - c(TAU), a);
+    T::select(r.le(c(-PI)), r + c(TAU), r)
+}
+
 /// Signed angle from `x` to `y` about the unit axis `k`, both projected onto the plane normal
 /// to `k` (model.md §7): `atan2(k·(x⊥ × y⊥), x⊥·y⊥)`.
 #[inline(always)]
@@ -337,6 +346,14 @@ mod tests {
             worst = worst.max((s - x.sin()).abs()).max((c - x.cos()).abs());
         }
         assert!(worst < 1e-15, "worst sincos error {worst:e}");
+    }
+
+    #[test]
+    fn wrap_angle_small_agrees_with_wrap_angle() {
+        for k in 0..=100_000 {
+            let a = -2.0 * PI + 4.0 * PI * k as f64 / 100_000.0;
+            assert_eq!(wrap_angle_small(a), wrap_angle(a), "{a}");
+        }
     }
 
     #[test]
