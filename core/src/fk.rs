@@ -321,15 +321,18 @@ fn poly_roots(p: &[f64], deg: usize, out: &mut [Complex<f64>; 8]) -> usize {
     }
     let lead = p[deg];
     // Cauchy-style bound for the initial circle.
+    // Start on the circle of the roots' geometric mean |p0/pn|^(1/n) (Cauchy's bound when
+    // p0 = 0), which puts the starts among the roots rather than far outside them.
     let mut bound = 0.0f64;
     for &c in &p[..deg] {
         bound = bound.max((c / lead).abs());
     }
-    let radius = (1.0 + bound).clamp(1e-3, 1e8);
+    let gm = (p[0] / lead).abs().powf(1.0 / deg as f64);
+    let radius = if gm > 0.0 && gm.is_finite() { gm } else { 1.0 + bound }.clamp(1e-3, 1e8);
     // Start on a circle, rotated off the axes (a generic start avoids symmetric stalls).
     for (k, z) in out.iter_mut().enumerate().take(deg) {
         let ang = std::f64::consts::TAU * (k as f64 + 0.25) / deg as f64 + 0.4;
-        *z = Complex::new(radius * 0.5 * ang.cos(), radius * 0.5 * ang.sin());
+        *z = Complex::new(radius * ang.cos(), radius * ang.sin());
     }
     let eval = |z: Complex<f64>| {
         let mut v = Complex::new(p[deg], 0.0);
