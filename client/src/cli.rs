@@ -4,12 +4,14 @@
 //! not be read or parsed, 2 no server / server gone / service mismatch.
 
 use crate::csvio::{CsvError, CsvOut, read_columns};
+use crate::protocol::{MAX_BATCH, Op, Scratch, compute};
+use crate::service::{CallError, Client, ConnectError};
 use clap::{Args, Parser, Subcommand};
 use faer::{MatMut, MatRef};
 use std::io::{Read, Write};
 use std::path::PathBuf;
 use tlpm_core::batch;
-use tlpm_core::{Geometry, Pose, Status, TrackParams};
+use tlpm_core::{Geometry, Pose, Status};
 
 /// The default service name used when neither `--local` nor `--service` is given.
 pub const DEFAULT_SERVICE: &str = "tlpm";
@@ -130,16 +132,85 @@ impl From<std::io::Error> for CliError {
     }
 }
 
-/// Where the kinematics run.
+/// Where the kinematics run: in process, or through a `tlpm-server`. Both produce the same
+/// response layout ([`Op`]), so the CSV writers below serve both.
 enum Backend {
-    Local(Geometry),
+    Local(Box<Geometry>, Scratch),
+    Service(Box<Client>),
 }
 
 impl Backend {
     fn geometry(&self) -> &Geometry {
         match self {
-            Backend::Local(g) => g,
+            Backend::Local(g, _) => g,
+            Backend::Service(c) => c.geometry(),
         }
+    }
+
+    /// Runs `op` on `n` rows of SoA `input`; batches above the service limit are split.
+    fn run(&mut self, op: Op, n: usize, input: &[f64]) -> Result<Vec<f64>, CliError> {
+        let mut out = vec![0.0; op.output_len(n)];
+        match self {
+            Backend::Local(g, scratch) => compute(g, op, n, input, &mut out, scratch),
+            Backend::Service(c) => {
+                let mut r0 = 0;
+                while r0 < n {
+                    let r1 = (r0 + MAX_BATCH).min(n);
+                    let m = r1 - r0;
+                    let chunk_in = gather(input, n, r0, r1, &[(1, op.input_cols())]);
+                    let chunk_out = c.call(op, m, &chunk_in).map_err(service_error)?;
+                    scatter(&chunk_out, &mut out, n, r0, r1, output_blocks(op));
+                    r0 = r1;
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// Output column blocks of an op: `(rows per input row, columns)`.
+fn output_blocks(op: Op) -> &'static [(usize, usize)] {
+    match op {
+        Op::Ik => &[(1, 7)],
+        Op::Jacobian => &[(1, 42)],
+        Op::Check => &[(1, 18)],
+        Op::FkTrack => &[(1, 8)],
+        Op::FkAll => &[(16, 8), (1, 1)],
+        Op::Info => &[],
+    }
+}
+
+/// Rows `r0..r1` of SoA blocks over `n` rows, as a compact SoA buffer.
+fn gather(full: &[f64], n: usize, r0: usize, r1: usize, blocks: &[(usize, usize)]) -> Vec<f64> {
+    let mut out = Vec::new();
+    let mut base = 0;
+    for &(f, cols) in blocks {
+        for c in 0..cols {
+            out.extend_from_slice(&full[base + c * f * n + f * r0..base + c * f * n + f * r1]);
+        }
+        base += cols * f * n;
+    }
+    out
+}
+
+/// The inverse of [`gather`]: writes a chunk's SoA blocks into the full buffer.
+fn scatter(chunk: &[f64], full: &mut [f64], n: usize, r0: usize, r1: usize, blocks: &[(usize, usize)]) {
+    let m = r1 - r0;
+    let (mut base, mut cbase) = (0, 0);
+    for &(f, cols) in blocks {
+        for c in 0..cols {
+            full[base + c * f * n + f * r0..base + c * f * n + f * r1]
+                .copy_from_slice(&chunk[cbase + c * f * m..cbase + (c + 1) * f * m]);
+        }
+        base += cols * f * n;
+        cbase += cols * f * m;
+    }
+}
+
+fn service_error(e: CallError) -> CliError {
+    match e {
+        CallError::BadInput(m) => CliError::Input(m),
+        other => CliError::Service(other.to_string()),
     }
 }
 
@@ -151,15 +222,30 @@ fn load_geometry(path: &Option<PathBuf>) -> Result<Geometry, CliError> {
 }
 
 fn backend(conn: &ConnArgs) -> Result<Backend, CliError> {
-    let geometry = load_geometry(&conn.geometry)?;
     if conn.local {
-        return Ok(Backend::Local(geometry));
+        return Ok(Backend::Local(Box::new(load_geometry(&conn.geometry)?), Scratch::default()));
     }
+    let wanted = match &conn.geometry {
+        Some(_) => Some(load_geometry(&conn.geometry)?),
+        None => None,
+    };
     let name = conn.service.as_deref().unwrap_or(DEFAULT_SERVICE);
-    Err(CliError::Service(format!(
-        "no tlpm-server answers on service `{name}`: this build of tlpm has no service client yet \
-         (it arrives with the server); use --local to compute in process"
-    )))
+    let client = Client::connect(name).map_err(|e| match e {
+        ConnectError::NoServer(_) => CliError::Service(format!(
+            "no tlpm-server answers on service `{name}` (start one with `tlpm-server --service {name}`, or use --local)"
+        )),
+        other => CliError::Service(other.to_string()),
+    })?;
+    if let Some(g) = wanted
+        && g.fingerprint() != client.fingerprint()
+    {
+        return Err(CliError::Service(format!(
+            "service `{name}` serves geometry {:016x}, but --geometry gives {:016x}",
+            client.fingerprint(),
+            g.fingerprint()
+        )));
+    }
+    Ok(Backend::Service(Box::new(client)))
 }
 
 fn open_input(path: &Option<PathBuf>) -> Result<Box<dyn Read>, CliError> {
@@ -218,7 +304,7 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Ik { io, modes } => {
-            let b = backend(&io.conn)?;
+            let mut b = backend(&io.conn)?;
             let modes = match modes {
                 None => None,
                 Some(m) => {
@@ -229,17 +315,17 @@ fn run(cli: Cli) -> Result<(), CliError> {
                     Some(m)
                 }
             };
-            cmd_ik(&b, &io, modes)
+            cmd_ik(&mut b, &io, modes)
         }
         Command::Fk { io, hint, .. } => {
-            let b = backend(&io.conn)?;
+            let mut b = backend(&io.conn)?;
             match hint {
-                Some(h) => cmd_fk_track(&b, &io, &h),
-                None => cmd_fk_all(&b, &io),
+                Some(h) => cmd_fk_track(&mut b, &io, &h),
+                None => cmd_fk_all(&mut b, &io),
             }
         }
-        Command::Jacobian { io } => cmd_jacobian(&backend(&io.conn)?, &io),
-        Command::Check { io } => cmd_check(&backend(&io.conn)?, &io),
+        Command::Jacobian { io } => cmd_jacobian(&mut backend(&io.conn)?, &io),
+        Command::Check { io } => cmd_check(&mut backend(&io.conn)?, &io),
         Command::Demo { conn } => crate::demo::run(backend(&conn)?.geometry()),
         Command::Info { conn } => {
             let b = backend(&conn)?;
@@ -252,112 +338,102 @@ fn run(cli: Cli) -> Result<(), CliError> {
     }
 }
 
-fn cmd_ik(b: &Backend, io: &BatchArgs, modes: Option<[i8; 3]>) -> Result<(), CliError> {
+fn status_at(out: &[f64], k: usize) -> String {
+    Status(out[k] as u32).to_string()
+}
+
+fn cmd_ik(b: &mut Backend, io: &BatchArgs, modes: Option<[i8; 3]>) -> Result<(), CliError> {
     let cols = read_columns(open_input(&io.input)?, &POSE_HEADER)?;
     let (data, n) = soa(&cols);
-    let g = b.geometry();
-    let mut out = vec![0.0; 6 * n];
-    let mut st = vec![0u32; n];
-    let pm = MatRef::from_column_major_slice(&data, n, 7);
-    let om = MatMut::from_column_major_slice_mut(&mut out, n, 6);
-    let res = match modes {
-        None => batch::ik(g, pm, om, &mut st),
-        Some(m) => batch::ik_with_modes(g, pm, om, &mut st, m),
+    let out = match modes {
+        None => b.run(Op::Ik, n, &data)?,
+        Some(m) => {
+            let Backend::Local(g, _) = b else {
+                return Err(CliError::Input(
+                    "--modes needs --local (the service answers with its configured modes)".into(),
+                ));
+            };
+            let mut out = vec![0.0; Op::Ik.output_len(n)];
+            let mut st = vec![0u32; n];
+            let (cols_out, status) = out.split_at_mut(6 * n);
+            batch::ik_with_modes(
+                g,
+                MatRef::from_column_major_slice(&data, n, 7),
+                MatMut::from_column_major_slice_mut(cols_out, n, 6),
+                &mut st,
+                m,
+            )
+            .map_err(|e| CliError::Input(e.to_string()))?;
+            for (o, s) in status.iter_mut().zip(&st) {
+                *o = *s as f64;
+            }
+            out
+        }
     };
-    res.map_err(|e| CliError::Input(e.to_string()))?;
     let mut w = CsvOut::new(open_output(&io.output)?, &["l1", "l2", "l3", "phi1", "phi2", "phi3", "status"])?;
     for r in 0..n {
         let row: [f64; 6] = std::array::from_fn(|k| out[k * n + r]);
-        w.row(&row, &[&Status(st[r]).to_string()])?;
+        w.row(&row, &[&status_at(&out, 6 * n + r)])?;
     }
     Ok(w.finish()?)
 }
 
-fn cmd_fk_all(b: &Backend, io: &BatchArgs) -> Result<(), CliError> {
+fn cmd_fk_all(b: &mut Backend, io: &BatchArgs) -> Result<(), CliError> {
     let cols = read_columns(open_input(&io.input)?, &INPUT_HEADER)?;
     let (data, n) = soa(&cols);
-    let g = b.geometry();
+    let out = b.run(Op::FkAll, n, &data)?;
     let slots = batch::FK_SLOTS * n;
-    let mut out = vec![0.0; 7 * slots];
-    let mut slot_st = vec![0u32; slots];
-    let mut st = vec![0u32; n];
-    batch::fk_all(
-        g,
-        MatRef::from_column_major_slice(&data, n, 6),
-        MatMut::from_column_major_slice_mut(&mut out, slots, 7),
-        &mut slot_st,
-        &mut st,
-    )
-    .map_err(|e| CliError::Input(e.to_string()))?;
     let mut w =
         CsvOut::new(open_output(&io.output)?, &["row", "branch", "x", "y", "z", "qw", "qx", "qy", "qz", "status"])?;
     for r in 0..n {
         let mut any = false;
         for s in 0..batch::FK_SLOTS {
             let k = batch::FK_SLOTS * r + s;
-            if Status(slot_st[k]).contains(Status::NO_ASSEMBLY) {
+            let st = Status(out[7 * slots + k] as u32);
+            if st.contains(Status::NO_ASSEMBLY) {
                 continue;
             }
             any = true;
             let pose: [f64; 7] = std::array::from_fn(|c| out[c * slots + k]);
             let branch = if s < 8 { "up" } else { "down" };
-            w.row_prefixed(&[&r.to_string(), branch], &pose, &[&Status(slot_st[k]).to_string()])?;
+            w.row_prefixed(&[&r.to_string(), branch], &pose, &[&st.to_string()])?;
         }
         if !any {
-            w.row_prefixed(&[&r.to_string(), "none"], &[f64::NAN; 7], &[&Status(st[r]).to_string()])?;
+            w.row_prefixed(&[&r.to_string(), "none"], &[f64::NAN; 7], &[&status_at(&out, 8 * slots + r)])?;
         }
     }
     Ok(w.finish()?)
 }
 
-fn cmd_fk_track(b: &Backend, io: &BatchArgs, hint: &PathBuf) -> Result<(), CliError> {
+fn cmd_fk_track(b: &mut Backend, io: &BatchArgs, hint: &PathBuf) -> Result<(), CliError> {
     let cols = read_columns(open_input(&io.input)?, &INPUT_HEADER)?;
     let hint_file =
         std::fs::File::open(hint).map_err(|e| CliError::Input(format!("cannot open {}: {e}", hint.display())))?;
     let hcols = read_columns(hint_file, &POSE_HEADER)
         .map_err(|e| CliError::Input(format!("hint file {}: {e}", hint.display())))?;
-    let (data, n) = soa(&cols);
+    let (mut data, n) = soa(&cols);
     let (hdata, hn) = soa(&hcols);
     if hn != n {
         return Err(CliError::Input(format!("the hint file has {hn} poses for {n} input rows")));
     }
-    let g = b.geometry();
-    let mut out = vec![0.0; 7 * n];
-    let mut st = vec![0u32; n];
-    batch::fk_track(
-        g,
-        MatRef::from_column_major_slice(&data, n, 6),
-        MatRef::from_column_major_slice(&hdata, n, 7),
-        &TrackParams::default(),
-        MatMut::from_column_major_slice_mut(&mut out, n, 7),
-        &mut st,
-    )
-    .map_err(|e| CliError::Input(e.to_string()))?;
+    data.extend_from_slice(&hdata);
+    let out = b.run(Op::FkTrack, n, &data)?;
+    let h = b.geometry().params().h;
     let mut w =
         CsvOut::new(open_output(&io.output)?, &["row", "branch", "x", "y", "z", "qw", "qx", "qy", "qz", "status"])?;
-    let h = g.params().h;
     for r in 0..n {
         let pose: [f64; 7] = std::array::from_fn(|c| out[c * n + r]);
         let branch = if hdata[2 * n + r] >= -h { "up" } else { "down" };
-        w.row_prefixed(&[&r.to_string(), branch], &pose, &[&Status(st[r]).to_string()])?;
+        w.row_prefixed(&[&r.to_string(), branch], &pose, &[&status_at(&out, 7 * n + r)])?;
     }
     Ok(w.finish()?)
 }
 
-fn cmd_jacobian(b: &Backend, io: &BatchArgs) -> Result<(), CliError> {
+fn cmd_jacobian(b: &mut Backend, io: &BatchArgs) -> Result<(), CliError> {
     let cols = read_columns(open_input(&io.input)?, &POSE_HEADER)?;
     let (data, n) = soa(&cols);
-    let g = b.geometry();
+    let out = b.run(Op::Jacobian, n, &data)?;
     let k = batch::JACOBIAN_COLS;
-    let mut out = vec![0.0; k * n];
-    let mut st = vec![0u32; n];
-    batch::jacobian(
-        g,
-        MatRef::from_column_major_slice(&data, n, 7),
-        MatMut::from_column_major_slice_mut(&mut out, n, k),
-        &mut st,
-    )
-    .map_err(|e| CliError::Input(e.to_string()))?;
     let mut header: Vec<String> = (1..=6).flat_map(|r| (1..=6).map(move |c| format!("j{r}{c}"))).collect();
     header.extend(["det_jdir", "det_d", "det_b", "cond_jdir", "cond_orient", "status"].map(String::from));
     let header: Vec<&str> = header.iter().map(String::as_str).collect();
@@ -367,25 +443,15 @@ fn cmd_jacobian(b: &Backend, io: &BatchArgs) -> Result<(), CliError> {
         for (c, v) in row.iter_mut().enumerate() {
             *v = out[c * n + r];
         }
-        w.row(&row, &[&Status(st[r]).to_string()])?;
+        w.row(&row, &[&status_at(&out, k * n + r)])?;
     }
     Ok(w.finish()?)
 }
 
-fn cmd_check(b: &Backend, io: &BatchArgs) -> Result<(), CliError> {
+fn cmd_check(b: &mut Backend, io: &BatchArgs) -> Result<(), CliError> {
     let cols = read_columns(open_input(&io.input)?, &POSE_HEADER)?;
     let (data, n) = soa(&cols);
-    let g = b.geometry();
-    let k = batch::CHECK_COLS;
-    let mut out = vec![0.0; k * n];
-    let mut st = vec![0u32; n];
-    batch::check(
-        g,
-        MatRef::from_column_major_slice(&data, n, 7),
-        MatMut::from_column_major_slice_mut(&mut out, n, k),
-        &mut st,
-    )
-    .map_err(|e| CliError::Input(e.to_string()))?;
+    let out = b.run(Op::Check, n, &data)?;
     let header = [
         "theta1_1",
         "theta1_2",
@@ -410,7 +476,7 @@ fn cmd_check(b: &Backend, io: &BatchArgs) -> Result<(), CliError> {
     for r in 0..n {
         let row: [f64; 15] = std::array::from_fn(|c| out[c * n + r]);
         let flag = |c: usize| if out[c * n + r] == 1.0 { "true" } else { "false" };
-        w.row(&row, &[flag(15), flag(16), &Status(st[r]).to_string()])?;
+        w.row(&row, &[flag(15), flag(16), &status_at(&out, 17 * n + r)])?;
     }
     Ok(w.finish()?)
 }

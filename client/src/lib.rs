@@ -13,3 +13,5 @@
 pub mod cli;
 pub mod csvio;
 pub mod demo;
+pub mod protocol;
+pub mod service;

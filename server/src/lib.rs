@@ -1,5 +1,301 @@
 //! # tlpm-server
 //!
-//! Placeholder for the zero-copy iceoryx2 request-response server that will host
-//! `tlpm-core` for one geometry (issue 3). Nothing is served yet: `tlpm --service` reports
-//! that no server answers, with exit code 2.
+//! Hosts `tlpm-core` for one robot geometry on an iceoryx2 request-response service and
+//! answers batches of poses from many local clients. The kernels read the request's
+//! structure-of-arrays columns straight from shared memory and write straight into the loaned
+//! response (no intermediate copy).
+//!
+//! # Layout
+//! - [`validate`]: the request checks (header, op, version, length, batch size, geometry).
+//! - [`compute`] (from the client crate's protocol): one request through the batch kernels.
+//! - [`run`]: the service loop (cleanup of dead nodes, refusal of a second server, spin then
+//!   sleep, SIGINT/SIGTERM).
+
+use iceoryx2::prelude::*;
+use std::time::{Duration, Instant};
+use tlpm_client::protocol::{
+    ErrorCode, MAGIC, MAX_BATCH, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader, service_name,
+};
+pub use tlpm_client::protocol::{Scratch, compute};
+use tlpm_core::Geometry;
+
+/// Why a request is refused; the error code goes back in the response header.
+pub fn validate(h: &RequestHeader, payload_len: usize, fingerprint: u64) -> Result<Op, ErrorCode> {
+    if h.magic != MAGIC {
+        return Err(ErrorCode::BadMagic);
+    }
+    if h.version != PROTOCOL_VERSION {
+        return Err(ErrorCode::BadVersion);
+    }
+    let op = Op::from_u32(h.op).ok_or(ErrorCode::UnknownOp)?;
+    if h.fingerprint != 0 && h.fingerprint != fingerprint {
+        return Err(ErrorCode::GeometryMismatch);
+    }
+    let count = h.count as usize;
+    if count > MAX_BATCH {
+        return Err(ErrorCode::TooLarge);
+    }
+    if op == Op::Info {
+        return if payload_len == 0 { Ok(op) } else { Err(ErrorCode::BadLength) };
+    }
+    if payload_len != count * op.input_cols() {
+        return Err(ErrorCode::BadLength);
+    }
+    Ok(op)
+}
+
+/// Service limits and behaviour.
+#[derive(Clone, Debug)]
+pub struct ServerParams {
+    /// Service name (`tlpm/<name>` on iceoryx2).
+    pub service: String,
+    /// Most clients at once.
+    pub max_clients: usize,
+    /// Requests a client may have in flight.
+    pub max_in_flight: usize,
+    /// How long to spin after a request before sleeping.
+    pub spin: Duration,
+    /// Sleep between polls when idle.
+    pub idle_sleep: Duration,
+    /// Period of the stats line (0: none).
+    pub stats_every: Duration,
+}
+
+impl Default for ServerParams {
+    fn default() -> Self {
+        ServerParams {
+            service: "tlpm".into(),
+            max_clients: 32,
+            max_in_flight: 4,
+            spin: Duration::from_micros(200),
+            idle_sleep: Duration::from_millis(1),
+            stats_every: Duration::from_secs(10),
+        }
+    }
+}
+
+/// Why the server could not start or stopped with an error.
+#[derive(Debug)]
+pub enum ServerError {
+    /// The service name is not valid for iceoryx2.
+    BadName(String),
+    /// Another server already serves this service.
+    AlreadyServed(String),
+    /// iceoryx2 failed.
+    Ipc(String),
+}
+
+impl std::fmt::Display for ServerError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ServerError::BadName(m) => write!(f, "invalid service name: {m}"),
+            ServerError::AlreadyServed(s) => {
+                write!(f, "service `{s}` already has a live server; refusing to start a second one")
+            }
+            ServerError::Ipc(m) => write!(f, "iceoryx2: {m}"),
+        }
+    }
+}
+
+impl std::error::Error for ServerError {}
+
+fn ipc<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> ServerError + '_ {
+    move |e| ServerError::Ipc(format!("{what}: {e:?}"))
+}
+
+/// Removes the resources of dead iceoryx2 nodes (killed servers and clients).
+pub fn cleanup_dead_nodes() -> usize {
+    let mut removed = 0;
+    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+        if let NodeState::<ipc::Service>::Dead(view) = state
+            && view.try_remove_stale_resources().is_ok()
+        {
+            removed += 1;
+        }
+        CallbackProgression::Continue
+    });
+    removed
+}
+
+/// Serves `g` until SIGINT/SIGTERM. Calls `on_ready` once the service is up.
+pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result<(), ServerError> {
+    if std::env::var_os("IOX2_LOG_LEVEL").is_none() {
+        set_log_level(LogLevel::Error);
+    }
+    let cleaned = cleanup_dead_nodes();
+    if cleaned > 0 {
+        tracing::info!(cleaned, "removed stale resources of dead nodes");
+    }
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<ipc::Service>()
+        .map_err(ipc("create node"))?;
+    let name = service_name(&params.service);
+    let sname: ServiceName = name.as_str().try_into().map_err(|e| ServerError::BadName(format!("{name}: {e:?}")))?;
+    let service = node
+        .service_builder(&sname)
+        .request_response::<[f64], [f64]>()
+        .request_user_header::<RequestHeader>()
+        .response_user_header::<ResponseHeader>()
+        .max_clients(params.max_clients)
+        .max_servers(2)
+        .max_active_requests_per_client(params.max_in_flight)
+        .max_loaned_requests(params.max_in_flight)
+        .enable_safe_overflow_for_requests(false)
+        .enable_safe_overflow_for_responses(false)
+        .open_or_create()
+        .map_err(ipc("open or create service"))?;
+    if service.dynamic_config().number_of_servers() > 0 {
+        return Err(ServerError::AlreadyServed(params.service.clone()));
+    }
+    let server = service
+        .server_builder()
+        .initial_max_slice_len(4096 * 42)
+        .allocation_strategy(AllocationStrategy::PowerOfTwo)
+        .create()
+        .map_err(ipc("create server port"))?;
+    let fp = g.fingerprint();
+    on_ready();
+    let mut scratch = Scratch::default();
+    let mut stats = Stats::new();
+    let mut last_busy = Instant::now();
+    loop {
+        let mut served = false;
+        loop {
+            let req = match server.receive() {
+                Ok(Some(r)) => r,
+                Ok(None) => break,
+                Err(e) => {
+                    tracing::warn!("receive failed: {e:?}");
+                    break;
+                }
+            };
+            served = true;
+            let t0 = Instant::now();
+            let h = *req.user_header();
+            let payload: &[f64] = req.payload();
+            let (err, op, count) = match validate(&h, payload.len(), fp) {
+                Ok(op) => (ErrorCode::Ok, Some(op), h.count as usize),
+                Err(e) => (e, None, 0),
+            };
+            let out_len = op.map_or(0, |o| o.output_len(count));
+            let response = match req.loan_slice(out_len) {
+                Ok(r) => Some(r),
+                Err(e) => {
+                    tracing::warn!("cannot loan a response of {out_len} values: {e:?}");
+                    req.loan_slice(0).ok()
+                }
+            };
+            let Some(mut response) = response else { continue };
+            let err = if response.payload().len() != out_len { ErrorCode::Internal } else { err };
+            if let (Some(op), ErrorCode::Ok) = (op, err) {
+                compute(g, op, count, payload, response.payload_mut(), &mut scratch);
+            }
+            *response.user_header_mut() = ResponseHeader {
+                magic: MAGIC,
+                version: PROTOCOL_VERSION,
+                op: h.op,
+                error: err as u32,
+                count: if err == ErrorCode::Ok { h.count } else { 0 },
+                reserved: 0,
+                sequence: h.sequence,
+                fingerprint: fp,
+            };
+            if let Err(e) = response.send() {
+                tracing::warn!("send failed: {e:?}");
+            }
+            stats.record(count, t0.elapsed());
+        }
+        if served {
+            last_busy = Instant::now();
+        }
+        if params.stats_every > Duration::ZERO && stats.since.elapsed() >= params.stats_every {
+            stats.report();
+            cleanup_dead_nodes();
+        }
+        if last_busy.elapsed() < params.spin {
+            std::hint::spin_loop();
+            if node.wait(Duration::ZERO).is_err() {
+                break;
+            }
+        } else if node.wait(params.idle_sleep).is_err() {
+            break;
+        }
+    }
+    tracing::info!("termination requested: stopping");
+    Ok(())
+}
+
+/// Requests/s, poses/s and service-time percentiles since the last report.
+struct Stats {
+    since: Instant,
+    requests: u64,
+    poses: u64,
+    times_ns: Vec<u64>,
+}
+
+impl Stats {
+    fn new() -> Stats {
+        Stats { since: Instant::now(), requests: 0, poses: 0, times_ns: Vec::with_capacity(1 << 16) }
+    }
+
+    fn record(&mut self, poses: usize, t: Duration) {
+        self.requests += 1;
+        self.poses += poses as u64;
+        if self.times_ns.len() < (1 << 20) {
+            self.times_ns.push(t.as_nanos() as u64);
+        }
+    }
+
+    fn report(&mut self) {
+        let secs = self.since.elapsed().as_secs_f64();
+        self.times_ns.sort_unstable();
+        let pct =
+            |p: f64| self.times_ns.get(((self.times_ns.len() as f64 * p) as usize).min(self.times_ns.len().max(1) - 1));
+        tracing::info!(
+            "stats: {:.0} requests/s, {:.0} poses/s, service time p50 {} ns, p99 {} ns",
+            self.requests as f64 / secs,
+            self.poses as f64 / secs,
+            pct(0.5).copied().unwrap_or(0),
+            pct(0.99).copied().unwrap_or(0)
+        );
+        *self = Stats::new();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header(op: u32, count: u32) -> RequestHeader {
+        RequestHeader { magic: MAGIC, version: PROTOCOL_VERSION, op, count, ..Default::default() }
+    }
+
+    #[test]
+    fn malformed_requests_get_their_error_code() {
+        let fp = 42;
+        assert_eq!(validate(&header(1, 2), 14, fp), Ok(Op::Ik));
+        assert_eq!(validate(&RequestHeader { magic: 7, ..header(1, 2) }, 14, fp), Err(ErrorCode::BadMagic));
+        assert_eq!(validate(&RequestHeader { version: 9, ..header(1, 2) }, 14, fp), Err(ErrorCode::BadVersion));
+        assert_eq!(validate(&header(99, 2), 14, fp), Err(ErrorCode::UnknownOp));
+        assert_eq!(validate(&header(1, 3), 14, fp), Err(ErrorCode::BadLength));
+        assert_eq!(validate(&header(1, 70_000), 7 * 70_000, fp), Err(ErrorCode::TooLarge));
+        assert_eq!(
+            validate(&RequestHeader { fingerprint: 5, ..header(1, 2) }, 14, fp),
+            Err(ErrorCode::GeometryMismatch)
+        );
+        assert_eq!(validate(&header(6, 0), 0, fp), Ok(Op::Info));
+        assert_eq!(validate(&header(6, 0), 3, fp), Err(ErrorCode::BadLength));
+    }
+
+    #[test]
+    fn compute_writes_the_kernels_results_and_statuses() {
+        let g = Geometry::default();
+        let input = [0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let mut out = vec![0.0; Op::Ik.output_len(2)];
+        compute(&g, Op::Ik, 2, &input, &mut out, &mut Scratch::default());
+        assert!(out[0].abs() < 1e-12);
+        assert_eq!(out[12], 0.0);
+        assert_eq!(out[13], tlpm_core::Status::INVALID_INPUT.0 as f64);
+    }
+}

@@ -1,0 +1,300 @@
+//! The wire protocol of the tlpm service (see `docs/protocol.md`).
+//!
+//! One iceoryx2 request-response service per robot: `tlpm/<name>`, request and response
+//! payloads are `[f64]` slices of structure-of-arrays columns, and both carry a `#[repr(C)]`
+//! user header with an explicit type name, so that other languages can open the service.
+
+use faer::{MatMut, MatRef};
+use iceoryx2::prelude::ZeroCopySend;
+use tlpm_core::{Geometry, TrackParams, batch};
+
+/// Protocol version; a request of another version gets [`ErrorCode::BadVersion`].
+pub const PROTOCOL_VERSION: u32 = 1;
+/// `"TLPM"` little-endian: the first field of every header.
+pub const MAGIC: u32 = u32::from_le_bytes(*b"TLPM");
+/// Largest batch a request may carry.
+pub const MAX_BATCH: usize = 65_536;
+
+/// The operation a request asks for.
+#[repr(u32)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Op {
+    /// Inverse kinematics: 7 columns in, `l1..3, phi1..3, status` out.
+    Ik = 1,
+    /// Every assembly mode: 6 columns in, 16 slots × (7 + status) and `count` input statuses out.
+    FkAll = 2,
+    /// Tracking FK: 6 input + 7 hint columns in, `x..qz, status` out.
+    FkTrack = 3,
+    /// Jacobian: 7 columns in, 41 + status out.
+    Jacobian = 4,
+    /// Interference: 7 columns in, 17 + status out.
+    Check = 5,
+    /// Server information: no payload in; the geometry out (see [`INFO_LEN`]).
+    Info = 6,
+}
+
+impl Op {
+    /// From the wire value.
+    pub fn from_u32(v: u32) -> Option<Op> {
+        Some(match v {
+            1 => Op::Ik,
+            2 => Op::FkAll,
+            3 => Op::FkTrack,
+            4 => Op::Jacobian,
+            5 => Op::Check,
+            6 => Op::Info,
+            _ => return None,
+        })
+    }
+
+    /// Input columns per row.
+    pub fn input_cols(self) -> usize {
+        match self {
+            Op::Ik | Op::Jacobian | Op::Check => 7,
+            Op::FkAll => 6,
+            Op::FkTrack => 13,
+            Op::Info => 0,
+        }
+    }
+
+    /// Response payload length for `count` rows.
+    pub fn output_len(self, count: usize) -> usize {
+        match self {
+            Op::Ik => 7 * count,
+            Op::FkAll => 16 * count * 8 + count,
+            Op::FkTrack => 8 * count,
+            Op::Jacobian => 42 * count,
+            Op::Check => 18 * count,
+            Op::Info => INFO_LEN,
+        }
+    }
+}
+
+/// Request-level outcome in [`ResponseHeader::error`].
+#[repr(u32)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ErrorCode {
+    /// Answered; per-row flags are in the status column.
+    Ok = 0,
+    /// The header does not start with [`MAGIC`].
+    BadMagic = 1,
+    /// Another [`PROTOCOL_VERSION`].
+    BadVersion = 2,
+    /// Not an [`Op`].
+    UnknownOp = 3,
+    /// The payload length is not `count × input columns`.
+    BadLength = 4,
+    /// `count` is above [`MAX_BATCH`].
+    TooLarge = 5,
+    /// The request names a geometry fingerprint other than the server's.
+    GeometryMismatch = 6,
+    /// The server could not allocate the response.
+    Internal = 7,
+}
+
+impl ErrorCode {
+    /// From the wire value.
+    pub fn from_u32(v: u32) -> ErrorCode {
+        match v {
+            0 => ErrorCode::Ok,
+            1 => ErrorCode::BadMagic,
+            2 => ErrorCode::BadVersion,
+            3 => ErrorCode::UnknownOp,
+            4 => ErrorCode::BadLength,
+            5 => ErrorCode::TooLarge,
+            6 => ErrorCode::GeometryMismatch,
+            _ => ErrorCode::Internal,
+        }
+    }
+}
+
+/// The request's user header.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("TlpmRequestHeader")]
+pub struct RequestHeader {
+    /// [`MAGIC`].
+    pub magic: u32,
+    /// [`PROTOCOL_VERSION`].
+    pub version: u32,
+    /// An [`Op`] value.
+    pub op: u32,
+    /// Rows in the payload.
+    pub count: u32,
+    /// Chosen by the client, echoed in the response.
+    pub sequence: u64,
+    /// The geometry the client expects (0: any).
+    pub fingerprint: u64,
+    /// The requester's wake-up id (reserved; 0).
+    pub wake_id: u64,
+}
+
+/// The response's user header.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("TlpmResponseHeader")]
+pub struct ResponseHeader {
+    /// [`MAGIC`].
+    pub magic: u32,
+    /// [`PROTOCOL_VERSION`].
+    pub version: u32,
+    /// The request's op.
+    pub op: u32,
+    /// An [`ErrorCode`] value.
+    pub error: u32,
+    /// Rows answered.
+    pub count: u32,
+    /// Reserved.
+    pub reserved: u32,
+    /// The request's sequence id.
+    pub sequence: u64,
+    /// The server's geometry fingerprint.
+    pub fingerprint: u64,
+}
+
+/// Length of the [`Op::Info`] payload: the 26 geometry values in the TOML contract's key
+/// order (lengths in mm, angles in radians, the three `eta` and `modes` entries each, modes as
+/// ±1.0), then the fingerprint's low and high 32 bits, then [`MAX_BATCH`].
+pub const INFO_LEN: usize = 29;
+
+/// The [`Op::Info`] payload of a geometry.
+pub fn info_payload(g: &tlpm_core::Geometry) -> [f64; INFO_LEN] {
+    let p = g.params();
+    let fp = g.fingerprint();
+    [
+        p.l_base,
+        p.h,
+        p.eta1[0],
+        p.eta1[1],
+        p.eta1[2],
+        p.eta2[0],
+        p.eta2[1],
+        p.eta2[2],
+        p.alpha1,
+        p.alpha2,
+        p.beta2,
+        p.l_min,
+        p.l_max,
+        p.phi_min,
+        p.phi_max,
+        p.theta1_min,
+        p.theta1_max,
+        p.theta2_min,
+        p.theta2_max,
+        p.a,
+        p.d_tip,
+        p.r1,
+        p.r2,
+        p.modes[0] as f64,
+        p.modes[1] as f64,
+        p.modes[2] as f64,
+        (fp & 0xffff_ffff) as f64,
+        (fp >> 32) as f64,
+        MAX_BATCH as f64,
+    ]
+}
+
+/// The geometry of an [`Op::Info`] payload, and the fingerprint it states.
+pub fn geometry_from_info(v: &[f64]) -> Option<(tlpm_core::Geometry, u64)> {
+    if v.len() != INFO_LEN {
+        return None;
+    }
+    let m = |x: f64| if x < 0.0 { -1 } else { 1 };
+    let p = tlpm_core::GeometryParams {
+        l_base: v[0],
+        h: v[1],
+        eta1: [v[2], v[3], v[4]],
+        eta2: [v[5], v[6], v[7]],
+        alpha1: v[8],
+        alpha2: v[9],
+        beta2: v[10],
+        l_min: v[11],
+        l_max: v[12],
+        phi_min: v[13],
+        phi_max: v[14],
+        theta1_min: v[15],
+        theta1_max: v[16],
+        theta2_min: v[17],
+        theta2_max: v[18],
+        a: v[19],
+        d_tip: v[20],
+        r1: v[21],
+        r2: v[22],
+        modes: [m(v[23]), m(v[24]), m(v[25])],
+    };
+    let fp = (v[26] as u64) | ((v[27] as u64) << 32);
+    Some((tlpm_core::Geometry::new(p).ok()?, fp))
+}
+
+/// The iceoryx2 service name of a tlpm service called `name`.
+pub fn service_name(name: &str) -> String {
+    format!("tlpm/{name}")
+}
+
+/// Scratch buffers reused across requests (no allocation per request once warmed up).
+#[derive(Default)]
+pub struct Scratch {
+    status: Vec<u32>,
+    slot_status: Vec<u32>,
+}
+
+fn statuses_to_f64(st: &[u32], out: &mut [f64]) {
+    for (o, s) in out.iter_mut().zip(st) {
+        *o = *s as f64;
+    }
+}
+
+/// Runs one validated request: `input` (`count × op.input_cols()` SoA) → `out`
+/// (`op.output_len(count)`).
+pub fn compute(g: &Geometry, op: Op, count: usize, input: &[f64], out: &mut [f64], scratch: &mut Scratch) {
+    let n = count;
+    scratch.status.resize(n, 0);
+    let st = &mut scratch.status[..];
+    let shape = "shapes are checked by validate";
+    match op {
+        Op::Ik | Op::Jacobian | Op::Check => {
+            let k = op.output_len(1) - 1;
+            let (cols, status) = out.split_at_mut(k * n);
+            let pm = MatRef::from_column_major_slice(input, n, 7);
+            let om = MatMut::from_column_major_slice_mut(cols, n, k);
+            match op {
+                Op::Ik => batch::ik(g, pm, om, st),
+                Op::Jacobian => batch::jacobian(g, pm, om, st),
+                _ => batch::check(g, pm, om, st),
+            }
+            .expect(shape);
+            statuses_to_f64(st, status);
+        }
+        Op::FkTrack => {
+            let (cols, status) = out.split_at_mut(7 * n);
+            let (inp, hints) = input.split_at(6 * n);
+            batch::fk_track(
+                g,
+                MatRef::from_column_major_slice(inp, n, 6),
+                MatRef::from_column_major_slice(hints, n, 7),
+                &TrackParams::default(),
+                MatMut::from_column_major_slice_mut(cols, n, 7),
+                st,
+            )
+            .expect(shape);
+            statuses_to_f64(st, status);
+        }
+        Op::FkAll => {
+            let slots = batch::FK_SLOTS * n;
+            scratch.slot_status.resize(slots, 0);
+            let (poses, rest) = out.split_at_mut(7 * slots);
+            let (slot_out, status) = rest.split_at_mut(slots);
+            batch::fk_all(
+                g,
+                MatRef::from_column_major_slice(input, n, 6),
+                MatMut::from_column_major_slice_mut(poses, slots, 7),
+                &mut scratch.slot_status,
+                st,
+            )
+            .expect(shape);
+            statuses_to_f64(&scratch.slot_status, slot_out);
+            statuses_to_f64(st, status);
+        }
+        Op::Info => out[..INFO_LEN].copy_from_slice(&info_payload(g)),
+    }
+}

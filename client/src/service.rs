@@ -1,0 +1,262 @@
+//! The client library: connect to a `tlpm-server` and call it.
+//!
+//! ```no_run
+//! use tlpm_client::service::Client;
+//! let mut c = Client::connect("tlpm").unwrap();
+//! // One pose, SoA: x, y, z, qw, qx, qy, qz.
+//! let out = c.call(tlpm_client::protocol::Op::Ik, 1, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]).unwrap();
+//! assert_eq!(out.len(), 7); // l1..3, phi1..3, status
+//! ```
+
+use crate::protocol::{
+    ErrorCode, MAGIC, MAX_BATCH, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader, geometry_from_info, service_name,
+};
+use iceoryx2::prelude::*;
+use std::time::{Duration, Instant};
+use tlpm_core::Geometry;
+
+type Service = iceoryx2::service::port_factory::request_response::PortFactory<
+    ipc::Service,
+    [f64],
+    RequestHeader,
+    [f64],
+    ResponseHeader,
+>;
+type ClientPort = iceoryx2::port::client::Client<ipc::Service, [f64], RequestHeader, [f64], ResponseHeader>;
+
+/// Why a connection failed.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ConnectError {
+    /// The service name is not valid.
+    BadName(String),
+    /// No server serves this service.
+    NoServer(String),
+    /// The server speaks another protocol version or answered garbage.
+    Protocol(String),
+    /// iceoryx2 failed.
+    Ipc(String),
+}
+
+/// Why a call failed.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum CallError {
+    /// The server disappeared before answering.
+    ServerGone,
+    /// No answer within the client's timeout.
+    Timeout,
+    /// More than [`MAX_BATCH`] rows.
+    TooLarge(usize),
+    /// The input length is not `count × op.input_cols()`.
+    BadInput(String),
+    /// The server refused the request.
+    Refused(ErrorCode),
+    /// The response does not match the request.
+    Protocol(String),
+    /// iceoryx2 failed.
+    Ipc(String),
+}
+
+impl std::fmt::Display for ConnectError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ConnectError::BadName(m) => write!(f, "invalid service name: {m}"),
+            ConnectError::NoServer(s) => write!(f, "no tlpm-server answers on service `{s}`"),
+            ConnectError::Protocol(m) => write!(f, "protocol mismatch: {m}"),
+            ConnectError::Ipc(m) => write!(f, "iceoryx2: {m}"),
+        }
+    }
+}
+
+impl std::fmt::Display for CallError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            CallError::ServerGone => write!(f, "the tlpm-server went away before answering"),
+            CallError::Timeout => write!(f, "the tlpm-server did not answer in time"),
+            CallError::TooLarge(n) => write!(f, "batch of {n} rows is larger than the limit of {MAX_BATCH}"),
+            CallError::BadInput(m) => write!(f, "bad input: {m}"),
+            CallError::Refused(e) => write!(f, "the server refused the request: {e:?}"),
+            CallError::Protocol(m) => write!(f, "protocol error: {m}"),
+            CallError::Ipc(m) => write!(f, "iceoryx2: {m}"),
+        }
+    }
+}
+
+impl std::error::Error for ConnectError {}
+impl std::error::Error for CallError {}
+
+/// A connection to one tlpm service.
+pub struct Client {
+    service: Service,
+    port: ClientPort,
+    _node: Node<ipc::Service>,
+    name: String,
+    geometry: Geometry,
+    fingerprint: u64,
+    sequence: u64,
+    /// Longest wait for an answer.
+    pub timeout: Duration,
+}
+
+impl std::fmt::Debug for Client {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Client").field("service", &self.name).field("fingerprint", &self.fingerprint).finish()
+    }
+}
+
+/// Quiet iceoryx2's own logging unless the user asked for it.
+fn quiet_ipc_log() {
+    if std::env::var_os("IOX2_LOG_LEVEL").is_none() {
+        iceoryx2::prelude::set_log_level(LogLevel::Error);
+    }
+}
+
+impl Client {
+    /// Connects to the service `name` and asks the server for its geometry.
+    pub fn connect(name: &str) -> Result<Client, ConnectError> {
+        quiet_ipc_log();
+        let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| ConnectError::Ipc(format!("{e:?}")))?;
+        let full = service_name(name);
+        let sname: ServiceName =
+            full.as_str().try_into().map_err(|e| ConnectError::BadName(format!("{name}: {e:?}")))?;
+        let service = node
+            .service_builder(&sname)
+            .request_response::<[f64], [f64]>()
+            .request_user_header::<RequestHeader>()
+            .response_user_header::<ResponseHeader>()
+            .open()
+            .map_err(|_| ConnectError::NoServer(name.to_string()))?;
+        if service.dynamic_config().number_of_servers() == 0 {
+            return Err(ConnectError::NoServer(name.to_string()));
+        }
+        let port = service
+            .client_builder()
+            .initial_max_slice_len(4096 * 13)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(|e| ConnectError::Ipc(format!("{e:?}")))?;
+        let mut c = Client {
+            service,
+            port,
+            _node: node,
+            name: name.to_string(),
+            geometry: Geometry::default(),
+            fingerprint: 0,
+            sequence: 0,
+            timeout: Duration::from_secs(10),
+        };
+        let info = c.call(Op::Info, 0, &[]).map_err(|e| match e {
+            CallError::ServerGone | CallError::Timeout => ConnectError::NoServer(name.to_string()),
+            other => ConnectError::Protocol(other.to_string()),
+        })?;
+        let (g, fp) = geometry_from_info(&info).ok_or_else(|| ConnectError::Protocol("bad INFO payload".into()))?;
+        c.geometry = g;
+        c.fingerprint = fp;
+        Ok(c)
+    }
+
+    /// The server's geometry.
+    pub fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+
+    /// The server's geometry fingerprint.
+    pub fn fingerprint(&self) -> u64 {
+        self.fingerprint
+    }
+
+    /// Sends one request (`count` rows of `op.input_cols()` SoA columns) and waits for its
+    /// response payload (layout: see [`Op`]).
+    pub fn call(&mut self, op: Op, count: usize, input: &[f64]) -> Result<Vec<f64>, CallError> {
+        let header = RequestHeader {
+            magic: MAGIC,
+            version: PROTOCOL_VERSION,
+            op: op as u32,
+            count: count as u32,
+            sequence: 0,
+            fingerprint: self.fingerprint,
+            wake_id: 0,
+        };
+        if count > MAX_BATCH {
+            return Err(CallError::TooLarge(count));
+        }
+        if input.len() != count * op.input_cols() {
+            return Err(CallError::BadInput(format!(
+                "{} values for {count} rows of {} columns",
+                input.len(),
+                op.input_cols()
+            )));
+        }
+        let (h, payload) = self.call_raw(header, input)?;
+        let err = ErrorCode::from_u32(h.error);
+        if err != ErrorCode::Ok {
+            return Err(CallError::Refused(err));
+        }
+        if payload.len() != op.output_len(count) {
+            return Err(CallError::Protocol(format!("{} values, expected {}", payload.len(), op.output_len(count))));
+        }
+        Ok(payload)
+    }
+
+    /// Sends a request with any header and payload (for tests of the server's checks) and
+    /// returns the response header and payload. Fills in a fresh sequence id.
+    pub fn call_raw(
+        &mut self,
+        mut header: RequestHeader,
+        input: &[f64],
+    ) -> Result<(ResponseHeader, Vec<f64>), CallError> {
+        self.sequence += 1;
+        header.sequence = self.sequence;
+        let req = self.port.loan_slice_uninit(input.len()).map_err(|e| CallError::Ipc(format!("loan: {e:?}")))?;
+        let mut req = req.write_from_slice(input);
+        *req.user_header_mut() = header;
+        let pending = req.send().map_err(|e| CallError::Ipc(format!("send: {e:?}")))?;
+        let start = Instant::now();
+        let mut last_check = start;
+        let mut spins = 0u32;
+        loop {
+            match pending.receive() {
+                Ok(Some(resp)) => {
+                    let h = *resp.user_header();
+                    if h.magic != MAGIC || h.sequence != header.sequence {
+                        return Err(CallError::Protocol(format!(
+                            "response for sequence {} to {}",
+                            h.sequence, header.sequence
+                        )));
+                    }
+                    return Ok((h, resp.payload().to_vec()));
+                }
+                Ok(None) => {}
+                Err(e) => return Err(CallError::Ipc(format!("receive: {e:?}"))),
+            }
+            // Spin briefly, then yield, then sleep; check for a dead server every 100 ms.
+            spins += 1;
+            if spins < 2000 {
+                std::hint::spin_loop();
+            } else if spins < 4000 {
+                std::thread::yield_now();
+            } else {
+                std::thread::sleep(Duration::from_micros(50));
+            }
+            if last_check.elapsed() >= Duration::from_millis(100) {
+                last_check = Instant::now();
+                if !pending.is_connected() || self.server_dead() {
+                    return Err(CallError::ServerGone);
+                }
+            }
+            if start.elapsed() > self.timeout {
+                return Err(CallError::Timeout);
+            }
+        }
+    }
+
+    /// Whether the service has lost its server (dead nodes are cleaned up first).
+    fn server_dead(&self) -> bool {
+        let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+            if let NodeState::<ipc::Service>::Dead(view) = state {
+                let _ = view.try_remove_stale_resources();
+            }
+            CallbackProgression::Continue
+        });
+        self.service.dynamic_config().number_of_servers() == 0
+    }
+}

@@ -1,0 +1,240 @@
+//! Multi-process tests of `tlpm-server` with the `tlpm` CLI and the client library: the
+//! reference vectors through the service, malformed requests, a second server, a killed
+//! server, stale shared memory, and a clean stop.
+
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+use tlpm_client::protocol::{ErrorCode, MAGIC, Op, PROTOCOL_VERSION, RequestHeader};
+use tlpm_client::service::{CallError, Client};
+
+fn shared() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared")
+}
+
+fn unique(name: &str) -> String {
+    format!("test-{}-{name}", std::process::id())
+}
+
+/// A running `tlpm-server`, killed on drop.
+struct Server {
+    child: Child,
+}
+
+impl Server {
+    fn start(service: &str, geometry: Option<&std::path::Path>) -> Server {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_tlpm-server"));
+        cmd.args(["--service", service, "--stats-secs", "0"]);
+        if let Some(g) = geometry {
+            cmd.arg("--geometry").arg(g);
+        }
+        let mut child = cmd.stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
+        let stdout = child.stdout.take().unwrap();
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines() {
+                let Ok(line) = line else { break };
+                if line.starts_with("ready") {
+                    let _ = tx.send(());
+                }
+            }
+        });
+        if rx.recv_timeout(Duration::from_secs(20)).is_err() {
+            let _ = child.kill();
+            panic!("tlpm-server on {service} did not print its ready line");
+        }
+        Server { child }
+    }
+
+    fn kill9(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        self.kill9();
+    }
+}
+
+/// Runs `tlpm` with `stdin`, with a 60 s watchdog.
+fn tlpm(args: &[&str], stdin: &str) -> (Option<i32>, String, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_tlpm"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let _ = child.stdin.take().unwrap().write_all(stdin.as_bytes());
+    let start = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed() > Duration::from_secs(60) {
+            child.kill().unwrap();
+            panic!("tlpm {args:?} hung");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let o = child.wait_with_output().unwrap();
+    (o.status.code(), String::from_utf8_lossy(&o.stdout).into(), String::from_utf8_lossy(&o.stderr).into())
+}
+
+/// The geometry TOML that check-vectors writes for a vector set (same text, same bits).
+fn vector_geometry(set: &str, dir: &std::path::Path) -> std::path::PathBuf {
+    let script = "import importlib.machinery, importlib.util, json, sys\n\
+        l = importlib.machinery.SourceFileLoader('cv', sys.argv[1])\n\
+        s = importlib.util.spec_from_loader('cv', l); m = importlib.util.module_from_spec(s); l.exec_module(m)\n\
+        print(m.geometry_toml(json.load(open(sys.argv[2]))['geometry']), end='')\n";
+    let o = Command::new("python3")
+        .args(["-c", script])
+        .arg(shared().join("tools/check-vectors"))
+        .arg(shared().join("vectors").join(set).join("ik.json"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let path = dir.join(format!("{set}.toml"));
+    std::fs::write(&path, o.stdout).unwrap();
+    path
+}
+
+fn tempdir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(unique(name));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn check_vectors_pass_through_the_service_on_both_geometries() {
+    let dir = tempdir("vectors");
+    for set in ["default", "alt"] {
+        let service = unique(&format!("cv-{set}"));
+        let geom = vector_geometry(set, &dir);
+        let _server = Server::start(&service, Some(&geom));
+        let o = Command::new("python3")
+            .arg(shared().join("tools/check-vectors"))
+            .arg(shared().join("vectors").join(set))
+            .arg(env!("CARGO_BIN_EXE_tlpm"))
+            .args(["--service", &service])
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success() && text.contains("4/4 ops match"),
+            "{set}: {text}{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+}
+
+#[test]
+fn the_service_answers_exactly_as_the_local_core() {
+    let service = unique("same");
+    let _server = Server::start(&service, None);
+    let input =
+        "x,y,z,qw,qx,qy,qz\n0,0,0,1,0,0,0\n100,100,100,1,0,0,0\nnan,0,0,1,0,0,0\n10,-20,30,0.99,0.1,0.0995,0.0\n";
+    for cmd in ["ik", "jacobian", "check"] {
+        let local = tlpm(&[cmd, "--local"], input);
+        let remote = tlpm(&[cmd, "--service", &service], input);
+        assert_eq!(local.0, Some(0), "{}", local.2);
+        assert_eq!(remote.0, Some(0), "{}", remote.2);
+        assert_eq!(local.1, remote.1, "{cmd}");
+    }
+    let fk_in = "l1,l2,l3,phi1,phi2,phi3\n0,0,0,0,0,0\n10,20,-5,0.1,-0.2,0.05\n-500,0,0,0,0,0\n";
+    let (l, r) = (tlpm(&["fk", "--local"], fk_in), tlpm(&["fk", "--service", &service], fk_in));
+    assert_eq!(l.1, r.1);
+    assert!(l.1.lines().count() > 10);
+    // The client library directly: one pose's IK equals the core's per-pose IK.
+    let mut c = Client::connect(&service).unwrap();
+    let out = c.call(Op::Ik, 1, &[5.0, -3.0, 20.0, 1.0, 0.0, 0.0, 0.0]).unwrap();
+    let one = tlpm_core::Geometry::default().ik_array(&[5.0, -3.0, 20.0, 1.0, 0.0, 0.0, 0.0]);
+    assert_eq!(&out[..6], &one.inputs.to_array());
+    assert_eq!(out[6], one.status.0 as f64);
+    // A geometry other than the server's is a service mismatch (exit 2).
+    let dir = tempdir("mismatch");
+    let other = dir.join("other.toml");
+    std::fs::write(&other, "L = 301\n").unwrap();
+    let (code, _, err) = tlpm(&["ik", "--service", &service, "--geometry", other.to_str().unwrap()], input);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("serves geometry"), "{err}");
+}
+
+#[test]
+fn malformed_requests_get_error_responses_and_the_server_serves_on() {
+    let service = unique("bad");
+    let _server = Server::start(&service, None);
+    let mut c = Client::connect(&service).unwrap();
+    let good =
+        RequestHeader { magic: MAGIC, version: PROTOCOL_VERSION, op: Op::Ik as u32, count: 1, ..Default::default() };
+    let pose = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+    let cases = [
+        (RequestHeader { magic: 1, ..good }, &pose[..], ErrorCode::BadMagic),
+        (RequestHeader { version: 99, ..good }, &pose[..], ErrorCode::BadVersion),
+        (RequestHeader { op: 77, ..good }, &pose[..], ErrorCode::UnknownOp),
+        (RequestHeader { count: 5, ..good }, &pose[..], ErrorCode::BadLength),
+        (RequestHeader { count: 1_000_000, ..good }, &pose[..], ErrorCode::TooLarge),
+        (RequestHeader { fingerprint: 12345, ..good }, &pose[..], ErrorCode::GeometryMismatch),
+        (good, &pose[..3], ErrorCode::BadLength),
+    ];
+    for (h, payload, want) in cases {
+        let (resp, body) = c.call_raw(h, payload).unwrap();
+        assert_eq!(ErrorCode::from_u32(resp.error), want, "{h:?}");
+        assert!(body.is_empty());
+    }
+    // NaN rows are flagged, not refused; the server is alive and answers correctly.
+    let out = c.call(Op::Ik, 2, &[0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
+    assert_eq!(out[12], 0.0);
+    assert_eq!(out[13], tlpm_core::Status::INVALID_INPUT.0 as f64);
+    assert!(matches!(c.call(Op::Ik, 70_000, &[]), Err(CallError::TooLarge(70_000))));
+}
+
+#[test]
+fn a_second_server_on_a_live_service_is_refused() {
+    let service = unique("second");
+    let _first = Server::start(&service, None);
+    let o = Command::new(env!("CARGO_BIN_EXE_tlpm-server"))
+        .args(["--service", &service, "--stats-secs", "0"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("already has a live server"));
+}
+
+#[test]
+fn a_killed_server_is_reported_within_a_second_and_a_restart_serves_again() {
+    let service = unique("kill");
+    let mut server = Server::start(&service, None);
+    let mut c = Client::connect(&service).unwrap();
+    assert!(c.call(Op::Ik, 1, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]).is_ok());
+    server.kill9();
+    let t0 = Instant::now();
+    let r = c.call(Op::Ik, 1, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+    assert_eq!(r, Err(CallError::ServerGone));
+    assert!(t0.elapsed() < Duration::from_secs(1), "took {:?}", t0.elapsed());
+    let (code, _, err) = tlpm(&["ik", "--service", &service], "x,y,z,qw,qx,qy,qz\n0,0,0,1,0,0,0\n");
+    assert_eq!(code, Some(2), "{err}");
+    // A new server starts over the dead one's shared memory and serves.
+    let _again = Server::start(&service, None);
+    let (code, out, err) = tlpm(&["ik", "--service", &service], "x,y,z,qw,qx,qy,qz\n0,0,0,1,0,0,0\n");
+    assert_eq!(code, Some(0), "{err}");
+    assert!(out.lines().nth(1).unwrap().ends_with(",ok"));
+}
+
+#[test]
+fn sigterm_stops_the_server_cleanly_with_exit_0() {
+    let service = unique("term");
+    let mut server = Server::start(&service, None);
+    let pid = server.child.id();
+    let st = Command::new("kill").args(["-TERM", &pid.to_string()]).status().unwrap();
+    assert!(st.success());
+    let t0 = Instant::now();
+    let code = loop {
+        if let Some(s) = server.child.try_wait().unwrap() {
+            break s.code();
+        }
+        assert!(t0.elapsed() < Duration::from_secs(10), "server did not stop");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    assert_eq!(code, Some(0));
+}
