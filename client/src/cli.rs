@@ -56,7 +56,9 @@ enum Command {
         #[command(flatten)]
         io: BatchArgs,
     },
-    /// Prints IK, FK and Jacobians for a few poses, including the paper's Table 1.
+    /// IK, FK and Jacobians for a few poses (the paper's Table 1 among them) and a short latency
+    /// run. Without `--local` or `--service` it starts a private `tlpm-server`, uses it and
+    /// stops it.
     Demo {
         #[command(flatten)]
         conn: ConnArgs,
@@ -326,7 +328,22 @@ fn run(cli: Cli) -> Result<(), CliError> {
         }
         Command::Jacobian { io } => cmd_jacobian(&mut backend(&io.conn)?, &io),
         Command::Check { io } => cmd_check(&mut backend(&io.conn)?, &io),
-        Command::Demo { conn } => crate::demo::run(backend(&conn)?.geometry()),
+        Command::Demo { conn } => {
+            if conn.local {
+                return crate::demo::run(backend(&conn)?.geometry());
+            }
+            // Without --service: a private server as a child process, stopped afterwards.
+            let child = match conn.service {
+                Some(_) => None,
+                None => Some(crate::demo::ChildServer::start()?),
+            };
+            let name = child.as_ref().map_or_else(|| conn.service.clone().unwrap_or_default(), |c| c.service.clone());
+            let mut client = Client::connect(&name).map_err(|e| CliError::Service(e.to_string()))?;
+            let text = crate::demo::report_service(&mut client)?;
+            drop(client);
+            drop(child);
+            crate::demo::print(&text)
+        }
         Command::Info { conn } => {
             let b = backend(&conn)?;
             let g = b.geometry();
