@@ -238,3 +238,33 @@ fn sigterm_stops_the_server_cleanly_with_exit_0() {
     };
     assert_eq!(code, Some(0));
 }
+
+#[test]
+fn eight_client_processes_lose_and_mismatch_nothing() {
+    let service = unique("soak");
+    let _server = Server::start(&service, None);
+    let children: Vec<_> = (0..8)
+        .map(|k| {
+            Command::new(env!("CARGO_BIN_EXE_tlpm"))
+                .args(["soak", "--service", &service, "--requests", "10000", "--seed", &k.to_string()])
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let t0 = Instant::now();
+    for mut child in children {
+        while child.try_wait().unwrap().is_none() {
+            if t0.elapsed() > Duration::from_secs(300) {
+                let _ = child.kill();
+                panic!("soak client hung");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let o = child.wait_with_output().unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "{text}{}", String::from_utf8_lossy(&o.stderr));
+        assert!(text.contains("10000 requests") && text.contains("lost 0, mismatched 0"), "{text}");
+    }
+}

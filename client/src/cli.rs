@@ -63,6 +63,24 @@ enum Command {
         #[command(flatten)]
         conn: ConnArgs,
     },
+    /// Load run against a server: every response checked against the in-process core.
+    Soak {
+        /// The service to load.
+        #[arg(long, default_value = DEFAULT_SERVICE)]
+        service: String,
+        /// Client threads, each with its own connection.
+        #[arg(long, default_value_t = 1)]
+        clients: usize,
+        /// Requests per client (ignored with --seconds).
+        #[arg(long, default_value_t = 10_000)]
+        requests: u64,
+        /// Run for this long instead of a request count.
+        #[arg(long)]
+        seconds: Option<f64>,
+        /// Seed of the random requests.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Prints the geometry (as TOML), its fingerprint and the kernels' instruction set.
     Info {
         #[command(flatten)]
@@ -343,6 +361,9 @@ fn run(cli: Cli) -> Result<(), CliError> {
             drop(client);
             drop(child);
             crate::demo::print(&text)
+        }
+        Command::Soak { service, clients, requests, seconds, seed } => {
+            crate::soak::run(&service, clients.max(1), requests, seconds, seed)
         }
         Command::Info { conn } => {
             let b = backend(&conn)?;

@@ -15,3 +15,4 @@ pub mod csvio;
 pub mod demo;
 pub mod protocol;
 pub mod service;
+pub mod soak;

@@ -1,0 +1,111 @@
+//! `tlpm soak`: a load run that checks every response.
+//!
+//! Each client thread sends mixed requests (IK, Jacobian, check, tracking FK, all-solution
+//! FK) of random batch sizes, checks the sequence id of every response (inside
+//! [`Client::call`]) and compares every value with the in-process core bit for bit. A
+//! request that errors is *lost*; a response that differs is *mismatched*.
+
+use crate::cli::CliError;
+use crate::protocol::{Op, Scratch, compute};
+use crate::service::Client;
+use std::time::{Duration, Instant};
+use tlpm_core::testdata::{SplitMix, pose_columns, sample_poses};
+
+/// What one soak run saw.
+#[derive(Clone, Debug, Default)]
+pub struct SoakReport {
+    /// Requests sent.
+    pub requests: u64,
+    /// Requests without a valid response.
+    pub lost: u64,
+    /// Responses that differ from the in-process core.
+    pub mismatched: u64,
+    /// Round-trip times in ns.
+    pub times_ns: Vec<u64>,
+}
+
+/// Runs one client: `requests` requests (or until `deadline`).
+pub fn soak_client(service: &str, requests: u64, deadline: Option<Instant>, seed: u64) -> Result<SoakReport, CliError> {
+    let mut c = Client::connect(service).map_err(|e| CliError::Service(e.to_string()))?;
+    c.timeout = Duration::from_secs(5);
+    let g = c.geometry().clone();
+    let mut rng = SplitMix(seed);
+    let mut scratch = Scratch::default();
+    let mut rep = SoakReport::default();
+    let ops = [Op::Ik, Op::Ik, Op::Ik, Op::Jacobian, Op::Check, Op::FkTrack, Op::FkAll];
+    while rep.requests < requests && deadline.is_none_or(|d| Instant::now() < d) {
+        let op = ops[(rng.next_u64() % ops.len() as u64) as usize];
+        let n = if op == Op::FkAll { 1 + (rng.next_u64() % 3) as usize } else { 1 + (rng.next_u64() % 64) as usize };
+        let poses = sample_poses(n, rng.next_u64(), 150.0, 0.5);
+        let input = match op {
+            Op::FkAll | Op::FkTrack => {
+                let mut v = vec![0.0; 6 * n];
+                for (r, p) in poses.iter().enumerate() {
+                    for (k, x) in g.ik(p).inputs.to_array().into_iter().enumerate() {
+                        v[k * n + r] = x;
+                    }
+                }
+                if op == Op::FkTrack {
+                    v.extend(pose_columns(&poses));
+                }
+                v
+            }
+            _ => pose_columns(&poses),
+        };
+        let mut want = vec![0.0; op.output_len(n)];
+        compute(&g, op, n, &input, &mut want, &mut scratch);
+        rep.requests += 1;
+        let t0 = Instant::now();
+        match c.call(op, n, &input) {
+            Ok(got) => {
+                rep.times_ns.push(t0.elapsed().as_nanos() as u64);
+                let same = got.len() == want.len()
+                    && got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()));
+                rep.mismatched += !same as u64;
+            }
+            Err(_) => rep.lost += 1,
+        }
+    }
+    Ok(rep)
+}
+
+/// Runs `clients` threads and prints the summary; fails when anything was lost or mismatched.
+pub fn run(service: &str, clients: usize, requests: u64, seconds: Option<f64>, seed: u64) -> Result<(), CliError> {
+    let deadline = seconds.map(|s| Instant::now() + Duration::from_secs_f64(s));
+    let requests = if seconds.is_some() { u64::MAX } else { requests };
+    let t0 = Instant::now();
+    let handles: Vec<_> = (0..clients)
+        .map(|k| {
+            let service = service.to_string();
+            std::thread::spawn(move || soak_client(&service, requests, deadline, seed.wrapping_add(k as u64 * 7919)))
+        })
+        .collect();
+    let mut total = SoakReport::default();
+    for h in handles {
+        let r = h.join().map_err(|_| CliError::Service("a soak client panicked".into()))??;
+        total.requests += r.requests;
+        total.lost += r.lost;
+        total.mismatched += r.mismatched;
+        total.times_ns.extend(r.times_ns);
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    total.times_ns.sort_unstable();
+    let q =
+        |p: f64| total.times_ns.get(((total.times_ns.len() as f64 * p) as usize).min(total.times_ns.len().max(1) - 1));
+    println!(
+        "soak: {} clients, {} requests in {:.2} s ({:.0}/s), lost {}, mismatched {}, round trip p50 {} ns, p99 {} ns, p99.9 {} ns",
+        clients,
+        total.requests,
+        secs,
+        total.requests as f64 / secs,
+        total.lost,
+        total.mismatched,
+        q(0.5).copied().unwrap_or(0),
+        q(0.99).copied().unwrap_or(0),
+        q(0.999).copied().unwrap_or(0)
+    );
+    if total.lost > 0 || total.mismatched > 0 {
+        return Err(CliError::Service(format!("{} lost, {} mismatched", total.lost, total.mismatched)));
+    }
+    Ok(())
+}
