@@ -268,3 +268,24 @@ fn eight_client_processes_lose_and_mismatch_nothing() {
         assert!(text.contains("10000 requests") && text.contains("lost 0, mismatched 0"), "{text}");
     }
 }
+
+#[test]
+fn tlpm_bench_json_lists_the_server_and_its_baselines() {
+    let (code, out, err) = tlpm(&["bench", "--json", "--sizes", "1,64", "--scale", "0.02"], "");
+    assert_eq!(code, Some(0), "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let items = v.as_array().unwrap();
+    assert_eq!(items.len(), 8);
+    for name in ["server-ik", "raw-iceoryx2", "unix-socket", "in-process-ik"] {
+        for batch in [1, 64] {
+            let c = items
+                .iter()
+                .find(|c| c["name"] == name && c["batch"] == batch)
+                .unwrap_or_else(|| panic!("{name} {batch}"));
+            let (p50, p99, max) =
+                (c["p50_ns"].as_u64().unwrap(), c["p99_ns"].as_u64().unwrap(), c["max_ns"].as_u64().unwrap());
+            assert!(p50 > 0 && p50 <= p99 && p99 <= max, "{c}");
+            assert!(c["poses_per_s"].as_f64().unwrap() > 0.0);
+        }
+    }
+}

@@ -63,6 +63,23 @@ enum Command {
         #[command(flatten)]
         conn: ConnArgs,
     },
+    /// IK round trips through a server (p50/p99/p99.9/max, poses/s) next to a raw iceoryx2
+    /// echo, a Unix-socket echo of the same bytes and the in-process kernel. Without
+    /// `--service` it starts a private `tlpm-server` for the run.
+    Bench {
+        /// The service to measure (default: a private server).
+        #[arg(long)]
+        service: Option<String>,
+        /// Batch sizes.
+        #[arg(long, value_delimiter = ',', default_value = "1,64,4096,65536")]
+        sizes: Vec<usize>,
+        /// Scale the iteration counts (e.g. 0.1 for a quick run).
+        #[arg(long, default_value_t = 1.0)]
+        scale: f64,
+        /// Print a JSON list of `{name, batch, p50_ns, p99_ns, p999_ns, max_ns, poses_per_s}`.
+        #[arg(long)]
+        json: bool,
+    },
     /// Load run against a server: every response checked against the in-process core.
     Soak {
         /// The service to load.
@@ -361,6 +378,22 @@ fn run(cli: Cli) -> Result<(), CliError> {
             drop(client);
             drop(child);
             crate::demo::print(&text)
+        }
+        Command::Bench { service, sizes, scale, json } => {
+            let child = match service {
+                Some(_) => None,
+                None => Some(crate::demo::ChildServer::start()?),
+            };
+            let name = child.as_ref().map_or_else(|| service.clone().unwrap_or_default(), |c| c.service.clone());
+            let mut client = Client::connect(&name).map_err(|e| CliError::Service(e.to_string()))?;
+            if let Some(&big) = sizes.iter().find(|&&n| n == 0 || n > MAX_BATCH) {
+                return Err(CliError::Input(format!("--sizes: {big} is outside 1..={MAX_BATCH}")));
+            }
+            let cases = crate::bench::run_cases(&mut client, &sizes, scale)?;
+            drop(client);
+            drop(child);
+            crate::bench::print(&cases, json);
+            Ok(())
         }
         Command::Soak { service, clients, requests, seconds, seed } => {
             crate::soak::run(&service, clients.max(1), requests, seconds, seed)

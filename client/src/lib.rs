@@ -10,6 +10,7 @@
 //!   round-trip floats).
 //! - [`demo`]: `tlpm demo`.
 
+pub mod bench;
 pub mod cli;
 pub mod csvio;
 pub mod demo;

@@ -1,0 +1,230 @@
+//! `tlpm bench`: IK round trips through the server next to three baselines measured in the same
+//! run: a raw iceoryx2 request-response echo of the same bytes, a Unix-socket echo of the same
+//! bytes, and the in-process batch kernel.
+
+use crate::cli::CliError;
+use crate::protocol::Op;
+use crate::service::Client;
+use faer::{MatMut, MatRef};
+use iceoryx2::prelude::*;
+use std::io::{Read, Write};
+use std::time::{Duration, Instant};
+use tlpm_core::testdata::{pose_columns, sample_poses};
+
+/// One measured case.
+#[derive(Clone, Debug)]
+pub struct Case {
+    /// `server-ik`, `raw-iceoryx2`, `unix-socket` or `in-process-ik`.
+    pub name: &'static str,
+    /// Poses per request.
+    pub batch: usize,
+    /// Round-trip percentiles in ns.
+    pub p50_ns: u64,
+    /// 99th percentile.
+    pub p99_ns: u64,
+    /// 99.9th percentile.
+    pub p999_ns: u64,
+    /// Slowest.
+    pub max_ns: u64,
+    /// `batch / p50`.
+    pub poses_per_s: f64,
+}
+
+impl Case {
+    fn from_times(name: &'static str, batch: usize, mut t: Vec<u64>) -> Case {
+        t.sort_unstable();
+        let q = |p: f64| t[((t.len() as f64 * p) as usize).min(t.len() - 1)];
+        let p50 = q(0.5);
+        Case {
+            name,
+            batch,
+            p50_ns: p50,
+            p99_ns: q(0.99),
+            p999_ns: q(0.999),
+            max_ns: t[t.len() - 1],
+            poses_per_s: batch as f64 / (p50.max(1) as f64 * 1e-9),
+        }
+    }
+
+    fn json(&self) -> String {
+        format!(
+            "{{\"name\": \"{}\", \"batch\": {}, \"p50_ns\": {}, \"p99_ns\": {}, \"p999_ns\": {}, \"max_ns\": {}, \"poses_per_s\": {:.1}}}",
+            self.name, self.batch, self.p50_ns, self.p99_ns, self.p999_ns, self.max_ns, self.poses_per_s
+        )
+    }
+}
+
+/// Iterations per batch size (after a warm-up of a tenth as many).
+fn iterations(batch: usize, scale: f64) -> usize {
+    let base = match batch {
+        0..=1 => 20_000,
+        2..=64 => 10_000,
+        65..=4096 => 1_000,
+        _ => 100,
+    };
+    ((base as f64 * scale) as usize).max(10)
+}
+
+fn time_loop(n: usize, mut f: impl FnMut()) -> Vec<u64> {
+    for _ in 0..n / 10 + 1 {
+        f();
+    }
+    (0..n)
+        .map(|_| {
+            let t0 = Instant::now();
+            f();
+            t0.elapsed().as_nanos() as u64
+        })
+        .collect()
+}
+
+/// A raw iceoryx2 request-response echo: `[u8]` in, the response's byte count out.
+fn raw_iceoryx2_case(batch: usize, iters: usize) -> Result<Case, CliError> {
+    let err = |e: String| CliError::Service(format!("raw iceoryx2 baseline: {e}"));
+    let name = format!("tlpm-bench-raw-{}-{batch}", std::process::id());
+    let (in_bytes, out_bytes) = (batch * 7 * 8, batch * 7 * 8);
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let stop2 = stop.clone();
+    let sname = name.clone();
+    let server = std::thread::spawn(move || -> Result<(), String> {
+        let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| format!("{e:?}"))?;
+        let svc = node
+            .service_builder(&sname.as_str().try_into().map_err(|e| format!("{e:?}"))?)
+            .request_response::<[u8], [u8]>()
+            .open_or_create()
+            .map_err(|e| format!("{e:?}"))?;
+        let server =
+            svc.server_builder().initial_max_slice_len(out_bytes.max(1)).create().map_err(|e| format!("{e:?}"))?;
+        let _ = ready_tx.send(());
+        while !stop2.load(std::sync::atomic::Ordering::Relaxed) {
+            while let Some(req) = server.receive().map_err(|e| format!("{e:?}"))? {
+                let resp = req.loan_slice_uninit(out_bytes).map_err(|e| format!("{e:?}"))?;
+                let resp = resp.write_from_slice(req.payload());
+                resp.send().map_err(|e| format!("{e:?}"))?;
+            }
+            std::hint::spin_loop();
+        }
+        Ok(())
+    });
+    ready_rx.recv_timeout(Duration::from_secs(10)).map_err(|_| err("echo server did not start".into()))?;
+    let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| err(format!("{e:?}")))?;
+    let svc = node
+        .service_builder(&name.as_str().try_into().map_err(|e| err(format!("{e:?}")))?)
+        .request_response::<[u8], [u8]>()
+        .open_or_create()
+        .map_err(|e| err(format!("{e:?}")))?;
+    let client =
+        svc.client_builder().initial_max_slice_len(in_bytes.max(1)).create().map_err(|e| err(format!("{e:?}")))?;
+    let payload = vec![7u8; in_bytes];
+    let mut failed = None;
+    let t = time_loop(iters, || {
+        let req = match client.loan_slice_uninit(in_bytes) {
+            Ok(r) => r.write_from_slice(&payload),
+            Err(e) => {
+                failed = Some(format!("{e:?}"));
+                return;
+            }
+        };
+        let pending = match req.send() {
+            Ok(p) => p,
+            Err(e) => {
+                failed = Some(format!("{e:?}"));
+                return;
+            }
+        };
+        loop {
+            if let Ok(Some(r)) = pending.receive() {
+                let mut buf = vec![0u8; r.payload().len()];
+                buf.copy_from_slice(r.payload());
+                std::hint::black_box(buf);
+                break;
+            }
+            std::hint::spin_loop();
+        }
+    });
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let _ = server.join();
+    if let Some(e) = failed {
+        return Err(err(e));
+    }
+    Ok(Case::from_times("raw-iceoryx2", batch, t))
+}
+
+/// A Unix-socket echo of the same bytes (request bytes in, response bytes back).
+fn unix_socket_case(batch: usize, iters: usize) -> Result<Case, CliError> {
+    let (mut a, mut b) = std::os::unix::net::UnixStream::pair().map_err(|e| CliError::Service(e.to_string()))?;
+    let (in_bytes, out_bytes) = (batch * 7 * 8, batch * 7 * 8);
+    let echo = std::thread::spawn(move || {
+        let mut buf = vec![0u8; in_bytes];
+        let out = vec![1u8; out_bytes];
+        while b.read_exact(&mut buf).is_ok() {
+            if b.write_all(&out).is_err() {
+                break;
+            }
+        }
+    });
+    let req = vec![7u8; in_bytes];
+    let mut resp = vec![0u8; out_bytes];
+    let t = time_loop(iters, || {
+        a.write_all(&req).expect("unix socket write");
+        a.read_exact(&mut resp).expect("unix socket read");
+    });
+    drop(a);
+    let _ = echo.join();
+    Ok(Case::from_times("unix-socket", batch, t))
+}
+
+/// Runs the benchmark against `client` for the given batch sizes.
+pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec<Case>, CliError> {
+    let mut cases = Vec::new();
+    let g = client.geometry().clone();
+    for &batch in sizes {
+        let iters = iterations(batch, scale);
+        let poses = pose_columns(&sample_poses(batch, 17, 120.0, 0.3));
+        let mut failed = None;
+        let t = time_loop(iters, || {
+            if let Err(e) = client.call(Op::Ik, batch, &poses) {
+                failed = Some(e);
+            }
+        });
+        if let Some(e) = failed {
+            return Err(CliError::Service(e.to_string()));
+        }
+        cases.push(Case::from_times("server-ik", batch, t));
+        cases.push(raw_iceoryx2_case(batch, iters)?);
+        cases.push(unix_socket_case(batch, iters)?);
+        let mut out = vec![0.0; 6 * batch];
+        let mut st = vec![0u32; batch];
+        let t = time_loop(iters, || {
+            tlpm_core::batch::ik(
+                &g,
+                MatRef::from_column_major_slice(&poses, batch, 7),
+                MatMut::from_column_major_slice_mut(&mut out, batch, 6),
+                &mut st,
+            )
+            .expect("shapes");
+        });
+        cases.push(Case::from_times("in-process-ik", batch, t));
+    }
+    Ok(cases)
+}
+
+/// Prints the cases as a table, or as a JSON list with `json`.
+pub fn print(cases: &[Case], json: bool) {
+    if json {
+        let items: Vec<String> = cases.iter().map(Case::json).collect();
+        println!("[\n  {}\n]", items.join(",\n  "));
+        return;
+    }
+    println!(
+        "{:<14} {:>6} {:>10} {:>10} {:>10} {:>10} {:>14}",
+        "name", "batch", "p50_ns", "p99_ns", "p999_ns", "max_ns", "poses/s"
+    );
+    for c in cases {
+        println!(
+            "{:<14} {:>6} {:>10} {:>10} {:>10} {:>10} {:>14.0}",
+            c.name, c.batch, c.p50_ns, c.p99_ns, c.p999_ns, c.max_ns, c.poses_per_s
+        );
+    }
+}
