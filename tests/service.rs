@@ -151,6 +151,10 @@ fn the_service_answers_exactly_as_the_local_core() {
     let one = tlpm_core::Geometry::default().ik_array(&[5.0, -3.0, 20.0, 1.0, 0.0, 0.0, 0.0]);
     assert_eq!(&out[..6], &one.inputs.to_array());
     assert_eq!(out[6], one.status.0 as f64);
+    // The zero-copy path gives the same response.
+    let pose = [5.0, -3.0, 20.0, 1.0, 0.0, 0.0, 0.0];
+    let same = c.call_in_place(Op::Ik, 1, |buf| buf.copy_from_slice(&pose), |resp| resp.to_vec()).unwrap();
+    assert_eq!(same, out);
     // A geometry other than the server's is a service mismatch (exit 2).
     let dir = tempdir("mismatch");
     let other = dir.join("other.toml");
@@ -275,8 +279,8 @@ fn tlpm_bench_json_lists_the_server_and_its_baselines() {
     assert_eq!(code, Some(0), "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let items = v.as_array().unwrap();
-    assert_eq!(items.len(), 8);
-    for name in ["server-ik", "raw-iceoryx2", "unix-socket", "in-process-ik"] {
+    assert_eq!(items.len(), 10);
+    for name in ["server-ik", "server-ik-in-place", "raw-iceoryx2", "unix-socket", "in-process-ik"] {
         for batch in [1, 64] {
             let c = items
                 .iter()

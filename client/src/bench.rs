@@ -14,7 +14,8 @@ use tlpm_core::testdata::{pose_columns, sample_poses};
 /// One measured case.
 #[derive(Clone, Debug)]
 pub struct Case {
-    /// `server-ik`, `raw-iceoryx2`, `unix-socket` or `in-process-ik`.
+    /// `server-ik` (typed call: copies in and out), `server-ik-in-place` (the zero-copy
+    /// path), `raw-iceoryx2`, `unix-socket` or `in-process-ik`.
     pub name: &'static str,
     /// Poses per request.
     pub batch: usize,
@@ -192,6 +193,18 @@ pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec
             return Err(CliError::Service(e.to_string()));
         }
         cases.push(Case::from_times("server-ik", batch, t));
+        let mut sink = 0.0;
+        let t = time_loop(iters, || {
+            match client.call_in_place(Op::Ik, batch, |buf| buf.copy_from_slice(&poses), |out| out[0]) {
+                Ok(v) => sink += v,
+                Err(e) => failed = Some(e),
+            }
+        });
+        std::hint::black_box(sink);
+        if let Some(e) = failed.take() {
+            return Err(CliError::Service(e.to_string()));
+        }
+        cases.push(Case::from_times("server-ik-in-place", batch, t));
         cases.push(raw_iceoryx2_case(batch, iters)?);
         cases.push(unix_socket_case(batch, iters)?);
         let mut out = vec![0.0; 6 * batch];
@@ -223,7 +236,7 @@ pub fn print(cases: &[Case], json: bool) {
     );
     for c in cases {
         println!(
-            "{:<14} {:>6} {:>10} {:>10} {:>10} {:>10} {:>14.0}",
+            "{:<18} {:>6} {:>10} {:>10} {:>10} {:>10} {:>14.0}",
             c.name, c.batch, c.p50_ns, c.p99_ns, c.p999_ns, c.max_ns, c.poses_per_s
         );
     }

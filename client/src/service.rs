@@ -23,6 +23,8 @@ type Service = iceoryx2::service::port_factory::request_response::PortFactory<
     ResponseHeader,
 >;
 type ClientPort = iceoryx2::port::client::Client<ipc::Service, [f64], RequestHeader, [f64], ResponseHeader>;
+type Pending = iceoryx2::pending_response::PendingResponse<ipc::Service, [f64], RequestHeader, [f64], ResponseHeader>;
+type Response = iceoryx2::response::Response<ipc::Service, [f64], ResponseHeader>;
 
 /// Why a connection failed.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -197,6 +199,50 @@ impl Client {
         Ok(payload)
     }
 
+    /// The zero-copy path: loans the request in shared memory, lets `fill` write the
+    /// `count × op.input_cols()` SoA input in place, sends it, and hands the response payload to
+    /// `read` in place (no copy of either payload on the client).
+    pub fn call_in_place<R>(
+        &mut self,
+        op: Op,
+        count: usize,
+        fill: impl FnOnce(&mut [f64]),
+        read: impl FnOnce(&[f64]) -> R,
+    ) -> Result<R, CallError> {
+        if count > MAX_BATCH {
+            return Err(CallError::TooLarge(count));
+        }
+        self.sequence += 1;
+        let header = RequestHeader {
+            magic: MAGIC,
+            version: PROTOCOL_VERSION,
+            op: op as u32,
+            count: count as u32,
+            sequence: self.sequence,
+            fingerprint: self.fingerprint,
+            wake_id: 0,
+        };
+        let mut req =
+            self.port.loan_slice(count * op.input_cols()).map_err(|e| CallError::Ipc(format!("loan: {e:?}")))?;
+        fill(req.payload_mut());
+        *req.user_header_mut() = header;
+        let pending = req.send().map_err(|e| CallError::Ipc(format!("send: {e:?}")))?;
+        let resp = self.wait(&pending, header.sequence)?;
+        let h = *resp.user_header();
+        let err = ErrorCode::from_u32(h.error);
+        if err != ErrorCode::Ok {
+            return Err(CallError::Refused(err));
+        }
+        if resp.payload().len() != op.output_len(count) {
+            return Err(CallError::Protocol(format!(
+                "{} values, expected {}",
+                resp.payload().len(),
+                op.output_len(count)
+            )));
+        }
+        Ok(read(resp.payload()))
+    }
+
     /// Sends a request with any header and payload (for tests of the server's checks) and
     /// returns the response header and payload. Fills in a fresh sequence id.
     pub fn call_raw(
@@ -210,6 +256,13 @@ impl Client {
         let mut req = req.write_from_slice(input);
         *req.user_header_mut() = header;
         let pending = req.send().map_err(|e| CallError::Ipc(format!("send: {e:?}")))?;
+        let resp = self.wait(&pending, header.sequence)?;
+        Ok((*resp.user_header(), resp.payload().to_vec()))
+    }
+
+    /// Waits for the response to `pending`: spins briefly, then yields, then sleeps; checks
+    /// every 100 ms whether the server is gone; gives up after [`Client::timeout`].
+    fn wait(&self, pending: &Pending, sequence: u64) -> Result<Response, CallError> {
         let start = Instant::now();
         let mut last_check = start;
         let mut spins = 0u32;
@@ -217,18 +270,14 @@ impl Client {
             match pending.receive() {
                 Ok(Some(resp)) => {
                     let h = *resp.user_header();
-                    if h.magic != MAGIC || h.sequence != header.sequence {
-                        return Err(CallError::Protocol(format!(
-                            "response for sequence {} to {}",
-                            h.sequence, header.sequence
-                        )));
+                    if h.magic != MAGIC || h.sequence != sequence {
+                        return Err(CallError::Protocol(format!("response for sequence {} to {sequence}", h.sequence)));
                     }
-                    return Ok((h, resp.payload().to_vec()));
+                    return Ok(resp);
                 }
                 Ok(None) => {}
                 Err(e) => return Err(CallError::Ipc(format!("receive: {e:?}"))),
             }
-            // Spin briefly, then yield, then sleep; check for a dead server every 100 ms.
             spins += 1;
             if spins < 2000 {
                 std::hint::spin_loop();

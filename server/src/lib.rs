@@ -55,8 +55,10 @@ pub struct ServerParams {
     pub max_in_flight: usize,
     /// How long to spin after a request before sleeping.
     pub spin: Duration,
-    /// Sleep between polls when idle.
+    /// Sleep between polls in the first second without requests.
     pub idle_sleep: Duration,
+    /// Sleep between polls after a second without requests.
+    pub deep_sleep: Duration,
     /// Period of the stats line (0: none).
     pub stats_every: Duration,
 }
@@ -69,6 +71,7 @@ impl Default for ServerParams {
             max_in_flight: 4,
             spin: Duration::from_micros(200),
             idle_sleep: Duration::from_millis(1),
+            deep_sleep: Duration::from_millis(20),
             stats_every: Duration::from_secs(10),
         }
     }
@@ -213,12 +216,20 @@ pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Resu
             stats.report();
             cleanup_dead_nodes();
         }
-        if last_busy.elapsed() < params.spin {
+        // Spin right after traffic, then poll every `idle_sleep`, and after a second without
+        // requests every `deep_sleep` (so that an idle server costs almost no CPU).
+        let idle = last_busy.elapsed();
+        let pause = if idle < params.spin {
+            Duration::ZERO
+        } else if idle < Duration::from_secs(1) {
+            params.idle_sleep
+        } else {
+            params.deep_sleep
+        };
+        if pause.is_zero() {
             std::hint::spin_loop();
-            if node.wait(Duration::ZERO).is_err() {
-                break;
-            }
-        } else if node.wait(params.idle_sleep).is_err() {
+        }
+        if node.wait(pause).is_err() {
             break;
         }
     }
