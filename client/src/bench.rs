@@ -231,7 +231,7 @@ pub fn print(cases: &[Case], json: bool) {
         return;
     }
     println!(
-        "{:<14} {:>6} {:>10} {:>10} {:>10} {:>10} {:>14}",
+        "{:<18} {:>6} {:>10} {:>10} {:>10} {:>10} {:>14}",
         "name", "batch", "p50_ns", "p99_ns", "p999_ns", "max_ns", "poses/s"
     );
     for c in cases {
