@@ -293,3 +293,12 @@ fn tlpm_bench_json_lists_the_server_and_its_baselines() {
         }
     }
 }
+
+#[test]
+fn demo_starts_its_own_server_and_stops_it() {
+    let (code, out, err) = tlpm(&["demo"], "");
+    assert_eq!(code, Some(0), "{err}");
+    assert!(out.contains("through tlpm-server"));
+    assert!(out.contains("-1280.000") && out.contains("<- the IK pose"), "{out}");
+    assert!(out.contains("single-pose IK round trips"));
+}

@@ -17,7 +17,7 @@ use tlpm_core::{Geometry, Pose, Status};
 pub const DEFAULT_SERVICE: &str = "tlpm";
 
 /// `tlpm`: kinematics of the TLPM parallel robot, in process (`--local`) or through a
-/// `tlpm-server`.
+/// `tlpm-server`. (`tlpm serve …` runs a server: see `tlpm serve --help`.)
 #[derive(Parser, Debug)]
 #[command(name = "tlpm", version, about, long_about = None)]
 pub struct Cli {

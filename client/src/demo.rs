@@ -196,21 +196,18 @@ pub struct ChildServer {
 }
 
 impl ChildServer {
-    /// Starts the `tlpm-server` that sits next to this executable on the default geometry and
-    /// waits for its ready line.
+    /// Starts `<this executable> serve` (the server built into `tlpm`) on the default geometry
+    /// and waits for its ready line.
     pub fn start() -> Result<ChildServer, CliError> {
         use std::io::BufRead;
         let exe = std::env::current_exe().map_err(|e| CliError::Service(format!("cannot locate tlpm: {e}")))?;
-        let server = exe.with_file_name("tlpm-server");
         let service = format!("demo-{}", std::process::id());
-        let mut child = std::process::Command::new(&server)
-            .args(["--service", &service, "--stats-secs", "0"])
+        let mut child = std::process::Command::new(&exe)
+            .args(["serve", "--service", &service, "--stats-secs", "0"])
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::null())
             .spawn()
-            .map_err(|e| {
-                CliError::Service(format!("cannot start {}: {e} (build it: cargo build --release)", server.display()))
-            })?;
+            .map_err(|e| CliError::Service(format!("cannot start `{} serve`: {e}", exe.display())))?;
         let stdout = child.stdout.take().expect("piped");
         let mut line = String::new();
         std::io::BufReader::new(stdout)

@@ -12,6 +12,8 @@
 //!   sleep, SIGINT/SIGTERM).
 
 use iceoryx2::prelude::*;
+pub mod cli;
+
 use std::time::{Duration, Instant};
 use tlpm_client::protocol::{
     ErrorCode, MAGIC, MAX_BATCH, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader, service_name,
