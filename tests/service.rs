@@ -302,3 +302,60 @@ fn demo_starts_its_own_server_and_stops_it() {
     assert!(out.contains("-1280.000") && out.contains("<- the IK pose"), "{out}");
     assert!(out.contains("single-pose IK round trips"));
 }
+
+#[test]
+fn clients_killed_mid_request_free_their_slots_and_the_server_serves_on() {
+    let service = unique("clientkill");
+    // A server with 4 client slots, so that leaked slots would show.
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_tlpm-server"));
+    cmd.args(["--service", &service, "--stats-secs", "0", "--max-clients", "4"]);
+    let mut child = cmd.stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    assert!(line.starts_with("ready"), "{line}");
+    let _guard = Server { child };
+    for round in 0..6 {
+        let mut soak = Command::new(env!("CARGO_BIN_EXE_tlpm"))
+            .args(["soak", "--service", &service, "--seconds", "30", "--seed", &round.to_string()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        soak.kill().unwrap(); // SIGKILL, almost surely mid-request
+        soak.wait().unwrap();
+    }
+    // Six dead clients on a 4-slot service: their slots must have been freed.
+    let mut clients: Vec<Client> = (0..4).map(|_| Client::connect(&service).expect("a slot")).collect();
+    for c in clients.iter_mut() {
+        let out = c.call(Op::Ik, 1, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]).unwrap();
+        assert_eq!(out[6], 0.0);
+    }
+    // A fifth is refused with an error, not a hang.
+    assert!(Client::connect(&service).is_err());
+    drop(clients);
+    assert!(Client::connect(&service).is_ok());
+}
+
+#[test]
+fn sixteen_clients_are_served_at_once() {
+    let service = unique("sixteen");
+    let _server = Server::start(&service, None);
+    let handles: Vec<_> = (0..16)
+        .map(|k| {
+            let service = service.clone();
+            std::thread::spawn(move || {
+                let mut c = Client::connect(&service).unwrap();
+                let g = tlpm_core::Geometry::default();
+                for i in 0..200 {
+                    let pose = [k as f64, i as f64 * 0.1, 10.0, 1.0, 0.0, 0.0, 0.0];
+                    let out = c.call(Op::Ik, 1, &pose).unwrap();
+                    assert_eq!(&out[..6], &g.ik_array(&pose).inputs.to_array());
+                }
+            })
+        })
+        .collect();
+    for h in handles {
+        h.join().unwrap();
+    }
+}

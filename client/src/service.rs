@@ -116,6 +116,7 @@ impl Client {
     /// Connects to the service `name` and asks the server for its geometry.
     pub fn connect(name: &str) -> Result<Client, ConnectError> {
         quiet_ipc_log();
+        cleanup_dead_nodes();
         let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| ConnectError::Ipc(format!("{e:?}")))?;
         let full = service_name(name);
         let sname: ServiceName =
@@ -300,12 +301,17 @@ impl Client {
 
     /// Whether the service has lost its server (dead nodes are cleaned up first).
     fn server_dead(&self) -> bool {
-        let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
-            if let NodeState::<ipc::Service>::Dead(view) = state {
-                let _ = view.try_remove_stale_resources();
-            }
-            CallbackProgression::Continue
-        });
+        cleanup_dead_nodes();
         self.service.dynamic_config().number_of_servers() == 0
     }
+}
+
+/// Removes the resources of dead iceoryx2 nodes (killed servers and clients).
+fn cleanup_dead_nodes() {
+    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+        if let NodeState::<ipc::Service>::Dead(view) = state {
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
 }

@@ -108,6 +108,9 @@ fn ipc<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> ServerError + '_ {
     move |e| ServerError::Ipc(format!("{what}: {e:?}"))
 }
 
+/// How often the server removes the resources of dead nodes.
+pub const CLEANUP_EVERY: Duration = Duration::from_secs(1);
+
 /// Removes the resources of dead iceoryx2 nodes (killed servers and clients).
 pub fn cleanup_dead_nodes() -> usize {
     let mut removed = 0;
@@ -164,6 +167,7 @@ pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Resu
     let mut scratch = Scratch::default();
     let mut stats = Stats::new();
     let mut last_busy = Instant::now();
+    let mut last_cleanup = Instant::now();
     loop {
         let mut served = false;
         loop {
@@ -216,7 +220,15 @@ pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Resu
         }
         if params.stats_every > Duration::ZERO && stats.since.elapsed() >= params.stats_every {
             stats.report();
-            cleanup_dead_nodes();
+        }
+        // Dead clients' ports (a client killed mid-request) are removed periodically, which
+        // frees their slots.
+        if last_cleanup.elapsed() >= CLEANUP_EVERY {
+            last_cleanup = Instant::now();
+            let n = cleanup_dead_nodes();
+            if n > 0 {
+                tracing::info!(removed = n, "removed resources of dead nodes");
+            }
         }
         // Spin right after traffic, then poll every `idle_sleep`, and after a second without
         // requests every `deep_sleep` (so that an idle server costs almost no CPU).
