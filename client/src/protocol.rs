@@ -6,7 +6,8 @@
 
 use faer::{MatMut, MatRef};
 use iceoryx2::prelude::ZeroCopySend;
-use tlpm_core::{Geometry, TrackParams, batch};
+use tlpm_core::geometry::PARAM_VALUES;
+use tlpm_core::{Geometry, GeometryParams, TrackParams, batch};
 
 /// Protocol version; a request of another version gets [`ErrorCode::BadVersion`].
 pub const PROTOCOL_VERSION: u32 = 1;
@@ -155,43 +156,17 @@ pub struct ResponseHeader {
 /// Length of the [`Op::Info`] payload: the 26 geometry values in the TOML contract's key
 /// order (lengths in mm, angles in radians, the three `eta` and `modes` entries each, modes as
 /// ±1.0), then the fingerprint's low and high 32 bits, then [`MAX_BATCH`].
-pub const INFO_LEN: usize = 29;
+pub const INFO_LEN: usize = PARAM_VALUES + 3;
 
 /// The [`Op::Info`] payload of a geometry.
 pub fn info_payload(g: &tlpm_core::Geometry) -> [f64; INFO_LEN] {
-    let p = g.params();
     let fp = g.fingerprint();
-    [
-        p.l_base,
-        p.h,
-        p.eta1[0],
-        p.eta1[1],
-        p.eta1[2],
-        p.eta2[0],
-        p.eta2[1],
-        p.eta2[2],
-        p.alpha1,
-        p.alpha2,
-        p.beta2,
-        p.l_min,
-        p.l_max,
-        p.phi_min,
-        p.phi_max,
-        p.theta1_min,
-        p.theta1_max,
-        p.theta2_min,
-        p.theta2_max,
-        p.a,
-        p.d_tip,
-        p.r1,
-        p.r2,
-        p.modes[0] as f64,
-        p.modes[1] as f64,
-        p.modes[2] as f64,
-        (fp & 0xffff_ffff) as f64,
-        (fp >> 32) as f64,
-        MAX_BATCH as f64,
-    ]
+    let mut v = [0.0; INFO_LEN];
+    v[..PARAM_VALUES].copy_from_slice(&g.params().to_values());
+    v[PARAM_VALUES] = (fp & 0xffff_ffff) as f64;
+    v[PARAM_VALUES + 1] = (fp >> 32) as f64;
+    v[PARAM_VALUES + 2] = MAX_BATCH as f64;
+    v
 }
 
 /// The geometry of an [`Op::Info`] payload, and the fingerprint it states.
@@ -199,31 +174,10 @@ pub fn geometry_from_info(v: &[f64]) -> Option<(tlpm_core::Geometry, u64)> {
     if v.len() != INFO_LEN {
         return None;
     }
-    let m = |x: f64| if x < 0.0 { -1 } else { 1 };
-    let p = tlpm_core::GeometryParams {
-        l_base: v[0],
-        h: v[1],
-        eta1: [v[2], v[3], v[4]],
-        eta2: [v[5], v[6], v[7]],
-        alpha1: v[8],
-        alpha2: v[9],
-        beta2: v[10],
-        l_min: v[11],
-        l_max: v[12],
-        phi_min: v[13],
-        phi_max: v[14],
-        theta1_min: v[15],
-        theta1_max: v[16],
-        theta2_min: v[17],
-        theta2_max: v[18],
-        a: v[19],
-        d_tip: v[20],
-        r1: v[21],
-        r2: v[22],
-        modes: [m(v[23]), m(v[24]), m(v[25])],
-    };
-    let fp = (v[26] as u64) | ((v[27] as u64) << 32);
-    Some((tlpm_core::Geometry::new(p).ok()?, fp))
+    let values: [f64; PARAM_VALUES] = v[..PARAM_VALUES].try_into().ok()?;
+    let g = tlpm_core::Geometry::new(GeometryParams::from_values(&values)).ok()?;
+    let fp = (v[PARAM_VALUES] as u64) | ((v[PARAM_VALUES + 1] as u64) << 32);
+    Some((g, fp))
 }
 
 /// The iceoryx2 service name of a tlpm service called `name`.
@@ -296,5 +250,25 @@ pub fn compute(g: &Geometry, op: Op, count: usize, input: &[f64], out: &mut [f64
             statuses_to_f64(st, status);
         }
         Op::Info => out[..INFO_LEN].copy_from_slice(&info_payload(g)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn headers_have_the_documented_layout() {
+        assert_eq!(std::mem::size_of::<RequestHeader>(), 40);
+        assert_eq!(std::mem::size_of::<ResponseHeader>(), 40);
+        assert_eq!(MAGIC, 0x4d50_4c54);
+    }
+
+    #[test]
+    fn info_payload_round_trips_the_geometry_and_fingerprint() {
+        let g = Geometry::from_toml_str("L = 250\nalpha1_deg = 80\nmodes = [1, -1, 1]").unwrap();
+        let (back, fp) = geometry_from_info(&info_payload(&g)).unwrap();
+        assert_eq!(back, g);
+        assert_eq!(fp, g.fingerprint());
     }
 }

@@ -61,6 +61,72 @@ pub struct GeometryParams {
     pub modes: [i8; 3],
 }
 
+/// Number of values in [`GeometryParams::to_values`].
+pub const PARAM_VALUES: usize = 26;
+
+impl GeometryParams {
+    /// Every parameter as one flat list, in the TOML contract's key order (lengths in mm,
+    /// angles in radians, the three `eta1`, `eta2` and `modes` entries each, modes as ±1.0).
+    pub fn to_values(&self) -> [f64; PARAM_VALUES] {
+        let p = self;
+        [
+            p.l_base,
+            p.h,
+            p.eta1[0],
+            p.eta1[1],
+            p.eta1[2],
+            p.eta2[0],
+            p.eta2[1],
+            p.eta2[2],
+            p.alpha1,
+            p.alpha2,
+            p.beta2,
+            p.l_min,
+            p.l_max,
+            p.phi_min,
+            p.phi_max,
+            p.theta1_min,
+            p.theta1_max,
+            p.theta2_min,
+            p.theta2_max,
+            p.a,
+            p.d_tip,
+            p.r1,
+            p.r2,
+            p.modes[0] as f64,
+            p.modes[1] as f64,
+            p.modes[2] as f64,
+        ]
+    }
+
+    /// The inverse of [`GeometryParams::to_values`] (a mode below zero is -1, else +1).
+    pub fn from_values(v: &[f64; PARAM_VALUES]) -> GeometryParams {
+        let m = |x: f64| if x < 0.0 { -1 } else { 1 };
+        GeometryParams {
+            l_base: v[0],
+            h: v[1],
+            eta1: [v[2], v[3], v[4]],
+            eta2: [v[5], v[6], v[7]],
+            alpha1: v[8],
+            alpha2: v[9],
+            beta2: v[10],
+            l_min: v[11],
+            l_max: v[12],
+            phi_min: v[13],
+            phi_max: v[14],
+            theta1_min: v[15],
+            theta1_max: v[16],
+            theta2_min: v[17],
+            theta2_max: v[18],
+            a: v[19],
+            d_tip: v[20],
+            r1: v[21],
+            r2: v[22],
+            modes: [m(v[23]), m(v[24]), m(v[25])],
+        }
+    }
+}
+
 impl Default for GeometryParams {
     fn default() -> Self {
         let third = 2.0 * PI / 3.0;
@@ -322,32 +388,9 @@ impl Geometry {
     /// A 64-bit fingerprint of every parameter's exact bits (FNV-1a), so that two processes
     /// can tell whether they use the same geometry.
     pub fn fingerprint(&self) -> u64 {
-        let p = &self.params;
-        let mut words: Vec<u64> = vec![p.l_base.to_bits(), p.h.to_bits()];
-        words.extend(p.eta1.iter().chain(&p.eta2).map(|x| x.to_bits()));
-        for x in [
-            p.alpha1,
-            p.alpha2,
-            p.beta2,
-            p.l_min,
-            p.l_max,
-            p.phi_min,
-            p.phi_max,
-            p.theta1_min,
-            p.theta1_max,
-            p.theta2_min,
-            p.theta2_max,
-            p.a,
-            p.d_tip,
-            p.r1,
-            p.r2,
-        ] {
-            words.push(x.to_bits());
-        }
-        words.extend(p.modes.iter().map(|&m| m as i64 as u64));
         let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
-        for w in words {
-            for byte in w.to_le_bytes() {
+        for x in self.params.to_values() {
+            for byte in x.to_bits().to_le_bytes() {
                 hash ^= byte as u64;
                 hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
             }
