@@ -313,6 +313,50 @@ mod tests {
         assert_eq!(validate(&header(6, 0), 3, fp), Err(ErrorCode::BadLength));
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 2000, ..Default::default() })]
+
+        /// Arbitrary header fields, payload lengths and payload bits: validation never panics,
+        /// and every request it accepts runs through the kernels without a panic.
+        #[test]
+        fn no_request_bytes_panic_the_server(
+            magic_ok in proptest::bool::weighted(0.9),
+            version_ok in proptest::bool::weighted(0.9),
+            op in 0u32..9,
+            count in proptest::prop_oneof![0u32..70, proptest::prelude::any::<u32>()],
+            fingerprint_ok in proptest::bool::weighted(0.9),
+            extra in -3i64..4,
+            bits in proptest::collection::vec(proptest::prelude::any::<u64>(), 0..64),
+        ) {
+            let g = Geometry::default();
+            let fp = g.fingerprint();
+            let h = RequestHeader {
+                magic: if magic_ok { MAGIC } else { 0x1234 },
+                version: if version_ok { PROTOCOL_VERSION } else { 7 },
+                op,
+                count,
+                fingerprint: if fingerprint_ok { fp } else { fp ^ 1 },
+                ..Default::default()
+            };
+            let cols = Op::from_u32(op).map_or(7, |o| o.input_cols()) as i64;
+            let len = ((count.min(70) as i64) * cols + extra).max(0) as usize;
+            let payload: Vec<f64> = (0..len).map(|i| f64::from_bits(bits.get(i % bits.len().max(1)).copied().unwrap_or(0))).collect();
+            match validate(&h, payload.len(), fp) {
+                Ok(op) => {
+                    let n = h.count as usize;
+                    let mut out = vec![0.0; op.output_len(n)];
+                    compute(&g, op, n, &payload, &mut out, &mut Scratch::default());
+                    if op != Op::Info {
+                        // Every row has a status word (an integer-valued f64).
+                        let status = &out[out.len() - n..];
+                        proptest::prop_assert!(status.iter().all(|s| s.fract() == 0.0 && *s >= 0.0));
+                    }
+                }
+                Err(code) => proptest::prop_assert!(code != ErrorCode::Ok),
+            }
+        }
+    }
+
     #[test]
     fn compute_writes_the_kernels_results_and_statuses() {
         let g = Geometry::default();
