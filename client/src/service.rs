@@ -116,7 +116,6 @@ impl Client {
     /// Connects to the service `name` and asks the server for its geometry.
     pub fn connect(name: &str) -> Result<Client, ConnectError> {
         quiet_ipc_log();
-        cleanup_dead_nodes();
         let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| ConnectError::Ipc(format!("{e:?}")))?;
         let full = service_name(name);
         let sname: ServiceName =
@@ -289,7 +288,9 @@ impl Client {
             }
             if last_check.elapsed() >= Duration::from_millis(100) {
                 last_check = Instant::now();
-                if !pending.is_connected() || self.server_dead() {
+                // Not `pending.is_connected()`: under load a request still queued can read as
+                // unconnected; the server's presence in the service is the reliable test.
+                if self.server_dead() {
                     return Err(CallError::ServerGone);
                 }
             }
