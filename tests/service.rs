@@ -359,3 +359,44 @@ fn sixteen_clients_are_served_at_once() {
         h.join().unwrap();
     }
 }
+
+#[test]
+fn a_client_that_never_reads_its_responses_does_not_stall_the_server() {
+    use iceoryx2::prelude::*;
+    use tlpm_client::protocol::ResponseHeader;
+    let service = unique("rogue");
+    let _server = Server::start(&service, None);
+    // A rogue client on raw iceoryx2 ports: fills its in-flight quota and never reads.
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let name = tlpm_client::protocol::service_name(&service);
+    let svc = node
+        .service_builder(&name.as_str().try_into().unwrap())
+        .request_response::<[f64], [f64]>()
+        .request_user_header::<RequestHeader>()
+        .response_user_header::<ResponseHeader>()
+        .open()
+        .unwrap();
+    let rogue = svc.client_builder().initial_max_slice_len(7 * 64).create().unwrap();
+    let mut held = Vec::new();
+    for _ in 0..4 {
+        let req = rogue.loan_slice_uninit(7 * 64).unwrap();
+        let mut req = req.write_from_fn(|i| if i / 64 == 3 { 1.0 } else { 0.0 });
+        *req.user_header_mut() = RequestHeader {
+            magic: MAGIC,
+            version: PROTOCOL_VERSION,
+            op: Op::Ik as u32,
+            count: 64,
+            ..Default::default()
+        };
+        held.push(req.send().unwrap());
+    }
+    // Meanwhile a well-behaved client is served correctly.
+    let mut c = Client::connect(&service).unwrap();
+    let g = tlpm_core::Geometry::default();
+    for i in 0..200 {
+        let pose = [i as f64, 0.0, 5.0, 1.0, 0.0, 0.0, 0.0];
+        let out = c.call(Op::Ik, 1, &pose).unwrap();
+        assert_eq!(&out[..6], &g.ik_array(&pose).inputs.to_array());
+    }
+    drop(held);
+}

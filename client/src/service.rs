@@ -130,8 +130,10 @@ impl Client {
         if service.dynamic_config().number_of_servers() == 0 {
             return Err(ConnectError::NoServer(name.to_string()));
         }
+        // A full server queue makes `send` wait for space: a request is never dropped.
         let port = service
             .client_builder()
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
             .initial_max_slice_len(4096 * 13)
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .create()

@@ -156,8 +156,12 @@ pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Resu
     if service.dynamic_config().number_of_servers() > 0 {
         return Err(ServerError::AlreadyServed(params.service.clone()));
     }
+    // A response that cannot be delivered (a client that never reads) is dropped instead of
+    // stalling the server; each request has its own one-response buffer, so a client that does
+    // read never loses one.
     let server = service
         .server_builder()
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
         .initial_max_slice_len(4096 * 42)
         .allocation_strategy(AllocationStrategy::PowerOfTwo)
         .create()
