@@ -292,7 +292,7 @@ pub fn ik_with_modes(
     status: &mut [u32],
     modes: [i8; 3],
 ) -> Result<(), BatchError> {
-    let sigma = modes.map(|m| if m < 0 { -1.0 } else { 1.0 });
+    let sigma = crate::ik::sigma_of(modes);
     run_on_poses(poses, out, status, IkKernel(g, sigma), false)
 }
 
@@ -439,7 +439,7 @@ struct PositionKernel<'a>(&'a Geometry, bool);
 impl RowKernel<3, 0, FK_POSITION_COLS> for PositionKernel<'_> {
     #[inline(always)]
     fn row(&self, x: &[f64; 3], _: &[f64; 0]) -> ([f64; 3], Status) {
-        let (p, _, st) = position_raw(self.0.d(), self.0.params().h, *x, self.1);
+        let (p, st) = position_raw(self.0.d(), self.0.params().h, *x, self.1);
         (p, st)
     }
     #[inline(always)]

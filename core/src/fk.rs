@@ -98,11 +98,11 @@ pub(crate) fn position_lanes<T: Real>(d: &Derived, h: f64, l: [T; 3], up: T::Mas
     ([T::select(ok, x, nan), T::select(ok, y, nan), T::select(ok, z, nan)], st)
 }
 
-/// Position FK of one branch for one input: `(p, radicand ≥ 0, status)`.
+/// Position FK of one branch for one input: `(p, status)`.
 #[inline(always)]
-pub(crate) fn position_raw(d: &Derived, h: f64, l: [f64; 3], up: bool) -> (V3, f64, Status) {
+pub(crate) fn position_raw(d: &Derived, h: f64, l: [f64; 3], up: bool) -> (V3, Status) {
     let (p, st) = position_lanes::<f64>(d, h, l, up);
-    (p, 0.0, Status(st))
+    (p, Status(st))
 }
 
 /// Flags for inputs outside the stroke or the rotary range, per lane.
@@ -609,7 +609,7 @@ pub(crate) fn orientation_flags(d: &Derived, p: V3, q: [f64; 4], w: &[V3; 3]) ->
 /// One branch's assembly modes written into `out` as `(pose array, status)`.
 pub(crate) fn fk_branch(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64; 7], Status); 8]) -> usize {
     let d = g.d();
-    let (p, _, st) = position_raw(d, g.params().h, [inp[0], inp[1], inp[2]], up);
+    let (p, st) = position_raw(d, g.params().h, [inp[0], inp[1], inp[2]], up);
     if st.intersects(Status::NO_ASSEMBLY) {
         return 0;
     }
@@ -640,7 +640,7 @@ impl Geometry {
     /// assert!((down.z + 1280.0).abs() < 1e-9); // the paper's Table 1 mirror solution
     /// ```
     pub fn fk_position(&self, l: [f64; 3], branch: Branch) -> Option<Vector3<f64>> {
-        let (p, _, st) = position_raw(self.d(), self.params().h, l, branch == Branch::Up);
+        let (p, st) = position_raw(self.d(), self.params().h, l, branch == Branch::Up);
         (!st.intersects(Status::NO_ASSEMBLY)).then(|| Vector3::new(p[0], p[1], p[2]))
     }
 

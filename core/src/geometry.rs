@@ -539,7 +539,7 @@ fn derive(p: &GeometryParams) -> Result<Derived, GeometryError> {
     let pos_inv = [[m[1][1] / det, -m[0][1] / det], [-m[1][0] / det, m[0][0] / det]];
     let n2 = |v: V3| math::dot(v, v);
     let pos_k = [n2(q[0]) - n2(q[1]), n2(q[0]) - n2(q[2])];
-    let sigma = p.modes.map(|m| m as f64);
+    let sigma = crate::ik::sigma_of(p.modes);
     let mut d = Derived {
         q,
         ua,

@@ -137,6 +137,11 @@ pub(crate) fn ik_full<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> IkF
     (limbs, r, st, valid)
 }
 
+/// Working modes as the ±1.0 factors `σ_i` of the kernels (any negative mode is -1).
+pub(crate) fn sigma_of(modes: [i8; 3]) -> [f64; 3] {
+    modes.map(|m| if m < 0 { -1.0 } else { 1.0 })
+}
+
 /// Raw IK kernel output for one pose.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct IkRaw {
@@ -272,7 +277,7 @@ impl Geometry {
     /// Inverse kinematics with other working modes `σ_i ∈ {+1, -1}` (φ still measured from
     /// the configured modes' home angles).
     pub fn ik_with_modes(&self, pose: &Pose, modes: [i8; 3]) -> IkSolution {
-        let raw = ik_raw(self, &pose.to_array(), modes.map(|m| if m < 0 { -1.0 } else { 1.0 }));
+        let raw = ik_raw(self, &pose.to_array(), sigma_of(modes));
         IkSolution { inputs: Inputs { l: raw.l, phi: raw.phi }, status: raw.status }
     }
 
