@@ -24,8 +24,12 @@ struct Server {
 
 impl Server {
     fn start(service: &str, geometry: Option<&std::path::Path>) -> Server {
+        Server::start_with(service, geometry, &[])
+    }
+
+    fn start_with(service: &str, geometry: Option<&std::path::Path>, extra: &[&str]) -> Server {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_tlpm-server"));
-        cmd.args(["--service", service, "--stats-secs", "0"]);
+        cmd.args(["--service", service, "--stats-secs", "0"]).args(extra);
         if let Some(g) = geometry {
             cmd.arg("--geometry").arg(g);
         }
@@ -399,4 +403,58 @@ fn a_client_that_never_reads_its_responses_does_not_stall_the_server() {
         assert_eq!(&out[..6], &g.ik_array(&pose).inputs.to_array());
     }
     drop(held);
+}
+
+/// CPU time (user + system, in clock ticks of 10 ms) of the calling thread.
+fn thread_cpu_ticks() -> u64 {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").unwrap();
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = &stat[stat.rfind(')').unwrap() + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    f[11].parse::<u64>().unwrap() + f[12].parse::<u64>().unwrap()
+}
+
+/// The server blocks on its WaitSet when idle, and a client's notification wakes it: with the
+/// server's own periodic wake-up stretched to 30 s, ten calls, each after 300 ms of idleness,
+/// all come back within 200 ms. (Without the notification each would wait for the server's
+/// once-a-second cleanup, uniformly 0–1 s later: all ten under 200 ms would have odds 1e-7.)
+#[test]
+fn an_idle_blocked_server_is_woken_by_the_clients_notification() {
+    let service = unique("wake-server");
+    let _server = Server::start_with(&service, None, &["--max-block-ms", "30000", "--spin-us", "0"]);
+    let mut c = Client::connect(&service).unwrap();
+    let pose = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+    let mut slowest = Duration::ZERO;
+    for _ in 0..10 {
+        std::thread::sleep(Duration::from_millis(300));
+        let t0 = Instant::now();
+        let out = c.call(Op::Ik, 1, &pose).unwrap();
+        slowest = slowest.max(t0.elapsed());
+        assert_eq!(out[6], 0.0, "home pose is valid");
+    }
+    assert!(slowest < Duration::from_millis(200), "slowest call to an idle server took {slowest:?}");
+}
+
+/// A client waiting for a long request blocks on its wake-up listener instead of spinning: a
+/// 65 536-row FK-all request (about half a second of server work) costs the waiting thread
+/// under a third of the wall time in CPU, and the answer still arrives (the server's
+/// notification ends the block).
+#[test]
+fn a_client_waiting_for_a_long_request_does_not_burn_its_core() {
+    let service = unique("wake-client");
+    let _server = Server::start(&service, None);
+    let mut c = Client::connect(&service).unwrap();
+    let n = 65_536;
+    let mut input = Vec::with_capacity(6 * n);
+    for (j, v) in [500.0, 500.0, 500.0, 0.0, 0.0, 0.0].iter().enumerate() {
+        input.extend((0..n).map(|i| v + if j < 3 { (i % 97) as f64 * 0.5 } else { 0.0 }));
+    }
+    let ticks0 = thread_cpu_ticks();
+    let t0 = Instant::now();
+    let out = c.call(Op::FkAll, n, &input).unwrap();
+    let wall = t0.elapsed();
+    let cpu = Duration::from_millis(10 * (thread_cpu_ticks() - ticks0));
+    assert_eq!(out.len(), Op::FkAll.output_len(n));
+    assert!(wall > Duration::from_millis(100), "the request took only {wall:?}: too short to tell");
+    assert!(cpu * 3 < wall, "the waiting client used {cpu:?} of CPU in {wall:?}");
 }

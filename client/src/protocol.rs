@@ -126,7 +126,9 @@ pub struct RequestHeader {
     pub sequence: u64,
     /// The geometry the client expects (0: any).
     pub fingerprint: u64,
-    /// The requester's wake-up id (reserved; 0).
+    /// The requester's wake-up id: nonzero asks the server to notify the listener named
+    /// [`wake_listener_name`]`(wake_id)` on the [`wake_service_name`] event service once the
+    /// response is sent; 0 asks for no notification (the client polls).
     pub wake_id: u64,
 }
 
@@ -183,6 +185,23 @@ pub fn geometry_from_info(v: &[f64]) -> Option<(tlpm_core::Geometry, u64)> {
 /// The iceoryx2 service name of a tlpm service called `name`.
 pub fn service_name(name: &str) -> String {
     format!("tlpm/{name}")
+}
+
+/// The event service on which clients tell the server that a request is waiting
+/// (`tlpm/<name>/requests`; the server listens, clients notify).
+pub fn request_event_name(name: &str) -> String {
+    format!("tlpm/{name}/requests")
+}
+
+/// The event service on which the server wakes the client that asked (`tlpm/<name>/wake`; the
+/// server notifies one listener per response, each client listens on its own port).
+pub fn wake_service_name(name: &str) -> String {
+    format!("tlpm/{name}/wake")
+}
+
+/// The listener port name of the client whose header carries `wake_id`.
+pub fn wake_listener_name(wake_id: u64) -> String {
+    format!("tlpm-client-{wake_id:016x}")
 }
 
 /// Scratch buffers reused across requests (no allocation per request once warmed up).

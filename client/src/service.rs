@@ -9,7 +9,8 @@
 //! ```
 
 use crate::protocol::{
-    ErrorCode, MAGIC, MAX_BATCH, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader, geometry_from_info, service_name,
+    ErrorCode, MAGIC, MAX_BATCH, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader, geometry_from_info,
+    request_event_name, service_name, wake_listener_name, wake_service_name,
 };
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
@@ -25,6 +26,8 @@ type Service = iceoryx2::service::port_factory::request_response::PortFactory<
 type ClientPort = iceoryx2::port::client::Client<ipc::Service, [f64], RequestHeader, [f64], ResponseHeader>;
 type Pending = iceoryx2::pending_response::PendingResponse<ipc::Service, [f64], RequestHeader, [f64], ResponseHeader>;
 type Response = iceoryx2::response::Response<ipc::Service, [f64], ResponseHeader>;
+type Listener = iceoryx2::port::listener::Listener<ipc::Service>;
+type Notifier = iceoryx2::port::notifier::Notifier<ipc::Service>;
 
 /// Why a connection failed.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -95,8 +98,16 @@ pub struct Client {
     geometry: Geometry,
     fingerprint: u64,
     sequence: u64,
+    /// This client's listener on `tlpm/<name>/wake`, which the server notifies after answering.
+    listener: Listener,
+    /// Tells the server's listener on `tlpm/<name>/requests` that a request is waiting.
+    notifier: Notifier,
+    wake_id: u64,
     /// Longest wait for an answer.
     pub timeout: Duration,
+    /// How long to poll for an answer before blocking on the wake-up listener, on top of the
+    /// expected service time of the request (see [`Client::spin_budget`]).
+    pub spin: Duration,
 }
 
 impl std::fmt::Debug for Client {
@@ -138,6 +149,7 @@ impl Client {
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .create()
             .map_err(|e| ConnectError::Ipc(format!("{e:?}")))?;
+        let (listener, notifier, wake_id) = open_events(&node, name)?;
         let mut c = Client {
             service,
             port,
@@ -146,7 +158,11 @@ impl Client {
             geometry: Geometry::default(),
             fingerprint: 0,
             sequence: 0,
+            listener,
+            notifier,
+            wake_id,
             timeout: Duration::from_secs(10),
+            spin: Duration::from_micros(50),
         };
         let info = c.call(Op::Info, 0, &[]).map_err(|e| match e {
             CallError::ServerGone | CallError::Timeout => ConnectError::NoServer(name.to_string()),
@@ -178,7 +194,7 @@ impl Client {
             count: count as u32,
             sequence: 0,
             fingerprint: self.fingerprint,
-            wake_id: 0,
+            wake_id: self.wake_id,
         };
         if count > MAX_BATCH {
             return Err(CallError::TooLarge(count));
@@ -222,14 +238,15 @@ impl Client {
             count: count as u32,
             sequence: self.sequence,
             fingerprint: self.fingerprint,
-            wake_id: 0,
+            wake_id: self.wake_id,
         };
         let mut req =
             self.port.loan_slice(count * op.input_cols()).map_err(|e| CallError::Ipc(format!("loan: {e:?}")))?;
         fill(req.payload_mut());
         *req.user_header_mut() = header;
         let pending = req.send().map_err(|e| CallError::Ipc(format!("send: {e:?}")))?;
-        let resp = self.wait(&pending, header.sequence)?;
+        let _ = self.notifier.notify();
+        let resp = self.wait(&pending, header.sequence, self.spin_budget(op, count))?;
         let h = *resp.user_header();
         let err = ErrorCode::from_u32(h.error);
         if err != ErrorCode::Ok {
@@ -258,13 +275,41 @@ impl Client {
         let mut req = req.write_from_slice(input);
         *req.user_header_mut() = header;
         let pending = req.send().map_err(|e| CallError::Ipc(format!("send: {e:?}")))?;
-        let resp = self.wait(&pending, header.sequence)?;
+        let _ = self.notifier.notify();
+        let budget = match Op::from_u32(header.op) {
+            Some(op) => self.spin_budget(op, (header.count as usize).min(MAX_BATCH)),
+            None => self.spin,
+        };
+        let resp = self.wait(&pending, header.sequence, budget)?;
         Ok((*resp.user_header(), resp.payload().to_vec()))
     }
 
-    /// Waits for the response to `pending`: spins briefly, then yields, then sleeps; checks
-    /// every 100 ms whether the server is gone; gives up after [`Client::timeout`].
-    fn wait(&self, pending: &Pending, sequence: u64) -> Result<Response, CallError> {
+    /// The wake id this client puts in its request headers (its listener is named
+    /// [`wake_listener_name`]`(wake_id)`).
+    pub fn wake_id(&self) -> u64 {
+        self.wake_id
+    }
+
+    /// How long a call polls for its answer before it blocks: [`Client::spin`] plus the
+    /// expected service time of `count` rows of `op` (a blocked wake-up costs tens of µs, so
+    /// waiting for a batch that is about to be answered is cheaper spinning), at most 5 ms.
+    pub fn spin_budget(&self, op: Op, count: usize) -> Duration {
+        let ns_per_row = match op {
+            Op::Ik => 30,
+            Op::FkTrack => 100,
+            Op::Check => 120,
+            Op::Jacobian => 150,
+            Op::FkAll => 10_000,
+            Op::Info => 0,
+        };
+        (self.spin + Duration::from_nanos(ns_per_row * count as u64)).min(Duration::from_millis(5))
+    }
+
+    /// Waits for the response to `pending`: polls for `budget` (spinning for the first few µs,
+    /// then yielding the core), then blocks on the wake-up listener, which the server notifies
+    /// once it has sent the answer. Checks every 100 ms whether the server is gone; gives up
+    /// after [`Client::timeout`].
+    fn wait(&self, pending: &Pending, sequence: u64, budget: Duration) -> Result<Response, CallError> {
         let start = Instant::now();
         let mut last_check = start;
         let mut spins = 0u32;
@@ -281,12 +326,24 @@ impl Client {
                 Err(e) => return Err(CallError::Ipc(format!("receive: {e:?}"))),
             }
             spins += 1;
-            if spins < 2000 {
+            if spins < 1000 {
                 std::hint::spin_loop();
-            } else if spins < 4000 {
+                continue;
+            }
+            let waited = start.elapsed();
+            if waited < budget {
                 std::thread::yield_now();
             } else {
-                std::thread::sleep(Duration::from_micros(50));
+                // Consume stale notifications, look once more (an answer sent before its
+                // notification was consumed), then block until the server's notification.
+                let _ = self.listener.try_wait(|_| {});
+                if pending.has_response() {
+                    continue;
+                }
+                let left = self.timeout.saturating_sub(waited);
+                let until_check = Duration::from_millis(100).saturating_sub(last_check.elapsed());
+                let block = left.min(until_check).max(Duration::from_micros(100));
+                let _ = self.listener.timed_wait(|_| {}, block);
             }
             if last_check.elapsed() >= Duration::from_millis(100) {
                 last_check = Instant::now();
@@ -307,6 +364,37 @@ impl Client {
         cleanup_dead_nodes();
         self.service.dynamic_config().number_of_servers() == 0
     }
+}
+
+/// Opens the two event services of `name`: a listener for this client's wake-ups (named after
+/// a fresh random wake id) and a notifier to the server's request listener.
+fn open_events(node: &Node<ipc::Service>, name: &str) -> Result<(Listener, Notifier, u64), ConnectError> {
+    let ipc_err = |what: &'static str| move |e: &dyn std::fmt::Debug| ConnectError::Ipc(format!("{what}: {e:?}"));
+    let open = |service: String| {
+        let sname: ServiceName =
+            service.as_str().try_into().map_err(|e| ConnectError::BadName(format!("{service}: {e:?}")))?;
+        node.service_builder(&sname).event().open().map_err(|_| ConnectError::NoServer(name.to_string()))
+    };
+    let wake = open(wake_service_name(name))?;
+    let requests = open(request_event_name(name))?;
+    let wake_id = fresh_wake_id();
+    let port_name = PortName::new(&wake_listener_name(wake_id)).map_err(|e| ipc_err("listener name")(&e))?;
+    let listener = wake.listener_builder().name(&port_name).create().map_err(|e| ipc_err("wake-up listener")(&e))?;
+    let notifier = requests.notifier_builder().create().map_err(|e| ipc_err("request notifier")(&e))?;
+    Ok((listener, notifier, wake_id))
+}
+
+/// A nonzero wake id that no other live client is likely to hold (64 bits from the process
+/// id, the clock and a per-process counter through SplitMix64).
+fn fresh_wake_id() -> u64 {
+    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+    let mut z = nanos
+        ^ ((std::process::id() as u64) << 32)
+        ^ COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    (z ^ (z >> 31)).max(1)
 }
 
 /// Removes the resources of dead iceoryx2 nodes (killed servers and clients).

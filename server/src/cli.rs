@@ -20,9 +20,13 @@ struct Args {
     /// Requests each client may have in flight.
     #[arg(long, default_value_t = 4)]
     max_in_flight: usize,
-    /// Microseconds to keep spinning after a request before sleeping.
+    /// Microseconds to keep polling after a request before blocking on the WaitSet.
     #[arg(long, default_value_t = 200)]
     spin_us: u64,
+    /// Longest block, in ms, while idle: how late a client that does not notify
+    /// `tlpm/<name>/requests` can be noticed (the tlpm clients notify and are served at once).
+    #[arg(long, default_value_t = 50)]
+    max_block_ms: u64,
     /// Seconds between stats lines (0: none).
     #[arg(long, default_value_t = 10)]
     stats_secs: u64,
@@ -58,6 +62,7 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
         max_clients: args.max_clients,
         max_in_flight: args.max_in_flight,
         spin: Duration::from_micros(args.spin_us),
+        max_block: Duration::from_millis(args.max_block_ms.max(1)),
         stats_every: Duration::from_secs(args.stats_secs),
         ..Default::default()
     };

@@ -12,11 +12,14 @@
 //!   sleep, SIGINT/SIGTERM).
 
 use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
 pub mod cli;
 
+use std::collections::HashMap;
 use std::time::{Duration, Instant};
 use tlpm_client::protocol::{
-    ErrorCode, MAGIC, MAX_BATCH, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader, service_name,
+    ErrorCode, MAGIC, MAX_BATCH, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader, request_event_name, service_name,
+    wake_listener_name, wake_service_name,
 };
 pub use tlpm_client::protocol::{Scratch, compute};
 use tlpm_core::Geometry;
@@ -55,12 +58,11 @@ pub struct ServerParams {
     pub max_clients: usize,
     /// Requests a client may have in flight.
     pub max_in_flight: usize,
-    /// How long to spin after a request before sleeping.
+    /// How long to keep polling after a request before blocking on the WaitSet.
     pub spin: Duration,
-    /// Sleep between polls in the first second without requests.
-    pub idle_sleep: Duration,
-    /// Sleep between polls after a second without requests.
-    pub deep_sleep: Duration,
+    /// Longest block on the WaitSet: also the longest an idle server takes to notice a request
+    /// from a client that does not notify `tlpm/<name>/requests` (the tlpm clients do).
+    pub max_block: Duration,
     /// Period of the stats line (0: none).
     pub stats_every: Duration,
 }
@@ -72,8 +74,7 @@ impl Default for ServerParams {
             max_clients: 32,
             max_in_flight: 4,
             spin: Duration::from_micros(200),
-            idle_sleep: Duration::from_millis(1),
-            deep_sleep: Duration::from_millis(20),
+            max_block: Duration::from_millis(50),
             stats_every: Duration::from_secs(10),
         }
     }
@@ -147,6 +148,7 @@ pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Resu
         .response_user_header::<ResponseHeader>()
         .max_clients(params.max_clients)
         .max_servers(2)
+        .max_nodes(params.max_clients + 4)
         .max_active_requests_per_client(params.max_in_flight)
         .max_loaned_requests(params.max_in_flight)
         .enable_safe_overflow_for_requests(false)
@@ -166,12 +168,22 @@ pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Resu
         .allocation_strategy(AllocationStrategy::PowerOfTwo)
         .create()
         .map_err(ipc("create server port"))?;
+    let events = Events::open(&node, params)?;
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<ipc::Service>()
+        .map_err(ipc("create waitset"))?;
+    let _guard = waitset.attach_notification(&events.listener).map_err(ipc("attach listener"))?;
+    let mut wake = Wake::default();
     let fp = g.fingerprint();
     on_ready();
     let mut scratch = Scratch::default();
     let mut stats = Stats::new();
     let mut last_busy = Instant::now();
     let mut last_cleanup = Instant::now();
+    let mut spins = 0u32;
+    // Set on SIGINT/SIGTERM: the loop serves what is queued once more, then ends.
+    let mut stop = false;
     loop {
         let mut served = false;
         loop {
@@ -214,13 +226,21 @@ pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Resu
                 sequence: h.sequence,
                 fingerprint: fp,
             };
-            if let Err(e) = response.send() {
-                tracing::warn!("send failed: {e:?}");
+            match response.send() {
+                Ok(_) => {
+                    if h.wake_id != 0 {
+                        wake.notify(&events.notifier, h.wake_id);
+                    }
+                }
+                Err(e) => tracing::warn!("send failed: {e:?}"),
             }
             stats.record(count, t0.elapsed());
         }
         if served {
             last_busy = Instant::now();
+        }
+        if stop {
+            break;
         }
         if params.stats_every > Duration::ZERO && stats.since.elapsed() >= params.stats_every {
             stats.report();
@@ -229,30 +249,115 @@ pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Resu
         // frees their slots.
         if last_cleanup.elapsed() >= CLEANUP_EVERY {
             last_cleanup = Instant::now();
+            wake.forget_all();
             let n = cleanup_dead_nodes();
             if n > 0 {
                 tracing::info!(removed = n, "removed resources of dead nodes");
             }
         }
-        // Spin right after traffic, then poll every `idle_sleep`, and after a second without
-        // requests every `deep_sleep` (so that an idle server costs almost no CPU).
-        let idle = last_busy.elapsed();
-        let pause = if idle < params.spin {
-            Duration::ZERO
-        } else if idle < Duration::from_secs(1) {
-            params.idle_sleep
-        } else {
-            params.deep_sleep
-        };
-        if pause.is_zero() {
+        if last_busy.elapsed() < params.spin {
+            // Right after traffic: keep polling (a blocked wake-up costs tens of µs). Clients'
+            // notifications pile up unread meanwhile, which keeps their `notify` cheap.
             std::hint::spin_loop();
+            spins = spins.wrapping_add(1);
+            // `Node::wait` is a syscall: look for a termination request only now and then.
+            stop = spins % 1024 == 0 && node.wait(Duration::ZERO).is_err();
+            continue;
         }
-        if node.wait(pause).is_err() {
-            break;
+        // Idle: consume the notifications, look once more (a request sent before its
+        // notification was consumed), then block until a client notifies, the next periodic
+        // duty, or `max_block`.
+        let _ = events.listener.try_wait(|_| {});
+        if !server.has_requests().unwrap_or(true) {
+            let next_duty = CLEANUP_EVERY.saturating_sub(last_cleanup.elapsed());
+            let timeout = params.max_block.min(next_duty).max(Duration::from_micros(100));
+            match waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout) {
+                Ok(WaitSetRunResult::TerminationRequest) => stop = true,
+                Ok(WaitSetRunResult::Interrupt) => stop = node.wait(Duration::ZERO).is_err(),
+                Ok(_) => {}
+                Err(e) => {
+                    tracing::warn!("waitset: {e:?}");
+                    stop = node.wait(params.max_block).is_err();
+                }
+            }
         }
     }
     tracing::info!("termination requested: stopping");
     Ok(())
+}
+
+/// The server's two event ports: the listener clients notify after sending a request, and the
+/// notifier that wakes the client who asked.
+struct Events {
+    listener: iceoryx2::port::listener::Listener<ipc::Service>,
+    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
+}
+
+impl Events {
+    fn open(node: &Node<ipc::Service>, params: &ServerParams) -> Result<Events, ServerError> {
+        let service_of = |name: String| -> Result<ServiceName, ServerError> {
+            name.as_str().try_into().map_err(|e| ServerError::BadName(format!("{name}: {e:?}")))
+        };
+        // Room for every client plus transient ones (a client that is reconnecting).
+        let ports = params.max_clients + 4;
+        let requests = node
+            .service_builder(&service_of(request_event_name(&params.service))?)
+            .event()
+            .max_listeners(2)
+            .max_notifiers(ports)
+            .max_nodes(ports + 2)
+            .open_or_create()
+            .map_err(ipc("open or create the request event service"))?;
+        let wake = node
+            .service_builder(&service_of(wake_service_name(&params.service))?)
+            .event()
+            .max_listeners(ports)
+            .max_notifiers(2)
+            .max_nodes(ports + 2)
+            .open_or_create()
+            .map_err(ipc("open or create the wake-up event service"))?;
+        Ok(Events {
+            listener: requests.listener_builder().create().map_err(ipc("create request listener"))?,
+            notifier: wake.notifier_builder().create().map_err(ipc("create wake-up notifier"))?,
+        })
+    }
+}
+
+/// Wakes exactly the client that asked: `wake_id` → the key of its listener, found once by the
+/// listener's port name and cached (the key goes stale when the client goes; then it is looked
+/// up again, and the whole cache is dropped with every cleanup).
+#[derive(Default)]
+struct Wake {
+    keys: HashMap<u64, iceoryx2::port::notifier::ListenerKey>,
+}
+
+impl Wake {
+    fn notify(&mut self, notifier: &iceoryx2::port::notifier::Notifier<ipc::Service>, wake_id: u64) {
+        if let Some(key) = self.keys.get(&wake_id) {
+            if notifier.notify_single_listener(key).is_ok() {
+                return;
+            }
+            self.keys.remove(&wake_id);
+        }
+        let Ok(wanted) = PortName::new(&wake_listener_name(wake_id)) else { return };
+        let mut found = None;
+        notifier.for_each_listener(|monofier, details| {
+            if details.listener_name == wanted {
+                let _ = monofier.notify();
+                found = Some(monofier.listener_key());
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        });
+        if let Some(key) = found {
+            self.keys.insert(wake_id, key);
+        }
+    }
+
+    fn forget_all(&mut self) {
+        self.keys.clear();
+    }
 }
 
 /// Requests/s, poses/s and service-time percentiles since the last report.
@@ -370,5 +475,41 @@ mod tests {
         assert!(out[0].abs() < 1e-12);
         assert_eq!(out[12], 0.0);
         assert_eq!(out[13], tlpm_core::Status::INVALID_INPUT.0 as f64);
+    }
+}
+
+#[cfg(test)]
+mod wake_tests {
+    use super::*;
+
+    /// `Wake::notify` reaches the listener named after the wake id and no other, keeps working
+    /// from its cache, and ignores an id nobody listens on.
+    #[test]
+    fn wake_notifies_exactly_the_addressed_listener() {
+        let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+        let name = format!("tlpm-test-wake-{}", std::process::id());
+        let svc = node.service_builder(&name.as_str().try_into().unwrap()).event().open_or_create().unwrap();
+        let listener =
+            |id: u64| svc.listener_builder().name(&PortName::new(&wake_listener_name(id)).unwrap()).create().unwrap();
+        let (a, b) = (listener(0xa), listener(0xb));
+        let notifier = svc.notifier_builder().create().unwrap();
+        let count = |l: &iceoryx2::port::listener::Listener<ipc::Service>| {
+            let mut n = 0;
+            l.try_wait(|_| n += 1).unwrap();
+            n
+        };
+        let mut wake = Wake::default();
+        wake.notify(&notifier, 0xa);
+        assert_eq!((count(&a), count(&b)), (1, 0));
+        wake.notify(&notifier, 0xb);
+        wake.notify(&notifier, 0xb);
+        assert_eq!((count(&a), count(&b)), (0, 1));
+        assert_eq!(wake.keys.len(), 2);
+        wake.notify(&notifier, 0xc);
+        assert_eq!((count(&a), count(&b)), (0, 0));
+        drop(a);
+        wake.notify(&notifier, 0xa);
+        assert!(!wake.keys.contains_key(&0xa), "a gone listener's key is dropped");
+        assert_eq!(count(&b), 0);
     }
 }
