@@ -64,7 +64,6 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
         spin: Duration::from_micros(args.spin_us),
         max_block: Duration::from_millis(args.max_block_ms.max(1)),
         stats_every: Duration::from_secs(args.stats_secs),
-        ..Default::default()
     };
     let fp = geometry.fingerprint();
     let ready = || {

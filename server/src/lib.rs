@@ -261,7 +261,7 @@ pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Resu
             std::hint::spin_loop();
             spins = spins.wrapping_add(1);
             // `Node::wait` is a syscall: look for a termination request only now and then.
-            stop = spins % 1024 == 0 && node.wait(Duration::ZERO).is_err();
+            stop = spins.is_multiple_of(1024) && node.wait(Duration::ZERO).is_err();
             continue;
         }
         // Idle: consume the notifications, look once more (a request sent before its
