@@ -217,39 +217,58 @@ fn statuses_to_f64(st: &[u32], out: &mut [f64]) {
     }
 }
 
+/// Rows below which a request runs on one thread: about 150 µs of kernel work per half. A
+/// hand-off to a sleeping thread costs tens of µs on a VM, and a waiting client may hold the
+/// other core: measured on the 2-core VM, splitting 4096 IK rows (≈90 µs) made the service
+/// time worse (105 → 157 µs), splitting 65 536 rows made it better (2.3 → 1.7 ms).
+fn min_split_rows(op: Op) -> usize {
+    match op {
+        Op::Ik => 6144,
+        Op::FkTrack => 2048,
+        Op::Jacobian | Op::Check => 1024,
+        Op::FkAll => 16,
+        Op::Info => usize::MAX,
+    }
+}
+
 /// Runs one validated request: `input` (`count × op.input_cols()` SoA) → `out`
 /// (`op.output_len(count)`).
+///
+/// Large batches are cut into row ranges run with `rayon::join` on the current rayon pool (the
+/// server runs inside its own pool of `--threads`; elsewhere the global pool). Each row is
+/// computed by the same kernel code whichever range it falls in, so the result does not depend
+/// on the split.
 pub fn compute(g: &Geometry, op: Op, count: usize, input: &[f64], out: &mut [f64], scratch: &mut Scratch) {
     let n = count;
     scratch.status.resize(n, 0);
     let st = &mut scratch.status[..];
-    let shape = "shapes are checked by validate";
+    let split = if rayon::current_num_threads() > 1 { min_split_rows(op) } else { usize::MAX };
     match op {
         Op::Ik | Op::Jacobian | Op::Check => {
             let k = op.output_len(1) - 1;
             let (cols, status) = out.split_at_mut(k * n);
             let pm = MatRef::from_column_major_slice(input, n, 7);
             let om = MatMut::from_column_major_slice_mut(cols, n, k);
-            match op {
-                Op::Ik => batch::ik(g, pm, om, st),
-                Op::Jacobian => batch::jacobian(g, pm, om, st),
-                _ => batch::check(g, pm, om, st),
-            }
-            .expect(shape);
+            split_rows(pm, None, om, 1, st, None, split, &|x, _, o, _, s| {
+                let r = match op {
+                    Op::Ik => batch::ik(g, x, o, s),
+                    Op::Jacobian => batch::jacobian(g, x, o, s),
+                    _ => batch::check(g, x, o, s),
+                };
+                r.expect("shapes are checked by validate");
+            });
             statuses_to_f64(st, status);
         }
         Op::FkTrack => {
             let (cols, status) = out.split_at_mut(7 * n);
             let (inp, hints) = input.split_at(6 * n);
-            batch::fk_track(
-                g,
-                MatRef::from_column_major_slice(inp, n, 6),
-                MatRef::from_column_major_slice(hints, n, 7),
-                &TrackParams::default(),
-                MatMut::from_column_major_slice_mut(cols, n, 7),
-                st,
-            )
-            .expect(shape);
+            let xm = MatRef::from_column_major_slice(inp, n, 6);
+            let hm = MatRef::from_column_major_slice(hints, n, 7);
+            let om = MatMut::from_column_major_slice_mut(cols, n, 7);
+            split_rows(xm, Some(hm), om, 1, st, None, split, &|x, h, o, _, s| {
+                let h = h.expect("hints");
+                batch::fk_track(g, x, h, &TrackParams::default(), o, s).expect("shapes are checked by validate");
+            });
             statuses_to_f64(st, status);
         }
         Op::FkAll => {
@@ -257,19 +276,58 @@ pub fn compute(g: &Geometry, op: Op, count: usize, input: &[f64], out: &mut [f64
             scratch.slot_status.resize(slots, 0);
             let (poses, rest) = out.split_at_mut(7 * slots);
             let (slot_out, status) = rest.split_at_mut(slots);
-            batch::fk_all(
-                g,
-                MatRef::from_column_major_slice(input, n, 6),
-                MatMut::from_column_major_slice_mut(poses, slots, 7),
-                &mut scratch.slot_status,
-                st,
-            )
-            .expect(shape);
+            let xm = MatRef::from_column_major_slice(input, n, 6);
+            let om = MatMut::from_column_major_slice_mut(poses, slots, 7);
+            let slot_st = Some(&mut scratch.slot_status[..]);
+            split_rows(xm, None, om, batch::FK_SLOTS, st, slot_st, split, &|x, _, o, ss, s| {
+                batch::fk_all(g, x, o, ss.expect("slot statuses"), s).expect("shapes are checked by validate");
+            });
             statuses_to_f64(&scratch.slot_status, slot_out);
             statuses_to_f64(st, status);
         }
         Op::Info => out[..INFO_LEN].copy_from_slice(&info_payload(g)),
     }
+}
+
+/// The kernel call on one row range: input rows, hint rows, output rows (`per_row` output rows
+/// per input row), per-output-row statuses, per-input-row statuses.
+type RangeKernel<'k> =
+    dyn Fn(MatRef<'_, f64>, Option<MatRef<'_, f64>>, MatMut<'_, f64>, Option<&mut [u32]>, &mut [u32]) + Sync + 'k;
+
+/// Halves the row range until it is below `min_rows`, running the halves with `rayon::join`.
+#[allow(clippy::too_many_arguments)]
+fn split_rows(
+    x: MatRef<'_, f64>,
+    h: Option<MatRef<'_, f64>>,
+    out: MatMut<'_, f64>,
+    per_row: usize,
+    st: &mut [u32],
+    out_st: Option<&mut [u32]>,
+    min_rows: usize,
+    kernel: &RangeKernel<'_>,
+) {
+    let n = st.len();
+    if n / 2 < min_rows {
+        kernel(x, h, out, out_st, st);
+        return;
+    }
+    // A multiple of 8 rows: every SIMD width's lanes stay full in the first half.
+    let mid = (n / 2 + 7) & !7;
+    let (x1, x2) = (x.subrows(0, mid), x.subrows(mid, n - mid));
+    let (h1, h2) = (h.map(|h| h.subrows(0, mid)), h.map(|h| h.subrows(mid, n - mid)));
+    let (o1, o2) = out.split_at_row_mut(mid * per_row);
+    let (s1, s2) = st.split_at_mut(mid);
+    let (os1, os2) = match out_st {
+        Some(os) => {
+            let (a, b) = os.split_at_mut(mid * per_row);
+            (Some(a), Some(b))
+        }
+        None => (None, None),
+    };
+    rayon::join(
+        || split_rows(x1, h1, o1, per_row, s1, os1, min_rows, kernel),
+        || split_rows(x2, h2, o2, per_row, s2, os2, min_rows, kernel),
+    );
 }
 
 #[cfg(test)]
@@ -289,5 +347,36 @@ mod tests {
         let (back, fp) = geometry_from_info(&info_payload(&g)).unwrap();
         assert_eq!(back, g);
         assert_eq!(fp, g.fingerprint());
+    }
+
+    /// A batch split over two threads gives the same bits as on one thread, for every op
+    /// (sizes above each op's split threshold, odd so that the halves are uneven).
+    #[test]
+    fn split_batches_equal_the_single_thread_result() {
+        use tlpm_core::testdata::{pose_columns, sample_poses};
+        let g = Geometry::default();
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        for (op, n) in
+            [(Op::Ik, 13_001), (Op::Jacobian, 2_051), (Op::Check, 2_051), (Op::FkTrack, 4_099), (Op::FkAll, 37)]
+        {
+            assert!(n / 2 >= min_split_rows(op), "{op:?} would not split");
+            let poses = pose_columns(&sample_poses(n, 5, 120.0, 0.3));
+            let mut ik = vec![0.0; Op::Ik.output_len(n)];
+            compute(&g, Op::Ik, n, &poses, &mut ik, &mut Scratch::default());
+            let input: Vec<f64> = match op {
+                Op::Ik | Op::Jacobian | Op::Check => poses.clone(),
+                Op::FkAll => ik[..6 * n].to_vec(),
+                _ => ik[..6 * n].iter().chain(&poses).copied().collect(),
+            };
+            let run = |pool: &rayon::ThreadPool| {
+                let mut out = vec![0.0; op.output_len(n)];
+                pool.install(|| compute(&g, op, n, &input, &mut out, &mut Scratch::default()));
+                out
+            };
+            let (a, b) = (run(&one), run(&two));
+            assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "{op:?}: split result differs");
+            assert!(a[a.len() - n..].iter().any(|s| *s == 0.0), "{op:?}: some rows are valid");
+        }
     }
 }

@@ -27,6 +27,10 @@ struct Args {
     /// `tlpm/<name>/requests` can be noticed (the tlpm clients notify and are served at once).
     #[arg(long, default_value_t = 50)]
     max_block_ms: u64,
+    /// Kernel threads, the serving thread included (large batches are split over them);
+    /// default: the number of cores.
+    #[arg(long)]
+    threads: Option<usize>,
     /// Seconds between stats lines (0: none).
     #[arg(long, default_value_t = 10)]
     stats_secs: u64,
@@ -64,6 +68,7 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
         spin: Duration::from_micros(args.spin_us),
         max_block: Duration::from_millis(args.max_block_ms.max(1)),
         stats_every: Duration::from_secs(args.stats_secs),
+        threads: args.threads.unwrap_or_else(|| crate::ServerParams::default().threads),
     };
     let fp = geometry.fingerprint();
     let ready = || {

@@ -65,6 +65,8 @@ pub struct ServerParams {
     pub max_block: Duration,
     /// Period of the stats line (0: none).
     pub stats_every: Duration,
+    /// Kernel threads, the serving thread included: a large batch is split over them.
+    pub threads: usize,
 }
 
 impl Default for ServerParams {
@@ -76,6 +78,7 @@ impl Default for ServerParams {
             spin: Duration::from_micros(200),
             max_block: Duration::from_millis(50),
             stats_every: Duration::from_secs(10),
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
         }
     }
 }
@@ -127,7 +130,22 @@ pub fn cleanup_dead_nodes() -> usize {
 }
 
 /// Serves `g` until SIGINT/SIGTERM. Calls `on_ready` once the service is up.
-pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result<(), ServerError> {
+///
+/// The calling thread serves, as thread 0 of a rayon pool of [`ServerParams::threads`]: a
+/// large batch is split over the pool's threads (see `compute`), small requests never leave
+/// the serving thread.
+pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce() + Send) -> Result<(), ServerError> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(params.threads.max(1))
+        .use_current_thread()
+        .thread_name(|i| format!("tlpm-kernel-{i}"))
+        .build()
+        .map_err(|e| ServerError::Ipc(format!("kernel thread pool: {e}")))?;
+    // The current thread is the pool's thread 0, so `install` runs `serve` right here.
+    pool.install(|| serve(g, params, on_ready))
+}
+
+fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result<(), ServerError> {
     if std::env::var_os("IOX2_LOG_LEVEL").is_none() {
         set_log_level(LogLevel::Error);
     }
