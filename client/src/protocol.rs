@@ -376,7 +376,7 @@ mod tests {
             };
             let (a, b) = (run(&one), run(&two));
             assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "{op:?}: split result differs");
-            assert!(a[a.len() - n..].iter().any(|s| *s == 0.0), "{op:?}: some rows are valid");
+            assert!(a[a.len() - n..].contains(&0.0), "{op:?}: some rows are valid");
         }
     }
 }
