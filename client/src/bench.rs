@@ -15,7 +15,9 @@ use tlpm_core::testdata::{pose_columns, sample_poses};
 #[derive(Clone, Debug)]
 pub struct Case {
     /// `server-ik` (typed call: copies in and out), `server-ik-in-place` (the zero-copy
-    /// path), `raw-iceoryx2`, `unix-socket` or `in-process-ik`.
+    /// path), `server-ik-after-idle` (single poses after 3 ms of quiet: the server is blocked
+    /// on its WaitSet and the client's notification wakes it), `raw-iceoryx2`, `unix-socket` or
+    /// `in-process-ik`.
     pub name: &'static str,
     /// Poses per request.
     pub batch: usize,
@@ -205,6 +207,24 @@ pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec
             return Err(CliError::Service(e.to_string()));
         }
         cases.push(Case::from_times("server-ik-in-place", batch, t));
+        if batch == 1 {
+            // The blocked path: 3 ms of quiet before each call, so the server has stopped
+            // polling and sleeps on its WaitSet, and the client's notification must wake it.
+            let quiet = ((200.0 * scale) as usize).max(10);
+            let mut t = Vec::with_capacity(quiet);
+            for _ in 0..quiet {
+                std::thread::sleep(Duration::from_millis(3));
+                let t0 = Instant::now();
+                if let Err(e) = client.call(Op::Ik, batch, &poses) {
+                    failed = Some(e);
+                }
+                t.push(t0.elapsed().as_nanos() as u64);
+            }
+            if let Some(e) = failed.take() {
+                return Err(CliError::Service(e.to_string()));
+            }
+            cases.push(Case::from_times("server-ik-after-idle", batch, t));
+        }
         cases.push(raw_iceoryx2_case(batch, iters)?);
         cases.push(unix_socket_case(batch, iters)?);
         let mut out = vec![0.0; 6 * batch];
@@ -231,12 +251,12 @@ pub fn print(cases: &[Case], json: bool) {
         return;
     }
     println!(
-        "{:<18} {:>6} {:>10} {:>10} {:>10} {:>10} {:>14}",
+        "{:<20} {:>6} {:>10} {:>10} {:>10} {:>10} {:>14}",
         "name", "batch", "p50_ns", "p99_ns", "p999_ns", "max_ns", "poses/s"
     );
     for c in cases {
         println!(
-            "{:<18} {:>6} {:>10} {:>10} {:>10} {:>10} {:>14.0}",
+            "{:<20} {:>6} {:>10} {:>10} {:>10} {:>10} {:>14.0}",
             c.name, c.batch, c.p50_ns, c.p99_ns, c.p999_ns, c.max_ns, c.poses_per_s
         );
     }

@@ -75,7 +75,7 @@ impl Default for ServerParams {
             service: "tlpm".into(),
             max_clients: 32,
             max_in_flight: 4,
-            spin: Duration::from_micros(200),
+            spin: Duration::from_micros(1000),
             max_block: Duration::from_millis(50),
             stats_every: Duration::from_secs(10),
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
