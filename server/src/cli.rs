@@ -21,7 +21,7 @@ struct Args {
     #[arg(long, default_value_t = 4)]
     max_in_flight: usize,
     /// Microseconds to keep polling after a request before blocking on the WaitSet.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 200)]
     spin_us: u64,
     /// Longest block, in ms, while idle: how late a client that does not notify
     /// `tlpm/<name>/requests` can be noticed (the tlpm clients notify and are served at once).

@@ -75,7 +75,7 @@ impl Default for ServerParams {
             service: "tlpm".into(),
             max_clients: 32,
             max_in_flight: 4,
-            spin: Duration::from_micros(1000),
+            spin: Duration::from_micros(200),
             max_block: Duration::from_millis(50),
             stats_every: Duration::from_secs(10),
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
@@ -273,10 +273,19 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
                 tracing::info!(removed = n, "removed resources of dead nodes");
             }
         }
-        if last_busy.elapsed() < params.spin {
+        let quiet = last_busy.elapsed();
+        if quiet < params.spin {
             // Right after traffic: keep polling (a blocked wake-up costs tens of µs). Clients'
-            // notifications pile up unread meanwhile, which keeps their `notify` cheap.
-            std::hint::spin_loop();
+            // notifications pile up unread meanwhile, which keeps their `notify` cheap. After
+            // the first 20 µs, poll with `yield_now`: when the scheduler has put a client on
+            // this core (it wakes the server on the client's core), the client runs at once
+            // instead of waiting for the end of the spin (measured: a call after 3 ms of quiet
+            // took ≈ the whole 1 ms spin with pure spinning).
+            if quiet < Duration::from_micros(20) {
+                std::hint::spin_loop();
+            } else {
+                std::thread::yield_now();
+            }
             spins = spins.wrapping_add(1);
             // `Node::wait` is a syscall: look for a termination request only now and then.
             stop = spins.is_multiple_of(1024) && node.wait(Duration::ZERO).is_err();
