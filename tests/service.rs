@@ -283,7 +283,9 @@ fn tlpm_bench_json_lists_the_server_and_its_baselines() {
     assert_eq!(code, Some(0), "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let items = v.as_array().unwrap();
-    assert_eq!(items.len(), 10);
+    assert_eq!(items.len(), 11);
+    let idle = items.iter().find(|c| c["name"] == "server-ik-after-idle").expect("server-ik-after-idle");
+    assert_eq!(idle["batch"], 1);
     for name in ["server-ik", "server-ik-in-place", "raw-iceoryx2", "unix-socket", "in-process-ik"] {
         for batch in [1, 64] {
             let c = items
