@@ -1,0 +1,84 @@
+"""Fixtures: the real `tlpm-server` binary, one private service per test."""
+
+import importlib.machinery
+import importlib.util
+import os
+import pathlib
+import queue
+import signal
+import subprocess
+import threading
+import uuid
+
+import pytest
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
+SHARED = pathlib.Path(os.environ.get("TLPM_SHARED", REPO.parent / "shared"))
+BIN_DIR = pathlib.Path(os.environ.get("TLPM_BIN_DIR", REPO / "target" / "release"))
+
+
+def check_vectors_module():
+    """The reference checker of ../shared/tools (for its geometry-to-TOML conversion)."""
+    path = SHARED / "tools" / "check-vectors"
+    loader = importlib.machinery.SourceFileLoader("check_vectors", str(path))
+    spec = importlib.util.spec_from_loader("check_vectors", loader)
+    module = importlib.util.module_from_spec(spec)
+    loader.exec_module(module)
+    return module
+
+
+class Server:
+    """A running `tlpm-server` on a private service; stopped with SIGTERM (or killed)."""
+
+    def __init__(self, tmp_path, geometry=None, extra=()):
+        self.service = f"pytest-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+        exe = BIN_DIR / "tlpm-server"
+        if not exe.exists():
+            pytest.fail(f"{exe} is missing: run `cargo build --release` first (or set TLPM_BIN_DIR)")
+        cmd = [str(exe), "--service", self.service, "--stats-secs", "0", *extra]
+        if geometry is not None:
+            path = tmp_path / "geometry.toml"
+            path.write_text(check_vectors_module().geometry_toml(geometry))
+            cmd += ["--geometry", str(path)]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        lines = queue.Queue()
+        threading.Thread(target=lambda: [lines.put(l) for l in self.proc.stdout], daemon=True).start()
+        try:
+            line = lines.get(timeout=20)
+        except queue.Empty:
+            self.proc.kill()
+            pytest.fail("tlpm-server did not print its ready line")
+        assert line.startswith("ready"), line
+
+    def kill9(self):
+        self.proc.kill()
+        self.proc.wait()
+
+    def stop(self):
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.kill9()
+
+
+@pytest.fixture
+def make_server(tmp_path):
+    """`make_server(geometry=None, extra=())` starts a server; all are stopped afterwards."""
+    servers = []
+
+    def make(geometry=None, extra=()):
+        s = Server(tmp_path, geometry, extra)
+        servers.append(s)
+        return s
+
+    yield make
+    for s in servers:
+        s.stop()
+
+
+@pytest.fixture
+def server(make_server):
+    """A server on the embedded default geometry."""
+    return make_server()
