@@ -460,3 +460,69 @@ fn a_client_waiting_for_a_long_request_does_not_burn_its_core() {
     assert!(wall > Duration::from_millis(100), "the request took only {wall:?}: too short to tell");
     assert!(cpu * 3 < wall, "the waiting client used {cpu:?} of CPU in {wall:?}");
 }
+
+/// Every shared-memory segment and socket a tlpm service creates is owner-only (no group or
+/// other permission bits). iceoryx2's own 16-byte `*.global_mgmt` file (created once per
+/// machine, holding no service data) is the one exception, and is named so.
+#[test]
+fn the_services_shared_memory_and_sockets_are_owner_only() {
+    let service = unique("perms");
+    let before = std::time::SystemTime::now() - Duration::from_secs(1);
+    let _server = Server::start(&service, None);
+    let mut c = Client::connect(&service).unwrap();
+    c.call(Op::Ik, 1, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]).unwrap();
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let mut checked = 0;
+    let mut walk = vec![std::path::PathBuf::from("/dev/shm"), std::path::PathBuf::from("/tmp/iceoryx2")];
+    while let Some(dir) = walk.pop() {
+        let Ok(entries) = std::fs::read_dir(&dir) else { continue };
+        for e in entries.flatten() {
+            let Ok(meta) = std::fs::symlink_metadata(e.path()) else { continue };
+            let name = e.file_name().to_string_lossy().to_string();
+            if meta.is_dir() {
+                walk.push(e.path());
+                continue;
+            }
+            if !name.starts_with("iox2_") || name.ends_with("global_mgmt") || meta.modified().unwrap() < before {
+                continue;
+            }
+            let mode = meta.permissions().mode() & 0o777;
+            assert_eq!(mode & 0o077, 0, "{} has mode {mode:o}", e.path().display());
+            assert_eq!(meta.uid(), current_uid(), "{} is not ours", e.path().display());
+            checked += 1;
+        }
+    }
+    assert!(checked >= 5, "found only {checked} iceoryx2 files of this service");
+}
+
+/// The uid of this process (from /proc, without libc).
+fn current_uid() -> u32 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    let line = status.lines().find(|l| l.starts_with("Uid:")).unwrap();
+    line.split_whitespace().nth(1).unwrap().parse().unwrap()
+}
+
+/// A client running as another user (uid 65534 via `setpriv`) cannot reach the service: exit 2
+/// with a message that says why. Needs root to switch users; otherwise the test says so and
+/// checks nothing else.
+#[test]
+fn a_client_of_another_user_cannot_connect() {
+    if current_uid() != 0 || Command::new("setpriv").arg("--version").output().is_err() {
+        eprintln!("skipped: needs root and setpriv to run a client as another user");
+        return;
+    }
+    let service = unique("other-user");
+    let _server = Server::start(&service, None);
+    // The same user connects (the service is up) ...
+    assert_eq!(tlpm(&["info", "--service", &service], "").0, Some(0));
+    // ... another one does not.
+    let o = Command::new("setpriv")
+        .args(["--reuid", "65534", "--regid", "65534", "--clear-groups"])
+        .arg(env!("CARGO_BIN_EXE_tlpm"))
+        .args(["info", "--service", &service])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("another user") || err.contains("no tlpm-server"), "{err}");
+}

@@ -127,7 +127,12 @@ impl Client {
     /// Connects to the service `name` and asks the server for its geometry.
     pub fn connect(name: &str) -> Result<Client, ConnectError> {
         quiet_ipc_log();
-        let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| ConnectError::Ipc(format!("{e:?}")))?;
+        let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| {
+            ConnectError::Ipc(format!(
+                "cannot create an iceoryx2 node ({e:?}); iceoryx2 keeps its files in /tmp/iceoryx2 and \
+                 /dev/shm, owner-only: a service of another user cannot be reached"
+            ))
+        })?;
         let full = service_name(name);
         let sname: ServiceName =
             full.as_str().try_into().map_err(|e| ConnectError::BadName(format!("{name}: {e:?}")))?;
