@@ -516,12 +516,18 @@ fn a_client_of_another_user_cannot_connect() {
     // The same user connects (the service is up) ...
     assert_eq!(tlpm(&["info", "--service", &service], "").0, Some(0));
     // ... another one does not.
+    // A copy in /tmp, so that the other user can reach the binary whatever the checkout's path.
+    let exe = std::env::temp_dir().join(format!("tlpm-other-user-{}", std::process::id()));
+    std::fs::copy(env!("CARGO_BIN_EXE_tlpm"), &exe).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&exe, std::fs::Permissions::from_mode(0o755)).unwrap();
     let o = Command::new("setpriv")
         .args(["--reuid", "65534", "--regid", "65534", "--clear-groups"])
-        .arg(env!("CARGO_BIN_EXE_tlpm"))
+        .arg(&exe)
         .args(["info", "--service", &service])
         .output()
         .unwrap();
+    let _ = std::fs::remove_file(&exe);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("another user") || err.contains("no tlpm-server"), "{err}");
