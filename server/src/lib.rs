@@ -194,6 +194,11 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
     let _guard = waitset.attach_notification(&events.listener).map_err(ipc("attach listener"))?;
     let mut wake = Wake::default();
     let fp = g.fingerprint();
+    // iceoryx2 installs its SIGINT/SIGTERM handler lazily, on the first termination check:
+    // make that check now, so that a signal right after the ready line is handled, not fatal.
+    if node.wait(Duration::ZERO).is_err() {
+        return Ok(());
+    }
     on_ready();
     let mut scratch = Scratch::default();
     let mut stats = Stats::new();
