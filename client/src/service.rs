@@ -402,12 +402,17 @@ fn fresh_wake_id() -> u64 {
     (z ^ (z >> 31)).max(1)
 }
 
-/// Removes the resources of dead iceoryx2 nodes (killed servers and clients).
-fn cleanup_dead_nodes() {
+/// Removes the resources of dead iceoryx2 nodes (killed servers and clients); returns how many
+/// were removed. The server calls it at start and every second, clients when they wait.
+pub fn cleanup_dead_nodes() -> usize {
+    let mut removed = 0;
     let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
-        if let NodeState::<ipc::Service>::Dead(view) = state {
-            let _ = view.try_remove_stale_resources();
+        if let NodeState::<ipc::Service>::Dead(view) = state
+            && view.try_remove_stale_resources().is_ok()
+        {
+            removed += 1;
         }
         CallbackProgression::Continue
     });
+    removed
 }

@@ -360,7 +360,7 @@ class Client:
         h.sequence = seq
         h.fingerprint = self._fingerprint
         h.wake_id = self.wake_id
-        pending = (getattr(req, "__assume_init", None) or req.assume_init)().send()
+        pending = _raw_method(req, "__assume_init", "assume_init")().send()
         self._notifier.notify()
         resp = pending.receive()
         if resp is None:

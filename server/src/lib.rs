@@ -115,19 +115,7 @@ fn ipc<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> ServerError + '_ {
 /// How often the server removes the resources of dead nodes.
 pub const CLEANUP_EVERY: Duration = Duration::from_secs(1);
 
-/// Removes the resources of dead iceoryx2 nodes (killed servers and clients).
-pub fn cleanup_dead_nodes() -> usize {
-    let mut removed = 0;
-    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
-        if let NodeState::<ipc::Service>::Dead(view) = state
-            && view.try_remove_stale_resources().is_ok()
-        {
-            removed += 1;
-        }
-        CallbackProgression::Continue
-    });
-    removed
-}
+pub use tlpm_client::service::cleanup_dead_nodes;
 
 /// Serves `g` until SIGINT/SIGTERM. Calls `on_ready` once the service is up.
 ///
