@@ -1,67 +1,145 @@
-//! Workspace sampling (model.md §8): reachable and usable position workspace on a grid.
+//! Workspace analysis (model.md §8): reachable and usable position workspace on a grid, plane
+//! maps of conditioning and interference margins, and the global conditioning index.
 //!
-//! Reachable: every `l_i ∈ [l_min, l_max]` on the up branch (`z > -h`). Usable, for a stated
-//! orientation: reachable, orientation reachable by every limb, rotary inputs within range,
-//! `κ(J_dir)` and `κ(orientation block)` at most `kappa_max`, and no interference. The grid is
-//! evaluated slice by slice through the batch kernels ([`crate::batch`]).
+//! Reachable: every `l_i ∈ [l_min, l_max]` on the up branch (`z > -h`). Usable, for a set of
+//! orientations (one stated orientation, or a set of tilts): reachable, and for **every**
+//! orientation of the set the orientation is reachable by every limb, the rotary inputs are
+//! within range, `κ(J_dir)` and `κ(orientation block)` are at most `kappa_max`, and there is no
+//! interference.
+//!
+//! The kinematics come from an [`Evaluator`]: [`Local`] runs the batch kernels in process, and
+//! the client crate runs the same requests through a `tlpm-server`. Both see the response
+//! layout of the service (columns, then the status as a float), so the analysis is written
+//! once and gives the same answer either way.
 
 use crate::batch;
 use crate::geometry::Geometry;
 use crate::status::Status;
 use faer::{MatMut, MatRef};
-use nalgebra::UnitQuaternion;
+use nalgebra::{UnitQuaternion, Vector3};
 
-/// What to sample.
-#[derive(Clone, Debug, PartialEq)]
-pub struct WorkspaceParams {
-    /// Grid points per axis over the bounding box of the reachable set.
-    pub resolution: usize,
-    /// Platform orientation for the usable workspace.
-    pub orientation: UnitQuaternion<f64>,
-    /// Largest condition number of `J_dir` and of the orientation block that counts as usable.
-    pub kappa_max: f64,
+/// The kinematic evaluations the analysis asks for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Eval {
+    /// IK: `l1..3, phi1..3, status` (7 columns).
+    Ik,
+    /// Jacobian: `J` row-major, `det_jdir, det_d, det_b, cond_jdir, cond_orient, status` (42).
+    Jacobian,
+    /// Interference: `θ1 ×3, θ2 ×3, Dz ×3, Ds ×3, Dzs ×3, angle_ok, distance_ok, status` (18).
+    Check,
 }
 
-impl Default for WorkspaceParams {
-    fn default() -> Self {
-        WorkspaceParams { resolution: 60, orientation: UnitQuaternion::identity(), kappa_max: 100.0 }
+impl Eval {
+    /// Output columns per row (the status column included).
+    pub fn output_cols(self) -> usize {
+        match self {
+            Eval::Ik => 7,
+            Eval::Jacobian => batch::JACOBIAN_COLS + 1,
+            Eval::Check => batch::CHECK_COLS + 1,
+        }
     }
 }
 
-/// Volumes, bounds and what each criterion removed.
-#[derive(Clone, Debug, PartialEq)]
-pub struct WorkspaceReport {
-    /// Reachable volume in m³.
-    pub reachable_volume_m3: f64,
-    /// Usable volume in m³.
-    pub usable_volume_m3: f64,
-    /// Bounds `[[x_min, x_max], [y_min, y_max], [z_min, z_max]]` of the reachable points (mm).
-    pub reachable_bounds_mm: [[f64; 2]; 3],
-    /// Bounds of the usable points (NaN when there are none).
-    pub usable_bounds_mm: [[f64; 2]; 3],
-    /// Global conditioning index: mean of `1/κ(J_dir)` over the usable points.
-    pub gci: f64,
-    /// Grid points evaluated.
-    pub points: usize,
-    /// Reachable grid points.
-    pub reachable_points: usize,
-    /// Usable grid points.
-    pub usable_points: usize,
-    /// Reachable points removed by each criterion (a point can fail several):
-    /// orientation unreachable, rotary range, conditioning, interference.
-    pub removed_unreachable: usize,
-    /// Reachable points whose rotary inputs are out of range.
-    pub removed_angle_range: usize,
-    /// Reachable points whose conditioning exceeds `kappa_max` (or singular).
-    pub removed_conditioning: usize,
-    /// Reachable points with interference.
-    pub removed_interference: usize,
-    /// Volume of one grid cell in mm³.
-    pub cell_volume_mm3: f64,
+/// Runs batches of poses. `poses` holds `n` rows as 7 structure-of-arrays columns
+/// (`x, y, z, qw, qx, qy, qz`); `out` has `eval.output_cols() * n` values, column after
+/// column, the status (a [`Status`] as `f64`) last.
+pub trait Evaluator {
+    /// Why a batch could not be evaluated (a lost server, say).
+    type Error;
+    /// The geometry the evaluations use.
+    fn geometry(&self) -> &Geometry;
+    /// Evaluates `n` poses.
+    fn eval(&mut self, eval: Eval, poses: &[f64], n: usize, out: &mut [f64]) -> Result<(), Self::Error>;
 }
 
-/// The axis-aligned box that holds the reachable set: the intersection of the three balls
-/// `|p - q_i| ≤ l_i0 + l_max`, and `z ≥ -h`.
+/// In-process evaluation with the batch kernels.
+#[derive(Clone, Debug)]
+pub struct Local<'g> {
+    g: &'g Geometry,
+    status: Vec<u32>,
+}
+
+impl<'g> Local<'g> {
+    /// Evaluates with `g`.
+    pub fn new(g: &'g Geometry) -> Self {
+        Local { g, status: Vec::new() }
+    }
+}
+
+impl Evaluator for Local<'_> {
+    type Error = std::convert::Infallible;
+
+    fn geometry(&self) -> &Geometry {
+        self.g
+    }
+
+    fn eval(&mut self, eval: Eval, poses: &[f64], n: usize, out: &mut [f64]) -> Result<(), Self::Error> {
+        let cols = eval.output_cols() - 1;
+        self.status.resize(n, 0);
+        let (main, st) = out[..(cols + 1) * n].split_at_mut(cols * n);
+        let p = MatRef::from_column_major_slice(&poses[..7 * n], n, 7);
+        let o = MatMut::from_column_major_slice_mut(main, n, cols);
+        let r = match eval {
+            Eval::Ik => batch::ik(self.g, p, o, &mut self.status),
+            Eval::Jacobian => batch::jacobian(self.g, p, o, &mut self.status),
+            Eval::Check => batch::check(self.g, p, o, &mut self.status),
+        };
+        r.expect("shapes are right by construction");
+        for (o, s) in st.iter_mut().zip(&self.status) {
+            *o = *s as f64;
+        }
+        Ok(())
+    }
+}
+
+/// A regular grid of cell centres over an axis-aligned box.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Grid {
+    /// `[[x_min, x_max], [y_min, y_max], [z_min, z_max]]` in mm.
+    pub bounds: [[f64; 2]; 3],
+    /// Cells per axis.
+    pub n: [usize; 3],
+}
+
+impl Grid {
+    /// `resolution³` cells over [`bounding_box`] of `g`.
+    pub fn cube(g: &Geometry, resolution: usize) -> Grid {
+        Grid { bounds: bounding_box(g), n: [resolution.max(1); 3] }
+    }
+
+    /// Cell size per axis in mm.
+    pub fn step(&self) -> [f64; 3] {
+        [0, 1, 2].map(|k| (self.bounds[k][1] - self.bounds[k][0]) / self.n[k] as f64)
+    }
+
+    /// The centre of cell `i` along axis `k`.
+    pub fn coord(&self, k: usize, i: usize) -> f64 {
+        self.bounds[k][0] + (i as f64 + 0.5) * self.step()[k]
+    }
+
+    /// Number of cells.
+    pub fn len(&self) -> usize {
+        self.n[0] * self.n[1] * self.n[2]
+    }
+
+    /// Whether the grid has no cells.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Linear index of cell `(ix, iy, iz)` (x fastest).
+    pub fn index(&self, ix: usize, iy: usize, iz: usize) -> usize {
+        (iz * self.n[1] + iy) * self.n[0] + ix
+    }
+
+    /// Volume of one cell in mm³.
+    pub fn cell_volume_mm3(&self) -> f64 {
+        self.step().iter().product()
+    }
+}
+
+/// The axis-aligned box that holds the reachable set: the intersection of the boxes around
+/// the three balls `|p - q_i| ≤ l_i0 + l_max`, and `z ≥ -h`.
 pub fn bounding_box(g: &Geometry) -> [[f64; 2]; 3] {
     let q = g.base_points();
     let rmax = g.l0().map(|l0| l0 + g.params().l_max);
@@ -76,7 +154,144 @@ pub fn bounding_box(g: &Geometry) -> [[f64; 2]; 3] {
     b
 }
 
-/// Samples the workspace on a `resolution³` grid of cell centres over [`bounding_box`].
+/// The identity and `dirs` tilts of `tilt` rad about horizontal axes at azimuths
+/// `2πk/dirs` (the platform normal leans by `tilt` toward every side). `tilt == 0` or
+/// `dirs == 0` gives the identity alone.
+pub fn tilt_set(tilt: f64, dirs: usize) -> Vec<UnitQuaternion<f64>> {
+    let mut out = vec![UnitQuaternion::identity()];
+    if tilt != 0.0 {
+        for k in 0..dirs {
+            let a = std::f64::consts::TAU * k as f64 / dirs as f64;
+            out.push(UnitQuaternion::from_scaled_axis(Vector3::new(a.cos(), a.sin(), 0.0) * tilt));
+        }
+    }
+    out
+}
+
+/// What to sample.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WorkspaceParams {
+    /// Grid points per axis over the bounding box of the reachable set.
+    pub resolution: usize,
+    /// Platform orientations that must all be usable (at least one).
+    pub orientations: Vec<UnitQuaternion<f64>>,
+    /// Largest condition number of `J_dir` and of the orientation block that counts as usable.
+    pub kappa_max: f64,
+    /// Keep the per-cell classification ([`WorkspaceReport::cells`]) for pictures and CSV.
+    pub keep_cells: bool,
+}
+
+/// The default resolution: 100 cells per axis (10⁶ cells; the reachable volume then agrees
+/// with a Monte Carlo estimate within 1 %).
+pub const DEFAULT_RESOLUTION: usize = 100;
+
+impl Default for WorkspaceParams {
+    fn default() -> Self {
+        WorkspaceParams {
+            resolution: DEFAULT_RESOLUTION,
+            orientations: vec![UnitQuaternion::identity()],
+            kappa_max: 100.0,
+            keep_cells: false,
+        }
+    }
+}
+
+/// Per-cell classification bits of [`Cells::class`].
+pub mod class {
+    /// Every stroke within range, up branch.
+    pub const REACHABLE: u8 = 1;
+    /// Reachable and passing every criterion for every orientation.
+    pub const USABLE: u8 = 2;
+    /// Some orientation of the set is unreachable by some limb.
+    pub const UNREACHABLE: u8 = 4;
+    /// Some rotary input is out of range.
+    pub const ANGLE_RANGE: u8 = 8;
+    /// Some condition number exceeds the bound (or is singular / not finite).
+    pub const CONDITIONING: u8 = 16;
+    /// Some orientation interferes.
+    pub const INTERFERENCE: u8 = 32;
+}
+
+/// Per-cell results of a sample (x fastest, see [`Grid::index`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Cells {
+    /// [`class`] bits per cell.
+    pub class: Vec<u8>,
+    /// `κ(J_dir)` per cell (NaN where not reachable).
+    pub kappa_jdir: Vec<f64>,
+    /// The largest `κ(orientation block)` over the orientation set (NaN where not reachable).
+    pub kappa_orient: Vec<f64>,
+}
+
+/// Volumes, bounds and what each criterion removed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WorkspaceReport {
+    /// The sampled grid.
+    pub grid: Grid,
+    /// Reachable volume in m³.
+    pub reachable_volume_m3: f64,
+    /// Usable volume in m³.
+    pub usable_volume_m3: f64,
+    /// Bounds `[[x_min, x_max], [y_min, y_max], [z_min, z_max]]` of the reachable cell
+    /// centres (mm; NaN when there are none).
+    pub reachable_bounds_mm: [[f64; 2]; 3],
+    /// Bounds of the usable cell centres (NaN when there are none).
+    pub usable_bounds_mm: [[f64; 2]; 3],
+    /// Global conditioning index: mean of `1/κ(J_dir)` over the usable cells.
+    pub gci: f64,
+    /// Mean of `1/κ(orientation block)` over the usable cells and the orientation set.
+    pub gci_orient: f64,
+    /// Grid cells evaluated.
+    pub points: usize,
+    /// Reachable cells.
+    pub reachable_points: usize,
+    /// Usable cells.
+    pub usable_points: usize,
+    /// Reachable cells failing each criterion, [`class`] order: orientation unreachable,
+    /// rotary range, conditioning, interference (a cell can fail several).
+    pub removed: [usize; 4],
+    /// Reachable cells failing only that criterion.
+    pub removed_only: [usize; 4],
+    /// Volume of one grid cell in mm³.
+    pub cell_volume_mm3: f64,
+    /// Per-cell classification, when asked for.
+    pub cells: Option<Cells>,
+}
+
+/// Names of the criteria in [`WorkspaceReport::removed`].
+pub const CRITERIA: [&str; 4] = ["orientation_unreachable", "rotary_range", "conditioning", "interference"];
+
+fn empty_bounds() -> [[f64; 2]; 3] {
+    [[f64::INFINITY, f64::NEG_INFINITY]; 3]
+}
+
+fn grow(b: &mut [[f64; 2]; 3], p: [f64; 3]) {
+    for k in 0..3 {
+        b[k][0] = b[k][0].min(p[k]);
+        b[k][1] = b[k][1].max(p[k]);
+    }
+}
+
+fn finish_bounds(b: &mut [[f64; 2]; 3], count: usize) {
+    if count == 0 {
+        *b = [[f64::NAN; 2]; 3];
+    }
+}
+
+/// Largest batch [`sample_with`] sends in one call (the service's batch limit).
+pub const CHUNK: usize = 65_536;
+
+/// Fills SoA pose columns for positions `pos` (3 columns of `n`) at orientation `q`.
+fn poses_at(pos: &[f64], n: usize, q: &UnitQuaternion<f64>, out: &mut Vec<f64>) {
+    out.clear();
+    out.extend_from_slice(&pos[..3 * n]);
+    let q = q.quaternion();
+    for v in [q.w, q.i, q.j, q.k] {
+        out.extend(std::iter::repeat_n(v, n));
+    }
+}
+
+/// Samples the workspace in process (see [`sample_with`]).
 ///
 /// ```
 /// use tlpm_core::{Geometry, workspace::{sample, WorkspaceParams}};
@@ -84,122 +299,436 @@ pub fn bounding_box(g: &Geometry) -> [[f64; 2]; 3] {
 /// assert!(r.reachable_volume_m3 > 0.0 && r.usable_volume_m3 <= r.reachable_volume_m3);
 /// ```
 pub fn sample(g: &Geometry, params: &WorkspaceParams) -> WorkspaceReport {
-    let n = params.resolution.max(1);
-    let bb = bounding_box(g);
-    let step = [0, 1, 2].map(|k| (bb[k][1] - bb[k][0]) / n as f64);
+    match sample_with(&mut Local::new(g), params, &mut |_, _| ()) {
+        Ok(r) => r,
+        Err(e) => match e {},
+    }
+}
+
+/// Samples the workspace on a `resolution³` grid of cell centres over [`bounding_box`],
+/// evaluating through `ev` in batches of at most [`CHUNK`] poses. `progress(done, total)` is
+/// called after each batch of cells.
+pub fn sample_with<E: Evaluator>(
+    ev: &mut E,
+    params: &WorkspaceParams,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<WorkspaceReport, E::Error> {
+    let g = ev.geometry().clone();
     let gp = g.params();
-    let q = params.orientation.quaternion();
-    let slice = n * n;
-    let mut poses = vec![0.0; 7 * slice];
-    let mut ik_out = vec![0.0; 6 * slice];
-    let mut jac_out = vec![0.0; batch::JACOBIAN_COLS * slice];
-    let mut chk_out = vec![0.0; batch::CHECK_COLS * slice];
-    let mut st_ik = vec![0u32; slice];
-    let mut st_jac = vec![0u32; slice];
-    let mut st_chk = vec![0u32; slice];
+    let grid = Grid::cube(&g, params.resolution);
+    let [nx, ny, nz] = grid.n;
+    let slice = nx * ny;
+    let slices_per_chunk = (CHUNK / slice).max(1);
+    let identity = [UnitQuaternion::identity()];
+    let orientations: &[UnitQuaternion<f64>] =
+        if params.orientations.is_empty() { &identity } else { &params.orientations };
+    let total = grid.len();
     let mut rep = WorkspaceReport {
+        grid,
         reachable_volume_m3: 0.0,
         usable_volume_m3: 0.0,
-        reachable_bounds_mm: [[f64::INFINITY, f64::NEG_INFINITY]; 3],
-        usable_bounds_mm: [[f64::INFINITY, f64::NEG_INFINITY]; 3],
-        gci: 0.0,
-        points: n * n * n,
+        reachable_bounds_mm: empty_bounds(),
+        usable_bounds_mm: empty_bounds(),
+        gci: f64::NAN,
+        gci_orient: f64::NAN,
+        points: total,
         reachable_points: 0,
         usable_points: 0,
-        removed_unreachable: 0,
-        removed_angle_range: 0,
-        removed_conditioning: 0,
-        removed_interference: 0,
-        cell_volume_mm3: step[0] * step[1] * step[2],
+        removed: [0; 4],
+        removed_only: [0; 4],
+        cell_volume_mm3: grid.cell_volume_mm3(),
+        cells: params.keep_cells.then(|| Cells {
+            class: vec![0; total],
+            kappa_jdir: vec![f64::NAN; total],
+            kappa_orient: vec![f64::NAN; total],
+        }),
     };
-    let mut inv_kappa_sum = 0.0;
-    for iz in 0..n {
-        let z = bb[2][0] + (iz as f64 + 0.5) * step[2];
-        for iy in 0..n {
-            for ix in 0..n {
-                let r = iy * n + ix;
-                let x = [
-                    bb[0][0] + (ix as f64 + 0.5) * step[0],
-                    bb[1][0] + (iy as f64 + 0.5) * step[1],
-                    z,
-                    q.w,
-                    q.i,
-                    q.j,
-                    q.k,
-                ];
-                for (k, v) in x.into_iter().enumerate() {
-                    poses[k * slice + r] = v;
+    let (mut pos, mut poses, mut out_ik, mut out_jac, mut out_chk) = (vec![], vec![], vec![], vec![], vec![]);
+    let (mut reach_pos, mut reach_idx) = (vec![], vec![]);
+    let (mut inv_kj_sum, mut inv_ko_sum) = (0.0, 0.0);
+    let mut z0 = 0;
+    while z0 < nz {
+        let z1 = (z0 + slices_per_chunk).min(nz);
+        // Cells of slices z0..z1: positions, then IK at the identity (reachability is a matter
+        // of position alone).
+        let n = (z1 - z0) * slice;
+        pos.clear();
+        pos.resize(3 * n, 0.0);
+        for iz in z0..z1 {
+            for iy in 0..ny {
+                for ix in 0..nx {
+                    let r = (iz - z0) * slice + iy * nx + ix;
+                    pos[r] = grid.coord(0, ix);
+                    pos[n + r] = grid.coord(1, iy);
+                    pos[2 * n + r] = grid.coord(2, iz);
                 }
             }
         }
-        let pm = MatRef::from_column_major_slice(&poses, slice, 7);
-        batch::ik(g, pm, MatMut::from_column_major_slice_mut(&mut ik_out, slice, 6), &mut st_ik).expect("shapes");
-        batch::jacobian(
-            g,
-            pm,
-            MatMut::from_column_major_slice_mut(&mut jac_out, slice, batch::JACOBIAN_COLS),
-            &mut st_jac,
-        )
-        .expect("shapes");
-        batch::check(g, pm, MatMut::from_column_major_slice_mut(&mut chk_out, slice, batch::CHECK_COLS), &mut st_chk)
-            .expect("shapes");
-        for r in 0..slice {
-            let l = [ik_out[r], ik_out[slice + r], ik_out[2 * slice + r]];
-            let reachable = z > -gp.h && l.iter().all(|&li| li >= gp.l_min && li <= gp.l_max);
-            if !reachable {
-                continue;
+        poses_at(&pos, n, &identity[0], &mut poses);
+        out_ik.resize(7 * n, 0.0);
+        ev.eval(Eval::Ik, &poses, n, &mut out_ik)?;
+        reach_pos.clear();
+        reach_idx.clear();
+        let mut xs = vec![];
+        let mut ys = vec![];
+        let mut zs = vec![];
+        for r in 0..n {
+            let l = [out_ik[r], out_ik[n + r], out_ik[2 * n + r]];
+            let z = pos[2 * n + r];
+            if z > -gp.h && l.iter().all(|&li| li >= gp.l_min && li <= gp.l_max) {
+                reach_idx.push(z0 * slice + r);
+                xs.push(pos[r]);
+                ys.push(pos[n + r]);
+                zs.push(z);
             }
-            let p = [poses[r], poses[slice + r], z];
+        }
+        let m = reach_idx.len();
+        reach_pos.extend(xs.iter().chain(&ys).chain(&zs));
+        // Every orientation of the set at the reachable cells.
+        let mut fails = vec![0u8; m];
+        let mut kj = vec![f64::NAN; m];
+        let mut ko_max = vec![f64::NEG_INFINITY; m];
+        let mut ko_inv_sum = vec![0.0; m];
+        if m > 0 {
+            out_jac.resize(Eval::Jacobian.output_cols() * m, 0.0);
+            out_chk.resize(Eval::Check.output_cols() * m, 0.0);
+            for q in orientations {
+                poses_at(&reach_pos, m, q, &mut poses);
+                ev.eval(Eval::Jacobian, &poses, m, &mut out_jac)?;
+                ev.eval(Eval::Check, &poses, m, &mut out_chk)?;
+                for r in 0..m {
+                    let st = Status(out_jac[41 * m + r] as u32);
+                    let k_j = out_jac[39 * m + r];
+                    let k_o = out_jac[40 * m + r];
+                    let interf = Status(out_chk[17 * m + r] as u32).contains(Status::INTERFERENCE);
+                    let mut f = 0;
+                    if st.contains(Status::UNREACHABLE) {
+                        f |= class::UNREACHABLE;
+                    }
+                    if st.contains(Status::ANGLE_OUT_OF_RANGE) {
+                        f |= class::ANGLE_RANGE;
+                    }
+                    if !(k_j <= params.kappa_max && k_o <= params.kappa_max) {
+                        f |= class::CONDITIONING;
+                    }
+                    if interf {
+                        f |= class::INTERFERENCE;
+                    }
+                    fails[r] |= f;
+                    kj[r] = k_j;
+                    ko_max[r] = if k_o.is_nan() || ko_max[r].is_nan() { f64::NAN } else { ko_max[r].max(k_o) };
+                    ko_inv_sum[r] += 1.0 / k_o;
+                }
+            }
+        }
+        for r in 0..m {
+            let idx = reach_idx[r];
+            let p = [reach_pos[r], reach_pos[m + r], reach_pos[2 * m + r]];
             rep.reachable_points += 1;
-            for k in 0..3 {
-                rep.reachable_bounds_mm[k][0] = rep.reachable_bounds_mm[k][0].min(p[k]);
-                rep.reachable_bounds_mm[k][1] = rep.reachable_bounds_mm[k][1].max(p[k]);
+            grow(&mut rep.reachable_bounds_mm, p);
+            let f = fails[r];
+            for (c, bit) in [class::UNREACHABLE, class::ANGLE_RANGE, class::CONDITIONING, class::INTERFERENCE]
+                .into_iter()
+                .enumerate()
+            {
+                rep.removed[c] += (f & bit != 0) as usize;
+                rep.removed_only[c] += (f == bit) as usize;
             }
-            let st = Status(st_ik[r]);
-            let unreachable = st.contains(Status::UNREACHABLE);
-            let angle = st.contains(Status::ANGLE_OUT_OF_RANGE);
-            let kj = jac_out[39 * slice + r];
-            let ko = jac_out[40 * slice + r];
-            let cond_bad = !(kj <= params.kappa_max && ko <= params.kappa_max);
-            let interf = Status(st_chk[r]).contains(Status::INTERFERENCE);
-            rep.removed_unreachable += unreachable as usize;
-            rep.removed_angle_range += angle as usize;
-            rep.removed_conditioning += cond_bad as usize;
-            rep.removed_interference += interf as usize;
-            if !(unreachable || angle || cond_bad || interf) {
+            let mut cl = class::REACHABLE | f;
+            if f == 0 {
+                cl |= class::USABLE;
                 rep.usable_points += 1;
-                inv_kappa_sum += 1.0 / kj;
-                for k in 0..3 {
-                    rep.usable_bounds_mm[k][0] = rep.usable_bounds_mm[k][0].min(p[k]);
-                    rep.usable_bounds_mm[k][1] = rep.usable_bounds_mm[k][1].max(p[k]);
+                inv_kj_sum += 1.0 / kj[r];
+                inv_ko_sum += ko_inv_sum[r] / orientations.len() as f64;
+                grow(&mut rep.usable_bounds_mm, p);
+            }
+            if let Some(cells) = rep.cells.as_mut() {
+                cells.class[idx] = cl;
+                cells.kappa_jdir[idx] = kj[r];
+                cells.kappa_orient[idx] = ko_max[r];
+            }
+        }
+        progress(z1 * slice, total);
+        z0 = z1;
+    }
+    let cell_m3 = rep.cell_volume_mm3 * 1e-9;
+    rep.reachable_volume_m3 = rep.reachable_points as f64 * cell_m3;
+    rep.usable_volume_m3 = rep.usable_points as f64 * cell_m3;
+    if rep.usable_points > 0 {
+        rep.gci = inv_kj_sum / rep.usable_points as f64;
+        rep.gci_orient = inv_ko_sum / rep.usable_points as f64;
+    }
+    finish_bounds(&mut rep.reachable_bounds_mm, rep.reachable_points);
+    finish_bounds(&mut rep.usable_bounds_mm, rep.usable_points);
+    Ok(rep)
+}
+
+/// The index a [`PlaneMap`] colours by.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MapIndex {
+    /// `κ(J_dir)`.
+    KappaJdir,
+    /// `κ(orientation block)`.
+    KappaOrient,
+    /// Dexterity `1/κ(J_dir)` (its mean over the usable workspace is the GCI).
+    Dexterity,
+    /// Smallest margin of the R1 angles `θ_i1` to their open interval, degrees.
+    MarginTheta1,
+    /// Smallest margin of the R2 angles `θ_i2` to their open interval, degrees.
+    MarginTheta2,
+    /// Smallest link distance minus the link side `a`, mm.
+    MarginDistance,
+}
+
+impl MapIndex {
+    /// Every index, in the order of [`MapIndex::name`].
+    pub const ALL: [MapIndex; 6] = [
+        MapIndex::KappaJdir,
+        MapIndex::KappaOrient,
+        MapIndex::Dexterity,
+        MapIndex::MarginTheta1,
+        MapIndex::MarginTheta2,
+        MapIndex::MarginDistance,
+    ];
+
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            MapIndex::KappaJdir => "kappa-jdir",
+            MapIndex::KappaOrient => "kappa-orient",
+            MapIndex::Dexterity => "dexterity",
+            MapIndex::MarginTheta1 => "margin-theta1",
+            MapIndex::MarginTheta2 => "margin-theta2",
+            MapIndex::MarginDistance => "margin-distance",
+        }
+    }
+
+    /// From the command-line name.
+    pub fn parse(s: &str) -> Option<MapIndex> {
+        MapIndex::ALL.into_iter().find(|i| i.name() == s)
+    }
+
+    /// What the value means, with its unit.
+    pub fn label(self) -> &'static str {
+        match self {
+            MapIndex::KappaJdir => "condition number of J_dir",
+            MapIndex::KappaOrient => "condition number of the orientation block",
+            MapIndex::Dexterity => "dexterity 1/κ(J_dir)",
+            MapIndex::MarginTheta1 => "R1 angle margin (deg)",
+            MapIndex::MarginTheta2 => "R2 angle margin (deg)",
+            MapIndex::MarginDistance => "link distance margin (mm)",
+        }
+    }
+}
+
+/// A plane through the workspace: the axis it is normal to and its offset (mm).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Plane {
+    /// 0 (`x = value`, a y–z map), 1 (`y = value`, x–z) or 2 (`z = value`, x–y).
+    pub axis: usize,
+    /// The offset along `axis`, mm.
+    pub value: f64,
+}
+
+impl Plane {
+    /// The two in-plane axes `(horizontal, vertical)`.
+    pub fn axes(&self) -> (usize, usize) {
+        match self.axis {
+            0 => (1, 2),
+            1 => (0, 2),
+            _ => (0, 1),
+        }
+    }
+}
+
+/// One plane of the workspace at one orientation, `n × n` cells, every index per cell.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlaneMap {
+    /// The plane.
+    pub plane: Plane,
+    /// Cells per in-plane axis.
+    pub n: usize,
+    /// `[[h_min, h_max], [v_min, v_max]]` of the in-plane axes, mm.
+    pub bounds: [[f64; 2]; 2],
+    /// Per cell (horizontal index fastest): reachable.
+    pub reachable: Vec<bool>,
+    /// Per cell: usable at this orientation.
+    pub usable: Vec<bool>,
+    /// Per cell, the values of [`MapIndex::ALL`] (NaN where not computable).
+    pub values: [Vec<f64>; 6],
+    /// Per cell, `det D` (orientation direct singularity where it changes sign).
+    pub det_d: Vec<f64>,
+    /// Per cell, `det B` (inverse singularity where it changes sign).
+    pub det_b: Vec<f64>,
+    /// Per cell, the status of the Jacobian and check evaluations combined.
+    pub status: Vec<u32>,
+    /// Mean `1/κ(J_dir)` over the usable cells of the plane.
+    pub gci: f64,
+}
+
+impl PlaneMap {
+    /// The centre of cell `i` along in-plane axis `a` (0 horizontal, 1 vertical).
+    pub fn coord(&self, a: usize, i: usize) -> f64 {
+        let b = self.bounds[a];
+        b[0] + (i as f64 + 0.5) * (b[1] - b[0]) / self.n as f64
+    }
+
+    /// The values of `index`.
+    pub fn index(&self, index: MapIndex) -> &[f64] {
+        let k = MapIndex::ALL.iter().position(|&i| i == index).expect("every index is in ALL");
+        &self.values[k]
+    }
+
+    /// The orientation and inverse singular curves, as the cells `(horizontal, vertical)` that
+    /// have a neighbour (right or up) across the curve.
+    ///
+    /// Orientation singular (`det D = 0`): `det D` changes sign between the two cells and the
+    /// smaller of the two magnitudes is under 5 % of the plane's largest (a jump of the IK
+    /// branch flips the sign without passing through zero, and is not a singularity). Inverse
+    /// singular (`b_i = 0`, where the two IK branches meet): `det B` is finite in one cell and
+    /// not in the other, the edge of the orientation's reachability, or changes sign.
+    pub fn singular_cells(&self) -> (Vec<(usize, usize)>, Vec<(usize, usize)>) {
+        let n = self.n;
+        let dmax = self.det_d.iter().filter(|v| v.is_finite()).fold(0.0f64, |a, &b| a.max(b.abs()));
+        let crossing = |a: usize, b: usize| {
+            let (x, y) = (self.det_d[a], self.det_d[b]);
+            x.is_finite() && y.is_finite() && x.signum() != y.signum() && x.abs().min(y.abs()) < 0.05 * dmax
+        };
+        let edge = |a: usize, b: usize| {
+            let (x, y) = (self.det_b[a], self.det_b[b]);
+            if x.is_finite() && y.is_finite() { x.signum() != y.signum() } else { x.is_finite() != y.is_finite() }
+        };
+        let (mut orient, mut inverse) = (vec![], vec![]);
+        for j in 0..n {
+            for i in 0..n {
+                let a = j * n + i;
+                let nb = [(i + 1 < n).then_some(a + 1), (j + 1 < n).then_some(a + n)];
+                if nb.iter().flatten().any(|&b| crossing(a, b)) {
+                    orient.push((i, j));
+                }
+                if nb.iter().flatten().any(|&b| edge(a, b)) {
+                    inverse.push((i, j));
                 }
             }
         }
+        (orient, inverse)
     }
-    rep.reachable_volume_m3 = rep.reachable_points as f64 * rep.cell_volume_mm3 * 1e-9;
-    rep.usable_volume_m3 = rep.usable_points as f64 * rep.cell_volume_mm3 * 1e-9;
-    rep.gci = if rep.usable_points > 0 { inv_kappa_sum / rep.usable_points as f64 } else { f64::NAN };
-    if rep.usable_points == 0 {
-        rep.usable_bounds_mm = [[f64::NAN; 2]; 3];
+}
+
+fn interval_margin(x: f64, lo: f64, hi: f64) -> f64 {
+    (x - lo).min(hi - x)
+}
+
+/// Maps the plane `plane` at orientation `q` on `n × n` cells over the bounding box's extent
+/// in the two in-plane axes, evaluating through `ev`.
+pub fn map_plane<E: Evaluator>(
+    ev: &mut E,
+    plane: Plane,
+    n: usize,
+    q: &UnitQuaternion<f64>,
+    kappa_max: f64,
+) -> Result<PlaneMap, E::Error> {
+    let g = ev.geometry().clone();
+    let gp = g.params();
+    let bb = bounding_box(&g);
+    let (ha, va) = plane.axes();
+    let n = n.max(1);
+    let bounds = [bb[ha], bb[va]];
+    let total = n * n;
+    let mut map = PlaneMap {
+        plane,
+        n,
+        bounds,
+        reachable: vec![false; total],
+        usable: vec![false; total],
+        values: std::array::from_fn(|_| vec![f64::NAN; total]),
+        det_d: vec![f64::NAN; total],
+        det_b: vec![f64::NAN; total],
+        status: vec![0; total],
+        gci: f64::NAN,
+    };
+    let coord = |a: usize, i: usize| bounds[a][0] + (i as f64 + 0.5) * (bounds[a][1] - bounds[a][0]) / n as f64;
+    let (mut poses, mut out_ik, mut out_jac, mut out_chk) = (vec![], vec![], vec![], vec![]);
+    let (mut sum, mut count) = (0.0, 0usize);
+    let rows_per_chunk = (CHUNK / n).max(1);
+    let mut j0 = 0;
+    while j0 < n {
+        let j1 = (j0 + rows_per_chunk).min(n);
+        let m = (j1 - j0) * n;
+        let mut pos = vec![0.0; 3 * m];
+        for j in j0..j1 {
+            for i in 0..n {
+                let r = (j - j0) * n + i;
+                pos[plane.axis * m + r] = plane.value;
+                pos[ha * m + r] = coord(0, i);
+                pos[va * m + r] = coord(1, j);
+            }
+        }
+        poses_at(&pos, m, q, &mut poses);
+        out_ik.resize(7 * m, 0.0);
+        out_jac.resize(Eval::Jacobian.output_cols() * m, 0.0);
+        out_chk.resize(Eval::Check.output_cols() * m, 0.0);
+        ev.eval(Eval::Ik, &poses, m, &mut out_ik)?;
+        ev.eval(Eval::Jacobian, &poses, m, &mut out_jac)?;
+        ev.eval(Eval::Check, &poses, m, &mut out_chk)?;
+        for r in 0..m {
+            let c = j0 * n + r;
+            let col = |o: &[f64], k: usize| o[k * m + r];
+            let l = [0, 1, 2].map(|k| col(&out_ik, k));
+            let z = pos[2 * m + r];
+            let reachable = z > -gp.h && l.iter().all(|&li| li >= gp.l_min && li <= gp.l_max);
+            let st_j = Status(col(&out_jac, 41) as u32);
+            let st_c = Status(col(&out_chk, 17) as u32);
+            let (kj, ko) = (col(&out_jac, 39), col(&out_jac, 40));
+            let usable = reachable
+                && !st_j.intersects(Status(Status::UNREACHABLE.0 | Status::ANGLE_OUT_OF_RANGE.0))
+                && kj <= kappa_max
+                && ko <= kappa_max
+                && !st_c.contains(Status::INTERFERENCE);
+            let th1 = (0..3)
+                .map(|i| interval_margin(col(&out_chk, i), gp.theta1_min, gp.theta1_max))
+                .fold(f64::INFINITY, f64::min);
+            let th2 = (0..3)
+                .map(|i| interval_margin(col(&out_chk, 3 + i), gp.theta2_min, gp.theta2_max))
+                .fold(f64::INFINITY, f64::min);
+            let dist = (6..15).map(|k| col(&out_chk, k)).fold(f64::INFINITY, f64::min) - gp.a;
+            let nan_if = |v: f64| if v.is_finite() { v } else { f64::NAN };
+            let vals = [kj, ko, 1.0 / kj, nan_if(th1.to_degrees()), nan_if(th2.to_degrees()), nan_if(dist)];
+            for (k, v) in vals.into_iter().enumerate() {
+                map.values[k][c] = v;
+            }
+            map.reachable[c] = reachable;
+            map.usable[c] = usable;
+            map.det_d[c] = col(&out_jac, 37);
+            map.det_b[c] = col(&out_jac, 38);
+            map.status[c] = st_j.0 | st_c.0;
+            if usable {
+                sum += 1.0 / kj;
+                count += 1;
+            }
+        }
+        j0 = j1;
     }
-    rep
+    if count > 0 {
+        map.gci = sum / count as f64;
+    }
+    Ok(map)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::pose::Pose;
     use crate::testdata::SplitMix;
 
-    #[test]
-    fn reachable_volume_agrees_with_an_independent_monte_carlo_estimate() {
-        let g = Geometry::default();
-        let rep = sample(&g, &WorkspaceParams { resolution: 40, ..Default::default() });
-        // Monte Carlo over the same box, testing the stroke condition directly from |p - q_i|.
-        let bb = bounding_box(&g);
-        let vol_box: f64 = (0..3).map(|k| bb[k][1] - bb[k][0]).product();
-        let mut rng = SplitMix(11);
-        let (mut hit, total) = (0usize, 200_000usize);
-        for _ in 0..total {
+    /// Monte Carlo over the bounding box, testing the stroke condition directly from
+    /// `|p - q_i|` (no kernel involved): `(volume m³, standard error m³)`.
+    fn monte_carlo_reachable(g: &Geometry, samples: usize, seed: u64) -> (f64, f64) {
+        let bb = bounding_box(g);
+        let vol_box: f64 = (0..3).map(|k| bb[k][1] - bb[k][0]).product::<f64>() * 1e-9;
+        let mut rng = SplitMix(seed);
+        let mut hit = 0usize;
+        for _ in 0..samples {
             let p = [0, 1, 2].map(|k| rng.uniform(bb[k][0], bb[k][1]));
             let ok = (0..3).all(|i| {
                 let q = g.base_points()[i];
@@ -209,10 +738,167 @@ mod tests {
             });
             hit += ok as usize;
         }
-        let mc = hit as f64 / total as f64 * vol_box * 1e-9;
-        let rel = (rep.reachable_volume_m3 - mc).abs() / mc;
-        assert!(rel < 0.02, "grid {} m³ vs Monte Carlo {mc} m³ ({rel})", rep.reachable_volume_m3);
-        assert!(rep.usable_points > 0 && rep.usable_points < rep.reachable_points);
-        assert!(rep.gci > 0.0 && rep.gci <= 1.0);
+        let f = hit as f64 / samples as f64;
+        (f * vol_box, (f * (1.0 - f) / samples as f64).sqrt() * vol_box)
+    }
+
+    #[test]
+    fn default_resolution_reachable_volume_agrees_with_monte_carlo_within_one_percent() {
+        for g in [Geometry::default(), crate::testdata::alt_geometry()] {
+            let rep = sample(&g, &WorkspaceParams::default());
+            let (mc, se) = monte_carlo_reachable(&g, 4_000_000, 11);
+            let rel = (rep.reachable_volume_m3 - mc).abs() / mc;
+            assert!(se / mc < 0.002, "Monte Carlo too coarse: {se} of {mc}");
+            assert!(rel < 0.01, "grid {} m³ vs Monte Carlo {mc} m³ ({rel})", rep.reachable_volume_m3);
+            assert!(rep.usable_points > 0 && rep.usable_points < rep.reachable_points);
+            assert!(rep.gci > 0.0 && rep.gci <= 1.0);
+        }
+    }
+
+    /// The per-pose API on the same grid, written independently of [`sample_with`].
+    fn per_pose_grid(g: &Geometry, resolution: usize, qs: &[UnitQuaternion<f64>], kmax: f64) -> (usize, usize, f64) {
+        let grid = Grid::cube(g, resolution);
+        let gp = g.params();
+        let (mut reach, mut usable, mut sum) = (0, 0, 0.0);
+        for iz in 0..resolution {
+            for iy in 0..resolution {
+                for ix in 0..resolution {
+                    let p = Vector3::new(grid.coord(0, ix), grid.coord(1, iy), grid.coord(2, iz));
+                    let l = g.ik(&Pose::new(p, UnitQuaternion::identity())).inputs.l;
+                    if !(p.z > -gp.h && l.iter().all(|&x| x >= gp.l_min && x <= gp.l_max)) {
+                        continue;
+                    }
+                    reach += 1;
+                    let mut ok = true;
+                    let mut kj = 0.0;
+                    for q in qs {
+                        let pose = Pose::new(p, *q);
+                        let j = g.jacobian(&pose);
+                        let c = g.check(&pose);
+                        kj = j.cond_jdir;
+                        ok &= !j.status.contains(Status::UNREACHABLE)
+                            && !j.status.contains(Status::ANGLE_OUT_OF_RANGE)
+                            && j.cond_jdir <= kmax
+                            && j.cond_orient <= kmax
+                            && c.angle_ok
+                            && c.distance_ok;
+                    }
+                    if ok {
+                        usable += 1;
+                        sum += 1.0 / kj;
+                    }
+                }
+            }
+        }
+        (reach, usable, sum / usable as f64)
+    }
+
+    #[test]
+    fn the_batch_sample_equals_the_per_pose_classification_cell_by_cell_totals() {
+        let g = Geometry::default();
+        let qs = tilt_set(10f64.to_radians(), 4);
+        let params = WorkspaceParams { resolution: 24, orientations: qs.clone(), kappa_max: 20.0, keep_cells: true };
+        let rep = sample(&g, &params);
+        let (reach, usable, gci) = per_pose_grid(&g, 24, &qs, 20.0);
+        assert_eq!(rep.reachable_points, reach);
+        assert_eq!(rep.usable_points, usable);
+        assert!((rep.gci - gci).abs() <= 1e-12 * gci, "{} vs {gci}", rep.gci);
+        let cells = rep.cells.unwrap();
+        assert_eq!(cells.class.iter().filter(|&&c| c & class::USABLE != 0).count(), usable);
+        // Tilts only remove cells.
+        let one = sample(&g, &WorkspaceParams { resolution: 24, kappa_max: 20.0, ..Default::default() });
+        assert_eq!(one.reachable_points, rep.reachable_points);
+        assert!(one.usable_points > rep.usable_points);
+    }
+
+    #[test]
+    fn usable_volume_and_gci_agree_with_a_per_pose_monte_carlo() {
+        let g = Geometry::default();
+        let rep = sample(&g, &WorkspaceParams::default());
+        let bb = bounding_box(&g);
+        let vol_box: f64 = (0..3).map(|k| bb[k][1] - bb[k][0]).product::<f64>() * 1e-9;
+        let mut rng = SplitMix(5);
+        let (mut hit, mut sum, total) = (0usize, 0.0, 200_000usize);
+        for _ in 0..total {
+            let p = Vector3::new(rng.uniform(bb[0][0], bb[0][1]), rng.uniform(bb[1][0], bb[1][1]), rng.uniform(bb[2][0], bb[2][1]));
+            let pose = Pose::new(p, UnitQuaternion::identity());
+            let ik = g.ik(&pose);
+            let gp = g.params();
+            let reach = p.z > -gp.h && ik.inputs.l.iter().all(|&x| x >= gp.l_min && x <= gp.l_max);
+            let j = g.jacobian(&pose);
+            let c = g.check(&pose);
+            if reach && ik.status.is_ok() && j.cond_jdir <= 100.0 && j.cond_orient <= 100.0 && c.angle_ok && c.distance_ok {
+                hit += 1;
+                sum += 1.0 / j.cond_jdir;
+            }
+        }
+        let f = hit as f64 / total as f64;
+        let mc = f * vol_box;
+        let se = (f * (1.0 - f) / total as f64).sqrt() * vol_box;
+        assert!((rep.usable_volume_m3 - mc).abs() < 4.0 * se + 0.01 * mc, "grid {} vs MC {mc} ± {se}", rep.usable_volume_m3);
+        let gci = sum / hit as f64;
+        assert!((rep.gci - gci).abs() < 0.01 * gci, "grid GCI {} vs MC {gci}", rep.gci);
+    }
+
+    #[test]
+    fn plane_map_values_equal_the_per_pose_path() {
+        let g = crate::testdata::alt_geometry();
+        let q = UnitQuaternion::from_euler_angles(0.1, -0.05, 0.2);
+        let map = map_plane(&mut Local::new(&g), Plane { axis: 1, value: 20.0 }, 30, &q, 100.0).unwrap();
+        let gp = g.params();
+        for (i, j) in [(3, 4), (15, 15), (20, 25), (29, 0)] {
+            let c = j * 30 + i;
+            let pose = Pose::new(Vector3::new(map.coord(0, i), 20.0, map.coord(1, j)), q);
+            let jac = g.jacobian(&pose);
+            let chk = g.check(&pose);
+            let same = |a: f64, b: f64| a == b || (a.is_nan() && b.is_nan());
+            assert!(same(map.index(MapIndex::KappaJdir)[c], jac.cond_jdir));
+            assert!(same(map.index(MapIndex::KappaOrient)[c], jac.cond_orient));
+            assert!(same(map.det_d[c], jac.det_d));
+            let m1 = chk.theta1.iter().map(|&t| (t - gp.theta1_min).min(gp.theta1_max - t)).fold(f64::INFINITY, f64::min);
+            assert!(same(map.index(MapIndex::MarginTheta1)[c], if m1.is_finite() { m1.to_degrees() } else { f64::NAN }));
+            let dmin = chk.dz.iter().chain(&chk.ds).chain(&chk.dzs).fold(f64::INFINITY, |a, &b| a.min(b));
+            let md = map.index(MapIndex::MarginDistance)[c];
+            assert!(same(md, if dmin.is_finite() { dmin - gp.a } else { f64::NAN }));
+            assert_eq!(map.usable[c] && map.reachable[c], map.usable[c]);
+        }
+        assert!(map.reachable.iter().any(|&r| r) && map.usable.iter().any(|&u| u));
+        assert!(map.gci > 0.0 && map.gci <= 1.0);
+    }
+
+    #[test]
+    fn a_tilted_plane_shows_an_orientation_singular_curve() {
+        let g = Geometry::default();
+        let q = UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.6, 0.0));
+        let map = map_plane(&mut Local::new(&g), Plane { axis: 1, value: 0.0 }, 60, &q, 100.0).unwrap();
+        let (orient, inverse) = map.singular_cells();
+        assert!(!orient.is_empty(), "no orientation singular curve at a 34° tilt");
+        let _ = inverse;
+        // On the non-symmetric geometry a tilt about x leaves the orientation unreachable in
+        // part of the plane: an inverse-singular edge.
+        let steep = UnitQuaternion::from_scaled_axis(Vector3::new(0.6, 0.0, 0.0));
+        let alt = crate::testdata::alt_geometry();
+        let edge = map_plane(&mut Local::new(&alt), Plane { axis: 1, value: 0.0 }, 60, &steep, 100.0).unwrap();
+        let (_, inverse) = edge.singular_cells();
+        assert!(!inverse.is_empty(), "no edge of the orientation's reachability of the alt geometry at 34° about x");
+        for &(i, j) in &inverse {
+            let c = j * 60 + i;
+            let nb = [c + 1, c + 60].map(|b| edge.det_b.get(b).copied().unwrap_or(0.0));
+            assert!(edge.det_b[c].is_nan() || nb.iter().any(|v| v.is_nan()));
+        }
+        // Independently: somewhere along the orientation curve, a fine search along the line
+        // between the two cells finds |det D| near zero with the per-pose Jacobian.
+        let g = Geometry::default();
+        let mut best = f64::INFINITY;
+        for &(i, j) in orient.iter().take(20) {
+            let a = Vector3::new(map.coord(0, i), 0.0, map.coord(1, j));
+            for b in [Vector3::new(map.coord(0, i + 1), 0.0, map.coord(1, j)), Vector3::new(map.coord(0, i), 0.0, map.coord(1, j + 1))] {
+                for t in 0..=100 {
+                    let p = a + (b - a) * (t as f64 / 100.0);
+                    best = best.min(g.jacobian(&Pose::new(p, q)).det_d.abs());
+                }
+            }
+        }
+        assert!(best < 1e-3, "closest |det D| along the curve: {best}");
     }
 }
