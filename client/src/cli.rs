@@ -98,6 +98,103 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Reachable and usable workspace on a grid: volumes, bounds, what each criterion removes,
+    /// the GCI; `--json`, a PNG (3-D view and z-slices), a CSV of the cells.
+    Workspace {
+        #[command(flatten)]
+        conn: ConnArgs,
+        #[command(flatten)]
+        sample: crate::analysis::SampleArgs,
+        /// Print `{reachable_volume_m3, usable_volume_m3, gci, bounds_mm, …}` as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Draw a 3-D view and z-slices to this PNG.
+        #[arg(long, value_name = "FILE.png")]
+        out: Option<PathBuf>,
+        /// Write the reachable cells (x,y,z,usable,kappa_jdir,kappa_orient,fails) to this CSV.
+        #[arg(long, value_name = "FILE")]
+        csv: Option<PathBuf>,
+        /// z-slices in the picture.
+        #[arg(long, default_value_t = 6)]
+        slices: usize,
+        /// Picture size.
+        #[arg(long, default_value = "1800x1000", value_parser = crate::analysis::parse_size)]
+        size: (u32, u32),
+    },
+    /// A plane slice at one orientation coloured by an index (κ of J_dir, κ of the orientation
+    /// block, dexterity, interference margins), with the singular curves; prints the GCI.
+    Map {
+        #[command(flatten)]
+        conn: ConnArgs,
+        #[command(flatten)]
+        orient: crate::analysis::OrientationArgs,
+        /// The plane: x=VALUE, y=VALUE or z=VALUE (mm).
+        #[arg(long, default_value = "y=0", value_parser = crate::analysis::parse_plane)]
+        plane: tlpm_core::workspace::Plane,
+        /// Cells per in-plane axis.
+        #[arg(long, default_value_t = 200)]
+        resolution: usize,
+        /// kappa-jdir, kappa-orient, dexterity, margin-theta1, margin-theta2, margin-distance.
+        #[arg(long, default_value = "dexterity", value_parser = crate::analysis::parse_index)]
+        index: tlpm_core::workspace::MapIndex,
+        /// Grid per axis of the 3-D sample behind the workspace GCI.
+        #[arg(long, default_value_t = 50)]
+        gci_resolution: usize,
+        /// Print the figures as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Draw the map to this PNG.
+        #[arg(long, value_name = "FILE.png")]
+        out: Option<PathBuf>,
+        /// Write every cell's indices to this CSV.
+        #[arg(long, value_name = "FILE")]
+        csv: Option<PathBuf>,
+        /// Picture size.
+        #[arg(long, default_value = "1100x900", value_parser = crate::analysis::parse_size)]
+        size: (u32, u32),
+    },
+    /// Renders a configuration (base, limbs, R1/R2 axes, links, platform) from two viewpoints;
+    /// with `--fk`, every assembly mode of the inputs side by side.
+    Draw {
+        #[command(flatten)]
+        conn: ConnArgs,
+        /// The pose x,y,z,qw,qx,qy,qz (default: home).
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true, conflicts_with = "fk")]
+        pose: Option<Vec<f64>>,
+        /// Inputs l1,l2,l3,phi1,phi2,phi3 (mm, rad): draw every assembly mode.
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+        fk: Option<Vec<f64>>,
+        /// The PNG to write.
+        #[arg(long, value_name = "FILE.png", default_value = "tlpm-draw.png")]
+        out: PathBuf,
+        /// Picture size.
+        #[arg(long, default_value = "1600x800", value_parser = crate::analysis::parse_size)]
+        size: (u32, u32),
+    },
+    /// Design study: varies geometry keys over ranges and writes reachable and usable volume and
+    /// GCI per design as CSV (in process: a server serves one fixed geometry).
+    Sweep {
+        /// The base design (geometry TOML; default: the defaults).
+        #[arg(long, value_name = "FILE")]
+        geometry: Option<PathBuf>,
+        /// Computes in this process (the only way a sweep runs; accepted for symmetry).
+        #[arg(long)]
+        local: bool,
+        /// Not supported: a server serves one geometry, a sweep needs many.
+        #[arg(long, value_name = "NAME", hide = true)]
+        service: Option<String>,
+        /// KEY=START:STOP:COUNT or KEY=V1,V2,… over a scalar geometry key (repeatable).
+        #[arg(long, value_name = "KEY=RANGE", value_parser = crate::analysis::parse_vary)]
+        vary: Vec<crate::analysis::Vary>,
+        #[command(flatten)]
+        sample: crate::analysis::SampleArgs,
+        /// The CSV to write (default: standard output).
+        #[arg(long, value_name = "FILE")]
+        output: Option<PathBuf>,
+        /// Refuse sweeps of more designs than this.
+        #[arg(long, default_value_t = 10_000)]
+        max_designs: usize,
+    },
     /// Prints the geometry (as TOML), its fingerprint and the kernels' instruction set.
     Info {
         #[command(flatten)]
@@ -203,6 +300,115 @@ impl Backend {
         }
         Ok(out)
     }
+}
+
+impl Backend {
+    fn describe(&self) -> String {
+        match self {
+            Backend::Local(..) => "in process".into(),
+            Backend::Service(c) => format!("through service `{}`", c.service_name()),
+        }
+    }
+}
+
+impl tlpm_core::workspace::Evaluator for Backend {
+    type Error = CliError;
+
+    fn geometry(&self) -> &Geometry {
+        Backend::geometry(self)
+    }
+
+    fn eval(
+        &mut self,
+        eval: tlpm_core::workspace::Eval,
+        poses: &[f64],
+        n: usize,
+        out: &mut [f64],
+    ) -> Result<(), CliError> {
+        use tlpm_core::workspace::Eval;
+        let op = match eval {
+            Eval::Ik => Op::Ik,
+            Eval::Jacobian => Op::Jacobian,
+            Eval::Check => Op::Check,
+        };
+        let r = self.run(op, n, &poses[..7 * n])?;
+        out[..r.len()].copy_from_slice(&r);
+        Ok(())
+    }
+}
+
+/// `tlpm draw`: one pose from two viewpoints, or every assembly mode of `--fk` inputs.
+fn cmd_draw(
+    b: &mut Backend,
+    pose: Option<Vec<f64>>,
+    fk: Option<Vec<f64>>,
+    out: &std::path::Path,
+    size: (u32, u32),
+) -> Result<(), CliError> {
+    use crate::plot::Panel;
+    crate::analysis::check_png(out)?;
+    let (panels, title) = match fk {
+        Some(x) => {
+            if x.len() != 6 {
+                return Err(CliError::Input(format!("--fk takes six values l1,l2,l3,phi1,phi2,phi3, got {}", x.len())));
+            }
+            if !x.iter().all(|v| v.is_finite()) {
+                return Err(CliError::Input(format!("--fk {x:?}: inputs must be finite")));
+            }
+            let r = b.run(Op::FkAll, 1, &x)?;
+            let slots = batch::FK_SLOTS;
+            let mut panels = vec![];
+            for s in 0..slots {
+                let st = Status(r[7 * slots + s] as u32);
+                if st.contains(Status::NO_ASSEMBLY) {
+                    continue;
+                }
+                let a: [f64; 7] = std::array::from_fn(|c| r[c * slots + s]);
+                let Some(pose) = Pose::from_array(a) else { continue };
+                let branch = if s < 8 { "up" } else { "down" };
+                let k = panels.len() + 1;
+                println!("mode {k:2} ({branch}): {}  status {st}", fmt_pose(&pose));
+                panels.push(Panel { label: format!("mode {k} ({branch})"), pose });
+            }
+            if panels.is_empty() {
+                return Err(CliError::Input(format!(
+                    "--fk {x:?}: no assembly mode ({})",
+                    Status(r[8 * slots] as u32)
+                )));
+            }
+            let title = format!(
+                "{} assembly modes of l = ({}, {}, {}) mm, φ = ({}, {}, {}) rad",
+                panels.len(),
+                x[0],
+                x[1],
+                x[2],
+                x[3],
+                x[4],
+                x[5]
+            );
+            (panels, title)
+        }
+        None => {
+            let a: [f64; 7] = match pose {
+                Some(p) => p.try_into().map_err(|p: Vec<f64>| {
+                    CliError::Input(format!("--pose takes seven values x,y,z,qw,qx,qy,qz, got {}", p.len()))
+                })?,
+                None => Pose::home().to_array(),
+            };
+            let pose = Pose::from_array(a).ok_or_else(|| {
+                CliError::Input(format!("--pose {a:?}: not a valid pose (finite values and a unit quaternion)"))
+            })?;
+            let r = b.run(Op::Ik, 1, &a)?;
+            let st = Status(r[6] as u32);
+            println!("{}  l = ({:.3}, {:.3}, {:.3}) mm  φ = ({:.4}, {:.4}, {:.4}) rad  status {st}", fmt_pose(&pose), r[0], r[1], r[2], r[3], r[4], r[5]);
+            (vec![Panel { label: format!("status {st}"), pose }], format!("TLPM at {}", fmt_pose(&pose)))
+        }
+    };
+    let g = b.geometry().clone();
+    crate::plot::draw_png(out, size, &g, &panels, &title)
+        .map_err(|e| CliError::Input(format!("cannot write {}: {e}", out.display())))?;
+    println!("wrote {} ({}×{}, {} panel(s))", out.display(), size.0, size.1, panels.len());
+    Ok(())
 }
 
 /// Output column blocks of an op: `(rows per input row, columns)`.
@@ -397,6 +603,37 @@ fn run(cli: Cli) -> Result<(), CliError> {
         }
         Command::Soak { service, clients, requests, seconds, seed } => {
             crate::soak::run(&service, clients.max(1), requests, seconds, seed)
+        }
+        Command::Workspace { conn, sample, json, out, csv, slices, size } => {
+            let mut b = backend(&conn)?;
+            let via = b.describe();
+            crate::analysis::cmd_workspace(&mut b, &sample, json, out.as_deref(), csv.as_deref(), slices, size, &via)
+        }
+        Command::Map { conn, orient, plane, resolution, index, gci_resolution, json, out, csv, size } => {
+            let mut b = backend(&conn)?;
+            crate::analysis::cmd_map(
+                &mut b,
+                &orient,
+                plane,
+                resolution,
+                index,
+                gci_resolution,
+                json,
+                out.as_deref(),
+                csv.as_deref(),
+                size,
+            )
+        }
+        Command::Draw { conn, pose, fk, out, size } => cmd_draw(&mut backend(&conn)?, pose, fk, &out, size),
+        Command::Sweep { geometry, local: _, service, vary, sample, output, max_designs } => {
+            if let Some(name) = service {
+                return Err(CliError::Input(format!(
+                    "sweep does not run through a server (`--service {name}`): a tlpm-server serves one fixed \
+                     geometry and a sweep evaluates many; it runs in process on every core. Drop --service and \
+                     give the base design with --geometry"
+                )));
+            }
+            crate::analysis::cmd_sweep(&load_geometry(&geometry)?, &vary, &sample, output.as_ref(), max_designs)
         }
         Command::Info { conn } => {
             let b = backend(&conn)?;

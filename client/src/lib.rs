@@ -9,11 +9,14 @@
 //! - [`csvio`]: CSV in (named columns, errors with line and column) and out (shortest
 //!   round-trip floats).
 //! - [`demo`]: `tlpm demo`.
+//! - [`analysis`], [`plot`]: `tlpm workspace`, `map`, `sweep`, `draw` and their PNG pictures.
 
+pub mod analysis;
 pub mod bench;
 pub mod cli;
 pub mod csvio;
 pub mod demo;
+pub mod plot;
 pub mod protocol;
 pub mod service;
 pub mod soak;

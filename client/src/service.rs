@@ -179,6 +179,11 @@ impl Client {
         Ok(c)
     }
 
+    /// The service name this client is connected to.
+    pub fn service_name(&self) -> &str {
+        &self.name
+    }
+
     /// The server's geometry.
     pub fn geometry(&self) -> &Geometry {
         &self.geometry

@@ -288,3 +288,51 @@ impl Geometry {
         IkSolution { inputs: Inputs { l: raw.l, phi: raw.phi }, status: raw.status }
     }
 }
+
+/// The joint axes of one limb at a pose (model.md §1, §3), for drawing and inspection.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LimbAxes {
+    /// Base point `q_i`.
+    pub q: nalgebra::Vector3<f64>,
+    /// Limb axis `u_i` (base → `p`).
+    pub u: nalgebra::Vector3<f64>,
+    /// R1 axis `w_i`.
+    pub w: nalgebra::Vector3<f64>,
+    /// R2 axis `v_i = R v_i'`.
+    pub v: nalgebra::Vector3<f64>,
+}
+
+impl Geometry {
+    /// The axes of the three limbs at `pose` with the configured modes, or `None` when some
+    /// limb cannot reach the orientation (or the pose is invalid or U-joint singular).
+    ///
+    /// ```
+    /// use tlpm_core::{Geometry, Pose};
+    /// let g = Geometry::default();
+    /// let limbs = g.limb_axes(&Pose::home()).unwrap();
+    /// // The closure of every limb: w_i · v_i = cos α2.
+    /// for l in limbs {
+    ///     assert!((l.w.dot(&l.v) - g.params().alpha2.cos()).abs() < 1e-12);
+    /// }
+    /// ```
+    pub fn limb_axes(&self, pose: &Pose) -> Option<[LimbAxes; 3]> {
+        use nalgebra::Vector3;
+        let ik = self.ik(pose);
+        if ik.status.intersects(Status(Status::INVALID_INPUT.0 | Status::UNREACHABLE.0 | Status::U_JOINT_SINGULAR.0)) {
+            return None;
+        }
+        let gp = self.params();
+        let v3 = |a: V3| Vector3::new(a[0], a[1], a[2]);
+        let (q, ua, vp, psi_home) = (self.base_points(), self.u_axes(), self.platform_axes(), self.psi_home());
+        let axes = std::array::from_fn(|i| {
+            let qi = v3(q[i]);
+            let u = (pose.position - qi).normalize();
+            let e1 = v3(ua[i]).cross(&u).normalize();
+            let e2 = u.cross(&e1);
+            let psi = ik.inputs.phi[i] + psi_home[i];
+            let w = gp.alpha1.cos() * u + gp.alpha1.sin() * (psi.cos() * e1 + psi.sin() * e2);
+            LimbAxes { q: qi, u, w, v: pose.orientation * v3(vp[i]) }
+        });
+        Some(axes)
+    }
+}

@@ -43,7 +43,7 @@ pub mod workspace;
 
 pub use fk::{AssemblyMode, Branch, FkSolutions, TrackParams};
 pub use geometry::{Geometry, GeometryError, GeometryParams};
-pub use ik::IkSolution;
+pub use ik::{IkSolution, LimbAxes};
 pub use interference::Interference;
 pub use jacobian::JacobianInfo;
 pub use pose::{Inputs, Pose};
