@@ -2,112 +2,14 @@
 //! reference vectors through the service, malformed requests, a second server, a killed
 //! server, stale shared memory, and a clean stop.
 
-use std::io::{BufRead, BufReader, Write};
-use std::process::{Child, Command, Stdio};
-use std::sync::mpsc;
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use tlpm_client::protocol::{ErrorCode, MAGIC, Op, PROTOCOL_VERSION, RequestHeader};
 use tlpm_client::service::{CallError, Client};
 
-fn shared() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared")
-}
-
-fn unique(name: &str) -> String {
-    format!("test-{}-{name}", std::process::id())
-}
-
-/// A running `tlpm-server`, killed on drop.
-struct Server {
-    child: Child,
-}
-
-impl Server {
-    fn start(service: &str, geometry: Option<&std::path::Path>) -> Server {
-        Server::start_with(service, geometry, &[])
-    }
-
-    fn start_with(service: &str, geometry: Option<&std::path::Path>, extra: &[&str]) -> Server {
-        let mut cmd = Command::new(env!("CARGO_BIN_EXE_tlpm-server"));
-        cmd.args(["--service", service, "--stats-secs", "0"]).args(extra);
-        if let Some(g) = geometry {
-            cmd.arg("--geometry").arg(g);
-        }
-        let mut child = cmd.stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
-        let stdout = child.stdout.take().unwrap();
-        let (tx, rx) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
-                let Ok(line) = line else { break };
-                if line.starts_with("ready") {
-                    let _ = tx.send(());
-                }
-            }
-        });
-        if rx.recv_timeout(Duration::from_secs(20)).is_err() {
-            let _ = child.kill();
-            panic!("tlpm-server on {service} did not print its ready line");
-        }
-        Server { child }
-    }
-
-    fn kill9(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        self.kill9();
-    }
-}
-
-/// Runs `tlpm` with `stdin`, with a 60 s watchdog.
-fn tlpm(args: &[&str], stdin: &str) -> (Option<i32>, String, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_tlpm"))
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let _ = child.stdin.take().unwrap().write_all(stdin.as_bytes());
-    let start = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if start.elapsed() > Duration::from_secs(60) {
-            child.kill().unwrap();
-            panic!("tlpm {args:?} hung");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let o = child.wait_with_output().unwrap();
-    (o.status.code(), String::from_utf8_lossy(&o.stdout).into(), String::from_utf8_lossy(&o.stderr).into())
-}
-
-/// The geometry TOML that check-vectors writes for a vector set (same text, same bits).
-fn vector_geometry(set: &str, dir: &std::path::Path) -> std::path::PathBuf {
-    let script = "import importlib.machinery, importlib.util, json, sys\n\
-        l = importlib.machinery.SourceFileLoader('cv', sys.argv[1])\n\
-        s = importlib.util.spec_from_loader('cv', l); m = importlib.util.module_from_spec(s); l.exec_module(m)\n\
-        print(m.geometry_toml(json.load(open(sys.argv[2]))['geometry']), end='')\n";
-    let o = Command::new("python3")
-        .args(["-c", script])
-        .arg(shared().join("tools/check-vectors"))
-        .arg(shared().join("vectors").join(set).join("ik.json"))
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let path = dir.join(format!("{set}.toml"));
-    std::fs::write(&path, o.stdout).unwrap();
-    path
-}
-
-fn tempdir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(unique(name));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::*;
 
 #[test]
 fn check_vectors_pass_through_the_service_on_both_geometries() {

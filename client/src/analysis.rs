@@ -97,11 +97,14 @@ impl SampleArgs {
             return Err(CliError::Input(format!("--tilt-dirs {} is outside 1..=360", self.tilt_dirs)));
         }
         let base = self.orient.orientation()?;
-        let orientations = workspace::tilt_set(self.tilt_deg.to_radians(), self.tilt_dirs)
-            .into_iter()
-            .map(|t| base * t)
-            .collect();
-        Ok(WorkspaceParams { resolution: self.resolution, orientations, kappa_max: self.orient.kappa_max()?, keep_cells })
+        let orientations =
+            workspace::tilt_set(self.tilt_deg.to_radians(), self.tilt_dirs).into_iter().map(|t| base * t).collect();
+        Ok(WorkspaceParams {
+            resolution: self.resolution,
+            orientations,
+            kappa_max: self.orient.kappa_max()?,
+            keep_cells,
+        })
     }
 
     fn describe(&self) -> String {
@@ -128,7 +131,9 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
 pub fn check_png(path: &Path) -> Result<(), CliError> {
     match path.extension().and_then(|e| e.to_str()) {
         Some(e) if e.eq_ignore_ascii_case("png") => Ok(()),
-        _ => Err(CliError::Input(format!("--out {}: pictures are PNG, give a file name ending in .png", path.display()))),
+        _ => {
+            Err(CliError::Input(format!("--out {}: pictures are PNG, give a file name ending in .png", path.display())))
+        }
     }
 }
 
@@ -145,7 +150,10 @@ fn bounds_json(b: &[[f64; 2]; 3]) -> Value {
 }
 
 fn fmt_bounds(b: &[[f64; 2]; 3]) -> String {
-    format!("x [{:.1}, {:.1}]  y [{:.1}, {:.1}]  z [{:.1}, {:.1}] mm", b[0][0], b[0][1], b[1][0], b[1][1], b[2][0], b[2][1])
+    format!(
+        "x [{:.1}, {:.1}]  y [{:.1}, {:.1}]  z [{:.1}, {:.1}] mm",
+        b[0][0], b[0][1], b[1][0], b[1][1], b[2][0], b[2][1]
+    )
 }
 
 /// The JSON form of a report (`--json`).
@@ -315,7 +323,8 @@ fn fmt_f(x: f64) -> String {
 
 /// `--plane AXIS=VALUE`.
 pub fn parse_plane(s: &str) -> Result<Plane, String> {
-    let (a, v) = s.split_once('=').ok_or_else(|| format!("`{s}`: give the plane as x=VALUE, y=VALUE or z=VALUE (mm)"))?;
+    let (a, v) =
+        s.split_once('=').ok_or_else(|| format!("`{s}`: give the plane as x=VALUE, y=VALUE or z=VALUE (mm)"))?;
     let axis = match a.trim() {
         "x" => 0,
         "y" => 1,
@@ -367,8 +376,9 @@ pub fn cmd_map<E: Evaluator<Error = CliError>>(
     let ws = workspace::sample_with(ev, &ws_params, &mut |_, _| ())?;
     let g = ev.geometry().clone();
     let (orient_cells, inverse_cells) = map.singular_cells();
-    let vals = map.index(index);
-    let reach: Vec<f64> = (0..vals.len()).filter(|&k| map.reachable[k] && vals[k].is_finite()).map(|k| vals[k]).collect();
+    let vals = map.values_of(index);
+    let reach: Vec<f64> =
+        (0..vals.len()).filter(|&k| map.reachable[k] && vals[k].is_finite()).map(|k| vals[k]).collect();
     let (lo, hi) = reach.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
     let plane_name = format!("{}={}", ["x", "y", "z"][plane.axis], plane.value);
     if let Some(p) = csv {
@@ -442,7 +452,7 @@ fn write_map_csv(path: &Path, map: &PlaneMap) -> Result<(), CliError> {
             let k = j * map.n + i;
             let b = |x: bool| if x { "true" } else { "false" };
             let mut text = vec![b(map.reachable[k]).to_string(), b(map.usable[k]).to_string()];
-            text.extend(MapIndex::ALL.iter().map(|&ix| fmt_f(map.index(ix)[k])));
+            text.extend(MapIndex::ALL.iter().map(|&ix| fmt_f(map.values_of(ix)[k])));
             text.extend([fmt_f(map.det_d[k]), fmt_f(map.det_b[k]), Status(map.status[k]).to_string()]);
             let refs: Vec<&str> = text.iter().map(String::as_str).collect();
             w.row(&[map.coord(0, i), map.coord(1, j)], &refs)?;

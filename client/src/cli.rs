@@ -371,10 +371,7 @@ fn cmd_draw(
                 panels.push(Panel { label: format!("mode {k} ({branch})"), pose });
             }
             if panels.is_empty() {
-                return Err(CliError::Input(format!(
-                    "--fk {x:?}: no assembly mode ({})",
-                    Status(r[8 * slots] as u32)
-                )));
+                return Err(CliError::Input(format!("--fk {x:?}: no assembly mode ({})", Status(r[8 * slots] as u32))));
             }
             let title = format!(
                 "{} assembly modes of l = ({}, {}, {}) mm, φ = ({}, {}, {}) rad",
@@ -400,7 +397,16 @@ fn cmd_draw(
             })?;
             let r = b.run(Op::Ik, 1, &a)?;
             let st = Status(r[6] as u32);
-            println!("{}  l = ({:.3}, {:.3}, {:.3}) mm  φ = ({:.4}, {:.4}, {:.4}) rad  status {st}", fmt_pose(&pose), r[0], r[1], r[2], r[3], r[4], r[5]);
+            println!(
+                "{}  l = ({:.3}, {:.3}, {:.3}) mm  φ = ({:.4}, {:.4}, {:.4}) rad  status {st}",
+                fmt_pose(&pose),
+                r[0],
+                r[1],
+                r[2],
+                r[3],
+                r[4],
+                r[5]
+            );
             (vec![Panel { label: format!("status {st}"), pose }], format!("TLPM at {}", fmt_pose(&pose)))
         }
     };

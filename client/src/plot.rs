@@ -124,10 +124,8 @@ pub fn workspace_png(
     let panels = right.split_evenly((rows, cols));
     let (zr0, zr1) = (rep.reachable_bounds_mm[2][0], rep.reachable_bounds_mm[2][1]);
     let (zr0, zr1) = if zr0.is_finite() { (zr0, zr1) } else { (b[2][0], b[2][1]) };
-    let usable_kj: Vec<f64> = (0..grid.len())
-        .filter(|&c| cells.class[c] & class::USABLE != 0)
-        .map(|c| 1.0 / cells.kappa_jdir[c])
-        .collect();
+    let usable_kj: Vec<f64> =
+        (0..grid.len()).filter(|&c| cells.class[c] & class::USABLE != 0).map(|c| 1.0 / cells.kappa_jdir[c]).collect();
     let dmin = usable_kj.iter().cloned().fold(f64::INFINITY, f64::min);
     let dmax = usable_kj.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
     let step = grid.step();
@@ -237,7 +235,7 @@ pub fn map_png(
         .axis_desc_style((FONT, 15))
         .draw()
         .map_err(err)?;
-    let vals = map.index(index);
+    let vals = map.values_of(index);
     let reach_vals: Vec<f64> = (0..vals.len()).filter(|&k| map.reachable[k]).map(|k| vals[k]).collect();
     let (norm, lo, hi) = scale_of(index, &reach_vals, kappa_max);
     let n = map.n;
@@ -297,7 +295,8 @@ pub fn map_png(
         _ => "deg",
     };
     bar.draw(&Text::new(unit, (10, top + bh + 10), font.clone())).map_err(err)?;
-    let legend = [(RED, "det D = 0"), (MAGENTA, "b_i = 0 edge"), (BLACK, "z = -h"), (RGBColor(235, 235, 235), "unreachable")];
+    let legend =
+        [(RED, "det D = 0"), (MAGENTA, "b_i = 0 edge"), (BLACK, "z = -h"), (RGBColor(235, 235, 235), "unreachable")];
     let bar_note = "washed out: reachable, not usable";
     bar.draw(&Text::new(bar_note, (10, top + bh + 28), (FONT, 10).into_font())).map_err(err)?;
     for (k, (colour, text)) in legend.iter().enumerate() {

@@ -541,6 +541,9 @@ impl Plane {
     }
 }
 
+/// A cell of a [`PlaneMap`]: `(horizontal, vertical)` indices.
+pub type Cell = (usize, usize);
+
 /// One plane of the workspace at one orientation, `n × n` cells, every index per cell.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlaneMap {
@@ -574,7 +577,7 @@ impl PlaneMap {
     }
 
     /// The values of `index`.
-    pub fn index(&self, index: MapIndex) -> &[f64] {
+    pub fn values_of(&self, index: MapIndex) -> &[f64] {
         let k = MapIndex::ALL.iter().position(|&i| i == index).expect("every index is in ALL");
         &self.values[k]
     }
@@ -587,7 +590,7 @@ impl PlaneMap {
     /// branch flips the sign without passing through zero, and is not a singularity). Inverse
     /// singular (`b_i = 0`, where the two IK branches meet): `det B` is finite in one cell and
     /// not in the other, the edge of the orientation's reachability, or changes sign.
-    pub fn singular_cells(&self) -> (Vec<(usize, usize)>, Vec<(usize, usize)>) {
+    pub fn singular_cells(&self) -> (Vec<Cell>, Vec<Cell>) {
         let n = self.n;
         let dmax = self.det_d.iter().filter(|v| v.is_finite()).fold(0.0f64, |a, &b| a.max(b.abs()));
         let crossing = |a: usize, b: usize| {
@@ -820,14 +823,24 @@ mod tests {
         let mut rng = SplitMix(5);
         let (mut hit, mut sum, total) = (0usize, 0.0, 200_000usize);
         for _ in 0..total {
-            let p = Vector3::new(rng.uniform(bb[0][0], bb[0][1]), rng.uniform(bb[1][0], bb[1][1]), rng.uniform(bb[2][0], bb[2][1]));
+            let p = Vector3::new(
+                rng.uniform(bb[0][0], bb[0][1]),
+                rng.uniform(bb[1][0], bb[1][1]),
+                rng.uniform(bb[2][0], bb[2][1]),
+            );
             let pose = Pose::new(p, UnitQuaternion::identity());
             let ik = g.ik(&pose);
             let gp = g.params();
             let reach = p.z > -gp.h && ik.inputs.l.iter().all(|&x| x >= gp.l_min && x <= gp.l_max);
             let j = g.jacobian(&pose);
             let c = g.check(&pose);
-            if reach && ik.status.is_ok() && j.cond_jdir <= 100.0 && j.cond_orient <= 100.0 && c.angle_ok && c.distance_ok {
+            if reach
+                && ik.status.is_ok()
+                && j.cond_jdir <= 100.0
+                && j.cond_orient <= 100.0
+                && c.angle_ok
+                && c.distance_ok
+            {
                 hit += 1;
                 sum += 1.0 / j.cond_jdir;
             }
@@ -835,7 +848,11 @@ mod tests {
         let f = hit as f64 / total as f64;
         let mc = f * vol_box;
         let se = (f * (1.0 - f) / total as f64).sqrt() * vol_box;
-        assert!((rep.usable_volume_m3 - mc).abs() < 4.0 * se + 0.01 * mc, "grid {} vs MC {mc} ± {se}", rep.usable_volume_m3);
+        assert!(
+            (rep.usable_volume_m3 - mc).abs() < 4.0 * se + 0.01 * mc,
+            "grid {} vs MC {mc} ± {se}",
+            rep.usable_volume_m3
+        );
         let gci = sum / hit as f64;
         assert!((rep.gci - gci).abs() < 0.01 * gci, "grid GCI {} vs MC {gci}", rep.gci);
     }
@@ -852,13 +869,17 @@ mod tests {
             let jac = g.jacobian(&pose);
             let chk = g.check(&pose);
             let same = |a: f64, b: f64| a == b || (a.is_nan() && b.is_nan());
-            assert!(same(map.index(MapIndex::KappaJdir)[c], jac.cond_jdir));
-            assert!(same(map.index(MapIndex::KappaOrient)[c], jac.cond_orient));
+            assert!(same(map.values_of(MapIndex::KappaJdir)[c], jac.cond_jdir));
+            assert!(same(map.values_of(MapIndex::KappaOrient)[c], jac.cond_orient));
             assert!(same(map.det_d[c], jac.det_d));
-            let m1 = chk.theta1.iter().map(|&t| (t - gp.theta1_min).min(gp.theta1_max - t)).fold(f64::INFINITY, f64::min);
-            assert!(same(map.index(MapIndex::MarginTheta1)[c], if m1.is_finite() { m1.to_degrees() } else { f64::NAN }));
+            let m1 =
+                chk.theta1.iter().map(|&t| (t - gp.theta1_min).min(gp.theta1_max - t)).fold(f64::INFINITY, f64::min);
+            assert!(same(
+                map.values_of(MapIndex::MarginTheta1)[c],
+                if m1.is_finite() { m1.to_degrees() } else { f64::NAN }
+            ));
             let dmin = chk.dz.iter().chain(&chk.ds).chain(&chk.dzs).fold(f64::INFINITY, |a, &b| a.min(b));
-            let md = map.index(MapIndex::MarginDistance)[c];
+            let md = map.values_of(MapIndex::MarginDistance)[c];
             assert!(same(md, if dmin.is_finite() { dmin - gp.a } else { f64::NAN }));
             assert_eq!(map.usable[c] && map.reachable[c], map.usable[c]);
         }
@@ -892,7 +913,10 @@ mod tests {
         let mut best = f64::INFINITY;
         for &(i, j) in orient.iter().take(20) {
             let a = Vector3::new(map.coord(0, i), 0.0, map.coord(1, j));
-            for b in [Vector3::new(map.coord(0, i + 1), 0.0, map.coord(1, j)), Vector3::new(map.coord(0, i), 0.0, map.coord(1, j + 1))] {
+            for b in [
+                Vector3::new(map.coord(0, i + 1), 0.0, map.coord(1, j)),
+                Vector3::new(map.coord(0, i), 0.0, map.coord(1, j + 1)),
+            ] {
                 for t in 0..=100 {
                     let p = a + (b - a) * (t as f64 / 100.0);
                     best = best.min(g.jacobian(&Pose::new(p, q)).det_d.abs());
