@@ -49,6 +49,109 @@ pub fn validate(h: &RequestHeader, payload_len: usize, fingerprint: u64) -> Resu
     Ok(op)
 }
 
+/// What the server makes of a request: the verdict of [`validate`] and the length of the
+/// response payload to loan (0 for a refused request).
+pub fn plan(h: &RequestHeader, payload_len: usize, fingerprint: u64) -> (Result<Op, ErrorCode>, usize) {
+    let verdict = validate(h, payload_len, fingerprint);
+    let len = verdict.map_or(0, |op| op.output_len(h.count as usize));
+    (verdict, len)
+}
+
+/// Answers one request whose response payload `out` was loaned after [`plan`]: runs the kernels
+/// when the request is valid and `out` has the planned length (else [`ErrorCode::Internal`]),
+/// and returns the response header. Total: any header and payload get a header back, and a
+/// refused request gets an error code and `count = 0`.
+pub fn respond(
+    g: &Geometry,
+    fingerprint: u64,
+    h: &RequestHeader,
+    verdict: Result<Op, ErrorCode>,
+    payload: &[f64],
+    out: &mut [f64],
+    scratch: &mut Scratch,
+) -> ResponseHeader {
+    let err = match verdict {
+        Ok(op)
+            if out.len() == op.output_len(h.count as usize) && payload.len() >= op.input_cols() * h.count as usize =>
+        {
+            compute(g, op, h.count as usize, payload, out, scratch);
+            ErrorCode::Ok
+        }
+        Ok(_) => ErrorCode::Internal,
+        Err(e) => e,
+    };
+    ResponseHeader {
+        magic: MAGIC,
+        version: PROTOCOL_VERSION,
+        op: h.op,
+        error: err as u32,
+        count: if err == ErrorCode::Ok { h.count } else { 0 },
+        reserved: 0,
+        sequence: h.sequence,
+        fingerprint,
+    }
+}
+
+/// Decodes a request from raw bytes as a fuzzer or a hostile client could lay them out: the
+/// first 40 bytes are the [`RequestHeader`] (little-endian fields), the rest `f64`s (a ragged
+/// tail is ignored, as iceoryx2 would never deliver one).
+pub fn decode_raw(bytes: &[u8]) -> Option<(RequestHeader, Vec<f64>)> {
+    if bytes.len() < 40 {
+        return None;
+    }
+    let u32_at = |k: usize| u32::from_le_bytes(bytes[k..k + 4].try_into().expect("4 bytes"));
+    let u64_at = |k: usize| u64::from_le_bytes(bytes[k..k + 8].try_into().expect("8 bytes"));
+    let h = RequestHeader {
+        magic: u32_at(0),
+        version: u32_at(4),
+        op: u32_at(8),
+        count: u32_at(12),
+        sequence: u64_at(16),
+        fingerprint: u64_at(24),
+        wake_id: u64_at(32),
+    };
+    let payload = bytes[40..].chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes"))).collect();
+    Some((h, payload))
+}
+
+/// The whole request path of the server on raw bytes, with the invariants every response must
+/// keep (used by the fuzz target and the proptest): `Err` names a broken invariant.
+pub fn check_request_bytes(g: &Geometry, bytes: &[u8]) -> Result<(), String> {
+    let Some((h, payload)) = decode_raw(bytes) else { return Ok(()) };
+    let fp = g.fingerprint();
+    let (verdict, len) = plan(&h, payload.len(), fp);
+    if len > MAX_BATCH * Op::FkAll.output_len(1) {
+        return Err(format!("planned a response of {len} values"));
+    }
+    let mut out = vec![f64::NAN; len];
+    let r = respond(g, fp, &h, verdict, &payload, &mut out, &mut Scratch::default());
+    if r.sequence != h.sequence || r.op != h.op || r.fingerprint != fp || r.magic != MAGIC {
+        return Err(format!("response header does not echo the request: {r:?}"));
+    }
+    match verdict {
+        Err(code) => {
+            if r.error != code as u32 || code == ErrorCode::Ok || r.count != 0 {
+                return Err(format!("refused request answered as {r:?}"));
+            }
+        }
+        Ok(op) => {
+            if r.error != ErrorCode::Ok as u32 || r.count != h.count {
+                return Err(format!("valid request answered as {r:?}"));
+            }
+            let n = h.count as usize;
+            let statuses = match op {
+                Op::Info => &out[..0],
+                Op::FkAll => &out[7 * 16 * n..],
+                _ => &out[out.len() - n..],
+            };
+            if let Some(bad) = statuses.iter().find(|s| !(s.fract() == 0.0 && **s >= 0.0 && **s < 4096.0)) {
+                return Err(format!("{op:?}: status {bad} is not a set of flags"));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Service limits and behaviour.
 #[derive(Clone, Debug)]
 pub struct ServerParams {
@@ -210,11 +313,8 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
             let t0 = Instant::now();
             let h = *req.user_header();
             let payload: &[f64] = req.payload();
-            let (err, op, count) = match validate(&h, payload.len(), fp) {
-                Ok(op) => (ErrorCode::Ok, Some(op), h.count as usize),
-                Err(e) => (e, None, 0),
-            };
-            let out_len = op.map_or(0, |o| o.output_len(count));
+            let (verdict, out_len) = plan(&h, payload.len(), fp);
+            let count = if verdict.is_ok() { h.count as usize } else { 0 };
             let response = match req.loan_slice(out_len) {
                 Ok(r) => Some(r),
                 Err(e) => {
@@ -223,20 +323,8 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
                 }
             };
             let Some(mut response) = response else { continue };
-            let err = if response.payload().len() != out_len { ErrorCode::Internal } else { err };
-            if let (Some(op), ErrorCode::Ok) = (op, err) {
-                compute(g, op, count, payload, response.payload_mut(), &mut scratch);
-            }
-            *response.user_header_mut() = ResponseHeader {
-                magic: MAGIC,
-                version: PROTOCOL_VERSION,
-                op: h.op,
-                error: err as u32,
-                count: if err == ErrorCode::Ok { h.count } else { 0 },
-                reserved: 0,
-                sequence: h.sequence,
-                fingerprint: fp,
-            };
+            let header = respond(g, fp, &h, verdict, payload, response.payload_mut(), &mut scratch);
+            *response.user_header_mut() = header;
             match response.send() {
                 Ok(_) => {
                     if h.wake_id != 0 {
@@ -442,18 +530,46 @@ mod tests {
         assert_eq!(validate(&header(6, 0), 3, fp), Err(ErrorCode::BadLength));
     }
 
+    /// Little-endian bytes of a header and payload, as [`decode_raw`] reads them.
+    fn encode(h: &RequestHeader, payload: &[f64]) -> Vec<u8> {
+        let mut b = Vec::new();
+        for v in [h.magic, h.version, h.op, h.count] {
+            b.extend(v.to_le_bytes());
+        }
+        for v in [h.sequence, h.fingerprint, h.wake_id] {
+            b.extend(v.to_le_bytes());
+        }
+        for x in payload {
+            b.extend(x.to_le_bytes());
+        }
+        b
+    }
+
+    #[test]
+    fn decode_raw_reads_back_what_encode_wrote() {
+        let h = RequestHeader { sequence: 77, wake_id: 5, ..header(4, 1) };
+        let p = [1.5, -0.0, f64::NAN, 3.0, 0.0, 1.0, 0.0];
+        let (back, payload) = decode_raw(&encode(&h, &p)).unwrap();
+        assert_eq!(back, h);
+        assert!(payload.iter().zip(&p).all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert!(decode_raw(&[0; 39]).is_none());
+        check_request_bytes(&Geometry::default(), &encode(&h, &p)).unwrap();
+    }
+
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig { cases: 2000, ..Default::default() })]
 
-        /// Arbitrary header fields, payload lengths and payload bits: validation never panics,
-        /// and every request it accepts runs through the kernels without a panic.
+        /// Near-valid requests (arbitrary header fields around the valid ones, payload lengths
+        /// around `count × columns`, arbitrary payload bits) through the server's request path:
+        /// no panic, every refused request gets its error code and `count = 0`, every accepted
+        /// one a status word per row.
         #[test]
         fn no_request_bytes_panic_the_server(
             magic_ok in proptest::bool::weighted(0.9),
             version_ok in proptest::bool::weighted(0.9),
             op in 0u32..9,
             count in proptest::prop_oneof![0u32..70, proptest::prelude::any::<u32>()],
-            fingerprint_ok in proptest::bool::weighted(0.9),
+            fingerprint in proptest::prop_oneof![proptest::strategy::Just(0u64), proptest::strategy::Just(1u64), proptest::prelude::any::<u64>()],
             extra in -3i64..4,
             bits in proptest::collection::vec(proptest::prelude::any::<u64>(), 0..64),
         ) {
@@ -464,24 +580,26 @@ mod tests {
                 version: if version_ok { PROTOCOL_VERSION } else { 7 },
                 op,
                 count,
-                fingerprint: if fingerprint_ok { fp } else { fp ^ 1 },
+                fingerprint: match fingerprint { 0 => 0, 1 => fp, other => other },
                 ..Default::default()
             };
             let cols = Op::from_u32(op).map_or(7, |o| o.input_cols()) as i64;
             let len = ((count.min(70) as i64) * cols + extra).max(0) as usize;
             let payload: Vec<f64> = (0..len).map(|i| f64::from_bits(bits.get(i % bits.len().max(1)).copied().unwrap_or(0))).collect();
-            match validate(&h, payload.len(), fp) {
-                Ok(op) => {
-                    let n = h.count as usize;
-                    let mut out = vec![0.0; op.output_len(n)];
-                    compute(&g, op, n, &payload, &mut out, &mut Scratch::default());
-                    if op != Op::Info {
-                        // Every row has a status word (an integer-valued f64).
-                        let status = &out[out.len() - n..];
-                        proptest::prop_assert!(status.iter().all(|s| s.fract() == 0.0 && *s >= 0.0));
-                    }
-                }
-                Err(code) => proptest::prop_assert!(code != ErrorCode::Ok),
+            let verdict = validate(&h, payload.len(), fp);
+            if let Err(code) = verdict {
+                proptest::prop_assert!(code != ErrorCode::Ok);
+            }
+            if let Err(broken) = check_request_bytes(&g, &encode(&h, &payload)) {
+                proptest::prop_assert!(false, "{}", broken);
+            }
+        }
+
+        /// Entirely arbitrary bytes (the fuzz target's input space).
+        #[test]
+        fn arbitrary_bytes_keep_the_response_invariants(bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..600)) {
+            if let Err(broken) = check_request_bytes(&Geometry::default(), &bytes) {
+                proptest::prop_assert!(false, "{}", broken);
             }
         }
     }
