@@ -187,3 +187,59 @@ fn demo_prints_table_1_with_both_branches() {
     assert!(out.contains("-1280.000"), "{out}");
     assert!(out.contains("<- the IK pose"));
 }
+
+/// Geometry paths that are not a readable regular file of sensible size, given to both
+/// binaries: exit 1 with a message that names the problem, never a hang (a FIFO or a device
+/// would block or never end if read).
+#[test]
+fn a_geometry_path_that_is_not_a_regular_file_is_a_clear_error_for_both_binaries() {
+    let dir = std::env::temp_dir().join(format!("tlpm-cli-paths-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let fifo = dir.join("fifo.toml");
+    let _ = std::fs::remove_file(&fifo);
+    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let big = dir.join("big.toml");
+    std::fs::write(&big, "#".repeat(2 << 20)).unwrap();
+    let cases: [(std::path::PathBuf, &str); 5] = [
+        (dir.clone(), "not a regular file"),
+        ("/dev/zero".into(), "not a regular file"),
+        (fifo, "not a regular file"),
+        (dir.join("missing.toml"), "cannot read"),
+        (big, "at most"),
+    ];
+    for (path, want) in &cases {
+        for bin in [env!("CARGO_BIN_EXE_tlpm"), env!("CARGO_BIN_EXE_tlpm-server")] {
+            let mut cmd = Command::new(bin);
+            if bin.ends_with("tlpm") {
+                cmd.args(["ik", "--local"]);
+            } else {
+                cmd.args(["--service", &format!("paths-{}", std::process::id())]);
+            }
+            cmd.arg("--geometry").arg(path);
+            let o = run(cmd, "x,y,z,qw,qx,qy,qz\n");
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(1), "{bin} {}: {err}", path.display());
+            assert!(err.contains(want), "{bin} {}: {err}", path.display());
+        }
+    }
+}
+
+/// Service names are checked before anything touches iceoryx2: a `/`, a control character or
+/// an over-long name is exit 1 naming the problem, for the CLI and the server.
+#[test]
+fn bad_service_names_are_refused_by_both_binaries() {
+    for name in ["a/b", "../etc", "x\ny", "", "-dash", &"n".repeat(65)] {
+        let mut cmd = tlpm();
+        cmd.args(["ik", &format!("--service={name}")]);
+        let o = run(cmd, "x,y,z,qw,qx,qy,qz\n");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{name:?}: {err}");
+        assert!(err.contains("service name"), "{name:?}: {err}");
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_tlpm-server"));
+        cmd.arg(format!("--service={name}"));
+        let o = run(cmd, "");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "server {name:?}: {err}");
+        assert!(err.contains("service name"), "server {name:?}: {err}");
+    }
+}

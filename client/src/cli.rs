@@ -483,6 +483,7 @@ fn backend(conn: &ConnArgs) -> Result<Backend, CliError> {
         ConnectError::NoServer(_) => CliError::Service(format!(
             "no tlpm-server answers on service `{name}` (start one with `tlpm-server --service {name}`, or use --local)"
         )),
+        ConnectError::BadName(m) => CliError::Input(format!("--service: {m}")),
         other => CliError::Service(other.to_string()),
     })?;
     if let Some(g) = wanted

@@ -182,6 +182,40 @@ pub fn geometry_from_info(v: &[f64]) -> Option<(tlpm_core::Geometry, u64)> {
     Some((g, fp))
 }
 
+/// Longest service name.
+pub const MAX_SERVICE_NAME: usize = 64;
+
+/// Checks a tlpm service name: 1 to [`MAX_SERVICE_NAME`] ASCII letters, digits, `_`, `-` and
+/// `.`, starting with a letter, digit or `_`. (iceoryx2 itself accepts far more, including `/`
+/// and control characters, which would let a name reach into another service's namespace
+/// `tlpm/<name>/…` or garble logs.)
+pub fn check_service_name(name: &str) -> Result<(), String> {
+    if name.is_empty() || name.len() > MAX_SERVICE_NAME {
+        return Err(format!("`{}`: a service name has 1 to {MAX_SERVICE_NAME} characters", name.escape_debug()));
+    }
+    if let Some(c) = name.chars().find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))) {
+        return Err(format!(
+            "`{}`: `{}` is not allowed in a service name (letters, digits, _, - and . only)",
+            name.escape_debug(),
+            c.escape_debug()
+        ));
+    }
+    if name.starts_with(['-', '.']) {
+        return Err(format!("`{name}`: a service name starts with a letter, a digit or _"));
+    }
+    Ok(())
+}
+
+/// The iceoryx2 node name of the server of `name` (so that tools and tests can find it).
+pub fn server_node_name(name: &str) -> String {
+    format!("tlpm-server/{name}")
+}
+
+/// The iceoryx2 node name of a client of `name`.
+pub fn client_node_name(name: &str) -> String {
+    format!("tlpm-client/{name}")
+}
+
 /// The iceoryx2 service name of a tlpm service called `name`.
 pub fn service_name(name: &str) -> String {
     format!("tlpm/{name}")
@@ -333,6 +367,16 @@ fn split_rows(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn service_names_are_checked() {
+        for ok in ["tlpm", "robot-1", "a.b_c", "_x", &"x".repeat(64)] {
+            assert!(check_service_name(ok).is_ok(), "{ok}");
+        }
+        for bad in ["", "a/b", "../x", "-x", ".x", "a b", "a\nb", "é", &"x".repeat(65)] {
+            assert!(check_service_name(bad).is_err(), "{bad:?}");
+        }
+    }
 
     #[test]
     fn headers_have_the_documented_layout() {

@@ -126,8 +126,12 @@ fn quiet_ipc_log() {
 impl Client {
     /// Connects to the service `name` and asks the server for its geometry.
     pub fn connect(name: &str) -> Result<Client, ConnectError> {
+        crate::protocol::check_service_name(name).map_err(ConnectError::BadName)?;
         quiet_ipc_log();
-        let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| {
+        let node_name = crate::protocol::client_node_name(name);
+        let node_name: NodeName =
+            node_name.as_str().try_into().map_err(|e| ConnectError::BadName(format!("{name}: {e:?}")))?;
+        let node = NodeBuilder::new().name(&node_name).create::<ipc::Service>().map_err(|e| {
             ConnectError::Ipc(format!(
                 "cannot create an iceoryx2 node ({e:?}); iceoryx2 keeps its files in /tmp/iceoryx2 and \
                  /dev/shm, owner-only: a service of another user cannot be reached"

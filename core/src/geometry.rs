@@ -64,6 +64,9 @@ pub struct GeometryParams {
 /// Number of values in [`GeometryParams::to_values`].
 pub const PARAM_VALUES: usize = 26;
 
+/// Largest geometry file read (a geometry has 20 keys; anything this size is not one).
+pub const MAX_TOML_BYTES: u64 = 1 << 20;
+
 impl GeometryParams {
     /// Every parameter as one flat list, in the TOML contract's key order (lengths in mm,
     /// angles in radians, the three `eta1`, `eta2` and `modes` entries each, modes as ±1.0).
@@ -305,6 +308,12 @@ impl Geometry {
         let meta = std::fs::metadata(path).map_err(|e| err("", format!("cannot read {}: {e}", path.display())))?;
         if !meta.is_file() {
             return Err(err("", format!("{} is not a regular file", path.display())));
+        }
+        if meta.len() > MAX_TOML_BYTES {
+            return Err(err(
+                "",
+                format!("{} has {} bytes; a geometry file has at most {MAX_TOML_BYTES}", path.display(), meta.len()),
+            ));
         }
         let text =
             std::fs::read_to_string(path).map_err(|e| err("", format!("cannot read {}: {e}", path.display())))?;

@@ -264,8 +264,9 @@ def test_a_waiting_client_releases_the_gil_and_does_not_burn_cpu(server):
 def test_no_server_is_a_clear_error():
     with pytest.raises(tlpm.NoServer, match="no tlpm-server"):
         tlpm.Client("pytest-nobody-serves-this")
-    with pytest.raises(ValueError, match="invalid service name"):
-        tlpm.Client("bad\x00name")
+    for bad in ["bad\x00name", "a/b", "", "-x", "n" * 65]:
+        with pytest.raises(ValueError, match="service name"):
+            tlpm.Client(bad)
 
 
 def test_a_killed_server_is_reported_within_a_second(make_server):

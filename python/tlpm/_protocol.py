@@ -126,6 +126,21 @@ INFO_LEN = PARAM_VALUES + 3
 assert PARAM_VALUES == 26
 
 
+MAX_SERVICE_NAME = 64
+
+
+def check_service_name(name: str) -> None:
+    """Raises ValueError unless `name` is 1 to 64 ASCII letters, digits, `_`, `-`, `.`,
+    starting with a letter, digit or `_` (the rule of the Rust client and server)."""
+    if not isinstance(name, str) or not 1 <= len(name) <= MAX_SERVICE_NAME:
+        raise ValueError(f"{name!r}: a service name has 1 to {MAX_SERVICE_NAME} characters")
+    bad = [c for c in name if not (c.isascii() and (c.isalnum() or c in "_-."))]
+    if bad:
+        raise ValueError(f"{name!r}: {bad[0]!r} is not allowed in a service name (letters, digits, _, - and . only)")
+    if name[0] in "-.":
+        raise ValueError(f"{name!r}: a service name starts with a letter, a digit or _")
+
+
 def service_name(name: str) -> str:
     """The request-response service of `name`."""
     return f"tlpm/{name}"

@@ -12,6 +12,7 @@ import iceoryx2 as iox2
 import numpy as np
 
 from ._protocol import (
+    check_service_name,
     FK_SLOTS,
     GEOMETRY_KEYS,
     INFO_LEN,
@@ -156,6 +157,7 @@ class Client:
     """
 
     def __init__(self, service: str = "tlpm", *, timeout: float = 10.0, spin_us: float = 50.0):
+        check_service_name(service)
         if "IOX2_LOG_LEVEL" not in os.environ:
             iox2.set_log_level(iox2.LogLevel.Error)
         self.name = service

@@ -51,6 +51,10 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
             return code;
         }
     };
+    if let Err(m) = tlpm_client::protocol::check_service_name(&args.service) {
+        eprintln!("tlpm-server: --service: {m}");
+        return 1;
+    }
     let geometry = match &args.geometry {
         None => tlpm_core::Geometry::default(),
         Some(p) => match tlpm_core::Geometry::from_toml_file(p) {

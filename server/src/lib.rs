@@ -244,7 +244,11 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
     if cleaned > 0 {
         tracing::info!(cleaned, "removed stale resources of dead nodes");
     }
+    tlpm_client::protocol::check_service_name(&params.service).map_err(ServerError::BadName)?;
+    let node_name = tlpm_client::protocol::server_node_name(&params.service);
+    let node_name: NodeName = node_name.as_str().try_into().map_err(|e| ServerError::BadName(format!("{e:?}")))?;
     let node = NodeBuilder::new()
+        .name(&node_name)
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<ipc::Service>()
         .map_err(ipc("create node"))?;
