@@ -97,6 +97,13 @@ enum Command {
         /// Seed of the random requests.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Compare every N-th response with the in-process core (every response is checked by
+        /// sequence id, op, count and length).
+        #[arg(long, default_value_t = 1)]
+        sample: u64,
+        /// Print the figures as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Reachable and usable workspace on a grid: volumes, bounds, what each criterion removes,
     /// the GCI; `--json`, a PNG (3-D view and z-slices), a CSV of the cells.
@@ -608,8 +615,11 @@ fn run(cli: Cli) -> Result<(), CliError> {
             crate::bench::print(&cases, json);
             Ok(())
         }
-        Command::Soak { service, clients, requests, seconds, seed } => {
-            crate::soak::run(&service, clients.max(1), requests, seconds, seed)
+        Command::Soak { service, clients, requests, seconds, seed, sample, json } => {
+            if sample == 0 {
+                return Err(CliError::Input("--sample must be at least 1".into()));
+            }
+            crate::soak::run(&service, clients.max(1), requests, seconds, seed, sample, json)
         }
         Command::Workspace { conn, sample, json, out, csv, slices, size } => {
             let mut b = backend(&conn)?;

@@ -1,9 +1,10 @@
 //! `tlpm soak`: a load run that checks every response.
 //!
 //! Each client thread sends mixed requests (IK, Jacobian, check, tracking FK, all-solution
-//! FK) of random batch sizes, checks the sequence id of every response (inside
-//! [`Client::call`]) and compares every value with the in-process core bit for bit. A
-//! request that errors is *lost*; a response that differs is *mismatched*.
+//! FK) of random batch sizes, checks the sequence id, op, count and length of every response
+//! (inside [`Client::call`]) and compares every `sample`-th response (default: every one) with
+//! the in-process core bit for bit. A request that errors is *lost*; a response that differs
+//! is *mismatched*.
 
 use crate::cli::CliError;
 use crate::protocol::{Op, Scratch, compute};
@@ -20,12 +21,20 @@ pub struct SoakReport {
     pub lost: u64,
     /// Responses that differ from the in-process core.
     pub mismatched: u64,
+    /// Responses compared with the in-process core.
+    pub checked: u64,
     /// Round-trip times in ns.
     pub times_ns: Vec<u64>,
 }
 
 /// Runs one client: `requests` requests (or until `deadline`).
-pub fn soak_client(service: &str, requests: u64, deadline: Option<Instant>, seed: u64) -> Result<SoakReport, CliError> {
+pub fn soak_client(
+    service: &str,
+    requests: u64,
+    deadline: Option<Instant>,
+    seed: u64,
+    sample: u64,
+) -> Result<SoakReport, CliError> {
     let mut c = Client::connect(service).map_err(|e| CliError::Service(e.to_string()))?;
     c.timeout = Duration::from_secs(5);
     let g = c.geometry().clone();
@@ -52,15 +61,20 @@ pub fn soak_client(service: &str, requests: u64, deadline: Option<Instant>, seed
             }
             _ => pose_columns(&poses),
         };
-        let mut want = vec![0.0; op.output_len(n)];
-        compute(&g, op, n, &input, &mut want, &mut scratch);
+        let check = rep.requests % sample.max(1) == 0;
         rep.requests += 1;
         let t0 = Instant::now();
         match c.call(op, n, &input) {
             Ok(got) => {
                 rep.times_ns.push(t0.elapsed().as_nanos() as u64);
-                let same = got.len() == want.len()
-                    && got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()));
+                let mut same = got.len() == op.output_len(n);
+                if check {
+                    let mut want = vec![0.0; op.output_len(n)];
+                    compute(&g, op, n, &input, &mut want, &mut scratch);
+                    same &=
+                        got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()));
+                    rep.checked += 1;
+                }
                 rep.mismatched += !same as u64;
             }
             Err(_) => rep.lost += 1,
@@ -70,14 +84,25 @@ pub fn soak_client(service: &str, requests: u64, deadline: Option<Instant>, seed
 }
 
 /// Runs `clients` threads and prints the summary; fails when anything was lost or mismatched.
-pub fn run(service: &str, clients: usize, requests: u64, seconds: Option<f64>, seed: u64) -> Result<(), CliError> {
+#[allow(clippy::too_many_arguments)]
+pub fn run(
+    service: &str,
+    clients: usize,
+    requests: u64,
+    seconds: Option<f64>,
+    seed: u64,
+    sample: u64,
+    json: bool,
+) -> Result<(), CliError> {
     let deadline = seconds.map(|s| Instant::now() + Duration::from_secs_f64(s));
     let requests = if seconds.is_some() { u64::MAX } else { requests };
     let t0 = Instant::now();
     let handles: Vec<_> = (0..clients)
         .map(|k| {
             let service = service.to_string();
-            std::thread::spawn(move || soak_client(&service, requests, deadline, seed.wrapping_add(k as u64 * 7919)))
+            std::thread::spawn(move || {
+                soak_client(&service, requests, deadline, seed.wrapping_add(k as u64 * 7919), sample)
+            })
         })
         .collect();
     let mut total = SoakReport::default();
@@ -86,26 +111,51 @@ pub fn run(service: &str, clients: usize, requests: u64, seconds: Option<f64>, s
         total.requests += r.requests;
         total.lost += r.lost;
         total.mismatched += r.mismatched;
+        total.checked += r.checked;
         total.times_ns.extend(r.times_ns);
     }
     let secs = t0.elapsed().as_secs_f64();
     total.times_ns.sort_unstable();
-    let q =
-        |p: f64| total.times_ns.get(((total.times_ns.len() as f64 * p) as usize).min(total.times_ns.len().max(1) - 1));
-    println!(
-        "soak: {} clients, {} requests in {:.2} s ({:.0}/s), lost {}, mismatched {}, round trip p50 {} ns, p99 {} ns, p99.9 {} ns",
-        clients,
-        total.requests,
-        secs,
-        total.requests as f64 / secs,
-        total.lost,
-        total.mismatched,
-        q(0.5).copied().unwrap_or(0),
-        q(0.99).copied().unwrap_or(0),
-        q(0.999).copied().unwrap_or(0)
-    );
+    let p = |q: f64| q_at(&total.times_ns, q);
+    if json {
+        println!(
+            "{{\"clients\":{clients},\"seconds\":{secs:.3},\"requests\":{},\"lost\":{},\"mismatched\":{},\"checked\":{},\"requests_per_s\":{:.1},\"p50_ns\":{},\"p99_ns\":{},\"p999_ns\":{},\"max_ns\":{}}}",
+            total.requests,
+            total.lost,
+            total.mismatched,
+            total.checked,
+            total.requests as f64 / secs,
+            p(0.5),
+            p(0.99),
+            p(0.999),
+            total.times_ns.last().copied().unwrap_or(0)
+        );
+    } else {
+        println!(
+            "soak: {} clients, {} requests in {:.2} s ({:.0}/s), lost {}, mismatched {}, checked against the core {}, round trip p50 {} ns, p99 {} ns, p99.9 {} ns, max {} ns",
+            clients,
+            total.requests,
+            secs,
+            total.requests as f64 / secs,
+            total.lost,
+            total.mismatched,
+            total.checked,
+            p(0.5),
+            p(0.99),
+            p(0.999),
+            total.times_ns.last().copied().unwrap_or(0)
+        );
+    }
     if total.lost > 0 || total.mismatched > 0 {
         return Err(CliError::Service(format!("{} lost, {} mismatched", total.lost, total.mismatched)));
     }
     Ok(())
+}
+
+/// The `q` quantile of sorted times (0 when there are none).
+fn q_at(sorted: &[u64], q: f64) -> u64 {
+    if sorted.is_empty() {
+        return 0;
+    }
+    sorted[((sorted.len() as f64 * q) as usize).min(sorted.len() - 1)]
 }

@@ -4,8 +4,11 @@
 //! do not match, NaN payloads), fills its in-flight quota with valid requests whose responses
 //! it never reads, and disconnects by dropping everything.
 //!
-//! `tlpm-rogue --service NAME [--seconds 5] [--rate 0] [--until-eof]` (`--rate`: rounds per
-//! second, 0: as fast as it can; `--until-eof`: also stop when standard input closes). Prints `rogue: R rounds (connects), G garbage requests, H unread requests,
+//! `tlpm-rogue --service NAME [--seconds 5] [--rate 0] [--until-eof] [--burn]` (`--rate`:
+//! rounds per second, 0: as fast as it can; `--until-eof`: also stop when standard input
+//! closes; `--burn`: no iceoryx2 at all, only a busy loop: the control that tells CPU
+//! contention from what the storm costs the server; `--nodes-only`: create and drop nodes
+//! without ever opening the service). Prints `rogue: R rounds (connects), G garbage requests, H unread requests,
 //! E errors` at the end; exit 0 unless the service could not be opened at all.
 
 use iceoryx2::prelude::*;
@@ -25,8 +28,17 @@ struct Counts {
     errors: u64,
 }
 
+/// `--nodes-only`: create and drop iceoryx2 nodes, never opening the service (a control).
+fn nodes_only() -> bool {
+    std::env::args().any(|a| a == "--nodes-only")
+}
+
 fn round(service: &str, rng: &mut SplitMix, c: &mut Counts) -> Result<(), String> {
     let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| format!("node: {e:?}"))?;
+    if nodes_only() {
+        c.rounds += 1;
+        return Ok(());
+    }
     let name = service_name(service);
     let svc = node
         .service_builder(&name.as_str().try_into().map_err(|e| format!("{e:?}"))?)
@@ -115,6 +127,16 @@ fn main() {
             let _ = std::io::copy(&mut std::io::stdin(), &mut std::io::sink());
             eof.store(true, std::sync::atomic::Ordering::Relaxed);
         });
+    }
+    if args.iter().any(|a| a == "--burn") {
+        let mut x = 0u64;
+        while Instant::now() < deadline && !eof.load(std::sync::atomic::Ordering::Relaxed) {
+            for _ in 0..10_000 {
+                x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+            }
+        }
+        println!("burn: {:.2} s", t0.elapsed().as_secs_f64());
+        return;
     }
     while Instant::now() < deadline && !eof.load(std::sync::atomic::Ordering::Relaxed) {
         if let Err(e) = round(&service, &mut rng, &mut c) {
