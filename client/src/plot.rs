@@ -291,7 +291,7 @@ pub fn map_png(
     let unit = match index {
         MapIndex::KappaJdir | MapIndex::KappaOrient => "κ (log)",
         MapIndex::Dexterity => "1/κ",
-        MapIndex::MarginDistance => "mm",
+        MapIndex::MarginDistance | MapIndex::MarginDz | MapIndex::MarginDs | MapIndex::MarginDzs => "mm",
         _ => "deg",
     };
     bar.draw(&Text::new(unit, (10, top + bh + 10), font.clone())).map_err(err)?;

@@ -476,19 +476,28 @@ pub enum MapIndex {
     MarginTheta1,
     /// Smallest margin of the R2 angles `θ_i2` to their open interval, degrees.
     MarginTheta2,
-    /// Smallest link distance minus the link side `a`, mm.
+    /// Smallest link distance minus the link side `a`, mm (the least of the three below).
     MarginDistance,
+    /// Smallest tube–tube distance `D_z` minus `a`, mm.
+    MarginDz,
+    /// Smallest link–link distance `D_s` (the `L_i3`) minus `a`, mm.
+    MarginDs,
+    /// Smallest tube–link distance `D_zs` minus `a`, mm.
+    MarginDzs,
 }
 
 impl MapIndex {
     /// Every index, in the order of [`MapIndex::name`].
-    pub const ALL: [MapIndex; 6] = [
+    pub const ALL: [MapIndex; 9] = [
         MapIndex::KappaJdir,
         MapIndex::KappaOrient,
         MapIndex::Dexterity,
         MapIndex::MarginTheta1,
         MapIndex::MarginTheta2,
         MapIndex::MarginDistance,
+        MapIndex::MarginDz,
+        MapIndex::MarginDs,
+        MapIndex::MarginDzs,
     ];
 
     /// The command-line name.
@@ -500,6 +509,9 @@ impl MapIndex {
             MapIndex::MarginTheta1 => "margin-theta1",
             MapIndex::MarginTheta2 => "margin-theta2",
             MapIndex::MarginDistance => "margin-distance",
+            MapIndex::MarginDz => "margin-dz",
+            MapIndex::MarginDs => "margin-ds",
+            MapIndex::MarginDzs => "margin-dzs",
         }
     }
 
@@ -517,6 +529,9 @@ impl MapIndex {
             MapIndex::MarginTheta1 => "R1 angle margin (deg)",
             MapIndex::MarginTheta2 => "R2 angle margin (deg)",
             MapIndex::MarginDistance => "link distance margin (mm)",
+            MapIndex::MarginDz => "tube-tube distance margin D_z - a (mm)",
+            MapIndex::MarginDs => "link-link distance margin D_s - a (mm)",
+            MapIndex::MarginDzs => "tube-link distance margin D_zs - a (mm)",
         }
     }
 }
@@ -558,7 +573,7 @@ pub struct PlaneMap {
     /// Per cell: usable at this orientation.
     pub usable: Vec<bool>,
     /// Per cell, the values of [`MapIndex::ALL`] (NaN where not computable).
-    pub values: [Vec<f64>; 6],
+    pub values: [Vec<f64>; 9],
     /// Per cell, `det D` (orientation direct singularity where it changes sign).
     pub det_d: Vec<f64>,
     /// Per cell, `det B` (inverse singularity where it changes sign).
@@ -694,9 +709,21 @@ pub fn map_plane<E: Evaluator>(
             let th2 = (0..3)
                 .map(|i| interval_margin(col(&out_chk, 3 + i), gp.theta2_min, gp.theta2_max))
                 .fold(f64::INFINITY, f64::min);
-            let dist = (6..15).map(|k| col(&out_chk, k)).fold(f64::INFINITY, f64::min) - gp.a;
+            let least = |ks: std::ops::Range<usize>| ks.map(|k| col(&out_chk, k)).fold(f64::INFINITY, f64::min) - gp.a;
+            let (dz, ds, dzs) = (least(6..9), least(9..12), least(12..15));
+            let dist = dz.min(ds).min(dzs);
             let nan_if = |v: f64| if v.is_finite() { v } else { f64::NAN };
-            let vals = [kj, ko, 1.0 / kj, nan_if(th1.to_degrees()), nan_if(th2.to_degrees()), nan_if(dist)];
+            let vals = [
+                kj,
+                ko,
+                1.0 / kj,
+                nan_if(th1.to_degrees()),
+                nan_if(th2.to_degrees()),
+                nan_if(dist),
+                nan_if(dz),
+                nan_if(ds),
+                nan_if(dzs),
+            ];
             for (k, v) in vals.into_iter().enumerate() {
                 map.values[k][c] = v;
             }
@@ -881,6 +908,9 @@ mod tests {
             let dmin = chk.dz.iter().chain(&chk.ds).chain(&chk.dzs).fold(f64::INFINITY, |a, &b| a.min(b));
             let md = map.values_of(MapIndex::MarginDistance)[c];
             assert!(same(md, if dmin.is_finite() { dmin - gp.a } else { f64::NAN }));
+            let ds_min = chk.ds.iter().fold(f64::INFINITY, |a, &b| a.min(b));
+            let got = map.values_of(MapIndex::MarginDs)[c];
+            assert!(same(got, if ds_min.is_finite() { ds_min - gp.a } else { f64::NAN }));
             assert_eq!(map.usable[c] && map.reachable[c], map.usable[c]);
         }
         assert!(map.reachable.iter().any(|&r| r) && map.usable.iter().any(|&u| u));

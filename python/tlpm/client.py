@@ -201,8 +201,7 @@ class Client:
         self._fingerprint = 0
         self._max_batch = MAX_BATCH
         self._loan = _raw_method(self._port, "__loan_slice_uninit", "loan_slice_uninit")
-        info = self._call(Op.INFO, 0, None)
-        values = info[0]
+        values = self._call(Op.INFO, 0, None)
         self._geometry = {}
         i = 0
         for key, k in GEOMETRY_KEYS:
@@ -341,7 +340,7 @@ class Client:
         """One request for rows [lo, lo + count): loans it, `fill(lo, hi, payload)`s its SoA
         payload in shared memory (the one copy in), sends, notifies the server, waits, and
         hands the response payload to `read(lo, hi, payload)` (the one copy out). Without
-        `read`, returns a copy of the payload."""
+        `read`, returns a copy of the payload (a float64 array)."""
         port = self._port
         if port is None:
             raise TlpmError("the client is closed")
@@ -382,8 +381,9 @@ class Client:
                 raise ProtocolError(f"{got} values in the response, expected {want}")
             out = _doubles(resp.payload_ptr, want)
             if read is None:
-                return [out.copy()]
+                return out.copy()
             read(lo, lo + count, out)
+            return None
         finally:
             resp.delete()
             pending.delete()
