@@ -7,6 +7,7 @@ use common::*;
 use nalgebra::{UnitQuaternion, Vector3};
 use serde_json::Value;
 use std::path::Path;
+use std::process::Command;
 use tlpm_core::{Geometry, Pose};
 
 fn json(out: &str) -> Value {
@@ -267,4 +268,30 @@ fn bad_analysis_input_gets_a_clear_error() {
     // No server: exit 2, as for every command.
     let (code, _, err) = tlpm(&["workspace", "--service", &unique("nobody")], "");
     assert_eq!(code, Some(2), "{err}");
+}
+
+/// On a terminal (a pseudo-terminal from `script`), `sweep` draws its indicatif progress bar
+/// on stderr; the CSV is the same as without one.
+#[test]
+fn sweep_draws_a_progress_bar_on_a_terminal_only() {
+    if Command::new("script").arg("--version").output().is_err() {
+        eprintln!("skipped: util-linux `script` (for a pseudo-terminal) is not installed");
+        return;
+    }
+    let dir = tempdir("sweep-tty");
+    let (tty_csv, plain_csv) = (dir.join("tty.csv"), dir.join("plain.csv"));
+    let cmd = format!(
+        "{} sweep --vary L=250:350:12 --resolution 24 --output {}",
+        env!("CARGO_BIN_EXE_tlpm"),
+        tty_csv.display()
+    );
+    let o = Command::new("script").args(["-qec", &cmd, "/dev/null"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let shown = String::from_utf8_lossy(&o.stdout);
+    assert!(shown.contains("/12 [") && shown.contains('\u{1b}'), "no progress bar on a terminal: {shown:?}");
+    let (code, _, err) =
+        tlpm(&["sweep", "--vary", "L=250:350:12", "--resolution", "24", "--output", plain_csv.to_str().unwrap()], "");
+    assert_eq!(code, Some(0), "{err}");
+    assert!(!err.contains("/12 ["), "a progress bar off a terminal: {err}");
+    assert_eq!(std::fs::read_to_string(&tty_csv).unwrap(), std::fs::read_to_string(&plain_csv).unwrap());
 }
