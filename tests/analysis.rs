@@ -250,8 +250,9 @@ fn sweep_tabulates_designs_flags_impossible_ones_and_matches_workspace() {
 
 #[test]
 fn bad_analysis_input_gets_a_clear_error() {
-    let cases: [(&[&str], i32, &str); 8] = [
+    let cases: [(&[&str], i32, &str); 9] = [
         (&["workspace", "--local", "--resolution", "0"], 1, "--resolution"),
+        (&["workspace", "--local", "--resolution", "1000", "--csv", "/tmp/never.csv"], 1, "at most 400"),
         (&["workspace", "--local", "--out", "/tmp/x.txt"], 1, ".png"),
         (&["workspace", "--local", "--orientation", "1,1,0,0"], 1, "not a unit quaternion"),
         (&["map", "--local", "--plane", "w=3"], 1, "unknown axis"),

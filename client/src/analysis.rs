@@ -181,6 +181,12 @@ pub fn report_json(rep: &WorkspaceReport, params: &WorkspaceParams) -> Value {
     })
 }
 
+/// Largest `--resolution` whose per-cell data `workspace --out/--csv` keeps in memory.
+pub const MAX_KEPT_RESOLUTION: usize = 400;
+
+/// Bytes kept per cell for pictures and CSV (class, two condition numbers).
+const CELL_BYTES: usize = 17;
+
 /// `tlpm workspace`.
 #[allow(clippy::too_many_arguments)]
 pub fn cmd_workspace<E: Evaluator<Error = CliError>>(
@@ -196,7 +202,17 @@ pub fn cmd_workspace<E: Evaluator<Error = CliError>>(
     if let Some(p) = out {
         check_png(p)?;
     }
-    let params = args.params(out.is_some() || csv.is_some())?;
+    let keep = out.is_some() || csv.is_some();
+    if keep && args.resolution > MAX_KEPT_RESOLUTION {
+        return Err(CliError::Input(format!(
+            "--resolution {} with --out or --csv keeps every cell ({} bytes each); at most {MAX_KEPT_RESOLUTION} \
+             (about {} MB), or drop --out/--csv for the figures alone",
+            args.resolution,
+            CELL_BYTES,
+            MAX_KEPT_RESOLUTION.pow(3) * CELL_BYTES / 1_000_000
+        )));
+    }
+    let params = args.params(keep)?;
     let t0 = std::time::Instant::now();
     let rep = workspace::sample_with(ev, &params, &mut |_, _| ())?;
     let secs = t0.elapsed().as_secs_f64();
