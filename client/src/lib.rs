@@ -1,15 +1,19 @@
 //! # tlpm-client
 //!
-//! The client side of tlpm: the `tlpm` command line (CSV batch commands of
-//! `shared/docs/cli-contract.md`, a demo, info). The service client (iceoryx2) arrives with
-//! the server; until then `--service` reports, with exit code 2, that no server answers.
+//! The client side of tlpm: the service client library ([`service::Client`]: typed calls, the
+//! zero-copy `call_in_place`, typed errors), the wire protocol ([`protocol`]), and the `tlpm`
+//! command line (the CSV batch commands of `shared/docs/cli-contract.md`, demo, info, bench,
+//! soak and the analysis commands).
 //!
 //! # Layout
-//! - [`cli`]: argument parsing and the batch commands over the core's batch kernels.
+//! - [`service`]: [`service::Client`] on iceoryx2 (request-response plus event wake-ups).
+//! - [`protocol`]: headers, ops, error codes, names, and [`protocol::compute`] (one request
+//!   through the batch kernels, shared with the server).
+//! - [`cli`]: argument parsing and the batch commands, in process or through a server.
 //! - [`csvio`]: CSV in (named columns, errors with line and column) and out (shortest
 //!   round-trip floats).
-//! - [`demo`]: `tlpm demo`.
 //! - [`analysis`], [`plot`]: `tlpm workspace`, `map`, `sweep`, `draw` and their PNG pictures.
+//! - [`demo`], [`bench`], [`soak`]: `tlpm demo`, `tlpm bench`, `tlpm soak`.
 
 pub mod analysis;
 pub mod bench;
