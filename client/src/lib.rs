@@ -13,7 +13,7 @@
 //! - [`csvio`]: CSV in (named columns, errors with line and column) and out (shortest
 //!   round-trip floats).
 //! - [`analysis`], [`plot`]: `tlpm workspace`, `map`, `sweep`, `draw` and their PNG pictures.
-//! - [`demo`], [`bench`], [`soak`]: `tlpm demo`, `tlpm bench`, `tlpm soak`.
+//! - [`demo`], [`bench`](mod@bench), [`soak`]: `tlpm demo`, `tlpm bench`, `tlpm soak`.
 
 pub mod analysis;
 pub mod bench;
