@@ -486,33 +486,21 @@ pub struct Vary {
     pub values: Vec<f64>,
 }
 
-/// Scalar keys of the geometry file that `--vary` accepts.
-pub const SWEEP_KEYS: [&str; 17] = [
-    "L",
-    "h",
-    "alpha1_deg",
-    "alpha2_deg",
-    "beta2_deg",
-    "l_min",
-    "l_max",
-    "phi_min_deg",
-    "phi_max_deg",
-    "theta1_min_deg",
-    "theta1_max_deg",
-    "theta2_min_deg",
-    "theta2_max_deg",
-    "a",
-    "d_tip",
-    "r1",
-    "r2",
-];
+/// The keys of the geometry file that hold three values (`--vary` takes scalars only).
+const TRIPLE_KEYS: [&str; 3] = ["eta1_deg", "eta2_deg", "modes"];
+
+/// Scalar keys of the geometry file that `--vary` accepts: the contract's keys but the triples.
+pub fn sweep_keys() -> impl Iterator<Item = &'static str> {
+    tlpm_core::geometry::TOML_KEYS.into_iter().filter(|k| !TRIPLE_KEYS.contains(k))
+}
 
 /// `KEY=START:STOP:COUNT` (COUNT values from START to STOP inclusive) or `KEY=V1,V2,…`.
 pub fn parse_vary(s: &str) -> Result<Vary, String> {
     let (key, range) = s.split_once('=').ok_or_else(|| format!("`{s}`: give KEY=START:STOP:COUNT or KEY=V1,V2,…"))?;
     let key = key.trim();
-    if !SWEEP_KEYS.contains(&key) {
-        return Err(format!("`{s}`: `{key}` is not a scalar geometry key; one of {}", SWEEP_KEYS.join(", ")));
+    if !sweep_keys().any(|k| k == key) {
+        let keys: Vec<&str> = sweep_keys().collect();
+        return Err(format!("`{s}`: `{key}` is not a scalar geometry key; one of {}", keys.join(", ")));
     }
     let num = |v: &str| -> Result<f64, String> {
         let x: f64 = v.trim().parse().map_err(|e| format!("`{s}`: `{v}`: {e}"))?;
@@ -640,6 +628,13 @@ pub fn cmd_sweep(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sweep_keys_are_the_seventeen_scalar_keys() {
+        let keys: Vec<&str> = sweep_keys().collect();
+        assert_eq!(keys.len(), 17);
+        assert!(keys.contains(&"L") && keys.contains(&"r2") && !keys.contains(&"modes"));
+    }
 
     #[test]
     fn vary_ranges_and_lists_parse_and_bad_ones_are_named() {
