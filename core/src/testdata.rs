@@ -53,29 +53,18 @@ pub fn pose_columns(poses: &[Pose]) -> Vec<f64> {
 /// A non-symmetric geometry (`α1, α2 ≠ π/2`, rotated platform azimuths): the parameters of
 /// the `alt` reference vectors, for tests that must not lean on the default's symmetry.
 pub fn alt_geometry() -> crate::Geometry {
-    use std::f64::consts::PI;
     let d = |x: f64| x.to_radians();
+    // The limits, link sizes and modes are the defaults'.
     crate::Geometry::new(crate::GeometryParams {
         l_base: 250.0,
         h: 520.0,
-        eta1: [0.0, d(120.0), d(240.0)],
         eta2: [d(20.0), d(140.0), d(260.0)],
         alpha1: d(80.0),
         alpha2: d(100.0),
         beta2: d(35.0),
         l_min: -120.0,
         l_max: 200.0,
-        phi_min: -PI,
-        phi_max: PI,
-        theta1_min: PI / 10.0,
-        theta1_max: PI,
-        theta2_min: PI / 6.0,
-        theta2_max: PI,
-        a: 40.0,
-        d_tip: 100.0,
-        r1: 120.0,
-        r2: 120.0,
-        modes: [1, 1, 1],
+        ..crate::GeometryParams::default()
     })
     .expect("a valid geometry")
 }
