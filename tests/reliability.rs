@@ -172,17 +172,7 @@ fn a_sigkill_campaign_leaks_no_slot_and_a_clean_stop_leaves_nothing() {
         t.join().unwrap();
     }
     // A clean stop (SIGTERM) leaves no node and no service of this name in iceoryx2.
-    let pid = server.child.id();
-    assert!(Command::new("kill").args(["-TERM", &pid.to_string()]).status().unwrap().success());
-    let t0 = Instant::now();
-    let code = loop {
-        if let Some(s) = server.child.try_wait().unwrap() {
-            break s.code();
-        }
-        assert!(t0.elapsed() < Duration::from_secs(10), "server did not stop");
-        std::thread::sleep(Duration::from_millis(10));
-    };
-    assert_eq!(code, Some(0));
+    assert_eq!(server.terminate(), Some(0));
     assert!(!service_exists(&service), "the service outlived a clean stop");
     let left = nodes_left(&service);
     assert!(left.is_empty(), "iceoryx2 nodes left after a clean stop: {left:?}");

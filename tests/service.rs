@@ -135,18 +135,7 @@ fn a_killed_server_is_reported_within_a_second_and_a_restart_serves_again() {
 fn sigterm_stops_the_server_cleanly_with_exit_0() {
     let service = unique("term");
     let mut server = Server::start(&service, None);
-    let pid = server.child.id();
-    let st = Command::new("kill").args(["-TERM", &pid.to_string()]).status().unwrap();
-    assert!(st.success());
-    let t0 = Instant::now();
-    let code = loop {
-        if let Some(s) = server.child.try_wait().unwrap() {
-            break s.code();
-        }
-        assert!(t0.elapsed() < Duration::from_secs(10), "server did not stop");
-        std::thread::sleep(Duration::from_millis(10));
-    };
-    assert_eq!(code, Some(0));
+    assert_eq!(server.terminate(), Some(0));
 }
 
 #[test]
