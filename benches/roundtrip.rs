@@ -4,25 +4,15 @@
 //!
 //! `cargo bench --bench roundtrip` (add `-- --json` for JSON).
 
-use std::io::BufRead;
-use std::process::{Command, Stdio};
+use tlpm_client::demo::ChildServer;
 
 fn main() {
     let json = std::env::args().any(|a| a == "--json");
-    let service = format!("bench-{}", std::process::id());
-    let mut server = Command::new(env!("CARGO_BIN_EXE_tlpm-server"))
-        .args(["--service", &service, "--stats-secs", "0"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start tlpm-server");
-    let mut line = String::new();
-    std::io::BufReader::new(server.stdout.take().unwrap()).read_line(&mut line).unwrap();
-    assert!(line.starts_with("ready"), "tlpm-server: {line}");
-    let mut client = tlpm_client::service::Client::connect(&service).expect("connect");
+    let exe = std::path::Path::new(env!("CARGO_BIN_EXE_tlpm-server"));
+    let server = ChildServer::spawn(exe, &[], &format!("bench-{}", std::process::id())).expect("start tlpm-server");
+    let mut client = tlpm_client::service::Client::connect(&server.service).expect("connect");
     let cases = tlpm_client::bench::run_cases(&mut client, &[1, 64, 4096, 65536], 1.0).expect("bench");
     drop(client);
-    let _ = Command::new("kill").args(["-TERM", &server.id().to_string()]).status();
-    let _ = server.wait();
+    drop(server); // SIGTERM, then wait
     tlpm_client::bench::print(&cases, json);
 }

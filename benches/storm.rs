@@ -10,9 +10,9 @@
 //!
 //! `cargo bench --bench storm [-- --rate N]` (`--rate`: rogue rounds per second, 0 = flat out).
 
-use std::io::BufRead;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+use tlpm_client::demo::ChildServer;
 use tlpm_client::protocol::Op;
 
 fn percentiles(mut t: Vec<u64>) -> [u64; 4] {
@@ -28,16 +28,9 @@ fn median(mut v: Vec<u64>) -> u64 {
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let rate = args.iter().position(|a| a == "--rate").and_then(|i| args.get(i + 1)).cloned().unwrap_or("0".into());
-    let service = format!("storm-{}", std::process::id());
-    let mut server = Command::new(env!("CARGO_BIN_EXE_tlpm-server"))
-        .args(["--service", &service, "--stats-secs", "0"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start tlpm-server");
-    let mut line = String::new();
-    std::io::BufReader::new(server.stdout.take().unwrap()).read_line(&mut line).unwrap();
-    assert!(line.starts_with("ready"), "tlpm-server: {line}");
+    let exe = std::path::Path::new(env!("CARGO_BIN_EXE_tlpm-server"));
+    let server = ChildServer::spawn(exe, &[], &format!("storm-{}", std::process::id())).expect("start tlpm-server");
+    let service = server.service.clone();
     let mut client = tlpm_client::service::Client::connect(&service).expect("connect");
     let g = tlpm_core::Geometry::default();
     let mut phase = |secs: f64| {
@@ -97,8 +90,7 @@ fn main() {
         }
     }
     drop(client);
-    let _ = Command::new("kill").args(["-TERM", &server.id().to_string()]).status();
-    let _ = server.wait();
+    drop(server); // SIGTERM, then wait
     let med = |k: usize, q: usize| median(results[k].iter().map(|p| p[q]).collect()) as f64;
     println!("single-pose IK round trips, 3 phases × 3 s per kind, rogue rate {rate}/s (0 = flat out)");
     println!("| phase | calls | p50 | p99 | p99.9 |");

@@ -199,15 +199,21 @@ impl ChildServer {
     /// Starts `<this executable> serve` (the server built into `tlpm`) on the default geometry
     /// and waits for its ready line.
     pub fn start() -> Result<ChildServer, CliError> {
-        use std::io::BufRead;
         let exe = std::env::current_exe().map_err(|e| CliError::Service(format!("cannot locate tlpm: {e}")))?;
-        let service = format!("demo-{}", std::process::id());
-        let mut child = std::process::Command::new(&exe)
-            .args(["serve", "--service", &service, "--stats-secs", "0"])
+        ChildServer::spawn(&exe, &["serve"], &format!("demo-{}", std::process::id()))
+    }
+
+    /// Starts `exe [prefix…] --service SERVICE --stats-secs 0` (a `tlpm-server`, or `tlpm
+    /// serve`) and waits for its ready line; dropping it stops the server (SIGTERM).
+    pub fn spawn(exe: &std::path::Path, prefix: &[&str], service: &str) -> Result<ChildServer, CliError> {
+        use std::io::BufRead;
+        let mut child = std::process::Command::new(exe)
+            .args(prefix)
+            .args(["--service", service, "--stats-secs", "0"])
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::null())
             .spawn()
-            .map_err(|e| CliError::Service(format!("cannot start `{} serve`: {e}", exe.display())))?;
+            .map_err(|e| CliError::Service(format!("cannot start `{}`: {e}", exe.display())))?;
         let stdout = child.stdout.take().expect("piped");
         let mut line = String::new();
         std::io::BufReader::new(stdout)
@@ -217,7 +223,7 @@ impl ChildServer {
             let _ = child.kill();
             return Err(CliError::Service(format!("tlpm-server did not start: {line}")));
         }
-        Ok(ChildServer { child, service })
+        Ok(ChildServer { child, service: service.to_string() })
     }
 }
 
