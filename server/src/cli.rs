@@ -51,10 +51,6 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
             return code;
         }
     };
-    if let Err(m) = tlpm_client::protocol::check_service_name(&args.service) {
-        eprintln!("tlpm-server: --service: {m}");
-        return 1;
-    }
     let geometry = match &args.geometry {
         None => tlpm_core::Geometry::default(),
         Some(p) => match tlpm_core::Geometry::from_toml_file(p) {
@@ -84,7 +80,8 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
         Ok(()) => 0,
         Err(e) => {
             eprintln!("tlpm-server: {e}");
-            2
+            // A bad --service is a bad argument; anything else means it cannot serve.
+            if matches!(e, crate::ServerError::BadName(_)) { 1 } else { 2 }
         }
     }
 }
