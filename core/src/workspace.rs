@@ -278,6 +278,12 @@ fn finish_bounds(b: &mut [[f64; 2]; 3], count: usize) {
     }
 }
 
+/// Reachable (model.md §8): up branch (`z > -h`) and every stroke `l_i ∈ [l_min, l_max]` (NaN
+/// is not).
+fn stroke_reachable(gp: &crate::GeometryParams, z: f64, l: [f64; 3]) -> bool {
+    z > -gp.h && l.iter().all(|&li| li >= gp.l_min && li <= gp.l_max)
+}
+
 /// Largest batch [`sample_with`] sends in one call (the service's batch limit).
 pub const CHUNK: usize = 65_536;
 
@@ -369,21 +375,15 @@ pub fn sample_with<E: Evaluator>(
         ev.eval(Eval::Ik, &poses, n, &mut out_ik)?;
         reach_pos.clear();
         reach_idx.clear();
-        let mut xs = vec![];
-        let mut ys = vec![];
-        let mut zs = vec![];
         for r in 0..n {
-            let l = [out_ik[r], out_ik[n + r], out_ik[2 * n + r]];
-            let z = pos[2 * n + r];
-            if z > -gp.h && l.iter().all(|&li| li >= gp.l_min && li <= gp.l_max) {
+            if stroke_reachable(gp, pos[2 * n + r], [out_ik[r], out_ik[n + r], out_ik[2 * n + r]]) {
                 reach_idx.push(z0 * slice + r);
-                xs.push(pos[r]);
-                ys.push(pos[n + r]);
-                zs.push(z);
             }
         }
         let m = reach_idx.len();
-        reach_pos.extend(xs.iter().chain(&ys).chain(&zs));
+        for k in 0..3 {
+            reach_pos.extend(reach_idx.iter().map(|&i| pos[k * n + i - z0 * slice]));
+        }
         // Every orientation of the set at the reachable cells.
         let mut fails = vec![0u8; m];
         let mut kj = vec![f64::NAN; m];
@@ -692,9 +692,7 @@ pub fn map_plane<E: Evaluator>(
         for r in 0..m {
             let c = j0 * n + r;
             let col = |o: &[f64], k: usize| o[k * m + r];
-            let l = [0, 1, 2].map(|k| col(&out_ik, k));
-            let z = pos[2 * m + r];
-            let reachable = z > -gp.h && l.iter().all(|&li| li >= gp.l_min && li <= gp.l_max);
+            let reachable = stroke_reachable(gp, pos[2 * m + r], [0, 1, 2].map(|k| col(&out_ik, k)));
             let st_j = Status(col(&out_jac, 41) as u32);
             let st_c = Status(col(&out_chk, 17) as u32);
             let (kj, ko) = (col(&out_jac, 39), col(&out_jac, 40));
@@ -922,9 +920,8 @@ mod tests {
         let g = Geometry::default();
         let q = UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.6, 0.0));
         let map = map_plane(&mut Local::new(&g), Plane { axis: 1, value: 0.0 }, 60, &q, 100.0).unwrap();
-        let (orient, inverse) = map.singular_cells();
+        let (orient, _) = map.singular_cells();
         assert!(!orient.is_empty(), "no orientation singular curve at a 34° tilt");
-        let _ = inverse;
         // On the non-symmetric geometry a tilt about x leaves the orientation unreachable in
         // part of the plane: an inverse-singular edge.
         let steep = UnitQuaternion::from_scaled_axis(Vector3::new(0.6, 0.0, 0.0));
