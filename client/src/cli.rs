@@ -292,8 +292,14 @@ impl Backend {
     /// Runs `op` on `n` rows of SoA `input`; batches above the service limit are split.
     fn run(&mut self, op: Op, n: usize, input: &[f64]) -> Result<Vec<f64>, CliError> {
         let mut out = vec![0.0; op.output_len(n)];
+        self.run_into(op, n, input, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Backend::run`] into `out` (`op.output_len(n)` values).
+    fn run_into(&mut self, op: Op, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), CliError> {
         match self {
-            Backend::Local(g, scratch) => compute(g, op, n, input, &mut out, scratch),
+            Backend::Local(g, scratch) => compute(g, op, n, input, out, scratch),
             Backend::Service(c) => {
                 let mut r0 = 0;
                 while r0 < n {
@@ -301,12 +307,12 @@ impl Backend {
                     let m = r1 - r0;
                     let chunk_in = gather(input, n, r0, r1, &[(1, op.input_cols())]);
                     let chunk_out = c.call(op, m, &chunk_in).map_err(service_error)?;
-                    scatter(&chunk_out, &mut out, n, r0, r1, output_blocks(op));
+                    scatter(&chunk_out, out, n, r0, r1, output_blocks(op));
                     r0 = r1;
                 }
             }
         }
-        Ok(out)
+        Ok(())
     }
 }
 
@@ -339,9 +345,7 @@ impl tlpm_core::workspace::Evaluator for Backend {
             Eval::Jacobian => Op::Jacobian,
             Eval::Check => Op::Check,
         };
-        let r = self.run(op, n, &poses[..7 * n])?;
-        out[..r.len()].copy_from_slice(&r);
-        Ok(())
+        self.run_into(op, n, &poses[..7 * n], &mut out[..op.output_len(n)])
     }
 }
 
