@@ -4,15 +4,15 @@
 //!
 //! `cargo bench --bench roundtrip` (add `-- --json` for JSON).
 
-use tlpm_client::demo::ChildServer;
+use tlpm::child::ChildServer;
 
 fn main() {
     let json = std::env::args().any(|a| a == "--json");
     let exe = std::path::Path::new(env!("CARGO_BIN_EXE_tlpm-server"));
     let server = ChildServer::spawn(exe, &[], &format!("bench-{}", std::process::id())).expect("start tlpm-server");
-    let mut client = tlpm_client::service::Client::connect(&server.service).expect("connect");
-    let cases = tlpm_client::bench::run_cases(&mut client, &[1, 64, 4096, 65536], 1.0).expect("bench");
+    let mut client = tlpm_client::Client::connect(&server.service).expect("connect");
+    let cases = tlpm::cli::bench::run_cases(&mut client, &[1, 64, 4096, 65536], 1.0).expect("bench");
     drop(client);
     drop(server); // SIGTERM, then wait
-    tlpm_client::bench::print(&cases, json);
+    tlpm::cli::bench::print(&cases, json);
 }

@@ -12,12 +12,12 @@
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use tlpm_client::demo::ChildServer;
-use tlpm_client::protocol::Op;
+use tlpm::child::ChildServer;
+use tlpm_wire::Op;
 
 fn percentiles(mut t: Vec<u64>) -> [u64; 4] {
-    t.sort_unstable();
-    [0.5, 0.99, 0.999, 1.0].map(|q| t[((t.len() as f64 * q) as usize).min(t.len() - 1)])
+    let p = tlpm::stats::Percentiles::of(&mut t);
+    [p.p50, p.p99, p.p999, p.max]
 }
 
 fn median(mut v: Vec<u64>) -> u64 {
@@ -31,7 +31,7 @@ fn main() {
     let exe = std::path::Path::new(env!("CARGO_BIN_EXE_tlpm-server"));
     let server = ChildServer::spawn(exe, &[], &format!("storm-{}", std::process::id())).expect("start tlpm-server");
     let service = server.service.clone();
-    let mut client = tlpm_client::service::Client::connect(&service).expect("connect");
+    let mut client = tlpm_client::Client::connect(&service).expect("connect");
     let g = tlpm_core::Geometry::default();
     let mut phase = |secs: f64| {
         let mut times = Vec::new();

@@ -79,7 +79,7 @@ fn the_default_workspace_agrees_with_monte_carlo_and_its_picture_and_csv_are_rig
     // Independent Monte Carlo of the stroke condition over the reported bounding box.
     let g = Geometry::default();
     let bb = tlpm_core::workspace::bounding_box(&g);
-    let mut rng = tlpm_core::testdata::SplitMix(99);
+    let mut rng = tlpm_core::sample::SplitMix(99);
     let n = 2_000_000;
     let mut hit = 0;
     for _ in 0..n {

@@ -11,8 +11,9 @@ use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use tlpm_client::protocol::{Op, client_node_name, server_node_name, service_name};
-use tlpm_client::service::Client;
+use tlpm_client::Client;
+use tlpm_wire::Op;
+use tlpm_wire::names::{client_node_name, server_node_name, service_name};
 
 const HOME: [f64; 7] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
 
@@ -84,7 +85,7 @@ fn a_sigkill_campaign_leaks_no_slot_and_a_clean_stop_leaves_nothing() {
     let extra = ["--max-clients", "8"];
     let mut server = Server::start_with(&service, None, &extra);
     // 100 clients killed mid-request, five at a time, each after 100–250 ms of load.
-    let mut rng = tlpm_core::testdata::SplitMix(3);
+    let mut rng = tlpm_core::sample::SplitMix(3);
     for wave in 0..20 {
         let mut kids: Vec<_> = (0..5).map(|k| spawn_soak(&service, "30", "1", wave * 5 + k)).collect();
         std::thread::sleep(Duration::from_millis(100 + rng.next_u64() % 150));

@@ -5,8 +5,8 @@
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use tlpm_client::protocol::{ErrorCode, MAGIC, Op, PROTOCOL_VERSION, RequestHeader};
-use tlpm_client::service::{CallError, Client};
+use tlpm_client::{CallError, Client};
+use tlpm_wire::{ErrorCode, MAGIC, Op, PROTOCOL_VERSION, RequestHeader};
 
 mod common;
 use common::*;
@@ -120,7 +120,7 @@ fn a_killed_server_is_reported_within_a_second_and_a_restart_serves_again() {
     server.kill9();
     let t0 = Instant::now();
     let r = c.call(Op::Ik, 1, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
-    assert_eq!(r, Err(CallError::ServerGone));
+    assert!(matches!(r, Err(CallError::ServerGone)), "{r:?}");
     assert!(t0.elapsed() < Duration::from_secs(1), "took {:?}", t0.elapsed());
     let (code, _, err) = tlpm(&["ik", "--service", &service], "x,y,z,qw,qx,qy,qz\n0,0,0,1,0,0,0\n");
     assert_eq!(code, Some(2), "{err}");
@@ -260,12 +260,12 @@ fn sixteen_clients_are_served_at_once() {
 #[test]
 fn a_client_that_never_reads_its_responses_does_not_stall_the_server() {
     use iceoryx2::prelude::*;
-    use tlpm_client::protocol::ResponseHeader;
+    use tlpm_wire::ResponseHeader;
     let service = unique("rogue");
     let _server = Server::start(&service, None);
     // A rogue client on raw iceoryx2 ports: fills its in-flight quota and never reads.
     let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
-    let name = tlpm_client::protocol::service_name(&service);
+    let name = tlpm_wire::names::service_name(&service);
     let svc = node
         .service_builder(&name.as_str().try_into().unwrap())
         .request_response::<[f64], [f64]>()

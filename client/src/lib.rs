@@ -1,26 +1,34 @@
 //! # tlpm-client
 //!
-//! The client side of tlpm: the service client library ([`service::Client`]: typed calls, the
-//! zero-copy `call_in_place`, typed errors), the wire protocol ([`protocol`]), and the `tlpm`
-//! command line (the CSV batch commands of `shared/docs/cli-contract.md`, demo, info, bench,
-//! soak and the analysis commands).
+//! The client library of a `tlpm-server`: connect to a service, ask it for IK, every forward
+//! solution, tracking FK, Jacobians and interference checks in batches, and get typed errors
+//! back (no server, server gone within 1 s, refused, timeout).
 //!
 //! # Layout
-//! - [`service`]: [`service::Client`] on iceoryx2 (request-response plus event wake-ups).
-//! - [`protocol`]: headers, ops, error codes, names, and [`protocol::compute`] (one request
-//!   through the batch kernels, shared with the server).
-//! - [`cli`]: argument parsing and the batch commands, in process or through a server.
-//! - [`csvio`]: CSV in (named columns, errors with line and column) and out (shortest
-//!   round-trip floats).
-//! - [`analysis`], [`plot`]: `tlpm workspace`, `map`, `sweep`, `draw` and their PNG pictures.
-//! - [`demo`], [`bench`](mod@bench), [`soak`]: `tlpm demo`, `tlpm bench`, `tlpm soak`.
+//! - [`Client`] (`client.rs`): the connection (request-response port plus event wake-ups) and
+//!   its calls: [`Client::call`] (copy in and out), [`Client::call_in_place`] (zero-copy),
+//!   [`Client::run`] (any number of rows, sent in chunks of at most
+//!   [`MAX_BATCH`](tlpm_wire::MAX_BATCH)), [`Client::call_raw`] (any header, for tests), and
+//!   the [`Evaluator`](tlpm_core::workspace::Evaluator) impl that runs the workspace analysis
+//!   through a server.
+//! - [`error`]: [`ConnectError`] and [`CallError`].
+//!
+//! The protocol itself is `tlpm-wire`; the kernels and the response layout are
+//! [`tlpm_core::ops`].
+//!
+//! ```no_run
+//! use tlpm_client::{Client, Op};
+//! let mut c = Client::connect("tlpm").unwrap();
+//! // One pose, SoA: x, y, z, qw, qx, qy, qz.
+//! let out = c.call(Op::Ik, 1, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]).unwrap();
+//! assert_eq!(out.len(), 7); // l1..3, phi1..3, status
+//! ```
 
-pub mod analysis;
-pub mod bench;
-pub mod cli;
-pub mod csvio;
-pub mod demo;
-pub mod plot;
-pub mod protocol;
-pub mod service;
-pub mod soak;
+#![forbid(unsafe_code)]
+
+mod client;
+pub mod error;
+
+pub use client::Client;
+pub use error::{CallError, ConnectError};
+pub use tlpm_wire::{ErrorCode, Op};

@@ -9,7 +9,7 @@ use faer::{MatMut, MatRef};
 use std::hint::black_box;
 use std::time::Duration;
 use tlpm_core::batch::{self, Dispatch};
-use tlpm_core::testdata::{pose_columns, sample_poses};
+use tlpm_core::sample::{pose_columns, sample_poses};
 use tlpm_core::{Geometry, Inputs, Pose, TrackParams};
 
 const SIZES: [usize; 4] = [1, 64, 4096, 65536];

@@ -280,7 +280,7 @@ pub fn ik_with(
     status: &mut [u32],
     d: Dispatch,
 ) -> Result<(), BatchError> {
-    run_on_poses(poses, out, status, IkKernel(g, g.d().sigma), d.scalar)
+    run_on_poses(poses, out, status, IkKernel(g, g.derived().sigma), d.scalar)
 }
 
 /// [`ik`] with other working modes `σ_i ∈ {+1, -1}` (φ still measured from the configured
@@ -292,7 +292,7 @@ pub fn ik_with_modes(
     status: &mut [u32],
     modes: [i8; 3],
 ) -> Result<(), BatchError> {
-    let sigma = crate::ik::sigma_of(modes);
+    let sigma = crate::limb::sigma_of(modes);
     run_on_poses(poses, out, status, IkKernel(g, sigma), false)
 }
 
@@ -439,14 +439,14 @@ struct PositionKernel<'a>(&'a Geometry, bool);
 impl RowKernel<3, 0, FK_POSITION_COLS> for PositionKernel<'_> {
     #[inline(always)]
     fn row(&self, x: &[f64; 3], _: &[f64; 0]) -> ([f64; 3], Status) {
-        let (p, st) = position_raw(self.0.d(), self.0.params().h, *x, self.1);
+        let (p, st) = position_raw(self.0.derived(), self.0.params().h, *x, self.1);
         (p, st)
     }
     #[inline(always)]
     fn row_simd<S: Simd>(&self, _: S, x: &[Lane<S>; 3], _: &[Lane<S>; 0]) -> ([Lane<S>; 3], LaneBits<S>) {
         let t = x[0].true_mask();
         let up = if self.1 { t } else { !t };
-        crate::fk::position_lanes(self.0.d(), self.0.params().h, *x, up)
+        crate::fk::position_lanes(self.0.derived(), self.0.params().h, *x, up)
     }
 }
 
@@ -467,7 +467,7 @@ struct JacobianKernel<'a>(&'a Geometry);
 impl JacobianKernel<'_> {
     #[inline(always)]
     fn pack<T: Real>(&self, x: &[T; 7]) -> ([T; JACOBIAN_COLS], T::Bits) {
-        let r = jacobian_lanes(self.0, x, self.0.d().sigma);
+        let r = jacobian_lanes(self.0, x, self.0.derived().sigma);
         let mut o = [r.det_jdir; JACOBIAN_COLS];
         o[..36].copy_from_slice(&r.j);
         o[37] = r.det_d;
@@ -493,7 +493,7 @@ struct CheckKernel<'a>(&'a Geometry);
 impl CheckKernel<'_> {
     #[inline(always)]
     fn pack<T: Real>(&self, x: &[T; 7]) -> ([T; CHECK_COLS], T::Bits) {
-        let (v, angle_ok, distance_ok, st) = check_lanes(self.0, x, self.0.d().sigma);
+        let (v, angle_ok, distance_ok, st) = check_lanes(self.0, x, self.0.derived().sigma);
         let (one, zero) = (x[0].k(1.0), x[0].k(0.0));
         let mut o = [zero; CHECK_COLS];
         for k in 0..15 {

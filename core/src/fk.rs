@@ -9,9 +9,10 @@
 //! - tracking: Newton on the closures from a hint, fixed iteration count, branch-free
 //!   ([`Geometry::fk_track`]).
 
-use crate::geometry::{Derived, Geometry};
-use crate::ik::{SINGULAR_EPS, limb_frame, pose_matrix, r1_axis};
+use crate::geometry::Geometry;
+use crate::ik::{SINGULAR_EPS, pose_matrix};
 use crate::lanes::Real;
+use crate::limb::{Derived, limb_frame, r1_axis};
 use crate::math::{self, V, V3, cross, dot};
 use crate::pose::{Inputs, Pose};
 use crate::status::Status;
@@ -204,7 +205,7 @@ pub(crate) struct TrackRaw {
 /// on eight rows at once, the per-pose API on one, with identical results).
 #[inline(always)]
 pub(crate) fn track_lanes<T: Real>(g: &Geometry, inp: &[T; 6], hint: &[T; 7], tp: &TrackParams) -> ([T; 7], T::Bits) {
-    let d = g.d();
+    let d = g.derived();
     let c = |v: f64| inp[0].k(v);
     let (_, hint_ok) = pose_matrix(hint);
     let inputs_ok = inp.iter().fold(inp[0].true_mask(), |a, x| a & x.is_finite());
@@ -608,7 +609,7 @@ pub(crate) fn orientation_flags(d: &Derived, p: V3, q: [f64; 4], w: &[V3; 3]) ->
 
 /// One branch's assembly modes written into `out` as `(pose array, status)`.
 pub(crate) fn fk_branch(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64; 7], Status); 8]) -> usize {
-    let d = g.d();
+    let d = g.derived();
     let (p, st) = position_raw(d, g.params().h, [inp[0], inp[1], inp[2]], up);
     if st.intersects(Status::NO_ASSEMBLY) {
         return 0;
@@ -640,7 +641,7 @@ impl Geometry {
     /// assert!((down.z + 1280.0).abs() < 1e-9); // the paper's Table 1 mirror solution
     /// ```
     pub fn fk_position(&self, l: [f64; 3], branch: Branch) -> Option<Vector3<f64>> {
-        let (p, st) = position_raw(self.d(), self.params().h, l, branch == Branch::Up);
+        let (p, st) = position_raw(self.derived(), self.params().h, l, branch == Branch::Up);
         (!st.intersects(Status::NO_ASSEMBLY)).then(|| Vector3::new(p[0], p[1], p[2]))
     }
 
@@ -701,7 +702,7 @@ impl Geometry {
     /// mode that the inputs reach (the lengths are checked separately: see
     /// [`Geometry::length_residuals`]).
     pub fn closure_residuals(&self, inputs: &Inputs, pose: &Pose) -> [f64; 3] {
-        let d = self.d();
+        let d = self.derived();
         let a = pose.to_array();
         let p = [a[0], a[1], a[2]];
         let (w, _) = r1_axes(d, p, inputs.phi);
@@ -712,7 +713,7 @@ impl Geometry {
     /// `|p - q_i| - l_i0 - l_i` for each limb: zero when the pose's position matches the
     /// prismatic inputs.
     pub fn length_residuals(&self, inputs: &Inputs, pose: &Pose) -> [f64; 3] {
-        let d = self.d();
+        let d = self.derived();
         let p = pose.position;
         std::array::from_fn(|i| {
             let q = d.q[i];

@@ -1,8 +1,10 @@
 //! Robot geometry (model.md §2) and its TOML form (cli-contract.md).
 
-use crate::math::{self, V3};
+use crate::limb::{Derived, derive};
+use crate::math::V3;
+use crate::params::err;
+pub use crate::params::{GeometryError, GeometryParams, PARAM_VALUES};
 use std::f64::consts::PI;
-use std::fmt;
 
 /// Every parameter of model.md §2, angles in radians, lengths in millimetres, plus the
 /// quantities derived from them once at construction (`q_i`, `a_i`, `v_i'`, `l_i0`, `ψ_home`).
@@ -16,198 +18,8 @@ pub struct Geometry {
     derived: Derived,
 }
 
-/// The free parameters of the geometry (model.md §2), in radians and millimetres.
-#[derive(Clone, Debug, PartialEq)]
-pub struct GeometryParams {
-    /// Base circle radius `L`.
-    pub l_base: f64,
-    /// Height `h` of the home `p` above the base plane.
-    pub h: f64,
-    /// Base azimuths `η_i1` of `q_i`.
-    pub eta1: [f64; 3],
-    /// Platform azimuths `η_i2` of `v_i'`.
-    pub eta2: [f64; 3],
-    /// Angle `α1` between limb axis `u_i` and R1 axis `w_i`.
-    pub alpha1: f64,
-    /// Angle `α2` between R1 axis `w_i` and R2 axis `v_i`.
-    pub alpha2: f64,
-    /// Polar angle `β2` of `v_i'` from the platform `z'` axis.
-    pub beta2: f64,
-    /// Lower stroke limit of each prismatic input (relative to `l_i0`).
-    pub l_min: f64,
-    /// Upper stroke limit.
-    pub l_max: f64,
-    /// Lower limit of each rotary input (relative to home).
-    pub phi_min: f64,
-    /// Upper limit of each rotary input.
-    pub phi_max: f64,
-    /// R1 joint angle open interval, lower end.
-    pub theta1_min: f64,
-    /// R1 joint angle open interval, upper end.
-    pub theta1_max: f64,
-    /// R2 joint angle open interval, lower end.
-    pub theta2_min: f64,
-    /// R2 joint angle open interval, upper end.
-    pub theta2_max: f64,
-    /// Side `a` of the links' square cross-section.
-    pub a: f64,
-    /// Where the limb tube ends, measured back from `p` along `u_i`.
-    pub d_tip: f64,
-    /// Distance of the R1 joint body from `p` along `w_i`.
-    pub r1: f64,
-    /// Distance of the R2 joint body from `p` along `v_i`.
-    pub r2: f64,
-    /// Working mode `σ_i ∈ {+1, -1}` of each limb's IK branch.
-    pub modes: [i8; 3],
-}
-
-/// Number of values in [`GeometryParams::to_values`].
-pub const PARAM_VALUES: usize = 26;
-
 /// Largest geometry file read (a geometry has 20 keys; anything this size is not one).
 pub const MAX_TOML_BYTES: u64 = 1 << 20;
-
-impl GeometryParams {
-    /// Every parameter as one flat list, in the TOML contract's key order (lengths in mm,
-    /// angles in radians, the three `eta1`, `eta2` and `modes` entries each, modes as ±1.0).
-    pub fn to_values(&self) -> [f64; PARAM_VALUES] {
-        let p = self;
-        [
-            p.l_base,
-            p.h,
-            p.eta1[0],
-            p.eta1[1],
-            p.eta1[2],
-            p.eta2[0],
-            p.eta2[1],
-            p.eta2[2],
-            p.alpha1,
-            p.alpha2,
-            p.beta2,
-            p.l_min,
-            p.l_max,
-            p.phi_min,
-            p.phi_max,
-            p.theta1_min,
-            p.theta1_max,
-            p.theta2_min,
-            p.theta2_max,
-            p.a,
-            p.d_tip,
-            p.r1,
-            p.r2,
-            p.modes[0] as f64,
-            p.modes[1] as f64,
-            p.modes[2] as f64,
-        ]
-    }
-
-    /// The inverse of [`GeometryParams::to_values`] (a mode below zero is -1, else +1).
-    pub fn from_values(v: &[f64; PARAM_VALUES]) -> GeometryParams {
-        let m = |x: f64| if x < 0.0 { -1 } else { 1 };
-        GeometryParams {
-            l_base: v[0],
-            h: v[1],
-            eta1: [v[2], v[3], v[4]],
-            eta2: [v[5], v[6], v[7]],
-            alpha1: v[8],
-            alpha2: v[9],
-            beta2: v[10],
-            l_min: v[11],
-            l_max: v[12],
-            phi_min: v[13],
-            phi_max: v[14],
-            theta1_min: v[15],
-            theta1_max: v[16],
-            theta2_min: v[17],
-            theta2_max: v[18],
-            a: v[19],
-            d_tip: v[20],
-            r1: v[21],
-            r2: v[22],
-            modes: [m(v[23]), m(v[24]), m(v[25])],
-        }
-    }
-}
-
-impl Default for GeometryParams {
-    fn default() -> Self {
-        let third = 2.0 * PI / 3.0;
-        GeometryParams {
-            l_base: 300.0,
-            h: 590.0,
-            eta1: [0.0, third, 2.0 * third],
-            eta2: [0.0, third, 2.0 * third],
-            alpha1: PI / 2.0,
-            alpha2: PI / 2.0,
-            beta2: PI / 4.0,
-            l_min: -150.0,
-            l_max: 250.0,
-            phi_min: -PI,
-            phi_max: PI,
-            theta1_min: PI / 10.0,
-            theta1_max: PI,
-            theta2_min: PI / 6.0,
-            theta2_max: PI,
-            a: 40.0,
-            d_tip: 100.0,
-            r1: 120.0,
-            r2: 120.0,
-            modes: [1, 1, 1],
-        }
-    }
-}
-
-/// Quantities derived once from the parameters.
-#[derive(Clone, Debug, PartialEq)]
-pub(crate) struct Derived {
-    /// Base points `q_i`.
-    pub q: [V3; 3],
-    /// U-joint fixed axes `a_i = (-sin η_i1, cos η_i1, 0)`.
-    pub ua: [V3; 3],
-    /// Platform axes `v_i'` in the MCS.
-    pub vp: [V3; 3],
-    /// Home limb lengths `l_i0 = |q_i|`.
-    pub l0: [f64; 3],
-    /// `ψ_i` at the home pose with the configured modes.
-    pub psi_home: [f64; 3],
-    /// Modes as ±1.0.
-    pub sigma: [f64; 3],
-    /// `sin α1`, `cos α1`, `cos α2`.
-    pub s_a1: f64,
-    pub c_a1: f64,
-    pub c_a2: f64,
-    /// Inverse of the 2×2 matrix `2 (q_1 - q_i)_xy` (rows i = 2, 3) for position FK.
-    pub pos_inv: [[f64; 2]; 2],
-    /// `|q_1|² - |q_i|²` for i = 2, 3.
-    pub pos_k: [f64; 2],
-}
-
-/// Why a geometry was rejected; always names the offending key (the TOML key of
-/// cli-contract.md).
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct GeometryError {
-    /// The TOML key at fault (empty for a syntax error of the whole file).
-    pub key: String,
-    /// What is wrong with it.
-    pub message: String,
-}
-
-impl fmt::Display for GeometryError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.key.is_empty() {
-            write!(f, "geometry: {}", self.message)
-        } else {
-            write!(f, "geometry key `{}`: {}", self.key, self.message)
-        }
-    }
-}
-
-impl std::error::Error for GeometryError {}
-
-fn err(key: &str, message: impl Into<String>) -> GeometryError {
-    GeometryError { key: key.to_string(), message: message.into() }
-}
 
 /// The TOML keys, in contract order.
 pub const TOML_KEYS: [&str; 20] = [
@@ -407,7 +219,7 @@ impl Geometry {
         hash
     }
 
-    pub(crate) fn d(&self) -> &Derived {
+    pub(crate) fn derived(&self) -> &Derived {
         &self.derived
     }
 }
@@ -526,55 +338,6 @@ fn validate(p: &GeometryParams) -> Result<(), GeometryError> {
         }
     }
     Ok(())
-}
-
-fn derive(p: &GeometryParams) -> Result<Derived, GeometryError> {
-    let q = p.eta1.map(|e| [p.l_base * e.cos(), p.l_base * e.sin(), -p.h]);
-    let ua = p.eta1.map(|e| [-e.sin(), e.cos(), 0.0]);
-    let vp = p.eta2.map(|e| [p.beta2.sin() * e.cos(), p.beta2.sin() * e.sin(), p.beta2.cos()]);
-    let l0 = q.map(math::norm);
-    if p.l_min <= -l0.iter().cloned().fold(f64::INFINITY, f64::min) {
-        return Err(err("l_min", format!("would make a limb shorter than zero (home lengths are {:.3} mm)", l0[0])));
-    }
-    // Position FK: 2 (q_1 - q_i)_xy · (x, y) = |q_1|² - |q_i|² - ρ_1² + ρ_i².
-    let m = [
-        [2.0 * (q[0][0] - q[1][0]), 2.0 * (q[0][1] - q[1][1])],
-        [2.0 * (q[0][0] - q[2][0]), 2.0 * (q[0][1] - q[2][1])],
-    ];
-    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
-    if det.abs() < 1e-9 * p.l_base * p.l_base {
-        return Err(err("eta1_deg", "the three base points are collinear (no position FK)"));
-    }
-    let pos_inv = [[m[1][1] / det, -m[0][1] / det], [-m[1][0] / det, m[0][0] / det]];
-    let n2 = |v: V3| math::dot(v, v);
-    let pos_k = [n2(q[0]) - n2(q[1]), n2(q[0]) - n2(q[2])];
-    let sigma = crate::ik::sigma_of(p.modes);
-    let mut d = Derived {
-        q,
-        ua,
-        vp,
-        l0,
-        psi_home: [0.0; 3],
-        sigma,
-        s_a1: p.alpha1.sin(),
-        c_a1: p.alpha1.cos(),
-        c_a2: p.alpha2.cos(),
-        pos_inv,
-        pos_k,
-    };
-    // ψ_home: the IK of the home pose (p = 0, R = I) with the configured modes.
-    for i in 0..3 {
-        let limb = crate::ik::limb_ik(&d, i, [0.0; 3], &[[1., 0., 0.], [0., 1., 0.], [0., 0., 1.]]);
-        let psi = crate::math::atan2(limb.sin_psi, limb.cos_psi);
-        if !psi.is_finite() {
-            return Err(err(
-                "alpha2_deg",
-                format!("the home pose is not reachable by limb {} with this geometry", i + 1),
-            ));
-        }
-        d.psi_home[i] = psi;
-    }
-    Ok(d)
 }
 
 #[cfg(test)]

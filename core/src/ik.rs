@@ -1,7 +1,8 @@
 //! Inverse kinematics (model.md §3–§4): pose → six inputs.
 
-use crate::geometry::{Derived, Geometry};
+use crate::geometry::Geometry;
 use crate::lanes::Real;
+use crate::limb::{Derived, LimbIk, limb_ik_mode, sigma_of};
 use crate::math::{self, V, V3, atan2, cross, dot};
 use crate::pose::{Inputs, Pose, QUAT_NORM_TOL};
 use crate::status::Status;
@@ -10,99 +11,6 @@ use crate::status::Status;
 /// unit-row matrices) below which a pose is flagged singular.
 pub const SINGULAR_EPS: f64 = 1e-9;
 
-/// One limb's frame and IK at a pose (model.md §3, §4), per lane; NaN-propagating.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct LimbIk<T: Real> {
-    /// `ρ_i = |p - q_i|` and its reciprocal.
-    pub rho: T,
-    pub inv_rho: T,
-    /// Limb axis `u_i`.
-    pub u: V<T>,
-    /// U-joint frame axis `e1_i`.
-    pub e1: V<T>,
-    /// `|a_i × u_i|` and its reciprocal.
-    pub ua_cross: T,
-    pub inv_cn: T,
-    /// `v_i = R v_i'`.
-    pub v: V<T>,
-    /// `cos ψ_i`, `sin ψ_i` of the absolute rotary angle (NaN when unreachable).
-    pub cos_psi: T,
-    pub sin_psi: T,
-    /// R1 axis `w_i` (NaN when unreachable).
-    pub w: V<T>,
-    /// `b_i = -v_i·(u_i × w_i) = σ_i √(r² - C²)`.
-    pub b: T,
-    /// Whether `|C| ≤ r`.
-    pub reachable: T::Mask,
-}
-
-/// The limb frame `(u, e1, e2)` at position `p` (model.md §3) and `|a × u|`.
-#[inline(always)]
-pub(crate) fn limb_frame<T: Real>(d: &Derived, i: usize, p: V<T>) -> (T, V<T>, V<T>, V<T>, T) {
-    let kc = |v: f64| p[0].k(v);
-    let one = kc(1.0);
-    let dv = math::sub(p, math::splat3(p[0], d.q[i]));
-    let rho = math::norm(dv);
-    let u = math::scale(one / rho, dv);
-    let c = cross(math::splat3(p[0], d.ua[i]), u);
-    let cn = math::norm(c);
-    let e1 = math::scale(one / cn, c);
-    let e2 = cross(u, e1);
-    (rho, u, e1, e2, cn)
-}
-
-/// `w_i = cos α1 u + sin α1 (cos ψ e1 + sin ψ e2)`.
-#[inline(always)]
-pub(crate) fn r1_axis<T: Real>(d: &Derived, u: V<T>, e1: V<T>, e2: V<T>, cos_psi: T, sin_psi: T) -> V<T> {
-    let kc = |v: f64| u[0].k(v);
-    let k0 = kc(d.c_a1);
-    let k1 = kc(d.s_a1) * cos_psi;
-    let k2 = kc(d.s_a1) * sin_psi;
-    [k0 * u[0] + k1 * e1[0] + k2 * e2[0], k0 * u[1] + k1 * e1[1] + k2 * e2[1], k0 * u[2] + k1 * e1[2] + k2 * e2[2]]
-}
-
-/// IK of limb `i` at position `p` and orientation `r` (row-major) with the geometry's mode.
-#[inline(always)]
-pub(crate) fn limb_ik(d: &Derived, i: usize, p: V3, r: &[V3; 3]) -> LimbIk<f64> {
-    limb_ik_mode(d, i, p, r, d.sigma[i])
-}
-
-/// IK of limb `i` with working mode `sigma` (±1), with the full frame:
-/// `ψ = atan2(B, A) + σ acos(C / r)` evaluated as `atan2(BC + σAS, AC - σBS)`, and `cos ψ`,
-/// `sin ψ` formed algebraically (no trigonometric call).
-#[inline(always)]
-pub(crate) fn limb_ik_mode<T: Real>(d: &Derived, i: usize, p: V<T>, r: &[V<T>; 3], sigma: f64) -> LimbIk<T> {
-    let c0 = |v: f64| p[0].k(v);
-    // The frame of `limb_frame`, keeping the reciprocals for the Jacobian.
-    let dv = math::sub(p, math::splat3(p[0], d.q[i]));
-    let rho = math::norm(dv);
-    let inv_rho = c0(1.0) / rho;
-    let u = math::scale(inv_rho, dv);
-    let cu = cross(math::splat3(p[0], d.ua[i]), u);
-    let ua_cross = math::norm(cu);
-    let inv_cn = c0(1.0) / ua_cross;
-    let e1 = math::scale(inv_cn, cu);
-    let e2 = cross(u, e1);
-    let v = math::mat_vec(r, math::splat3(p[0], d.vp[i]));
-    let a = c0(d.s_a1) * dot(e1, v);
-    let b = c0(d.s_a1) * dot(e2, v);
-    let c = c0(d.c_a2) - c0(d.c_a1) * dot(u, v);
-    let r2 = a * a + b * b;
-    let rr = r2.sqrt();
-    let reachable = c.abs().le(rr) & r2.gt(c0(0.0));
-    let s = (r2 - c * c).max(c0(0.0)).sqrt(); // r sin(acos(C/r))
-    let s = T::select(reachable, s, c0(f64::NAN));
-    // cos(θ0 + σγ), sin(θ0 + σγ) with cos θ0 = A/r, sin θ0 = B/r, cos γ = C/r, sin γ = S/r.
-    let sg = c0(sigma);
-    let yn = b * c + sg * a * s;
-    let xn = a * c - sg * b * s;
-    let inv_r2 = c0(1.0) / r2;
-    let cos_psi = xn * inv_r2;
-    let sin_psi = yn * inv_r2;
-    let w = r1_axis(d, u, e1, e2, cos_psi, sin_psi);
-    LimbIk { rho, inv_rho, u, e1, ua_cross, inv_cn, v, cos_psi, sin_psi, w, b: sg * s, reachable }
-}
-
 /// `(limbs, R, status bits, valid)` of [`ik_full`].
 pub(crate) type IkFull<T> = ([LimbIk<T>; 3], [V<T>; 3], <T as Real>::Bits, <T as Real>::Mask);
 
@@ -110,7 +18,7 @@ pub(crate) type IkFull<T> = ([LimbIk<T>; 3], [V<T>; 3], <T as Real>::Bits, <T as
 /// the Jacobian and interference kernels: `(limbs, R, status bits, valid)`.
 #[inline(always)]
 pub(crate) fn ik_full<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> IkFull<T> {
-    let d = g.d();
+    let d = g.derived();
     let gp = g.params();
     let c = |v: f64| x[0].k(v);
     let (r, valid) = pose_matrix(x);
@@ -135,11 +43,6 @@ pub(crate) fn ik_full<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> IkF
         st = st | T::bits_if(!k.rho.gt(c(0.0)), Status::POSITION_SINGULAR.0);
     }
     (limbs, r, st, valid)
-}
-
-/// Working modes as the ±1.0 factors `σ_i` of the kernels (any negative mode is -1).
-pub(crate) fn sigma_of(modes: [i8; 3]) -> [f64; 3] {
-    modes.map(|m| if m < 0 { -1.0 } else { 1.0 })
 }
 
 /// Raw IK kernel output for one pose.
@@ -206,7 +109,7 @@ pub(crate) fn limb_ik_lean<T: Real>(
 /// run it on eight poses at once and the per-pose API on one, with identical results.
 #[inline(always)]
 pub(crate) fn ik_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> ([T; 3], [T; 3], T::Bits) {
-    let d = g.d();
+    let d = g.derived();
     let gp = g.params();
     let c = |v: f64| x[0].k(v);
     let (r, valid) = pose_matrix(x);
@@ -284,7 +187,7 @@ impl Geometry {
     /// Inverse kinematics of a raw `[x, y, z, qw, qx, qy, qz]` array (validated here: NaN,
     /// infinities and non-unit quaternions give `invalid_input`).
     pub fn ik_array(&self, pose: &[f64; 7]) -> IkSolution {
-        let raw = ik_raw(self, pose, self.d().sigma);
+        let raw = ik_raw(self, pose, self.derived().sigma);
         IkSolution { inputs: Inputs { l: raw.l, phi: raw.phi }, status: raw.status }
     }
 }

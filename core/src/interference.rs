@@ -34,7 +34,7 @@ pub(crate) type CheckLanes<T> = ([[T; 3]; 5], <T as Real>::Mask, <T as Real>::Ma
 /// The interference kernel (branch-free, lane-generic).
 #[inline(always)]
 pub(crate) fn check_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> CheckLanes<T> {
-    let d = g.d();
+    let d = g.derived();
     let gp = g.params();
     let c = |v: f64| x[0].k(v);
     let zero = c(0.0);
@@ -104,6 +104,6 @@ impl Geometry {
     /// [`Geometry::check`] of a raw `[x, y, z, qw, qx, qy, qz]` array (validated here); the
     /// batch kernel's exact per-pose counterpart.
     pub fn check_array(&self, pose: &[f64; 7]) -> Interference {
-        check_raw(self, pose, self.d().sigma)
+        check_raw(self, pose, self.derived().sigma)
     }
 }

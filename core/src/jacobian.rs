@@ -1,8 +1,9 @@
 //! Velocity kinematics and singularity measures (model.md §6).
 
-use crate::geometry::{Derived, Geometry};
-use crate::ik::{LimbIk, SINGULAR_EPS, ik_full};
+use crate::geometry::Geometry;
+use crate::ik::{SINGULAR_EPS, ik_full};
 use crate::lanes::Real;
+use crate::limb::{Derived, LimbIk};
 use crate::math::{self, V, cross, dot};
 use crate::pose::Pose;
 use crate::status::Status;
@@ -112,7 +113,7 @@ pub(crate) struct JacobianRaw<T: Real> {
 /// numbers.
 #[inline(always)]
 pub(crate) fn jacobian_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> JacobianRaw<T> {
-    let d = g.d();
+    let d = g.derived();
     let c = |v: f64| x[0].k(v);
     let zero = c(0.0);
     let (limbs, _, ik_status, valid) = ik_full(g, x, sigma);
@@ -240,7 +241,7 @@ impl Geometry {
     /// infinities and non-unit quaternions give `invalid_input`); the batch kernel's exact
     /// per-pose counterpart.
     pub fn jacobian_array(&self, pose: &[f64; 7]) -> JacobianInfo {
-        let raw = jacobian_lanes::<f64>(self, pose, self.d().sigma);
+        let raw = jacobian_lanes::<f64>(self, pose, self.derived().sigma);
         let m = |x: &[f64; 36]| Matrix6::from_row_slice(x);
         let ok = |x: &[f64; 36]| x.iter().all(|v| v.is_finite()).then(|| m(x));
         JacobianInfo {

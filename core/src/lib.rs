@@ -1,7 +1,7 @@
 //! # tlpm-core
 //!
 //! The complete kinematic model of the TLPM six-DOF parallel robot (three U-P-R-R-R limbs),
-//! as specified in `shared/docs/model.md`: inverse kinematics, every forward solution and
+//! as specified in the repository's `docs/model.md`: inverse kinematics, every forward solution and
 //! tracking forward kinematics, the 6×6 Jacobians with singularity measures, link
 //! interference and workspace sampling. Float64 throughout, math only (no I/O).
 //!
@@ -14,7 +14,11 @@
 //! - [`workspace`]: reachable / usable workspace sampling (§8).
 //! - [`batch`]: structure-of-arrays kernels over faer views, vectorised with runtime CPU
 //!   dispatch (pulp); results equal the per-pose path exactly.
-//! - [`math`]: the branch-free scalar math both paths share.
+//! - [`ops`]: each service operation named once (its input and output columns) and run over
+//!   flat SoA buffers, on one thread or split over a rayon pool.
+//! - [`sample`]: seeded random poses (benchmarks, load runs, tests).
+//! - internal: `params` (the free parameters), `limb` (one limb's frame and IK, the derived
+//!   constants), `lanes` and `math` (the branch-free arithmetic both paths share).
 //!
 //! ```
 //! use tlpm_core::{Geometry, Pose};
@@ -34,11 +38,14 @@ pub mod geometry;
 pub mod ik;
 pub mod interference;
 pub mod jacobian;
-pub mod lanes;
-pub mod math;
+mod lanes;
+mod limb;
+mod math;
+pub mod ops;
+mod params;
 pub mod pose;
+pub mod sample;
 pub mod status;
-pub mod testdata;
 pub mod workspace;
 
 pub use fk::{AssemblyMode, Branch, FkSolutions, TrackParams};

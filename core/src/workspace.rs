@@ -12,57 +12,36 @@
 //! layout of the service (columns, then the status as a float), so the analysis is written
 //! once and gives the same answer either way.
 
-use crate::batch;
 use crate::geometry::Geometry;
+use crate::ops::{Kernel, Scratch};
 use crate::status::Status;
-use faer::{MatMut, MatRef};
 use nalgebra::{UnitQuaternion, Vector3};
 
-/// The kinematic evaluations the analysis asks for.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Eval {
-    /// IK: `l1..3, phi1..3, status` (7 columns).
-    Ik,
-    /// Jacobian: `J` row-major, `det_jdir, det_d, det_b, cond_jdir, cond_orient, status` (42).
-    Jacobian,
-    /// Interference: `θ1 ×3, θ2 ×3, Dz ×3, Ds ×3, Dzs ×3, angle_ok, distance_ok, status` (18).
-    Check,
-}
-
-impl Eval {
-    /// Output columns per row (the status column included).
-    pub fn output_cols(self) -> usize {
-        match self {
-            Eval::Ik => 7,
-            Eval::Jacobian => batch::JACOBIAN_COLS + 1,
-            Eval::Check => batch::CHECK_COLS + 1,
-        }
-    }
-}
-
-/// Runs batches of poses. `poses` holds `n` rows as 7 structure-of-arrays columns
-/// (`x, y, z, qw, qx, qy, qz`); `out` has `eval.output_cols() * n` values, column after
-/// column, the status (a [`Status`] as `f64`) last.
+/// Runs batches of poses through a [`Kernel`] (the analysis asks for [`Kernel::Ik`],
+/// [`Kernel::Jacobian`] and [`Kernel::Check`]). `poses` holds `n` rows as 7
+/// structure-of-arrays columns (`x, y, z, qw, qx, qy, qz`); `out` has
+/// `kernel.output_len(n)` values in the layout of [`crate::ops`], the status (a [`Status`] as
+/// `f64`) last.
 pub trait Evaluator {
     /// Why a batch could not be evaluated (a lost server, say).
     type Error;
     /// The geometry the evaluations use.
     fn geometry(&self) -> &Geometry;
     /// Evaluates `n` poses.
-    fn eval(&mut self, eval: Eval, poses: &[f64], n: usize, out: &mut [f64]) -> Result<(), Self::Error>;
+    fn eval(&mut self, kernel: Kernel, poses: &[f64], n: usize, out: &mut [f64]) -> Result<(), Self::Error>;
 }
 
 /// In-process evaluation with the batch kernels.
 #[derive(Clone, Debug)]
 pub struct Local<'g> {
     g: &'g Geometry,
-    status: Vec<u32>,
+    scratch: Scratch,
 }
 
 impl<'g> Local<'g> {
     /// Evaluates with `g`.
     pub fn new(g: &'g Geometry) -> Self {
-        Local { g, status: Vec::new() }
+        Local { g, scratch: Scratch::default() }
     }
 }
 
@@ -73,21 +52,8 @@ impl Evaluator for Local<'_> {
         self.g
     }
 
-    fn eval(&mut self, eval: Eval, poses: &[f64], n: usize, out: &mut [f64]) -> Result<(), Self::Error> {
-        let cols = eval.output_cols() - 1;
-        self.status.resize(n, 0);
-        let (main, st) = out[..(cols + 1) * n].split_at_mut(cols * n);
-        let p = MatRef::from_column_major_slice(&poses[..7 * n], n, 7);
-        let o = MatMut::from_column_major_slice_mut(main, n, cols);
-        let r = match eval {
-            Eval::Ik => batch::ik(self.g, p, o, &mut self.status),
-            Eval::Jacobian => batch::jacobian(self.g, p, o, &mut self.status),
-            Eval::Check => batch::check(self.g, p, o, &mut self.status),
-        };
-        r.expect("shapes are right by construction");
-        for (o, s) in st.iter_mut().zip(&self.status) {
-            *o = *s as f64;
-        }
+    fn eval(&mut self, kernel: Kernel, poses: &[f64], n: usize, out: &mut [f64]) -> Result<(), Self::Error> {
+        kernel.run(self.g, n, &poses[..kernel.input_cols() * n], &mut out[..kernel.output_len(n)], &mut self.scratch);
         Ok(())
     }
 }
@@ -372,7 +338,7 @@ pub fn sample_with<E: Evaluator>(
         }
         poses_at(&pos, n, &identity[0], &mut poses);
         out_ik.resize(7 * n, 0.0);
-        ev.eval(Eval::Ik, &poses, n, &mut out_ik)?;
+        ev.eval(Kernel::Ik, &poses, n, &mut out_ik)?;
         reach_pos.clear();
         reach_idx.clear();
         for r in 0..n {
@@ -390,12 +356,12 @@ pub fn sample_with<E: Evaluator>(
         let mut ko_max = vec![f64::NEG_INFINITY; m];
         let mut ko_inv_sum = vec![0.0; m];
         if m > 0 {
-            out_jac.resize(Eval::Jacobian.output_cols() * m, 0.0);
-            out_chk.resize(Eval::Check.output_cols() * m, 0.0);
+            out_jac.resize(Kernel::Jacobian.output_len(m), 0.0);
+            out_chk.resize(Kernel::Check.output_len(m), 0.0);
             for q in orientations {
                 poses_at(&reach_pos, m, q, &mut poses);
-                ev.eval(Eval::Jacobian, &poses, m, &mut out_jac)?;
-                ev.eval(Eval::Check, &poses, m, &mut out_chk)?;
+                ev.eval(Kernel::Jacobian, &poses, m, &mut out_jac)?;
+                ev.eval(Kernel::Check, &poses, m, &mut out_chk)?;
                 for r in 0..m {
                     let st = Status(out_jac[41 * m + r] as u32);
                     let k_j = out_jac[39 * m + r];
@@ -684,11 +650,11 @@ pub fn map_plane<E: Evaluator>(
         }
         poses_at(&pos, m, q, &mut poses);
         out_ik.resize(7 * m, 0.0);
-        out_jac.resize(Eval::Jacobian.output_cols() * m, 0.0);
-        out_chk.resize(Eval::Check.output_cols() * m, 0.0);
-        ev.eval(Eval::Ik, &poses, m, &mut out_ik)?;
-        ev.eval(Eval::Jacobian, &poses, m, &mut out_jac)?;
-        ev.eval(Eval::Check, &poses, m, &mut out_chk)?;
+        out_jac.resize(Kernel::Jacobian.output_len(m), 0.0);
+        out_chk.resize(Kernel::Check.output_len(m), 0.0);
+        ev.eval(Kernel::Ik, &poses, m, &mut out_ik)?;
+        ev.eval(Kernel::Jacobian, &poses, m, &mut out_jac)?;
+        ev.eval(Kernel::Check, &poses, m, &mut out_chk)?;
         for r in 0..m {
             let c = j0 * n + r;
             let col = |o: &[f64], k: usize| o[k * m + r];
@@ -747,7 +713,26 @@ pub fn map_plane<E: Evaluator>(
 mod tests {
     use super::*;
     use crate::pose::Pose;
-    use crate::testdata::SplitMix;
+    use crate::sample::SplitMix;
+
+    /// A non-symmetric geometry (`α1, α2 ≠ π/2`, rotated platform azimuths): the parameters of
+    /// the `alt` reference vectors, for tests that must not lean on the default's symmetry.
+    fn alt_geometry() -> crate::Geometry {
+        let d = |x: f64| x.to_radians();
+        // The limits, link sizes and modes are the defaults'.
+        crate::Geometry::new(crate::GeometryParams {
+            l_base: 250.0,
+            h: 520.0,
+            eta2: [d(20.0), d(140.0), d(260.0)],
+            alpha1: d(80.0),
+            alpha2: d(100.0),
+            beta2: d(35.0),
+            l_min: -120.0,
+            l_max: 200.0,
+            ..crate::GeometryParams::default()
+        })
+        .expect("a valid geometry")
+    }
 
     /// Monte Carlo over the bounding box, testing the stroke condition directly from
     /// `|p - q_i|` (no kernel involved): `(volume m³, standard error m³)`.
@@ -772,7 +757,7 @@ mod tests {
 
     #[test]
     fn default_resolution_reachable_volume_agrees_with_monte_carlo_within_one_percent() {
-        for g in [Geometry::default(), crate::testdata::alt_geometry()] {
+        for g in [Geometry::default(), alt_geometry()] {
             let rep = sample(&g, &WorkspaceParams::default());
             let (mc, se) = monte_carlo_reachable(&g, 4_000_000, 11);
             let rel = (rep.reachable_volume_m3 - mc).abs() / mc;
@@ -884,7 +869,7 @@ mod tests {
 
     #[test]
     fn plane_map_values_equal_the_per_pose_path() {
-        let g = crate::testdata::alt_geometry();
+        let g = alt_geometry();
         let q = UnitQuaternion::from_euler_angles(0.1, -0.05, 0.2);
         let map = map_plane(&mut Local::new(&g), Plane { axis: 1, value: 20.0 }, 30, &q, 100.0).unwrap();
         let gp = g.params();
@@ -925,7 +910,7 @@ mod tests {
         // On the non-symmetric geometry a tilt about x leaves the orientation unreachable in
         // part of the plane: an inverse-singular edge.
         let steep = UnitQuaternion::from_scaled_axis(Vector3::new(0.6, 0.0, 0.0));
-        let alt = crate::testdata::alt_geometry();
+        let alt = alt_geometry();
         let edge = map_plane(&mut Local::new(&alt), Plane { axis: 1, value: 0.0 }, 60, &steep, 100.0).unwrap();
         let (_, inverse) = edge.singular_cells();
         assert!(!inverse.is_empty(), "no edge of the orientation's reachability of the alt geometry at 34° about x");

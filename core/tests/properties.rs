@@ -7,7 +7,7 @@ use common::*;
 use faer::{MatMut, MatRef};
 use nalgebra::{Matrix6, UnitQuaternion, Vector3, Vector6};
 use proptest::prelude::*;
-use tlpm_core::testdata::SplitMix;
+use tlpm_core::sample::SplitMix;
 use tlpm_core::{Geometry, Inputs, Pose, Status, TrackParams, batch};
 
 fn geometries() -> Vec<Geometry> {
@@ -183,7 +183,7 @@ fn fk_misses_no_solution_that_multi_start_newton_finds() {
     for k in 0..220 {
         let g = &gs[k % 2];
         // Random inputs from random poses, plus some wide random rotary inputs.
-        let poses = tlpm_core::testdata::sample_poses(1, 1000 + k as u64, 130.0, 1.2);
+        let poses = tlpm_core::sample::sample_poses(1, 1000 + k as u64, 130.0, 1.2);
         let mut inp = g.ik(&poses[0]).inputs;
         if k % 3 == 0 {
             for v in inp.phi.iter_mut() {
@@ -218,11 +218,11 @@ fn fk_misses_no_solution_that_multi_start_newton_finds() {
 fn batch_results_equal_the_per_pose_path_bit_for_bit() {
     // Rows are compared with the `*_array` per-pose calls on the very same f64 values.
     for g in geometries() {
-        let mut poses = tlpm_core::testdata::sample_poses(203, 5, 200.0, 1.0);
+        let mut poses = tlpm_core::sample::sample_poses(203, 5, 200.0, 1.0);
         // Garbage rows in the batch: NaN, infinite, non-unit quaternion.
         poses[7].position.x = f64::NAN;
         poses[50].position.z = f64::INFINITY;
-        let mut cols = tlpm_core::testdata::pose_columns(&poses);
+        let mut cols = tlpm_core::sample::pose_columns(&poses);
         let n = poses.len();
         cols[3 * n + 99] = 1.5; // qw of row 99: not a unit quaternion
         let pm = MatRef::from_column_major_slice(&cols, n, 7);
@@ -322,7 +322,7 @@ fn batch_results_equal_the_per_pose_path_bit_for_bit() {
 fn a_restricted_rotary_range_is_flagged_alike_by_ik_jacobian_and_check() {
     let g = Geometry::from_toml_str("phi_min_deg = -10\nphi_max_deg = 10").unwrap();
     let mut flagged = 0;
-    for p in tlpm_core::testdata::sample_poses(300, 9, 100.0, 0.6) {
+    for p in tlpm_core::sample::sample_poses(300, 9, 100.0, 0.6) {
         let ik = g.ik(&p);
         let out = ik.inputs.phi.iter().any(|f| f.abs() > 10f64.to_radians());
         if !ik.status.contains(Status::UNREACHABLE) {

@@ -13,8 +13,9 @@
 
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
-use tlpm_client::protocol::{MAGIC, MAX_BATCH, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader, service_name};
-use tlpm_core::testdata::SplitMix;
+use tlpm_core::sample::SplitMix;
+use tlpm_wire::names::service_name;
+use tlpm_wire::{MAGIC, MAX_BATCH, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader};
 
 fn arg(args: &[String], name: &str) -> Option<String> {
     args.iter().position(|a| a == name).and_then(|i| args.get(i + 1).cloned())

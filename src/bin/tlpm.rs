@@ -1,4 +1,4 @@
-//! `tlpm`: see `tlpm --help` and `shared/docs/cli-contract.md`. `tlpm serve …` runs the server
+//! `tlpm`: see `tlpm --help` and `docs/cli.md`. `tlpm serve …` runs the server
 //! (the same as `tlpm-server …`), so that `tlpm demo` and `tlpm bench` can start one from this
 //! executable alone.
 
@@ -9,7 +9,7 @@ fn main() {
         server_args.extend(args.into_iter().skip(2));
         tlpm_server::cli::main_with_args(server_args)
     } else {
-        tlpm_client::cli::main_with_args(args)
+        tlpm::cli::main_with_args(args)
     };
     std::process::exit(code);
 }

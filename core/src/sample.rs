@@ -1,4 +1,5 @@
-//! Seeded sample poses for tests, examples and benchmarks (no external RNG needed).
+//! Seeded random numbers and sample poses for benchmarks, load runs and tests (no external
+//! RNG needed).
 
 use crate::pose::Pose;
 use nalgebra::{UnitQuaternion, Vector3};
@@ -48,23 +49,4 @@ pub fn pose_columns(poses: &[Pose]) -> Vec<f64> {
         }
     }
     out
-}
-
-/// A non-symmetric geometry (`α1, α2 ≠ π/2`, rotated platform azimuths): the parameters of
-/// the `alt` reference vectors, for tests that must not lean on the default's symmetry.
-pub fn alt_geometry() -> crate::Geometry {
-    let d = |x: f64| x.to_radians();
-    // The limits, link sizes and modes are the defaults'.
-    crate::Geometry::new(crate::GeometryParams {
-        l_base: 250.0,
-        h: 520.0,
-        eta2: [d(20.0), d(140.0), d(260.0)],
-        alpha1: d(80.0),
-        alpha2: d(100.0),
-        beta2: d(35.0),
-        l_min: -120.0,
-        l_max: 200.0,
-        ..crate::GeometryParams::default()
-    })
-    .expect("a valid geometry")
 }

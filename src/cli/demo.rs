@@ -1,14 +1,16 @@
 //! `tlpm demo`: IK, FK and Jacobians on a few poses, including the paper's Table 1.
 
-use crate::cli::{CliError, fmt_pose};
-use crate::service::Client;
+use crate::error::CliError;
+use crate::stats::Percentiles;
+use crate::text::fmt_pose;
 use nalgebra::{UnitQuaternion, Vector3};
 use std::fmt::Write as _;
+use tlpm_client::{Client, Op};
 use tlpm_core::{Geometry, Pose};
 
 /// Prints the demo for `g` to standard output.
 pub fn run(g: &Geometry) -> Result<(), CliError> {
-    print(&report(g))
+    crate::text::print(&report(g))
 }
 
 /// The demo's text.
@@ -84,14 +86,12 @@ fn demo_poses() -> [(&'static str, Pose); 3] {
 /// The demo through a running server: IK, FK and Jacobian of the demo poses computed by the
 /// server, then a short latency run of single-pose IK round trips and 4096-pose batches.
 pub fn report_service(c: &mut Client) -> Result<String, CliError> {
-    use crate::protocol::Op;
-    let err = |e: crate::service::CallError| CliError::Service(e.to_string());
     let mut o = String::new();
     writeln!(o, "tlpm demo through tlpm-server (geometry {:016x})", c.fingerprint()).unwrap();
     for (name, pose) in demo_poses() {
         let x = pose.to_array();
         writeln!(o, "\n== {name}: {}", fmt_pose(&pose)).unwrap();
-        let ik = c.call(Op::Ik, 1, &x).map_err(err)?;
+        let ik = c.call(Op::Ik, 1, &x)?;
         writeln!(
             o,
             "IK   l = ({:.6}, {:.6}, {:.6}) mm, phi = ({:.6}, {:.6}, {:.6}) rad  [{}]",
@@ -104,7 +104,7 @@ pub fn report_service(c: &mut Client) -> Result<String, CliError> {
             tlpm_core::Status(ik[6] as u32)
         )
         .unwrap();
-        let fk = c.call(Op::FkAll, 1, &ik[..6]).map_err(err)?;
+        let fk = c.call(Op::FkAll, 1, &ik[..6])?;
         let mut n = 0;
         for s in 0..16 {
             let st = tlpm_core::Status(fk[7 * 16 + s] as u32);
@@ -126,7 +126,7 @@ pub fn report_service(c: &mut Client) -> Result<String, CliError> {
             .unwrap();
         }
         writeln!(o, "FK   {n} assembly modes").unwrap();
-        let j = c.call(Op::Jacobian, 1, &x).map_err(err)?;
+        let j = c.call(Op::Jacobian, 1, &x)?;
         writeln!(
             o,
             "J    det J_dir = {:.6}, det D = {:.6}, det B = {:.6}, cond J_dir = {:.4}, cond orient = {:.4}  [{}]",
@@ -142,30 +142,26 @@ pub fn report_service(c: &mut Client) -> Result<String, CliError> {
     // Latency: single-pose IK round trips.
     let pose = [10.0, -20.0, 30.0, 1.0, 0.0, 0.0, 0.0];
     for _ in 0..200 {
-        c.call(Op::Ik, 1, &pose).map_err(err)?;
+        c.call(Op::Ik, 1, &pose)?;
     }
     let mut t = Vec::with_capacity(5000);
     for _ in 0..5000 {
         let t0 = std::time::Instant::now();
-        c.call(Op::Ik, 1, &pose).map_err(err)?;
+        c.call(Op::Ik, 1, &pose)?;
         t.push(t0.elapsed().as_nanos() as u64);
     }
-    t.sort_unstable();
-    let q = |p: f64| t[((t.len() as f64 * p) as usize).min(t.len() - 1)];
+    let q = Percentiles::of(&mut t);
     writeln!(
         o,
         "\nlatency of 5000 single-pose IK round trips: p50 {} ns, p99 {} ns, p99.9 {} ns, max {} ns",
-        q(0.5),
-        q(0.99),
-        q(0.999),
-        t[t.len() - 1]
+        q.p50, q.p99, q.p999, q.max
     )
     .unwrap();
-    let poses = tlpm_core::testdata::pose_columns(&tlpm_core::testdata::sample_poses(4096, 3, 120.0, 0.3));
+    let poses = tlpm_core::sample::pose_columns(&tlpm_core::sample::sample_poses(4096, 3, 120.0, 0.3));
     let mut best = f64::INFINITY;
     for _ in 0..20 {
         let t0 = std::time::Instant::now();
-        c.call(Op::Ik, 4096, &poses).map_err(err)?;
+        c.call(Op::Ik, 4096, &poses)?;
         best = best.min(t0.elapsed().as_secs_f64());
     }
     writeln!(
@@ -176,68 +172,4 @@ pub fn report_service(c: &mut Client) -> Result<String, CliError> {
     )
     .unwrap();
     Ok(o)
-}
-
-/// Writes `text` to standard output (a closed pipe is not an error).
-pub fn print(text: &str) -> Result<(), CliError> {
-    use std::io::Write;
-    let mut out = std::io::stdout().lock();
-    match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
-        _ => Ok(()),
-    }
-}
-
-/// A `tlpm-server` child process on a private service, stopped (SIGTERM) on drop.
-pub struct ChildServer {
-    child: std::process::Child,
-    /// The service it serves.
-    pub service: String,
-}
-
-impl ChildServer {
-    /// Starts `<this executable> serve` (the server built into `tlpm`) on the default geometry
-    /// and waits for its ready line.
-    pub fn start() -> Result<ChildServer, CliError> {
-        let exe = std::env::current_exe().map_err(|e| CliError::Service(format!("cannot locate tlpm: {e}")))?;
-        ChildServer::spawn(&exe, &["serve"], &format!("demo-{}", std::process::id()))
-    }
-
-    /// Starts `exe [prefix…] --service SERVICE --stats-secs 0` (a `tlpm-server`, or `tlpm
-    /// serve`) and waits for its ready line; dropping it stops the server (SIGTERM).
-    pub fn spawn(exe: &std::path::Path, prefix: &[&str], service: &str) -> Result<ChildServer, CliError> {
-        use std::io::BufRead;
-        let mut child = std::process::Command::new(exe)
-            .args(prefix)
-            .args(["--service", service, "--stats-secs", "0"])
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::null())
-            .spawn()
-            .map_err(|e| CliError::Service(format!("cannot start `{}`: {e}", exe.display())))?;
-        let stdout = child.stdout.take().expect("piped");
-        let mut line = String::new();
-        std::io::BufReader::new(stdout)
-            .read_line(&mut line)
-            .map_err(|e| CliError::Service(format!("tlpm-server: {e}")))?;
-        if !line.starts_with("ready") {
-            let _ = child.kill();
-            return Err(CliError::Service(format!("tlpm-server did not start: {line}")));
-        }
-        Ok(ChildServer { child, service: service.to_string() })
-    }
-}
-
-impl Drop for ChildServer {
-    fn drop(&mut self) {
-        let _ = std::process::Command::new("kill").args(["-TERM", &self.child.id().to_string()]).status();
-        let t0 = std::time::Instant::now();
-        while t0.elapsed() < std::time::Duration::from_secs(5) {
-            if let Ok(Some(_)) = self.child.try_wait() {
-                return;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(5));
-        }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
 }

@@ -1,20 +1,15 @@
-//! The client library: connect to a `tlpm-server` and call it.
-//!
-//! ```no_run
-//! use tlpm_client::service::Client;
-//! let mut c = Client::connect("tlpm").unwrap();
-//! // One pose, SoA: x, y, z, qw, qx, qy, qz.
-//! let out = c.call(tlpm_client::protocol::Op::Ik, 1, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]).unwrap();
-//! assert_eq!(out.len(), 7); // l1..3, phi1..3, status
-//! ```
+//! [`Client`]: one connection to a tlpm service.
 
-use crate::protocol::{
-    ErrorCode, MAGIC, MAX_BATCH, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader, geometry_from_info,
-    request_event_name, service_name, wake_listener_name, wake_service_name,
-};
+use crate::error::{CallError, ConnectError};
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
 use tlpm_core::Geometry;
+use tlpm_core::ops::{Kernel, gather_rows, scatter_rows};
+use tlpm_wire::names::{
+    check_service_name, client_node_name, request_event_name, service_name, wake_listener_name, wake_service_name,
+};
+use tlpm_wire::nodes::{cleanup_dead_nodes, quiet_ipc_log};
+use tlpm_wire::{ErrorCode, IpcError, MAGIC, MAX_BATCH, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader};
 
 type Service = iceoryx2::service::port_factory::request_response::PortFactory<
     ipc::Service,
@@ -28,66 +23,6 @@ type Pending = iceoryx2::pending_response::PendingResponse<ipc::Service, [f64], 
 type Response = iceoryx2::response::Response<ipc::Service, [f64], ResponseHeader>;
 type Listener = iceoryx2::port::listener::Listener<ipc::Service>;
 type Notifier = iceoryx2::port::notifier::Notifier<ipc::Service>;
-
-/// Why a connection failed.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum ConnectError {
-    /// The service name is not valid.
-    BadName(String),
-    /// No server serves this service.
-    NoServer(String),
-    /// The server speaks another protocol version or answered garbage.
-    Protocol(String),
-    /// iceoryx2 failed.
-    Ipc(String),
-}
-
-/// Why a call failed.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum CallError {
-    /// The server disappeared before answering.
-    ServerGone,
-    /// No answer within the client's timeout.
-    Timeout,
-    /// More than [`MAX_BATCH`] rows.
-    TooLarge(usize),
-    /// The input length is not `count × op.input_cols()`.
-    BadInput(String),
-    /// The server refused the request.
-    Refused(ErrorCode),
-    /// The response does not match the request.
-    Protocol(String),
-    /// iceoryx2 failed.
-    Ipc(String),
-}
-
-impl std::fmt::Display for ConnectError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            ConnectError::BadName(m) => write!(f, "invalid service name: {m}"),
-            ConnectError::NoServer(s) => write!(f, "no tlpm-server answers on service `{s}`"),
-            ConnectError::Protocol(m) => write!(f, "protocol mismatch: {m}"),
-            ConnectError::Ipc(m) => write!(f, "iceoryx2: {m}"),
-        }
-    }
-}
-
-impl std::fmt::Display for CallError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            CallError::ServerGone => write!(f, "the tlpm-server went away before answering"),
-            CallError::Timeout => write!(f, "the tlpm-server did not answer in time"),
-            CallError::TooLarge(n) => write!(f, "batch of {n} rows is larger than the limit of {MAX_BATCH}"),
-            CallError::BadInput(m) => write!(f, "bad input: {m}"),
-            CallError::Refused(e) => write!(f, "the server refused the request: {e:?}"),
-            CallError::Protocol(m) => write!(f, "protocol error: {m}"),
-            CallError::Ipc(m) => write!(f, "iceoryx2: {m}"),
-        }
-    }
-}
-
-impl std::error::Error for ConnectError {}
-impl std::error::Error for CallError {}
 
 /// A connection to one tlpm service.
 pub struct Client {
@@ -103,6 +38,8 @@ pub struct Client {
     /// Tells the server's listener on `tlpm/<name>/requests` that a request is waiting.
     notifier: Notifier,
     wake_id: u64,
+    /// Reused chunk buffers of [`Client::run`].
+    chunk_in: Vec<f64>,
     /// Longest wait for an answer.
     pub timeout: Duration,
     /// How long to poll for an answer before blocking on the wake-up listener, on top of the
@@ -116,39 +53,27 @@ impl std::fmt::Debug for Client {
     }
 }
 
-/// Quiet iceoryx2's own logging unless the user asked for it.
-fn quiet_ipc_log() {
-    if std::env::var_os("IOX2_LOG_LEVEL").is_none() {
-        iceoryx2::prelude::set_log_level(LogLevel::Error);
-    }
-}
-
 impl Client {
     /// Connects to the service `name` and asks the server for its geometry.
     pub fn connect(name: &str) -> Result<Client, ConnectError> {
-        crate::protocol::check_service_name(name).map_err(ConnectError::BadName)?;
-        quiet_ipc_log();
-        let node_name = crate::protocol::client_node_name(name);
-        let node_name: NodeName =
-            node_name.as_str().try_into().map_err(|e| ConnectError::BadName(format!("{name}: {e:?}")))?;
-        let node = NodeBuilder::new().name(&node_name).create::<ipc::Service>().map_err(|e| {
-            ConnectError::Ipc(format!(
-                "cannot create an iceoryx2 node ({e:?}); iceoryx2 keeps its files in /tmp/iceoryx2 and \
-                 /dev/shm, owner-only: a service of another user cannot be reached"
-            ))
-        })?;
-        let full = service_name(name);
-        let sname: ServiceName =
-            full.as_str().try_into().map_err(|e| ConnectError::BadName(format!("{name}: {e:?}")))?;
+        check_service_name(name).map_err(ConnectError::BadName)?;
+        quiet_ipc_log(LogLevel::Error);
+        let node_name = NodeName::new(&client_node_name(name)).map_err(IpcError::of("node name"))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .create::<ipc::Service>()
+            .map_err(|e| ConnectError::Node(IpcError::new("create node", e)))?;
+        let no_server = || ConnectError::NoServer { service: name.to_string() };
+        let sname = ServiceName::new(&service_name(name)).map_err(IpcError::of("service name"))?;
         let service = node
             .service_builder(&sname)
             .request_response::<[f64], [f64]>()
             .request_user_header::<RequestHeader>()
             .response_user_header::<ResponseHeader>()
             .open()
-            .map_err(|_| ConnectError::NoServer(name.to_string()))?;
+            .map_err(|_| no_server())?;
         if service.dynamic_config().number_of_servers() == 0 {
-            return Err(ConnectError::NoServer(name.to_string()));
+            return Err(no_server());
         }
         // A full server queue makes `send` wait for space: a request is never dropped.
         let port = service
@@ -157,8 +82,18 @@ impl Client {
             .initial_max_slice_len(4096 * 13)
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .create()
-            .map_err(|e| ConnectError::Ipc(format!("{e:?}")))?;
-        let (listener, notifier, wake_id) = open_events(&node, name)?;
+            .map_err(IpcError::of("create client port"))?;
+        let open_event = |service: String| -> Result<_, ConnectError> {
+            let sname = ServiceName::new(&service).map_err(IpcError::of("service name"))?;
+            node.service_builder(&sname).event().open().map_err(|_| no_server())
+        };
+        let wake = open_event(wake_service_name(name))?;
+        let requests = open_event(request_event_name(name))?;
+        let wake_id = fresh_wake_id();
+        let port_name = PortName::new(&wake_listener_name(wake_id)).map_err(IpcError::of("listener name"))?;
+        let listener =
+            wake.listener_builder().name(&port_name).create().map_err(IpcError::of("create wake-up listener"))?;
+        let notifier = requests.notifier_builder().create().map_err(IpcError::of("create request notifier"))?;
         let mut c = Client {
             service,
             port,
@@ -170,14 +105,16 @@ impl Client {
             listener,
             notifier,
             wake_id,
+            chunk_in: Vec::new(),
             timeout: Duration::from_secs(10),
             spin: Duration::from_micros(50),
         };
         let info = c.call(Op::Info, 0, &[]).map_err(|e| match e {
-            CallError::ServerGone | CallError::Timeout => ConnectError::NoServer(name.to_string()),
-            other => ConnectError::Protocol(other.to_string()),
+            CallError::ServerGone | CallError::Timeout => no_server(),
+            other => ConnectError::Info(Box::new(other)),
         })?;
-        let (g, fp) = geometry_from_info(&info).ok_or_else(|| ConnectError::Protocol("bad INFO payload".into()))?;
+        let (g, fp) = tlpm_wire::geometry_from_info(&info)
+            .ok_or_else(|| ConnectError::Protocol { service: name.to_string(), detail: "bad INFO payload".into() })?;
         c.geometry = g;
         c.fingerprint = fp;
         Ok(c)
@@ -198,37 +135,49 @@ impl Client {
         self.fingerprint
     }
 
-    /// Sends one request (`count` rows of `op.input_cols()` SoA columns) and waits for its
-    /// response payload (layout: see [`Op`]).
-    pub fn call(&mut self, op: Op, count: usize, input: &[f64]) -> Result<Vec<f64>, CallError> {
-        let header = RequestHeader {
+    /// The wake id this client puts in its request headers (its listener is named
+    /// [`wake_listener_name`]`(wake_id)`).
+    pub fn wake_id(&self) -> u64 {
+        self.wake_id
+    }
+
+    fn header(&mut self, op: Op, count: usize) -> RequestHeader {
+        self.sequence += 1;
+        RequestHeader {
             magic: MAGIC,
             version: PROTOCOL_VERSION,
             op: op as u32,
             count: count as u32,
-            sequence: 0,
+            sequence: self.sequence,
             fingerprint: self.fingerprint,
             wake_id: self.wake_id,
-        };
+        }
+    }
+
+    /// Sends one request (`count` rows of `op.input_cols()` SoA columns) and waits for its
+    /// response payload (the layout of [`tlpm_core::ops`]).
+    pub fn call(&mut self, op: Op, count: usize, input: &[f64]) -> Result<Vec<f64>, CallError> {
+        self.call_copy(op, count, input, <[f64]>::to_vec)
+    }
+
+    /// [`Client::call`] handing the response payload to `read` in place.
+    fn call_copy<R>(
+        &mut self,
+        op: Op,
+        count: usize,
+        input: &[f64],
+        read: impl FnOnce(&[f64]) -> R,
+    ) -> Result<R, CallError> {
         if count > MAX_BATCH {
             return Err(CallError::TooLarge(count));
         }
-        if input.len() != count * op.input_cols() {
-            return Err(CallError::BadInput(format!(
-                "{} values for {count} rows of {} columns",
-                input.len(),
-                op.input_cols()
-            )));
-        }
-        let (h, payload) = self.call_raw(header, input)?;
-        let err = ErrorCode::from_u32(h.error);
-        if err != ErrorCode::Ok {
-            return Err(CallError::Refused(err));
-        }
-        if payload.len() != op.output_len(count) {
-            return Err(CallError::Protocol(format!("{} values, expected {}", payload.len(), op.output_len(count))));
-        }
-        Ok(payload)
+        let input = input_of(op, count, input)?;
+        let header = self.header(op, count);
+        let req = self.port.loan_slice_uninit(input.len()).map_err(IpcError::of("loan"))?;
+        let mut req = req.write_from_slice(input);
+        *req.user_header_mut() = header;
+        let pending = req.send().map_err(IpcError::of("send"))?;
+        self.answer(&pending, header, op, read)
     }
 
     /// The zero-copy path: loans the request in shared memory, lets `fill` write the
@@ -244,25 +193,26 @@ impl Client {
         if count > MAX_BATCH {
             return Err(CallError::TooLarge(count));
         }
-        self.sequence += 1;
-        let header = RequestHeader {
-            magic: MAGIC,
-            version: PROTOCOL_VERSION,
-            op: op as u32,
-            count: count as u32,
-            sequence: self.sequence,
-            fingerprint: self.fingerprint,
-            wake_id: self.wake_id,
-        };
-        let mut req =
-            self.port.loan_slice(count * op.input_cols()).map_err(|e| CallError::Ipc(format!("loan: {e:?}")))?;
+        let header = self.header(op, count);
+        let mut req = self.port.loan_slice(op.input_len(count)).map_err(IpcError::of("loan"))?;
         fill(req.payload_mut());
         *req.user_header_mut() = header;
-        let pending = req.send().map_err(|e| CallError::Ipc(format!("send: {e:?}")))?;
+        let pending = req.send().map_err(IpcError::of("send"))?;
+        self.answer(&pending, header, op, read)
+    }
+
+    /// Wakes the server, waits for the answer to `header` and checks it.
+    fn answer<R>(
+        &mut self,
+        pending: &Pending,
+        header: RequestHeader,
+        op: Op,
+        read: impl FnOnce(&[f64]) -> R,
+    ) -> Result<R, CallError> {
         let _ = self.notifier.notify();
-        let resp = self.wait(&pending, header.sequence, self.spin_budget(op, count))?;
-        let h = *resp.user_header();
-        let err = ErrorCode::from_u32(h.error);
+        let count = header.count as usize;
+        let resp = self.wait(pending, header.sequence, self.spin_budget(op, count))?;
+        let err = ErrorCode::from_u32(resp.user_header().error);
         if err != ErrorCode::Ok {
             return Err(CallError::Refused(err));
         }
@@ -276,6 +226,38 @@ impl Client {
         Ok(read(resp.payload()))
     }
 
+    /// Runs `n` rows of `kernel` on the server, any `n`: the rows go out in chunks of at most
+    /// [`MAX_BATCH`] and each answer is written into its rows of `out`
+    /// (`kernel.output_len(n)` values, the layout of [`tlpm_core::ops`]).
+    pub fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), CallError> {
+        let op = Op::of(kernel);
+        input_of(op, n, input)?;
+        if out.len() != kernel.output_len(n) {
+            return Err(CallError::BadInput { len: out.len(), count: n, cols: kernel.output_per_row() });
+        }
+        if n <= MAX_BATCH {
+            return self.call_copy(op, n, input, |resp| out.copy_from_slice(resp));
+        }
+        let mut chunk_in = std::mem::take(&mut self.chunk_in);
+        let mut r0 = 0;
+        let result = loop {
+            if r0 >= n {
+                break Ok(());
+            }
+            let r1 = (r0 + MAX_BATCH).min(n);
+            chunk_in.clear();
+            gather_rows(input, n, r0, r1, kernel.input_blocks(), &mut chunk_in);
+            let sent = self
+                .call_copy(op, r1 - r0, &chunk_in, |resp| scatter_rows(resp, out, n, r0, r1, kernel.output_blocks()));
+            if let Err(e) = sent {
+                break Err(e);
+            }
+            r0 = r1;
+        };
+        self.chunk_in = chunk_in;
+        result
+    }
+
     /// Sends a request with any header and payload (for tests of the server's checks) and
     /// returns the response header and payload. Fills in a fresh sequence id.
     pub fn call_raw(
@@ -285,10 +267,10 @@ impl Client {
     ) -> Result<(ResponseHeader, Vec<f64>), CallError> {
         self.sequence += 1;
         header.sequence = self.sequence;
-        let req = self.port.loan_slice_uninit(input.len()).map_err(|e| CallError::Ipc(format!("loan: {e:?}")))?;
+        let req = self.port.loan_slice_uninit(input.len()).map_err(IpcError::of("loan"))?;
         let mut req = req.write_from_slice(input);
         *req.user_header_mut() = header;
-        let pending = req.send().map_err(|e| CallError::Ipc(format!("send: {e:?}")))?;
+        let pending = req.send().map_err(IpcError::of("send"))?;
         let _ = self.notifier.notify();
         let budget = match Op::from_u32(header.op) {
             Some(op) => self.spin_budget(op, (header.count as usize).min(MAX_BATCH)),
@@ -298,24 +280,11 @@ impl Client {
         Ok((*resp.user_header(), resp.payload().to_vec()))
     }
 
-    /// The wake id this client puts in its request headers (its listener is named
-    /// [`wake_listener_name`]`(wake_id)`).
-    pub fn wake_id(&self) -> u64 {
-        self.wake_id
-    }
-
     /// How long a call polls for its answer before it blocks: [`Client::spin`] plus the
     /// expected service time of `count` rows of `op` (a blocked wake-up costs tens of µs, so
     /// waiting for a batch that is about to be answered is cheaper spinning), at most 5 ms.
     pub fn spin_budget(&self, op: Op, count: usize) -> Duration {
-        let ns_per_row = match op {
-            Op::Ik => 30,
-            Op::FkTrack => 100,
-            Op::Check => 120,
-            Op::Jacobian => 150,
-            Op::FkAll => 10_000,
-            Op::Info => 0,
-        };
+        let ns_per_row = op.kernel().map_or(0, Kernel::ns_per_row);
         (self.spin + Duration::from_nanos(ns_per_row * count as u64)).min(Duration::from_millis(5))
     }
 
@@ -337,7 +306,7 @@ impl Client {
                     return Ok(resp);
                 }
                 Ok(None) => {}
-                Err(e) => return Err(CallError::Ipc(format!("receive: {e:?}"))),
+                Err(e) => return Err(IpcError::new("receive", e).into()),
             }
             spins += 1;
             if spins < 1000 {
@@ -380,22 +349,26 @@ impl Client {
     }
 }
 
-/// Opens the two event services of `name`: a listener for this client's wake-ups (named after
-/// a fresh random wake id) and a notifier to the server's request listener.
-fn open_events(node: &Node<ipc::Service>, name: &str) -> Result<(Listener, Notifier, u64), ConnectError> {
-    let ipc_err = |what: &'static str| move |e: &dyn std::fmt::Debug| ConnectError::Ipc(format!("{what}: {e:?}"));
-    let open = |service: String| {
-        let sname: ServiceName =
-            service.as_str().try_into().map_err(|e| ConnectError::BadName(format!("{service}: {e:?}")))?;
-        node.service_builder(&sname).event().open().map_err(|_| ConnectError::NoServer(name.to_string()))
-    };
-    let wake = open(wake_service_name(name))?;
-    let requests = open(request_event_name(name))?;
-    let wake_id = fresh_wake_id();
-    let port_name = PortName::new(&wake_listener_name(wake_id)).map_err(|e| ipc_err("listener name")(&e))?;
-    let listener = wake.listener_builder().name(&port_name).create().map_err(|e| ipc_err("wake-up listener")(&e))?;
-    let notifier = requests.notifier_builder().create().map_err(|e| ipc_err("request notifier")(&e))?;
-    Ok((listener, notifier, wake_id))
+/// `input` if it holds `count` rows of `op`, else the error that says why not.
+fn input_of(op: Op, count: usize, input: &[f64]) -> Result<&[f64], CallError> {
+    if input.len() == op.input_len(count) {
+        Ok(input)
+    } else {
+        Err(CallError::BadInput { len: input.len(), count, cols: op.input_cols() })
+    }
+}
+
+/// The workspace analysis through a server: every batch goes to the service in chunks.
+impl tlpm_core::workspace::Evaluator for Client {
+    type Error = CallError;
+
+    fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+
+    fn eval(&mut self, kernel: Kernel, poses: &[f64], n: usize, out: &mut [f64]) -> Result<(), CallError> {
+        self.run(kernel, n, &poses[..kernel.input_cols() * n], &mut out[..kernel.output_len(n)])
+    }
 }
 
 /// A nonzero wake id that no other live client is likely to hold (64 bits from the process
@@ -403,25 +376,8 @@ fn open_events(node: &Node<ipc::Service>, name: &str) -> Result<(Listener, Notif
 fn fresh_wake_id() -> u64 {
     static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
-    let mut z = nanos
+    let seed = nanos
         ^ ((std::process::id() as u64) << 32)
         ^ COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed).wrapping_mul(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    (z ^ (z >> 31)).max(1)
-}
-
-/// Removes the resources of dead iceoryx2 nodes (killed servers and clients); returns how many
-/// were removed. The server calls it at start and every second, clients when they wait.
-pub fn cleanup_dead_nodes() -> usize {
-    let mut removed = 0;
-    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
-        if let NodeState::<ipc::Service>::Dead(view) = state
-            && view.try_remove_stale_resources().is_ok()
-        {
-            removed += 1;
-        }
-        CallbackProgression::Continue
-    });
-    removed
+    tlpm_core::sample::SplitMix(seed).next_u64().max(1)
 }

@@ -31,58 +31,107 @@ impl std::error::Error for CsvError {}
 /// columns are ignored) into structure-of-arrays columns: `out[k][row]`.
 /// Fields must parse as f64 (`nan`, `inf` are accepted and flagged later by the kernels).
 pub fn read_columns(input: impl Read, names: &[&str]) -> Result<Vec<Vec<f64>>, CsvError> {
-    let mut rdr = csv::ReaderBuilder::new().has_headers(true).trim(csv::Trim::All).from_reader(input);
-    let headers = rdr
-        .headers()
-        .map_err(|e| CsvError { line: 1, column: 0, message: format!("cannot read the header: {e}") })?
-        .clone();
-    let mut index = Vec::with_capacity(names.len());
-    for name in names {
-        match headers.iter().position(|h| h.eq_ignore_ascii_case(name)) {
-            Some(i) => index.push(i),
-            None => {
+    let mut r = ColumnReader::new(input, names)?;
+    let mut soa = Vec::new();
+    let n = r.read_chunk(usize::MAX, &mut soa)?;
+    Ok((0..names.len()).map(|k| soa[k * n..(k + 1) * n].to_vec()).collect())
+}
+
+/// Reads the named columns of a CSV chunk by chunk, so that a batch command's memory stays
+/// flat in the input size.
+pub struct ColumnReader<R: Read> {
+    rdr: csv::Reader<R>,
+    index: Vec<usize>,
+    width: usize,
+    names: Vec<String>,
+    record: csv::StringRecord,
+    /// The chunk row by row, before it is laid out as columns.
+    rows_buf: Vec<f64>,
+    /// Rows read so far.
+    pub rows: usize,
+}
+
+impl<R: Read> ColumnReader<R> {
+    /// Reads the header line; every column of `names` must be in it.
+    pub fn new(input: R, names: &[&str]) -> Result<Self, CsvError> {
+        let mut rdr = csv::ReaderBuilder::new().has_headers(true).trim(csv::Trim::All).from_reader(input);
+        let headers = rdr
+            .headers()
+            .map_err(|e| CsvError { line: 1, column: 0, message: format!("cannot read the header: {e}") })?
+            .clone();
+        let mut index = Vec::with_capacity(names.len());
+        for name in names {
+            match headers.iter().position(|h| h.eq_ignore_ascii_case(name)) {
+                Some(i) => index.push(i),
+                None => {
+                    return Err(CsvError {
+                        line: 1,
+                        column: 0,
+                        message: format!(
+                            "the header lacks column `{name}` (expected {}; found {})",
+                            names.join(","),
+                            headers.iter().collect::<Vec<_>>().join(",")
+                        ),
+                    });
+                }
+            }
+        }
+        Ok(ColumnReader {
+            rdr,
+            index,
+            width: headers.len(),
+            names: names.iter().map(|n| n.to_string()).collect(),
+            record: csv::StringRecord::new(),
+            rows_buf: Vec::new(),
+            rows: 0,
+        })
+    }
+
+    /// Reads up to `max_rows` rows into `soa` (cleared first) as structure-of-arrays columns
+    /// (`soa[k * n + row]`) and returns `n`, the rows read (0 at the end of the input).
+    pub fn read_chunk(&mut self, max_rows: usize, soa: &mut Vec<f64>) -> Result<usize, CsvError> {
+        let k = self.index.len();
+        let rows = &mut self.rows_buf;
+        rows.clear();
+        let mut n = 0;
+        while n < max_rows {
+            match self.rdr.read_record(&mut self.record) {
+                Ok(false) => break,
+                Ok(true) => {}
+                Err(e) => {
+                    let line = e.position().map(|p| p.line()).unwrap_or(0);
+                    return Err(CsvError { line, column: 0, message: e.to_string() });
+                }
+            }
+            let line = self.record.position().map(|p| p.line()).unwrap_or(0);
+            if self.record.len() != self.width {
                 return Err(CsvError {
-                    line: 1,
+                    line,
                     column: 0,
-                    message: format!(
-                        "the header lacks column `{name}` (expected {}; found {})",
-                        names.join(","),
-                        headers.iter().collect::<Vec<_>>().join(",")
-                    ),
+                    message: format!("{} fields, the header has {}", self.record.len(), self.width),
                 });
             }
+            for (c, &i) in self.index.iter().enumerate() {
+                let field = &self.record[i];
+                let v = parse_f64(field).ok_or_else(|| CsvError {
+                    line,
+                    column: i + 1,
+                    message: format!("`{field}` is not a number (column `{}`)", self.names[c]),
+                })?;
+                rows.push(v);
+            }
+            n += 1;
         }
-    }
-    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
-    let mut record = csv::StringRecord::new();
-    loop {
-        match rdr.read_record(&mut record) {
-            Ok(false) => break,
-            Ok(true) => {}
-            Err(e) => {
-                let line = e.position().map(|p| p.line()).unwrap_or(0);
-                return Err(CsvError { line, column: 0, message: e.to_string() });
+        self.rows += n;
+        soa.clear();
+        soa.resize(k * n, 0.0);
+        for (r, row) in rows.chunks_exact(k.max(1)).enumerate() {
+            for (c, v) in row.iter().enumerate() {
+                soa[c * n + r] = *v;
             }
         }
-        let line = record.position().map(|p| p.line()).unwrap_or(0);
-        if record.len() != headers.len() {
-            return Err(CsvError {
-                line,
-                column: 0,
-                message: format!("{} fields, the header has {}", record.len(), headers.len()),
-            });
-        }
-        for (k, &i) in index.iter().enumerate() {
-            let field = &record[i];
-            let v = parse_f64(field).ok_or_else(|| CsvError {
-                line,
-                column: i + 1,
-                message: format!("`{field}` is not a number (column `{}`)", names[k]),
-            })?;
-            cols[k].push(v);
-        }
+        Ok(n)
     }
-    Ok(cols)
 }
 
 fn parse_f64(s: &str) -> Option<f64> {

@@ -2,8 +2,8 @@
 //! share). The numbers come from [`tlpm_core::workspace`] through an [`Evaluator`]: the batch
 //! kernels in process, or requests to a `tlpm-server`; `tlpm draw` lives in [`crate::cli`].
 
-use crate::cli::CliError;
 use crate::csvio::CsvOut;
+use crate::error::CliError;
 use crate::plot;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};

@@ -2,14 +2,57 @@
 //! run: a raw iceoryx2 request-response echo of the same bytes, a Unix-socket echo of the same
 //! bytes, and the in-process batch kernel.
 
-use crate::cli::CliError;
-use crate::protocol::Op;
-use crate::service::Client;
+use crate::stats::Percentiles;
 use faer::{MatMut, MatRef};
 use iceoryx2::prelude::*;
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
-use tlpm_core::testdata::{pose_columns, sample_poses};
+use tlpm_client::{CallError, Client, Op};
+use tlpm_core::sample::{pose_columns, sample_poses};
+
+/// Why a benchmark run stopped.
+#[derive(Debug)]
+pub enum BenchError {
+    /// A call to the server failed.
+    Call(CallError),
+    /// A baseline (the raw iceoryx2 or Unix-socket echo) could not run.
+    Baseline {
+        /// Which baseline.
+        case: &'static str,
+        /// What failed.
+        detail: String,
+    },
+}
+
+impl std::fmt::Display for BenchError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BenchError::Call(e) => e.fmt(f),
+            BenchError::Baseline { case, detail } => write!(f, "{case} baseline: {detail}"),
+        }
+    }
+}
+
+impl std::error::Error for BenchError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            BenchError::Call(e) => Some(e),
+            BenchError::Baseline { .. } => None,
+        }
+    }
+}
+
+impl From<CallError> for BenchError {
+    fn from(e: CallError) -> Self {
+        BenchError::Call(e)
+    }
+}
+
+impl From<BenchError> for crate::error::CliError {
+    fn from(e: BenchError) -> Self {
+        crate::error::CliError::Service(e.to_string())
+    }
+}
 
 /// One measured case.
 #[derive(Clone, Debug)]
@@ -35,17 +78,15 @@ pub struct Case {
 
 impl Case {
     fn from_times(name: &'static str, batch: usize, mut t: Vec<u64>) -> Case {
-        t.sort_unstable();
-        let q = |p: f64| t[((t.len() as f64 * p) as usize).min(t.len() - 1)];
-        let p50 = q(0.5);
+        let p = Percentiles::of(&mut t);
         Case {
             name,
             batch,
-            p50_ns: p50,
-            p99_ns: q(0.99),
-            p999_ns: q(0.999),
-            max_ns: t[t.len() - 1],
-            poses_per_s: batch as f64 / (p50.max(1) as f64 * 1e-9),
+            p50_ns: p.p50,
+            p99_ns: p.p99,
+            p999_ns: p.p999,
+            max_ns: p.max,
+            poses_per_s: batch as f64 / (p.p50.max(1) as f64 * 1e-9),
         }
     }
 
@@ -82,8 +123,8 @@ fn time_loop(n: usize, mut f: impl FnMut()) -> Vec<u64> {
 }
 
 /// A raw iceoryx2 request-response echo: `[u8]` in, the response's byte count out.
-fn raw_iceoryx2_case(batch: usize, iters: usize) -> Result<Case, CliError> {
-    let err = |e: String| CliError::Service(format!("raw iceoryx2 baseline: {e}"));
+fn raw_iceoryx2_case(batch: usize, iters: usize) -> Result<Case, BenchError> {
+    let err = |detail: String| BenchError::Baseline { case: "raw iceoryx2", detail };
     let name = format!("tlpm-bench-raw-{}-{batch}", std::process::id());
     let (in_bytes, out_bytes) = (batch * 7 * 8, batch * 7 * 8);
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
@@ -155,8 +196,9 @@ fn raw_iceoryx2_case(batch: usize, iters: usize) -> Result<Case, CliError> {
 }
 
 /// A Unix-socket echo of the same bytes (request bytes in, response bytes back).
-fn unix_socket_case(batch: usize, iters: usize) -> Result<Case, CliError> {
-    let (mut a, mut b) = std::os::unix::net::UnixStream::pair().map_err(|e| CliError::Service(e.to_string()))?;
+fn unix_socket_case(batch: usize, iters: usize) -> Result<Case, BenchError> {
+    let (mut a, mut b) = std::os::unix::net::UnixStream::pair()
+        .map_err(|e| BenchError::Baseline { case: "unix socket", detail: e.to_string() })?;
     let (in_bytes, out_bytes) = (batch * 7 * 8, batch * 7 * 8);
     let echo = std::thread::spawn(move || {
         let mut buf = vec![0u8; in_bytes];
@@ -179,7 +221,7 @@ fn unix_socket_case(batch: usize, iters: usize) -> Result<Case, CliError> {
 }
 
 /// Runs the benchmark against `client` for the given batch sizes.
-pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec<Case>, CliError> {
+pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec<Case>, BenchError> {
     let mut cases = Vec::new();
     let g = client.geometry().clone();
     for &batch in sizes {
@@ -192,7 +234,7 @@ pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec
             }
         });
         if let Some(e) = failed {
-            return Err(CliError::Service(e.to_string()));
+            return Err(e.into());
         }
         cases.push(Case::from_times("server-ik", batch, t));
         let mut sink = 0.0;
@@ -204,7 +246,7 @@ pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec
         });
         std::hint::black_box(sink);
         if let Some(e) = failed.take() {
-            return Err(CliError::Service(e.to_string()));
+            return Err(e.into());
         }
         cases.push(Case::from_times("server-ik-in-place", batch, t));
         if batch == 1 {
@@ -221,7 +263,7 @@ pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec
                 t.push(t0.elapsed().as_nanos() as u64);
             }
             if let Some(e) = failed.take() {
-                return Err(CliError::Service(e.to_string()));
+                return Err(e.into());
             }
             cases.push(Case::from_times("server-ik-after-idle", batch, t));
         }

@@ -6,11 +6,12 @@
 //! the in-process core bit for bit. A request that errors is *lost*; a response that differs
 //! is *mismatched*.
 
-use crate::cli::CliError;
-use crate::protocol::{Op, Scratch, compute};
-use crate::service::Client;
+use crate::error::CliError;
+use crate::stats::Percentiles;
 use std::time::{Duration, Instant};
-use tlpm_core::testdata::{SplitMix, pose_columns, sample_poses};
+use tlpm_client::{Client, Op};
+use tlpm_core::ops::Scratch;
+use tlpm_core::sample::{SplitMix, pose_columns, sample_poses};
 
 /// What one soak run saw.
 #[derive(Clone, Debug, Default)]
@@ -35,7 +36,7 @@ pub fn soak_client(
     seed: u64,
     sample: u64,
 ) -> Result<SoakReport, CliError> {
-    let mut c = Client::connect(service).map_err(|e| CliError::Service(e.to_string()))?;
+    let mut c = Client::connect(service)?;
     c.timeout = Duration::from_secs(5);
     let g = c.geometry().clone();
     let mut rng = SplitMix(seed);
@@ -70,7 +71,7 @@ pub fn soak_client(
                 let mut same = got.len() == op.output_len(n);
                 if check {
                     let mut want = vec![0.0; op.output_len(n)];
-                    compute(&g, op, n, &input, &mut want, &mut scratch);
+                    op.kernel().expect("a kernel op").run_split(&g, n, &input, &mut want, &mut scratch);
                     same &=
                         got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()));
                     rep.checked += 1;
@@ -115,8 +116,7 @@ pub fn run(
         total.times_ns.extend(r.times_ns);
     }
     let secs = t0.elapsed().as_secs_f64();
-    total.times_ns.sort_unstable();
-    let p = |q: f64| q_at(&total.times_ns, q);
+    let p = Percentiles::of(&mut total.times_ns);
     if json {
         println!(
             "{{\"clients\":{clients},\"seconds\":{secs:.3},\"requests\":{},\"lost\":{},\"mismatched\":{},\"checked\":{},\"requests_per_s\":{:.1},\"p50_ns\":{},\"p99_ns\":{},\"p999_ns\":{},\"max_ns\":{}}}",
@@ -125,10 +125,10 @@ pub fn run(
             total.mismatched,
             total.checked,
             total.requests as f64 / secs,
-            p(0.5),
-            p(0.99),
-            p(0.999),
-            total.times_ns.last().copied().unwrap_or(0)
+            p.p50,
+            p.p99,
+            p.p999,
+            p.max
         );
     } else {
         println!(
@@ -140,22 +140,14 @@ pub fn run(
             total.lost,
             total.mismatched,
             total.checked,
-            p(0.5),
-            p(0.99),
-            p(0.999),
-            total.times_ns.last().copied().unwrap_or(0)
+            p.p50,
+            p.p99,
+            p.p999,
+            p.max
         );
     }
     if total.lost > 0 || total.mismatched > 0 {
         return Err(CliError::Service(format!("{} lost, {} mismatched", total.lost, total.mismatched)));
     }
     Ok(())
-}
-
-/// The `q` quantile of sorted times (0 when there are none).
-fn q_at(sorted: &[u64], q: f64) -> u64 {
-    if sorted.is_empty() {
-        return 0;
-    }
-    sorted[((sorted.len() as f64 * q) as usize).min(sorted.len() - 1)]
 }

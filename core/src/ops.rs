@@ -1,0 +1,355 @@
+//! The operations of the service, named once: each [`Kernel`] states its input and output
+//! columns and runs the batch kernel over flat structure-of-arrays buffers in the response
+//! layout that the server writes into shared memory, the client library hands back, the
+//! workspace analysis reads and the command line prints (`docs/protocol.md` lists the same
+//! columns).
+//!
+//! The layout of `n` rows is column after column (`n` values each), the status of each row
+//! last as an `f64` holding the [`Status`](crate::Status) bits:
+//!
+//! | kernel | input columns | output |
+//! |---|---|---|
+//! | [`Kernel::Ik`] | pose (7) | `l1..3, phi1..3`, status (7) |
+//! | [`Kernel::FkAll`] | inputs (6) | 16 slots per row × (pose, slot status) (8), then the row status |
+//! | [`Kernel::FkTrack`] | inputs (6), hint pose (7) | pose, status (8) |
+//! | [`Kernel::Jacobian`] | pose (7) | `J` row-major, `det_jdir, det_d, det_b, cond_jdir, cond_orient`, status (42) |
+//! | [`Kernel::Check`] | pose (7) | `θ1 ×3, θ2 ×3, Dz ×3, Ds ×3, Dzs ×3, angle_ok, distance_ok`, status (18) |
+//!
+//! Adding an operation starts here: a variant, its columns in [`Kernel::input_blocks`] and
+//! [`Kernel::output_blocks`], and its kernel call in [`Kernel::run`] (see `docs/adding-an-op.md`).
+//!
+//! ```
+//! use tlpm_core::ops::{Kernel, Scratch};
+//! use tlpm_core::Geometry;
+//! let g = Geometry::default();
+//! let home = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+//! let mut out = vec![0.0; Kernel::Ik.output_len(1)];
+//! Kernel::Ik.run(&g, 1, &home, &mut out, &mut Scratch::default());
+//! assert!(out[..6].iter().all(|v| v.abs() < 1e-9)); // the home inputs
+//! assert_eq!(out[6], 0.0); // status ok
+//! ```
+
+use crate::batch::{self, CHECK_COLS, FK_SLOTS, IK_COLS, INPUT_COLS, JACOBIAN_COLS, POSE_COLS};
+use crate::fk::TrackParams;
+use crate::geometry::Geometry;
+use faer::{MatMut, MatRef};
+
+/// A block of SoA columns: `rows` rows per request row, `cols` columns.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Block {
+    /// Rows per request row (16 for the slots of all-solution FK, else 1).
+    pub rows: usize,
+    /// Columns.
+    pub cols: usize,
+}
+
+/// One batch operation of the model in the service layout.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Kernel {
+    /// Inverse kinematics (model.md §4).
+    Ik,
+    /// Every assembly mode (§5).
+    FkAll,
+    /// Tracking forward kinematics from a hint pose (§5).
+    FkTrack,
+    /// Jacobians, determinants, condition numbers (§6).
+    Jacobian,
+    /// Joint angles and link distances (§7).
+    Check,
+}
+
+impl Kernel {
+    /// Every kernel.
+    pub const ALL: [Kernel; 5] = [Kernel::Ik, Kernel::FkAll, Kernel::FkTrack, Kernel::Jacobian, Kernel::Check];
+
+    /// A short name (`ik`, `fk_all`, `fk_track`, `jacobian`, `check`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Ik => "ik",
+            Kernel::FkAll => "fk_all",
+            Kernel::FkTrack => "fk_track",
+            Kernel::Jacobian => "jacobian",
+            Kernel::Check => "check",
+        }
+    }
+
+    /// The input blocks, in order.
+    pub fn input_blocks(self) -> &'static [Block] {
+        match self {
+            Kernel::Ik | Kernel::Jacobian | Kernel::Check => &[Block { rows: 1, cols: POSE_COLS }],
+            Kernel::FkAll => &[Block { rows: 1, cols: INPUT_COLS }],
+            Kernel::FkTrack => &[Block { rows: 1, cols: INPUT_COLS + POSE_COLS }],
+        }
+    }
+
+    /// The output blocks, in order (the statuses included).
+    pub fn output_blocks(self) -> &'static [Block] {
+        match self {
+            Kernel::Ik => &[Block { rows: 1, cols: IK_COLS + 1 }],
+            Kernel::FkAll => &[Block { rows: FK_SLOTS, cols: POSE_COLS + 1 }, Block { rows: 1, cols: 1 }],
+            Kernel::FkTrack => &[Block { rows: 1, cols: POSE_COLS + 1 }],
+            Kernel::Jacobian => &[Block { rows: 1, cols: JACOBIAN_COLS + 1 }],
+            Kernel::Check => &[Block { rows: 1, cols: CHECK_COLS + 1 }],
+        }
+    }
+
+    /// Input values per row.
+    pub fn input_cols(self) -> usize {
+        values_per_row(self.input_blocks())
+    }
+
+    /// Output values per row.
+    pub fn output_per_row(self) -> usize {
+        values_per_row(self.output_blocks())
+    }
+
+    /// Output length for `n` rows.
+    pub fn output_len(self, n: usize) -> usize {
+        self.output_per_row() * n
+    }
+
+    /// Rows below which [`Kernel::run_split`] keeps a batch on one thread: about 150 µs of
+    /// kernel work per half. A hand-off to a sleeping thread costs tens of µs on a VM, and a
+    /// waiting client may hold the other core: measured on the 2-core VM, splitting 4096 IK
+    /// rows (≈90 µs) made the service time worse (105 → 157 µs), splitting 65 536 rows made it
+    /// better (2.3 → 1.7 ms).
+    pub fn min_split_rows(self) -> usize {
+        match self {
+            Kernel::Ik => 6144,
+            Kernel::FkTrack => 2048,
+            Kernel::Jacobian | Kernel::Check => 1024,
+            Kernel::FkAll => 16,
+        }
+    }
+
+    /// A rough service time per row on one core (ns), for a caller deciding how long to poll.
+    pub fn ns_per_row(self) -> u64 {
+        match self {
+            Kernel::Ik => 30,
+            Kernel::FkTrack => 100,
+            Kernel::Check => 120,
+            Kernel::Jacobian => 150,
+            Kernel::FkAll => 10_000,
+        }
+    }
+
+    /// Runs `n` rows of `input` (`n × input_cols()` SoA values) into `out`
+    /// (`output_len(n)` values) on this thread.
+    ///
+    /// # Panics
+    /// If `input` or `out` has another length.
+    pub fn run(self, g: &Geometry, n: usize, input: &[f64], out: &mut [f64], scratch: &mut Scratch) {
+        self.run_rows(g, n, input, out, scratch, usize::MAX);
+    }
+
+    /// [`Kernel::run`], with batches above [`Kernel::min_split_rows`] halved by rows with
+    /// `rayon::join` on the current rayon pool (when it has more than one thread). Each row is
+    /// computed by the same kernel code whichever half it falls in, so the result equals
+    /// [`Kernel::run`] bit for bit.
+    pub fn run_split(self, g: &Geometry, n: usize, input: &[f64], out: &mut [f64], scratch: &mut Scratch) {
+        let split = if rayon::current_num_threads() > 1 { self.min_split_rows() } else { usize::MAX };
+        self.run_rows(g, n, input, out, scratch, split);
+    }
+
+    fn run_rows(self, g: &Geometry, n: usize, input: &[f64], out: &mut [f64], scratch: &mut Scratch, split: usize) {
+        assert_eq!(input.len(), n * self.input_cols(), "{} input length", self.name());
+        assert_eq!(out.len(), self.output_len(n), "{} output length", self.name());
+        scratch.status.resize(n, 0);
+        let st = &mut scratch.status[..];
+        let shapes = "shapes follow from the kernel's blocks";
+        match self {
+            Kernel::Ik | Kernel::Jacobian | Kernel::Check => {
+                let k = self.output_per_row() - 1;
+                let (cols, status) = out.split_at_mut(k * n);
+                let pm = MatRef::from_column_major_slice(input, n, POSE_COLS);
+                let om = MatMut::from_column_major_slice_mut(cols, n, k);
+                split_rows(pm, None, om, 1, st, None, split, &|x, _, o, _, s| {
+                    match self {
+                        Kernel::Ik => batch::ik(g, x, o, s),
+                        Kernel::Jacobian => batch::jacobian(g, x, o, s),
+                        _ => batch::check(g, x, o, s),
+                    }
+                    .expect(shapes);
+                });
+                statuses_to_f64(st, status);
+            }
+            Kernel::FkTrack => {
+                let (cols, status) = out.split_at_mut(POSE_COLS * n);
+                let (inp, hints) = input.split_at(INPUT_COLS * n);
+                let xm = MatRef::from_column_major_slice(inp, n, INPUT_COLS);
+                let hm = MatRef::from_column_major_slice(hints, n, POSE_COLS);
+                let om = MatMut::from_column_major_slice_mut(cols, n, POSE_COLS);
+                split_rows(xm, Some(hm), om, 1, st, None, split, &|x, h, o, _, s| {
+                    let h = h.expect("tracking FK has hints");
+                    batch::fk_track(g, x, h, &TrackParams::default(), o, s).expect(shapes);
+                });
+                statuses_to_f64(st, status);
+            }
+            Kernel::FkAll => {
+                let slots = FK_SLOTS * n;
+                scratch.slot_status.resize(slots, 0);
+                let (poses, rest) = out.split_at_mut(POSE_COLS * slots);
+                let (slot_out, status) = rest.split_at_mut(slots);
+                let xm = MatRef::from_column_major_slice(input, n, INPUT_COLS);
+                let om = MatMut::from_column_major_slice_mut(poses, slots, POSE_COLS);
+                let slot_st = Some(&mut scratch.slot_status[..]);
+                split_rows(xm, None, om, FK_SLOTS, st, slot_st, split, &|x, _, o, ss, s| {
+                    batch::fk_all(g, x, o, ss.expect("slot statuses"), s).expect(shapes);
+                });
+                statuses_to_f64(&scratch.slot_status, slot_out);
+                statuses_to_f64(st, status);
+            }
+        }
+    }
+}
+
+fn values_per_row(blocks: &[Block]) -> usize {
+    blocks.iter().map(|b| b.rows * b.cols).sum()
+}
+
+/// Status buffers reused across calls (no allocation per call once warmed up).
+#[derive(Clone, Debug, Default)]
+pub struct Scratch {
+    status: Vec<u32>,
+    slot_status: Vec<u32>,
+}
+
+/// Writes status words as the `f64` values of the response layout.
+pub fn statuses_to_f64(st: &[u32], out: &mut [f64]) {
+    for (o, s) in out.iter_mut().zip(st) {
+        *o = *s as f64;
+    }
+}
+
+/// Rows `r0..r1` of the SoA `blocks` of an `n`-row buffer `full`, appended to `out` as a
+/// compact `(r1 - r0)`-row buffer of the same layout.
+pub fn gather_rows(full: &[f64], n: usize, r0: usize, r1: usize, blocks: &[Block], out: &mut Vec<f64>) {
+    let mut base = 0;
+    for b in blocks {
+        for c in 0..b.cols {
+            let col = base + c * b.rows * n;
+            out.extend_from_slice(&full[col + b.rows * r0..col + b.rows * r1]);
+        }
+        base += b.cols * b.rows * n;
+    }
+}
+
+/// The inverse of [`gather_rows`]: writes a compact `(r1 - r0)`-row `chunk` into rows
+/// `r0..r1` of the `n`-row buffer `full`.
+pub fn scatter_rows(chunk: &[f64], full: &mut [f64], n: usize, r0: usize, r1: usize, blocks: &[Block]) {
+    let m = r1 - r0;
+    let (mut base, mut cbase) = (0, 0);
+    for b in blocks {
+        for c in 0..b.cols {
+            let col = base + c * b.rows * n;
+            full[col + b.rows * r0..col + b.rows * r1]
+                .copy_from_slice(&chunk[cbase + c * b.rows * m..cbase + (c + 1) * b.rows * m]);
+        }
+        base += b.cols * b.rows * n;
+        cbase += b.cols * b.rows * m;
+    }
+}
+
+/// The kernel call on one row range: input rows, hint rows, output rows (`per_row` output rows
+/// per input row), per-output-row statuses, per-input-row statuses.
+type RangeKernel<'k> =
+    dyn Fn(MatRef<'_, f64>, Option<MatRef<'_, f64>>, MatMut<'_, f64>, Option<&mut [u32]>, &mut [u32]) + Sync + 'k;
+
+/// Halves the row range until it is below `min_rows`, running the halves with `rayon::join`.
+#[allow(clippy::too_many_arguments)]
+fn split_rows(
+    x: MatRef<'_, f64>,
+    h: Option<MatRef<'_, f64>>,
+    out: MatMut<'_, f64>,
+    per_row: usize,
+    st: &mut [u32],
+    out_st: Option<&mut [u32]>,
+    min_rows: usize,
+    kernel: &RangeKernel<'_>,
+) {
+    let n = st.len();
+    if n / 2 < min_rows {
+        kernel(x, h, out, out_st, st);
+        return;
+    }
+    // A multiple of 8 rows: every SIMD width's lanes stay full in the first half.
+    let mid = (n / 2 + 7) & !7;
+    let (x1, x2) = (x.subrows(0, mid), x.subrows(mid, n - mid));
+    let (h1, h2) = (h.map(|h| h.subrows(0, mid)), h.map(|h| h.subrows(mid, n - mid)));
+    let (o1, o2) = out.split_at_row_mut(mid * per_row);
+    let (s1, s2) = st.split_at_mut(mid);
+    let (os1, os2) = match out_st {
+        Some(os) => {
+            let (a, b) = os.split_at_mut(mid * per_row);
+            (Some(a), Some(b))
+        }
+        None => (None, None),
+    };
+    rayon::join(
+        || split_rows(x1, h1, o1, per_row, s1, os1, min_rows, kernel),
+        || split_rows(x2, h2, o2, per_row, s2, os2, min_rows, kernel),
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sample::{pose_columns, sample_poses};
+
+    /// The column counts agree with the batch kernels' constants.
+    #[test]
+    fn kernels_state_their_columns() {
+        let per_row: Vec<(usize, usize)> = Kernel::ALL.iter().map(|k| (k.input_cols(), k.output_per_row())).collect();
+        assert_eq!(per_row, [(7, 7), (6, 129), (13, 8), (7, 42), (7, 18)]);
+    }
+
+    /// Gathering rows and scattering them back restores the buffer, for the two-block layout.
+    #[test]
+    fn gather_then_scatter_is_the_identity() {
+        let k = Kernel::FkAll;
+        let n = 5;
+        let full: Vec<f64> = (0..k.output_len(n)).map(|i| i as f64).collect();
+        let mut back = vec![f64::NAN; full.len()];
+        for (r0, r1) in [(0, 2), (2, 5)] {
+            let mut chunk = Vec::new();
+            gather_rows(&full, n, r0, r1, k.output_blocks(), &mut chunk);
+            assert_eq!(chunk.len(), k.output_len(r1 - r0));
+            scatter_rows(&chunk, &mut back, n, r0, r1, k.output_blocks());
+        }
+        assert_eq!(back, full);
+    }
+
+    /// A batch split over two threads gives the same bits as on one thread, for every kernel
+    /// (sizes above each kernel's split threshold, odd so that the halves are uneven).
+    #[test]
+    fn split_batches_equal_the_single_thread_result() {
+        let g = Geometry::default();
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        for (k, n) in [
+            (Kernel::Ik, 13_001),
+            (Kernel::Jacobian, 2_051),
+            (Kernel::Check, 2_051),
+            (Kernel::FkTrack, 4_099),
+            (Kernel::FkAll, 37),
+        ] {
+            assert!(n / 2 >= k.min_split_rows(), "{k:?} would not split");
+            let poses = pose_columns(&sample_poses(n, 5, 120.0, 0.3));
+            let mut ik = vec![0.0; Kernel::Ik.output_len(n)];
+            Kernel::Ik.run(&g, n, &poses, &mut ik, &mut Scratch::default());
+            let input: Vec<f64> = match k {
+                Kernel::Ik | Kernel::Jacobian | Kernel::Check => poses.clone(),
+                Kernel::FkAll => ik[..6 * n].to_vec(),
+                Kernel::FkTrack => ik[..6 * n].iter().chain(&poses).copied().collect(),
+            };
+            let run = |pool: &rayon::ThreadPool| {
+                let mut out = vec![0.0; k.output_len(n)];
+                pool.install(|| k.run_split(&g, n, &input, &mut out, &mut Scratch::default()));
+                out
+            };
+            let (a, b) = (run(&one), run(&two));
+            assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "{k:?}: split result differs");
+            assert!(a[a.len() - n..].contains(&0.0), "{k:?}: some rows are valid");
+        }
+    }
+}

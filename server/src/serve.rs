@@ -1,0 +1,274 @@
+//! The service loop: one geometry on `tlpm/<name>`, spin then block, dead-node cleanup,
+//! refusal of a second server, SIGINT/SIGTERM.
+
+use crate::events::{Events, Wake};
+use crate::request::{plan, respond};
+use crate::stats::Stats;
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use std::time::{Duration, Instant};
+use tlpm_core::Geometry;
+use tlpm_core::ops::Scratch;
+use tlpm_wire::names::{check_service_name, server_node_name, service_name};
+use tlpm_wire::nodes::{cleanup_dead_nodes, quiet_ipc_log};
+use tlpm_wire::{IpcError, NameError, RequestHeader, ResponseHeader};
+
+/// Service limits and behaviour.
+#[derive(Clone, Debug)]
+pub struct ServerParams {
+    /// Service name (`tlpm/<name>` on iceoryx2).
+    pub service: String,
+    /// Most clients at once.
+    pub max_clients: usize,
+    /// Requests a client may have in flight.
+    pub max_in_flight: usize,
+    /// How long to keep polling after a request before blocking on the WaitSet.
+    pub spin: Duration,
+    /// Longest block on the WaitSet: also the longest an idle server takes to notice a request
+    /// from a client that does not notify `tlpm/<name>/requests` (the tlpm clients do).
+    pub max_block: Duration,
+    /// Period of the stats line (0: none).
+    pub stats_every: Duration,
+    /// Kernel threads, the serving thread included: a large batch is split over them.
+    pub threads: usize,
+}
+
+impl Default for ServerParams {
+    fn default() -> Self {
+        ServerParams {
+            service: "tlpm".into(),
+            max_clients: 32,
+            max_in_flight: 4,
+            spin: Duration::from_micros(200),
+            max_block: Duration::from_millis(50),
+            stats_every: Duration::from_secs(10),
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        }
+    }
+}
+
+/// Why the server could not start or stopped with an error.
+#[derive(Clone, Debug)]
+pub enum ServerError {
+    /// The service name is not valid.
+    BadName(NameError),
+    /// Another server already serves this service.
+    AlreadyServed {
+        /// The service name.
+        service: String,
+    },
+    /// The kernel thread pool could not be built.
+    Threads(String),
+    /// iceoryx2 failed.
+    Ipc(IpcError),
+}
+
+impl std::fmt::Display for ServerError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ServerError::BadName(e) => write!(f, "invalid service name: {e}"),
+            ServerError::AlreadyServed { service } => {
+                write!(f, "service `{service}` already has a live server; refusing to start a second one")
+            }
+            ServerError::Threads(m) => write!(f, "kernel thread pool: {m}"),
+            ServerError::Ipc(e) => e.fmt(f),
+        }
+    }
+}
+
+impl std::error::Error for ServerError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            ServerError::BadName(e) => Some(e),
+            ServerError::Ipc(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+impl From<IpcError> for ServerError {
+    fn from(e: IpcError) -> Self {
+        ServerError::Ipc(e)
+    }
+}
+
+pub(crate) fn ipc<E: std::error::Error + Send + Sync + 'static>(what: &'static str) -> impl FnOnce(E) -> ServerError {
+    move |e| ServerError::Ipc(IpcError::new(what, e))
+}
+
+/// How often the server removes the resources of dead nodes.
+pub const CLEANUP_EVERY: Duration = Duration::from_secs(1);
+
+/// Serves `g` until SIGINT/SIGTERM. Calls `on_ready` once the service is up.
+///
+/// The calling thread serves, as thread 0 of a rayon pool of [`ServerParams::threads`]: a
+/// large batch is split over the pool's threads (see `Kernel::run_split`), small requests never leave
+/// the serving thread.
+pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce() + Send) -> Result<(), ServerError> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(params.threads.max(1))
+        .use_current_thread()
+        .thread_name(|i| format!("tlpm-kernel-{i}"))
+        .build()
+        .map_err(|e| ServerError::Threads(e.to_string()))?;
+    // The current thread is the pool's thread 0, so `install` runs `serve` right here.
+    pool.install(|| serve(g, params, on_ready))
+}
+
+fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result<(), ServerError> {
+    quiet_ipc_log(LogLevel::Error);
+    let cleaned = cleanup_dead_nodes();
+    if cleaned > 0 {
+        tracing::info!(cleaned, "removed stale resources of dead nodes");
+    }
+    check_service_name(&params.service).map_err(ServerError::BadName)?;
+    let node_name = NodeName::new(&server_node_name(&params.service)).map_err(ipc("node name"))?;
+    let node = NodeBuilder::new()
+        .name(&node_name)
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<ipc::Service>()
+        .map_err(ipc("create node"))?;
+    let sname = ServiceName::new(&service_name(&params.service)).map_err(ipc("service name"))?;
+    let service = node
+        .service_builder(&sname)
+        .request_response::<[f64], [f64]>()
+        .request_user_header::<RequestHeader>()
+        .response_user_header::<ResponseHeader>()
+        .max_clients(params.max_clients)
+        .max_servers(2)
+        .max_nodes(params.max_clients + 4)
+        .max_active_requests_per_client(params.max_in_flight)
+        .max_loaned_requests(params.max_in_flight)
+        .enable_safe_overflow_for_requests(false)
+        .enable_safe_overflow_for_responses(false)
+        .open_or_create()
+        .map_err(ipc("open or create service"))?;
+    if service.dynamic_config().number_of_servers() > 0 {
+        return Err(ServerError::AlreadyServed { service: params.service.clone() });
+    }
+    // A response that cannot be delivered (a client that never reads) is dropped instead of
+    // stalling the server; each request has its own one-response buffer, so a client that does
+    // read never loses one.
+    let server = service
+        .server_builder()
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .initial_max_slice_len(4096 * 42)
+        .allocation_strategy(AllocationStrategy::PowerOfTwo)
+        .create()
+        .map_err(ipc("create server port"))?;
+    let events = Events::open(&node, params)?;
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<ipc::Service>()
+        .map_err(ipc("create waitset"))?;
+    let _guard = waitset.attach_notification(&events.listener).map_err(ipc("attach listener"))?;
+    let mut wake = Wake::default();
+    let fp = g.fingerprint();
+    // iceoryx2 installs its SIGINT/SIGTERM handler lazily, on the first termination check:
+    // make that check now, so that a signal right after the ready line is handled, not fatal.
+    if node.wait(Duration::ZERO).is_err() {
+        return Ok(());
+    }
+    on_ready();
+    let mut scratch = Scratch::default();
+    let mut stats = Stats::new();
+    let mut last_busy = Instant::now();
+    let mut last_cleanup = Instant::now();
+    let mut spins = 0u32;
+    // Set on SIGINT/SIGTERM: the loop serves what is queued once more, then ends.
+    let mut stop = false;
+    loop {
+        let mut served = false;
+        loop {
+            let req = match server.receive() {
+                Ok(Some(r)) => r,
+                Ok(None) => break,
+                Err(e) => {
+                    tracing::warn!("receive failed: {e:?}");
+                    break;
+                }
+            };
+            served = true;
+            let t0 = Instant::now();
+            let h = *req.user_header();
+            let payload: &[f64] = req.payload();
+            let (verdict, out_len) = plan(&h, payload.len(), fp);
+            let count = if verdict.is_ok() { h.count as usize } else { 0 };
+            let response = match req.loan_slice(out_len) {
+                Ok(r) => Some(r),
+                Err(e) => {
+                    tracing::warn!("cannot loan a response of {out_len} values: {e:?}");
+                    req.loan_slice(0).ok()
+                }
+            };
+            let Some(mut response) = response else { continue };
+            let header = respond(g, fp, &h, verdict, payload, response.payload_mut(), &mut scratch);
+            *response.user_header_mut() = header;
+            match response.send() {
+                Ok(_) => {
+                    if h.wake_id != 0 {
+                        wake.notify(&events.notifier, h.wake_id);
+                    }
+                }
+                Err(e) => tracing::warn!("send failed: {e:?}"),
+            }
+            stats.record(count, t0.elapsed());
+        }
+        if served {
+            last_busy = Instant::now();
+        }
+        if stop {
+            break;
+        }
+        if params.stats_every > Duration::ZERO && stats.since.elapsed() >= params.stats_every {
+            stats.report();
+        }
+        // Dead clients' ports (a client killed mid-request) are removed periodically, which
+        // frees their slots.
+        if last_cleanup.elapsed() >= CLEANUP_EVERY {
+            last_cleanup = Instant::now();
+            wake.forget_all();
+            let n = cleanup_dead_nodes();
+            if n > 0 {
+                tracing::info!(removed = n, "removed resources of dead nodes");
+            }
+        }
+        let quiet = last_busy.elapsed();
+        if quiet < params.spin {
+            // Right after traffic: keep polling (a blocked wake-up costs tens of µs). Clients'
+            // notifications pile up unread meanwhile, which keeps their `notify` cheap. After
+            // the first 20 µs, poll with `yield_now`: when the scheduler has put a client on
+            // this core (it wakes the server on the client's core), the client runs at once
+            // instead of waiting for the end of the spin (measured: a call after 3 ms of quiet
+            // took ≈ the whole 1 ms spin with pure spinning).
+            if quiet < Duration::from_micros(20) {
+                std::hint::spin_loop();
+            } else {
+                std::thread::yield_now();
+            }
+            spins = spins.wrapping_add(1);
+            // `Node::wait` is a syscall: look for a termination request only now and then.
+            stop = spins.is_multiple_of(1024) && node.wait(Duration::ZERO).is_err();
+            continue;
+        }
+        // Idle: consume the notifications, look once more (a request sent before its
+        // notification was consumed), then block until a client notifies, the next periodic
+        // duty, or `max_block`.
+        let _ = events.listener.try_wait(|_| {});
+        if !server.has_requests().unwrap_or(true) {
+            let next_duty = CLEANUP_EVERY.saturating_sub(last_cleanup.elapsed());
+            let timeout = params.max_block.min(next_duty).max(Duration::from_micros(100));
+            match waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout) {
+                Ok(WaitSetRunResult::TerminationRequest) => stop = true,
+                Ok(WaitSetRunResult::Interrupt) => stop = node.wait(Duration::ZERO).is_err(),
+                Ok(_) => {}
+                Err(e) => {
+                    tracing::warn!("waitset: {e:?}");
+                    stop = node.wait(params.max_block).is_err();
+                }
+            }
+        }
+    }
+    tracing::info!("termination requested: stopping");
+    Ok(())
+}

@@ -1,0 +1,39 @@
+//! Flags that several commands share.
+
+use clap::Args;
+use std::path::PathBuf;
+
+/// Where the kinematics run.
+#[derive(Args, Debug, Clone)]
+pub struct ConnArgs {
+    /// Compute in this process (no server).
+    #[arg(long, conflicts_with = "service")]
+    pub local: bool,
+    /// Use the `tlpm-server` on this iceoryx2 service.
+    #[arg(long, value_name = "NAME")]
+    pub service: Option<String>,
+    /// Geometry file (TOML, docs/cli.md); with `--service` it must match the server's.
+    #[arg(long, value_name = "FILE")]
+    pub geometry: Option<PathBuf>,
+}
+
+impl ConnArgs {
+    /// Opens the backend these flags name.
+    pub fn backend(&self) -> Result<crate::backend::Backend, crate::error::CliError> {
+        crate::backend::Backend::open(self.local, self.service.as_deref(), self.geometry.as_deref())
+    }
+}
+
+/// The flags of the CSV batch commands.
+#[derive(Args, Debug, Clone)]
+pub struct BatchArgs {
+    /// Where the kinematics run.
+    #[command(flatten)]
+    pub conn: ConnArgs,
+    /// Input CSV (default: standard input).
+    #[arg(long, value_name = "FILE")]
+    pub input: Option<PathBuf>,
+    /// Output CSV (default: standard output).
+    #[arg(long, value_name = "FILE")]
+    pub output: Option<PathBuf>,
+}

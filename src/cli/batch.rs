@@ -1,0 +1,242 @@
+//! The CSV batch commands `ik`, `fk`, `jacobian`, `check` (docs/cli.md). Each streams: it
+//! reads a chunk of rows, runs it (in process or through the server) and writes its rows
+//! before it reads the next, so memory stays flat whatever the input size.
+
+use super::args::BatchArgs;
+use crate::backend::Backend;
+use crate::csvio::{ColumnReader, CsvOut};
+use crate::error::CliError;
+use faer::{MatMut, MatRef};
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use tlpm_core::ops::{Kernel, statuses_to_f64};
+use tlpm_core::{Status, batch};
+
+/// Rows per chunk (one server request each); all-solution FK answers 16 slots a row, so its
+/// chunks are smaller.
+fn chunk_rows(kernel: Kernel) -> usize {
+    match kernel {
+        Kernel::FkAll => 4096,
+        _ => tlpm_wire::MAX_BATCH,
+    }
+}
+
+/// Column names of a pose.
+pub const POSE_HEADER: [&str; 7] = ["x", "y", "z", "qw", "qx", "qy", "qz"];
+/// Column names of the six inputs.
+pub const INPUT_HEADER: [&str; 6] = ["l1", "l2", "l3", "phi1", "phi2", "phi3"];
+const FK_HEADER: [&str; 10] = ["row", "branch", "x", "y", "z", "qw", "qx", "qy", "qz", "status"];
+const CHECK_HEADER: [&str; 18] = [
+    "theta1_1",
+    "theta1_2",
+    "theta1_3",
+    "theta2_1",
+    "theta2_2",
+    "theta2_3",
+    "dz_12",
+    "dz_23",
+    "dz_31",
+    "ds_12",
+    "ds_23",
+    "ds_31",
+    "dzs_12",
+    "dzs_23",
+    "dzs_31",
+    "angle_ok",
+    "distance_ok",
+    "status",
+];
+
+fn open_input(path: &Option<PathBuf>) -> Result<Box<dyn Read>, CliError> {
+    match path {
+        None => Ok(Box::new(std::io::stdin().lock())),
+        Some(p) => open_file(p),
+    }
+}
+
+fn open_file(p: &Path) -> Result<Box<dyn Read>, CliError> {
+    let f = std::fs::File::open(p).map_err(|e| CliError::Input(format!("cannot open {}: {e}", p.display())))?;
+    Ok(Box::new(f))
+}
+
+fn open_output(path: &Option<PathBuf>) -> Result<Box<dyn Write>, CliError> {
+    match path {
+        None => Ok(Box::new(std::io::stdout().lock())),
+        Some(p) => {
+            let f =
+                std::fs::File::create(p).map_err(|e| CliError::Input(format!("cannot create {}: {e}", p.display())))?;
+            Ok(Box::new(f))
+        }
+    }
+}
+
+fn status_at(out: &[f64], k: usize) -> String {
+    Status(out[k] as u32).to_string()
+}
+
+/// Reads `header` columns from the input chunk by chunk, runs `kernel` on each and hands
+/// `(first row, rows, input, output)` to `write`.
+fn stream(
+    b: &mut Backend,
+    io: &BatchArgs,
+    header: &[&str],
+    kernel: Kernel,
+    mut write: impl FnMut(usize, usize, &[f64], &[f64]) -> Result<(), CliError>,
+) -> Result<(), CliError> {
+    let mut r = ColumnReader::new(open_input(&io.input)?, header)?;
+    let (mut input, mut out) = (Vec::new(), Vec::new());
+    loop {
+        let r0 = r.rows;
+        let n = r.read_chunk(chunk_rows(kernel), &mut input)?;
+        if n == 0 {
+            return Ok(());
+        }
+        out.resize(kernel.output_len(n), 0.0);
+        b.run_into(kernel, n, &input, &mut out)?;
+        write(r0, n, &input, &out)?;
+    }
+}
+
+/// `tlpm ik [--modes=…]`.
+pub fn ik(b: &mut Backend, io: &BatchArgs, modes: Option<[i8; 3]>) -> Result<(), CliError> {
+    let mut w = CsvOut::new(open_output(&io.output)?, &["l1", "l2", "l3", "phi1", "phi2", "phi3", "status"])?;
+    let mut rows = |n: usize, out: &[f64]| -> Result<(), CliError> {
+        for r in 0..n {
+            let row: [f64; 6] = std::array::from_fn(|k| out[k * n + r]);
+            w.row(&row, &[&status_at(out, 6 * n + r)])?;
+        }
+        Ok(())
+    };
+    match modes {
+        None => stream(b, io, &POSE_HEADER, Kernel::Ik, |_, n, _, out| rows(n, out))?,
+        Some(m) => {
+            let Backend::Local(g, _) = b else {
+                return Err(CliError::Input(
+                    "--modes needs --local (the service answers with its configured modes)".into(),
+                ));
+            };
+            let mut r = ColumnReader::new(open_input(&io.input)?, &POSE_HEADER)?;
+            let (mut data, mut out, mut st) = (Vec::new(), Vec::new(), Vec::new());
+            loop {
+                let n = r.read_chunk(chunk_rows(Kernel::Ik), &mut data)?;
+                if n == 0 {
+                    break;
+                }
+                out.resize(Kernel::Ik.output_len(n), 0.0);
+                st.resize(n, 0u32);
+                let (cols_out, status) = out.split_at_mut(6 * n);
+                batch::ik_with_modes(
+                    g,
+                    MatRef::from_column_major_slice(&data, n, 7),
+                    MatMut::from_column_major_slice_mut(cols_out, n, 6),
+                    &mut st,
+                    m,
+                )
+                .map_err(|e| CliError::Input(e.to_string()))?;
+                statuses_to_f64(&st, status);
+                rows(n, &out)?;
+            }
+        }
+    }
+    Ok(w.finish()?)
+}
+
+/// `tlpm fk [--all]`: every assembly mode, one row each.
+pub fn fk_all(b: &mut Backend, io: &BatchArgs) -> Result<(), CliError> {
+    let mut w = CsvOut::new(open_output(&io.output)?, &FK_HEADER)?;
+    stream(b, io, &INPUT_HEADER, Kernel::FkAll, |r0, n, _, out| {
+        let slots = batch::FK_SLOTS * n;
+        for r in 0..n {
+            let row = (r0 + r).to_string();
+            let mut any = false;
+            for s in 0..batch::FK_SLOTS {
+                let k = batch::FK_SLOTS * r + s;
+                let st = Status(out[7 * slots + k] as u32);
+                if st.contains(Status::NO_ASSEMBLY) {
+                    continue;
+                }
+                any = true;
+                let pose: [f64; 7] = std::array::from_fn(|c| out[c * slots + k]);
+                let branch = if s < 8 { "up" } else { "down" };
+                w.row_prefixed(&[&row, branch], &pose, &[&st.to_string()])?;
+            }
+            if !any {
+                w.row_prefixed(&[&row, "none"], &[f64::NAN; 7], &[&status_at(out, 8 * slots + r)])?;
+            }
+        }
+        Ok(())
+    })?;
+    Ok(w.finish()?)
+}
+
+/// `tlpm fk --hint FILE`: tracking FK from one hint pose per input row.
+pub fn fk_track(b: &mut Backend, io: &BatchArgs, hint: &Path) -> Result<(), CliError> {
+    let hint_err = |e: crate::csvio::CsvError| CliError::Input(format!("hint file {}: {e}", hint.display()));
+    let mut inputs = ColumnReader::new(open_input(&io.input)?, &INPUT_HEADER)?;
+    let mut hints = ColumnReader::new(open_file(hint)?, &POSE_HEADER).map_err(hint_err)?;
+    let h = b.geometry().params().h;
+    let mut w = CsvOut::new(open_output(&io.output)?, &FK_HEADER)?;
+    let (mut data, mut hdata, mut out) = (Vec::new(), Vec::new(), Vec::new());
+    let chunk = chunk_rows(Kernel::FkTrack);
+    loop {
+        let r0 = inputs.rows;
+        let n = inputs.read_chunk(chunk, &mut data)?;
+        let hn = hints.read_chunk(chunk, &mut hdata).map_err(hint_err)?;
+        if n != hn {
+            // Count the rest of both to name the totals.
+            let mut scratch = Vec::new();
+            while inputs.read_chunk(chunk, &mut scratch)? > 0 {}
+            while hints.read_chunk(chunk, &mut scratch).map_err(hint_err)? > 0 {}
+            return Err(CliError::Input(format!(
+                "the hint file has {} poses for {} input rows",
+                hints.rows, inputs.rows
+            )));
+        }
+        if n == 0 {
+            break;
+        }
+        data.extend_from_slice(&hdata);
+        out.resize(Kernel::FkTrack.output_len(n), 0.0);
+        b.run_into(Kernel::FkTrack, n, &data, &mut out)?;
+        for r in 0..n {
+            let pose: [f64; 7] = std::array::from_fn(|c| out[c * n + r]);
+            let branch = if hdata[2 * n + r] >= -h { "up" } else { "down" };
+            w.row_prefixed(&[&(r0 + r).to_string(), branch], &pose, &[&status_at(&out, 7 * n + r)])?;
+        }
+    }
+    Ok(w.finish()?)
+}
+
+/// `tlpm jacobian`.
+pub fn jacobian(b: &mut Backend, io: &BatchArgs) -> Result<(), CliError> {
+    let k = batch::JACOBIAN_COLS;
+    let mut header: Vec<String> = (1..=6).flat_map(|r| (1..=6).map(move |c| format!("j{r}{c}"))).collect();
+    header.extend(["det_jdir", "det_d", "det_b", "cond_jdir", "cond_orient", "status"].map(String::from));
+    let header: Vec<&str> = header.iter().map(String::as_str).collect();
+    let mut w = CsvOut::new(open_output(&io.output)?, &header)?;
+    let mut row = vec![0.0; k];
+    stream(b, io, &POSE_HEADER, Kernel::Jacobian, |_, n, _, out| {
+        for r in 0..n {
+            for (c, v) in row.iter_mut().enumerate() {
+                *v = out[c * n + r];
+            }
+            w.row(&row, &[&status_at(out, k * n + r)])?;
+        }
+        Ok(())
+    })?;
+    Ok(w.finish()?)
+}
+
+/// `tlpm check`.
+pub fn check(b: &mut Backend, io: &BatchArgs) -> Result<(), CliError> {
+    let mut w = CsvOut::new(open_output(&io.output)?, &CHECK_HEADER)?;
+    stream(b, io, &POSE_HEADER, Kernel::Check, |_, n, _, out| {
+        for r in 0..n {
+            let row: [f64; 15] = std::array::from_fn(|c| out[c * n + r]);
+            let flag = |c: usize| if out[c * n + r] == 1.0 { "true" } else { "false" };
+            w.row(&row, &[flag(15), flag(16), &status_at(out, 17 * n + r)])?;
+        }
+        Ok(())
+    })?;
+    Ok(w.finish()?)
+}

@@ -1,0 +1,361 @@
+//! The `tlpm` command line (cli-contract.md): batch commands over CSV, a demo and info.
+//!
+//! Exit codes: 0 done (even with flagged rows), 1 the input (CSV, geometry, arguments) could
+//! not be read or parsed, 2 no server / server gone / service mismatch.
+
+pub mod analysis;
+mod args;
+pub mod batch;
+pub mod bench;
+pub mod demo;
+mod draw;
+pub mod soak;
+pub mod verify;
+
+use crate::backend::{DEFAULT_SERVICE, load_geometry};
+use crate::child::ChildServer;
+use crate::error::CliError;
+use args::{BatchArgs, ConnArgs};
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use tlpm_client::Client;
+use tlpm_wire::MAX_BATCH;
+
+/// `tlpm`: kinematics of the TLPM parallel robot, in process (`--local`) or through a
+/// `tlpm-server`. (`tlpm serve …` runs a server: see `tlpm serve --help`.)
+#[derive(Parser, Debug)]
+#[command(name = "tlpm", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Inverse kinematics: CSV x,y,z,qw,qx,qy,qz → l1,l2,l3,phi1,phi2,phi3,status.
+    Ik {
+        #[command(flatten)]
+        io: BatchArgs,
+        /// Working modes σ_i (IK branches), e.g. `--modes=1,-1,1`; default: the geometry's.
+        #[arg(long, value_delimiter = ',', num_args = 3, allow_negative_numbers = true)]
+        modes: Option<Vec<i8>>,
+    },
+    /// Forward kinematics: CSV l1,l2,l3,phi1,phi2,phi3 → row,branch,x,y,z,qw,qx,qy,qz,status.
+    Fk {
+        #[command(flatten)]
+        io: BatchArgs,
+        /// Write every real assembly mode (the default).
+        #[arg(long, conflicts_with = "hint")]
+        all: bool,
+        /// Track from hint poses instead (CSV x,y,z,qw,qx,qy,qz, one per input row).
+        #[arg(long, value_name = "FILE")]
+        hint: Option<PathBuf>,
+    },
+    /// Jacobian J = A⁻¹B, determinants and condition numbers per pose.
+    Jacobian {
+        #[command(flatten)]
+        io: BatchArgs,
+    },
+    /// Joint-angle and link-distance interference per pose.
+    Check {
+        #[command(flatten)]
+        io: BatchArgs,
+    },
+    /// IK, FK and Jacobians for a few poses (the paper's Table 1 among them) and a short latency
+    /// run. Without `--local` or `--service` it starts a private `tlpm-server`, uses it and
+    /// stops it.
+    Demo {
+        #[command(flatten)]
+        conn: ConnArgs,
+    },
+    /// IK round trips through a server (p50/p99/p99.9/max, poses/s) next to a raw iceoryx2
+    /// echo, a Unix-socket echo of the same bytes and the in-process kernel. Without
+    /// `--service` it starts a private `tlpm-server` for the run.
+    Bench {
+        /// The service to measure (default: a private server).
+        #[arg(long)]
+        service: Option<String>,
+        /// Batch sizes.
+        #[arg(long, value_delimiter = ',', default_value = "1,64,4096,65536")]
+        sizes: Vec<usize>,
+        /// Scale the iteration counts (e.g. 0.1 for a quick run).
+        #[arg(long, default_value_t = 1.0)]
+        scale: f64,
+        /// Print a JSON list of `{name, batch, p50_ns, p99_ns, p999_ns, max_ns, poses_per_s}`.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Load run against a server: every response checked against the in-process core.
+    Soak {
+        /// The service to load.
+        #[arg(long, default_value = DEFAULT_SERVICE)]
+        service: String,
+        /// Client threads, each with its own connection.
+        #[arg(long, default_value_t = 1)]
+        clients: usize,
+        /// Requests per client (ignored with --seconds).
+        #[arg(long, default_value_t = 10_000)]
+        requests: u64,
+        /// Run for this long instead of a request count.
+        #[arg(long)]
+        seconds: Option<f64>,
+        /// Seed of the random requests.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Compare every N-th response with the in-process core (every response is checked by
+        /// sequence id, op, count and length).
+        #[arg(long, default_value_t = 1)]
+        sample: u64,
+        /// Print the figures as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Reachable and usable workspace on a grid: volumes, bounds, what each criterion removes,
+    /// the GCI; `--json`, a PNG (3-D view and z-slices), a CSV of the cells.
+    Workspace {
+        #[command(flatten)]
+        conn: ConnArgs,
+        #[command(flatten)]
+        sample: analysis::SampleArgs,
+        /// Print `{reachable_volume_m3, usable_volume_m3, gci, bounds_mm, …}` as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Draw a 3-D view and z-slices to this PNG.
+        #[arg(long, value_name = "FILE.png")]
+        out: Option<PathBuf>,
+        /// Write the reachable cells (x,y,z,usable,kappa_jdir,kappa_orient,fails) to this CSV.
+        #[arg(long, value_name = "FILE")]
+        csv: Option<PathBuf>,
+        /// z-slices in the picture.
+        #[arg(long, default_value_t = 6)]
+        slices: usize,
+        /// Picture size.
+        #[arg(long, default_value = "1800x1000", value_parser = analysis::parse_size)]
+        size: (u32, u32),
+    },
+    /// A plane slice at one orientation coloured by an index (κ of J_dir, κ of the orientation
+    /// block, dexterity, interference margins), with the singular curves; prints the GCI.
+    Map {
+        #[command(flatten)]
+        conn: ConnArgs,
+        #[command(flatten)]
+        orient: analysis::OrientationArgs,
+        /// The plane: x=VALUE, y=VALUE or z=VALUE (mm).
+        #[arg(long, default_value = "y=0", value_parser = analysis::parse_plane)]
+        plane: tlpm_core::workspace::Plane,
+        /// Cells per in-plane axis.
+        #[arg(long, default_value_t = 200)]
+        resolution: usize,
+        /// kappa-jdir, kappa-orient, dexterity, margin-theta1, margin-theta2, margin-distance,
+        /// margin-dz, margin-ds, margin-dzs.
+        #[arg(long, default_value = "dexterity", value_parser = analysis::parse_index)]
+        index: tlpm_core::workspace::MapIndex,
+        /// Grid per axis of the 3-D sample behind the workspace GCI.
+        #[arg(long, default_value_t = 50)]
+        gci_resolution: usize,
+        /// Print the figures as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Draw the map to this PNG.
+        #[arg(long, value_name = "FILE.png")]
+        out: Option<PathBuf>,
+        /// Write every cell's indices to this CSV.
+        #[arg(long, value_name = "FILE")]
+        csv: Option<PathBuf>,
+        /// Picture size.
+        #[arg(long, default_value = "1100x900", value_parser = analysis::parse_size)]
+        size: (u32, u32),
+    },
+    /// Renders a configuration (base, limbs, R1/R2 axes, links, platform) from two viewpoints;
+    /// with `--fk`, every assembly mode of the inputs side by side.
+    Draw {
+        #[command(flatten)]
+        conn: ConnArgs,
+        /// The pose x,y,z,qw,qx,qy,qz (default: home).
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true, conflicts_with = "fk")]
+        pose: Option<Vec<f64>>,
+        /// Inputs l1,l2,l3,phi1,phi2,phi3 (mm, rad): draw every assembly mode.
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+        fk: Option<Vec<f64>>,
+        /// The PNG to write.
+        #[arg(long, value_name = "FILE.png", default_value = "tlpm-draw.png")]
+        out: PathBuf,
+        /// Picture size.
+        #[arg(long, default_value = "1600x800", value_parser = analysis::parse_size)]
+        size: (u32, u32),
+    },
+    /// Design study: varies geometry keys over ranges and writes reachable and usable volume and
+    /// GCI per design as CSV (in process: a server serves one fixed geometry).
+    Sweep {
+        /// The base design (geometry TOML; default: the defaults).
+        #[arg(long, value_name = "FILE")]
+        geometry: Option<PathBuf>,
+        /// Computes in this process (the only way a sweep runs; accepted for symmetry).
+        #[arg(long)]
+        local: bool,
+        /// Not supported: a server serves one geometry, a sweep needs many.
+        #[arg(long, value_name = "NAME", hide = true)]
+        service: Option<String>,
+        /// KEY=START:STOP:COUNT or KEY=V1,V2,… over a scalar geometry key (repeatable).
+        #[arg(long, value_name = "KEY=RANGE", value_parser = analysis::parse_vary)]
+        vary: Vec<analysis::Vary>,
+        #[command(flatten)]
+        sample: analysis::SampleArgs,
+        /// The CSV to write (default: standard output).
+        #[arg(long, value_name = "FILE")]
+        output: Option<PathBuf>,
+        /// Refuse sweeps of more designs than this.
+        #[arg(long, default_value_t = 10_000)]
+        max_designs: usize,
+    },
+    /// Checks ik, fk, jacobian and check against a directory of reference vectors (such as
+    /// `tests/vectors/default`), in process or through a server whose geometry is the
+    /// vectors'. Exit 1 when an op does not match.
+    Verify {
+        /// The vector directory (`ik.json`, `fk.json`, `jacobian.json`, `interference.json`).
+        dir: PathBuf,
+        #[command(flatten)]
+        conn: ConnArgs,
+        /// Only these ops (ik, fk, jacobian, check).
+        #[arg(long, value_delimiter = ',')]
+        ops: Vec<String>,
+        /// Print the vectors' geometry as a geometry file and stop.
+        #[arg(long)]
+        print_geometry: bool,
+    },
+    /// Prints the geometry (as TOML), its fingerprint and the kernels' instruction set.
+    Info {
+        #[command(flatten)]
+        conn: ConnArgs,
+    },
+}
+
+/// Runs the command line with `args` (including the program name); returns the exit code.
+pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32 {
+    let cli = match Cli::try_parse_from(args) {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 1 } else { 0 };
+            let _ = e.print();
+            return code;
+        }
+    };
+    match run(cli) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("tlpm: {e}");
+            e.exit_code()
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Ik { io, modes } => {
+            let mut b = io.conn.backend()?;
+            let modes = match modes {
+                None => None,
+                Some(m) => {
+                    let m: [i8; 3] = m.try_into().map_err(|_| CliError::Input("--modes takes three values".into()))?;
+                    if m.iter().any(|&x| x != 1 && x != -1) {
+                        return Err(CliError::Input(format!("--modes: each mode must be 1 or -1, found {m:?}")));
+                    }
+                    Some(m)
+                }
+            };
+            batch::ik(&mut b, &io, modes)
+        }
+        Command::Fk { io, hint, .. } => {
+            let mut b = io.conn.backend()?;
+            match hint {
+                Some(h) => batch::fk_track(&mut b, &io, &h),
+                None => batch::fk_all(&mut b, &io),
+            }
+        }
+        Command::Jacobian { io } => batch::jacobian(&mut io.conn.backend()?, &io),
+        Command::Check { io } => batch::check(&mut io.conn.backend()?, &io),
+        Command::Demo { conn } => {
+            if conn.local {
+                return demo::run(conn.backend()?.geometry());
+            }
+            // Without --service: a private server as a child process, stopped afterwards.
+            let child = match conn.service {
+                Some(_) => None,
+                None => Some(ChildServer::start()?),
+            };
+            let name = child.as_ref().map_or_else(|| conn.service.clone().unwrap_or_default(), |c| c.service.clone());
+            let mut client = Client::connect(&name)?;
+            let text = demo::report_service(&mut client)?;
+            drop(client);
+            drop(child);
+            crate::text::print(&text)
+        }
+        Command::Bench { service, sizes, scale, json } => {
+            let child = match service {
+                Some(_) => None,
+                None => Some(ChildServer::start()?),
+            };
+            let name = child.as_ref().map_or_else(|| service.clone().unwrap_or_default(), |c| c.service.clone());
+            let mut client = Client::connect(&name)?;
+            if let Some(&big) = sizes.iter().find(|&&n| n == 0 || n > MAX_BATCH) {
+                return Err(CliError::Input(format!("--sizes: {big} is outside 1..={MAX_BATCH}")));
+            }
+            let cases = bench::run_cases(&mut client, &sizes, scale)?;
+            drop(client);
+            drop(child);
+            bench::print(&cases, json);
+            Ok(())
+        }
+        Command::Soak { service, clients, requests, seconds, seed, sample, json } => {
+            if sample == 0 {
+                return Err(CliError::Input("--sample must be at least 1".into()));
+            }
+            soak::run(&service, clients.max(1), requests, seconds, seed, sample, json)
+        }
+        Command::Workspace { conn, sample, json, out, csv, slices, size } => {
+            let mut b = conn.backend()?;
+            let via = b.describe();
+            analysis::cmd_workspace(&mut b, &sample, json, out.as_deref(), csv.as_deref(), slices, size, &via)
+        }
+        Command::Map { conn, orient, plane, resolution, index, gci_resolution, json, out, csv, size } => {
+            let mut b = conn.backend()?;
+            analysis::cmd_map(
+                &mut b,
+                &orient,
+                plane,
+                resolution,
+                index,
+                gci_resolution,
+                json,
+                out.as_deref(),
+                csv.as_deref(),
+                size,
+            )
+        }
+        Command::Draw { conn, pose, fk, out, size } => draw::draw(&mut conn.backend()?, pose, fk, &out, size),
+        Command::Sweep { geometry, local: _, service, vary, sample, output, max_designs } => {
+            if let Some(name) = service {
+                return Err(CliError::Input(format!(
+                    "sweep does not run through a server (`--service {name}`): a tlpm-server serves one fixed \
+                     geometry and a sweep evaluates many; it runs in process on every core. Drop --service and \
+                     give the base design with --geometry"
+                )));
+            }
+            analysis::cmd_sweep(&load_geometry(geometry.as_deref())?, &vary, &sample, output.as_ref(), max_designs)
+        }
+        Command::Verify { dir, conn, ops, print_geometry } => {
+            if let Some(bad) = ops.iter().find(|o| !verify::OPS.iter().any(|(name, _)| name == o)) {
+                return Err(CliError::Input(format!("--ops: `{bad}` is not one of ik, fk, jacobian, check")));
+            }
+            verify::run(&dir, &conn, &ops, print_geometry)
+        }
+        Command::Info { conn } => {
+            let b = conn.backend()?;
+            let g = b.geometry();
+            println!("# tlpm geometry, fingerprint {:016x}", g.fingerprint());
+            println!("# kernels: {}", tlpm_core::batch::instruction_set());
+            print!("{}", g.to_toml());
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,121 @@
+//! The user headers of requests and responses.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Protocol version; a request of another version gets
+/// [`ErrorCode::BadVersion`](crate::ErrorCode::BadVersion).
+pub const PROTOCOL_VERSION: u32 = 1;
+/// `"TLPM"` little-endian: the first field of every header.
+pub const MAGIC: u32 = u32::from_le_bytes(*b"TLPM");
+/// Largest batch a request may carry.
+pub const MAX_BATCH: usize = 65_536;
+
+/// The request's user header (40 bytes, `#[repr(C)]`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("TlpmRequestHeader")]
+pub struct RequestHeader {
+    /// [`MAGIC`].
+    pub magic: u32,
+    /// [`PROTOCOL_VERSION`].
+    pub version: u32,
+    /// An [`Op`](crate::Op) value.
+    pub op: u32,
+    /// Rows in the payload.
+    pub count: u32,
+    /// Chosen by the client, echoed in the response.
+    pub sequence: u64,
+    /// The geometry the client expects (0: any).
+    pub fingerprint: u64,
+    /// The requester's wake-up id: nonzero asks the server to notify the listener named
+    /// [`wake_listener_name`](crate::names::wake_listener_name)`(wake_id)` on the
+    /// [`wake_service_name`](crate::names::wake_service_name) event service once the response
+    /// is sent; 0 asks for no notification (the client polls).
+    pub wake_id: u64,
+}
+
+/// Bytes of a [`RequestHeader`].
+pub const REQUEST_HEADER_BYTES: usize = 40;
+
+impl RequestHeader {
+    /// A header of the current protocol for `count` rows of `op`.
+    pub fn new(op: crate::Op, count: u32) -> RequestHeader {
+        RequestHeader { magic: MAGIC, version: PROTOCOL_VERSION, op: op as u32, count, ..Default::default() }
+    }
+
+    /// The header's little-endian byte form (the `#[repr(C)]` layout on a little-endian
+    /// machine).
+    pub fn to_le_bytes(&self) -> [u8; REQUEST_HEADER_BYTES] {
+        let mut b = [0u8; REQUEST_HEADER_BYTES];
+        for (k, v) in [self.magic, self.version, self.op, self.count].into_iter().enumerate() {
+            b[4 * k..4 * k + 4].copy_from_slice(&v.to_le_bytes());
+        }
+        for (k, v) in [self.sequence, self.fingerprint, self.wake_id].into_iter().enumerate() {
+            b[16 + 8 * k..24 + 8 * k].copy_from_slice(&v.to_le_bytes());
+        }
+        b
+    }
+
+    /// Reads a header from the first [`REQUEST_HEADER_BYTES`] of `bytes` (`None` if shorter).
+    pub fn from_le_bytes(bytes: &[u8]) -> Option<RequestHeader> {
+        let bytes = bytes.get(..REQUEST_HEADER_BYTES)?;
+        let u32_at = |k: usize| u32::from_le_bytes([bytes[k], bytes[k + 1], bytes[k + 2], bytes[k + 3]]);
+        let u64_at = |k: usize| u64::from(u32_at(k)) | (u64::from(u32_at(k + 4)) << 32);
+        Some(RequestHeader {
+            magic: u32_at(0),
+            version: u32_at(4),
+            op: u32_at(8),
+            count: u32_at(12),
+            sequence: u64_at(16),
+            fingerprint: u64_at(24),
+            wake_id: u64_at(32),
+        })
+    }
+}
+
+/// The response's user header (40 bytes, `#[repr(C)]`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("TlpmResponseHeader")]
+pub struct ResponseHeader {
+    /// [`MAGIC`].
+    pub magic: u32,
+    /// [`PROTOCOL_VERSION`].
+    pub version: u32,
+    /// The request's op.
+    pub op: u32,
+    /// An [`ErrorCode`](crate::ErrorCode) value.
+    pub error: u32,
+    /// Rows answered.
+    pub count: u32,
+    /// Reserved.
+    pub reserved: u32,
+    /// The request's sequence id.
+    pub sequence: u64,
+    /// The server's geometry fingerprint.
+    pub fingerprint: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn headers_have_the_documented_layout() {
+        assert_eq!(std::mem::size_of::<RequestHeader>(), REQUEST_HEADER_BYTES);
+        assert_eq!(std::mem::size_of::<ResponseHeader>(), 40);
+        assert_eq!(MAGIC, 0x4d50_4c54);
+    }
+
+    #[test]
+    fn the_byte_form_round_trips() {
+        let h = RequestHeader {
+            sequence: 77,
+            wake_id: 5,
+            fingerprint: u64::MAX - 3,
+            ..RequestHeader::new(crate::Op::Jacobian, 1)
+        };
+        assert_eq!(RequestHeader::from_le_bytes(&h.to_le_bytes()), Some(h));
+        assert_eq!(RequestHeader::from_le_bytes(&[0; 39]), None);
+    }
+}
