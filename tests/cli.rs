@@ -1,9 +1,9 @@
 //! Process tests of the `tlpm` binary: the contract's CSV in and out, flagged bad rows,
-//! exit codes, and the reference vectors through `check-vectors`.
+//! exit codes, and the reference vectors through `tlpm verify`.
 
 use std::io::Write;
 use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 fn tlpm() -> Command {
     Command::new(env!("CARGO_BIN_EXE_tlpm"))
@@ -12,27 +12,32 @@ fn tlpm() -> Command {
 /// Runs `cmd` with `stdin`, killing it if it takes more than 60 s (a watchdog against hangs).
 fn run(mut cmd: Command, stdin: &str) -> Output {
     let mut child = cmd.stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
-    // The command may exit before reading its input (e.g. exit 2): ignore a broken pipe.
-    let _ = child.stdin.take().unwrap().write_all(stdin.as_bytes());
-    let start = Instant::now();
-    loop {
-        if child.try_wait().unwrap().is_some() {
-            return child.wait_with_output().unwrap();
-        }
-        if start.elapsed() > Duration::from_secs(60) {
-            child.kill().unwrap();
-            panic!("tlpm hung: {cmd:?}");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    // Fed from a thread: the batch commands stream, so they write while they read. The command
+    // may exit before reading its input (e.g. exit 2): a broken pipe is ignored.
+    let mut pipe = child.stdin.take().unwrap();
+    let input = stdin.to_string();
+    let feeder = std::thread::spawn(move || {
+        let _ = pipe.write_all(input.as_bytes());
+    });
+    let pid = child.id();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output().unwrap());
+    });
+    let out = rx.recv_timeout(Duration::from_secs(60)).unwrap_or_else(|_| {
+        let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+        panic!("tlpm hung: {cmd:?}");
+    });
+    let _ = feeder.join();
+    out
 }
 
 fn stdout(o: &Output) -> String {
     String::from_utf8(o.stdout.clone()).unwrap()
 }
 
-fn shared() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared")
+fn vectors_dir(set: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/vectors").join(set)
 }
 
 #[test]
@@ -164,16 +169,85 @@ fn jacobian_and_check_write_the_contract_columns() {
 #[test]
 fn check_vectors_pass_on_both_public_sets_through_the_cli() {
     for set in ["default", "alt"] {
-        let o = Command::new("python3")
-            .arg(shared().join("tools/check-vectors"))
-            .arg(shared().join("vectors").join(set))
-            .arg(env!("CARGO_BIN_EXE_tlpm"))
-            .output()
-            .unwrap();
+        let o = tlpm().arg("verify").arg(vectors_dir(set)).output().unwrap();
         let text = String::from_utf8_lossy(&o.stdout);
         assert!(o.status.success(), "{set}: {text}{}", String::from_utf8_lossy(&o.stderr));
         assert!(text.contains("4/4 ops match"), "{text}");
     }
+}
+
+/// The checker can fail: a vector set with one IK length, one FK solution, one Jacobian
+/// entry and one link distance altered is reported op by op, with exit 1.
+#[test]
+fn verify_reports_a_corrupted_vector_set() {
+    let dir = std::env::temp_dir().join(format!("tlpm-cli-corrupt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let read = |file: &str| std::fs::read_to_string(vectors_dir("default").join(file)).unwrap();
+    let replace = |text: String, from: &str, to: &str| {
+        assert!(text.contains(from), "no `{from}`");
+        text.replacen(from, to, 1)
+    };
+    // The first det_D, shifted by 0.5.
+    let jac = read("jacobian.json");
+    let k = jac.find("\"det_D\": ").unwrap() + "\"det_D\": ".len();
+    let end = k + jac[k..].find([',', '\n']).unwrap();
+    let det: f64 = jac[k..end].trim().parse().unwrap();
+    let jac = format!("{}{:?}{}", &jac[..k], det + 0.5, &jac[end..]);
+    for (file, text) in [
+        ("ik.json", replace(read("ik.json"), "63.436282496627086", "63.436283496627086")),
+        ("fk.json", replace(read("fk.json"), "-1180.0", "-1179.999")),
+        ("jacobian.json", jac),
+        ("interference.json", replace(read("interference.json"), "\"distance_ok\": true", "\"distance_ok\": false")),
+    ] {
+        std::fs::write(dir.join(file), text).unwrap();
+    }
+    let o = tlpm().arg("verify").arg(&dir).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    for op in ["ik", "fk", "jacobian", "check"] {
+        assert!(text.lines().any(|l| l.starts_with(&format!("{op}: 1 mismatches"))), "{op}: {text}");
+    }
+    assert!(text.contains("0/4 ops match"), "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The batch commands stream in chunks: an input larger than one chunk (and than one server
+/// request) gives one output row per input row, with rows numbered across chunks.
+#[test]
+fn batch_commands_answer_inputs_larger_than_a_chunk() {
+    let rows = 70_000;
+    let mut input = String::from("x,y,z,qw,qx,qy,qz\n");
+    for i in 0..rows {
+        input.push_str(&format!("{},{},10,1,0,0,0\n", i % 200, (i / 200) % 100));
+    }
+    let mut cmd = tlpm();
+    cmd.args(["ik", "--local"]);
+    let out = stdout(&run(cmd, &input));
+    assert_eq!(out.lines().count(), rows + 1);
+    let line = |k: usize| out.lines().nth(k + 1).unwrap().to_string();
+    // Rows on both sides of the chunk boundary (65 536) equal their single-row answers.
+    for k in [0, 65_535, 65_536, rows - 1] {
+        let one = format!("x,y,z,qw,qx,qy,qz\n{},{},10,1,0,0,0\n", k % 200, (k / 200) % 100);
+        let mut cmd = tlpm();
+        cmd.args(["ik", "--local"]);
+        assert_eq!(stdout(&run(cmd, &one)).lines().nth(1).unwrap(), line(k), "row {k}");
+    }
+    let mut fk_in = String::from("l1,l2,l3,phi1,phi2,phi3\n");
+    for i in 0..5000 {
+        fk_in.push_str(&format!("{},0,0,0,0,0\n", (i % 50) as f64));
+    }
+    let mut cmd = tlpm();
+    cmd.args(["fk", "--local"]);
+    let out = stdout(&run(cmd, &fk_in));
+    let last_row: usize = out.lines().last().unwrap().split(',').next().unwrap().parse().unwrap();
+    assert_eq!(last_row, 4999);
+    // Inputs repeat every 50 rows: row 4096 (second chunk) answers as row 3596 (first chunk).
+    let answer = |r: usize| -> Vec<String> {
+        let rows = out.lines().filter(|l| l.split(',').next() == Some(&r.to_string()));
+        rows.map(|l| l.split_once(',').unwrap().1.to_string()).collect()
+    };
+    assert_eq!(answer(4096).len(), 16);
+    assert_eq!(answer(4096), answer(3596), "rows across the chunk boundary");
 }
 
 #[test]

@@ -18,19 +18,7 @@ fn check_vectors_pass_through_the_service_on_both_geometries() {
         let service = unique(&format!("cv-{set}"));
         let geom = vector_geometry(set, &dir);
         let _server = Server::start(&service, Some(&geom));
-        let o = Command::new("python3")
-            .arg(shared().join("tools/check-vectors"))
-            .arg(shared().join("vectors").join(set))
-            .arg(env!("CARGO_BIN_EXE_tlpm"))
-            .args(["--service", &service])
-            .output()
-            .unwrap();
-        let text = String::from_utf8_lossy(&o.stdout);
-        assert!(
-            o.status.success() && text.contains("4/4 ops match"),
-            "{set}: {text}{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+        verify_vectors(set, &["--service", &service]);
     }
 }
 

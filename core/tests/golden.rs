@@ -1,4 +1,4 @@
-//! Golden tests: every case of `shared/vectors/{default,alt}` through the library.
+//! Golden tests: every case of `tests/vectors/{default,alt}` through the library.
 
 mod common;
 use common::*;

@@ -1,7 +1,6 @@
 """Fixtures: the real `tlpm-server` binary, one private service per test."""
 
-import importlib.machinery
-import importlib.util
+import json
 import os
 import pathlib
 import queue
@@ -13,18 +12,21 @@ import uuid
 import pytest
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
-SHARED = pathlib.Path(os.environ.get("TLPM_SHARED", REPO.parent / "shared"))
+VECTORS = REPO / "tests" / "vectors"
 BIN_DIR = pathlib.Path(os.environ.get("TLPM_BIN_DIR", REPO / "target" / "release"))
 
 
-def check_vectors_module():
-    """The reference checker of ../shared/tools (for its geometry-to-TOML conversion)."""
-    path = SHARED / "tools" / "check-vectors"
-    loader = importlib.machinery.SourceFileLoader("check_vectors", str(path))
-    spec = importlib.util.spec_from_loader("check_vectors", loader)
-    module = importlib.util.module_from_spec(spec)
-    loader.exec_module(module)
-    return module
+def geometry_toml(geometry, tmp_path):
+    """The geometry file of a vector file's `geometry` object, as `tlpm verify --print-geometry`
+    writes it (the converter the Rust tests use too)."""
+    d = tmp_path / "vector-geometry"
+    d.mkdir(exist_ok=True)
+    (d / "ik.json").write_text(json.dumps({"geometry": geometry, "cases": []}))
+    out = subprocess.run([str(BIN_DIR / "tlpm"), "verify", str(d), "--ops", "ik", "--print-geometry"],
+                         capture_output=True, text=True, timeout=60)
+    if out.returncode != 0:
+        pytest.fail(f"tlpm verify --print-geometry: {out.stderr}")
+    return out.stdout
 
 
 class Server:
@@ -38,7 +40,7 @@ class Server:
         cmd = [str(exe), "--service", self.service, "--stats-secs", "0", *extra]
         if geometry is not None:
             path = tmp_path / "geometry.toml"
-            path.write_text(check_vectors_module().geometry_toml(geometry))
+            path.write_text(geometry_toml(geometry, tmp_path))
             cmd += ["--geometry", str(path)]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         lines = queue.Queue()

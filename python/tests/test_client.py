@@ -14,13 +14,13 @@ import pytest
 import tlpm
 from tlpm._protocol import MAGIC, PROTOCOL_VERSION, RequestHeader, ResponseHeader, service_name
 
-from conftest import SHARED
+from conftest import VECTORS
 
 SETS = ["default", "alt"]
 
 
 def vectors(name, file):
-    return json.loads((SHARED / "vectors" / name / file).read_text())
+    return json.loads((VECTORS / name / file).read_text())
 
 
 def angdiff(a, b):

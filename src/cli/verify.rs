@@ -129,7 +129,8 @@ fn run_op(b: &mut Backend, dir: &Path, op: &str, header: &[&str], rows: &[Vec<f6
         _ => super::batch::check(b, &io)?,
     }
     let mut rdr = csv::Reader::from_path(&output).map_err(|e| CliError::Input(format!("{op} output: {e}")))?;
-    let names: Vec<String> = rdr.headers().map_err(|e| CliError::Input(e.to_string()))?.iter().map(String::from).collect();
+    let names: Vec<String> =
+        rdr.headers().map_err(|e| CliError::Input(e.to_string()))?.iter().map(String::from).collect();
     rdr.records()
         .map(|r| {
             let r = r.map_err(|e| CliError::Input(format!("{op} output: {e}")))?;

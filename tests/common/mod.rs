@@ -6,8 +6,9 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-pub fn shared() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared")
+/// `tests/vectors/<set>`: the public reference vectors kept in the repository.
+pub fn vectors_dir(set: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/vectors").join(set)
 }
 
 pub fn unique(name: &str) -> String {
@@ -84,35 +85,50 @@ pub fn tlpm(args: &[&str], stdin: &str) -> (Option<i32>, String, String) {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let _ = child.stdin.take().unwrap().write_all(stdin.as_bytes());
-    let start = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if start.elapsed() > Duration::from_secs(60) {
-            child.kill().unwrap();
-            panic!("tlpm {args:?} hung");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let o = child.wait_with_output().unwrap();
+    // Fed from a thread: the batch commands stream, so they write while they read.
+    let mut pipe = child.stdin.take().unwrap();
+    let input = stdin.to_string();
+    let feeder = std::thread::spawn(move || {
+        let _ = pipe.write_all(input.as_bytes());
+    });
+    let pid = child.id();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output().unwrap());
+    });
+    let o = rx.recv_timeout(Duration::from_secs(60)).unwrap_or_else(|_| {
+        let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+        panic!("tlpm {args:?} hung");
+    });
+    let _ = feeder.join();
     (o.status.code(), String::from_utf8_lossy(&o.stdout).into(), String::from_utf8_lossy(&o.stderr).into())
 }
 
-/// The geometry TOML that check-vectors writes for a vector set (same text, same bits).
+/// The geometry file of a vector set, as `tlpm verify DIR --print-geometry` writes it (the
+/// geometry `tlpm verify` checks against, bit for bit).
 pub fn vector_geometry(set: &str, dir: &std::path::Path) -> std::path::PathBuf {
-    let script = "import importlib.machinery, importlib.util, json, sys\n\
-        l = importlib.machinery.SourceFileLoader('cv', sys.argv[1])\n\
-        s = importlib.util.spec_from_loader('cv', l); m = importlib.util.module_from_spec(s); l.exec_module(m)\n\
-        print(m.geometry_toml(json.load(open(sys.argv[2]))['geometry']), end='')\n";
-    let o = Command::new("python3")
-        .args(["-c", script])
-        .arg(shared().join("tools/check-vectors"))
-        .arg(shared().join("vectors").join(set).join("ik.json"))
+    let o = Command::new(env!("CARGO_BIN_EXE_tlpm"))
+        .arg("verify")
+        .arg(vectors_dir(set))
+        .arg("--print-geometry")
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let path = dir.join(format!("{set}.toml"));
     std::fs::write(&path, o.stdout).unwrap();
     path
+}
+
+/// `tlpm verify` of a vector set with `mode` flags (`--local`, or `--service NAME`): asserts
+/// that it exits 0 and that every op matches.
+pub fn verify_vectors(set: &str, mode: &[&str]) {
+    let o = Command::new(env!("CARGO_BIN_EXE_tlpm")).arg("verify").arg(vectors_dir(set)).args(mode).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && text.contains("4/4 ops match"),
+        "{set}: {text}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }
 
 pub fn tempdir(name: &str) -> std::path::PathBuf {

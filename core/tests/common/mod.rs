@@ -4,9 +4,9 @@
 use serde_json::Value;
 use tlpm_core::{Geometry, GeometryParams};
 
-/// `shared/vectors/<set>/<file>.json`, relative to the workspace.
+/// `tests/vectors/<set>/<file>.json` of the repository (the public reference vectors).
 pub fn vectors(set: &str, file: &str) -> Value {
-    let path = format!("{}/../../shared/vectors/{set}/{file}.json", env!("CARGO_MANIFEST_DIR"));
+    let path = format!("{}/../tests/vectors/{set}/{file}.json", env!("CARGO_MANIFEST_DIR"));
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
     // The reference files are Python's JSON, which writes non-finite numbers bare.
     let text = text.replace("-Infinity", "\"-inf\"").replace("Infinity", "\"inf\"").replace("NaN", "\"nan\"");
