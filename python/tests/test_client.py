@@ -4,6 +4,7 @@ geometries, input validation, flags, chunking, the iceoryx2 Python traps, server
 import ctypes
 import json
 import math
+import subprocess
 import threading
 import time
 
@@ -279,3 +280,21 @@ def test_a_killed_server_is_reported_within_a_second(make_server):
         c.ik(np.array([[0, 0, 0, 1, 0, 0, 0.0]]))
     assert time.perf_counter() - t0 < 1.0
     c.close()
+
+
+def test_the_op_table_matches_the_rust_one():
+    """`tlpm info` states each op's number and columns from the Rust kernels' one table; the
+    Python protocol module must agree with it."""
+    from conftest import BIN_DIR
+    from tlpm._protocol import Op
+
+    out = subprocess.run([str(BIN_DIR / "tlpm"), "info", "--local"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    rows = [l.split() for l in out.stdout.splitlines() if l.startswith("# op ")]
+    names = {"ik": Op.IK, "fk_all": Op.FK_ALL, "fk_track": Op.FK_TRACK, "jacobian": Op.JACOBIAN, "check": Op.CHECK}
+    assert len(rows) == len(names)
+    for r in rows:
+        op = names[r[2]]
+        assert int(r[4].rstrip(":")) == op.value
+        assert int(r[5]) == op.input_cols
+        assert int(r[8]) * 3 == op.output_len(3)

@@ -1,7 +1,7 @@
 //! The server's event ports: the listener that clients notify after sending a request, and
 //! the notifier that wakes exactly the client that asked.
 
-use crate::serve::{ServerError, ServerParams, ipc};
+use crate::params::{ServerError, ServerParams, ipc};
 use iceoryx2::prelude::*;
 use std::collections::HashMap;
 use tlpm_wire::names::{request_event_name, wake_listener_name, wake_service_name};

@@ -8,7 +8,8 @@
 //! # Layout
 //! - [`request`]: the request path as pure functions ([`validate`], [`plan`], [`respond`],
 //!   [`check_request_bytes`]).
-//! - [`serve`](mod@serve): [`run`], the service loop, [`ServerParams`], [`ServerError`].
+//! - [`serve`](mod@serve): [`run`], the service loop.
+//! - [`params`]: [`ServerParams`] and [`ServerError`].
 //! - `events`: the request listener and the per-client wake-ups.
 //! - `stats`: the periodic stats line.
 //! - [`cli`]: the `tlpm-server` command line (also `tlpm serve`).
@@ -17,9 +18,11 @@
 
 pub mod cli;
 mod events;
+pub mod params;
 pub mod request;
 pub mod serve;
 mod stats;
 
+pub use params::{ServerError, ServerParams};
 pub use request::{check_request_bytes, decode_raw, plan, respond, validate};
-pub use serve::{CLEANUP_EVERY, ServerError, ServerParams, run};
+pub use serve::{CLEANUP_EVERY, run};

@@ -354,6 +354,17 @@ fn run(cli: Cli) -> Result<(), CliError> {
             let g = b.geometry();
             println!("# tlpm geometry, fingerprint {:016x}", g.fingerprint());
             println!("# kernels: {}", tlpm_core::batch::instruction_set());
+            for op in tlpm_wire::Op::ALL {
+                if let Some(k) = op.kernel() {
+                    println!(
+                        "# op {} = {}: {} input values, {} output values per row",
+                        k.name(),
+                        op as u32,
+                        k.input_cols(),
+                        k.output_per_row()
+                    );
+                }
+            }
             print!("{}", g.to_toml());
             Ok(())
         }

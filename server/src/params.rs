@@ -1,0 +1,87 @@
+//! What the server is told ([`ServerParams`]) and why it can fail ([`ServerError`]).
+
+use std::time::Duration;
+use tlpm_wire::{IpcError, NameError};
+
+/// Service limits and behaviour.
+#[derive(Clone, Debug)]
+pub struct ServerParams {
+    /// Service name (`tlpm/<name>` on iceoryx2).
+    pub service: String,
+    /// Most clients at once.
+    pub max_clients: usize,
+    /// Requests a client may have in flight.
+    pub max_in_flight: usize,
+    /// How long to keep polling after a request before blocking on the WaitSet.
+    pub spin: Duration,
+    /// Longest block on the WaitSet: also the longest an idle server takes to notice a request
+    /// from a client that does not notify `tlpm/<name>/requests` (the tlpm clients do).
+    pub max_block: Duration,
+    /// Period of the stats line (0: none).
+    pub stats_every: Duration,
+    /// Kernel threads, the serving thread included: a large batch is split over them.
+    pub threads: usize,
+}
+
+impl Default for ServerParams {
+    fn default() -> Self {
+        ServerParams {
+            service: "tlpm".into(),
+            max_clients: 32,
+            max_in_flight: 4,
+            spin: Duration::from_micros(200),
+            max_block: Duration::from_millis(50),
+            stats_every: Duration::from_secs(10),
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        }
+    }
+}
+
+/// Why the server could not start or stopped with an error.
+#[derive(Clone, Debug)]
+pub enum ServerError {
+    /// The service name is not valid.
+    BadName(NameError),
+    /// Another server already serves this service.
+    AlreadyServed {
+        /// The service name.
+        service: String,
+    },
+    /// The kernel thread pool could not be built.
+    Threads(String),
+    /// iceoryx2 failed.
+    Ipc(IpcError),
+}
+
+impl std::fmt::Display for ServerError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ServerError::BadName(e) => write!(f, "invalid service name: {e}"),
+            ServerError::AlreadyServed { service } => {
+                write!(f, "service `{service}` already has a live server; refusing to start a second one")
+            }
+            ServerError::Threads(m) => write!(f, "kernel thread pool: {m}"),
+            ServerError::Ipc(e) => e.fmt(f),
+        }
+    }
+}
+
+impl std::error::Error for ServerError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            ServerError::BadName(e) => Some(e),
+            ServerError::Ipc(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+impl From<IpcError> for ServerError {
+    fn from(e: IpcError) -> Self {
+        ServerError::Ipc(e)
+    }
+}
+
+pub(crate) fn ipc<E: std::error::Error + Send + Sync + 'static>(what: &'static str) -> impl FnOnce(E) -> ServerError {
+    move |e| ServerError::Ipc(IpcError::new(what, e))
+}
