@@ -1,43 +1,17 @@
 //! Process tests of the `tlpm` binary: the contract's CSV in and out, flagged bad rows,
 //! exit codes, and the reference vectors through `tlpm verify`.
 
-use std::io::Write;
-use std::process::{Command, Output, Stdio};
-use std::time::Duration;
+use std::process::{Command, Output};
+
+mod common;
+use common::{run, vectors_dir};
 
 fn tlpm() -> Command {
     Command::new(env!("CARGO_BIN_EXE_tlpm"))
 }
 
-/// Runs `cmd` with `stdin`, killing it if it takes more than 60 s (a watchdog against hangs).
-fn run(mut cmd: Command, stdin: &str) -> Output {
-    let mut child = cmd.stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
-    // Fed from a thread: the batch commands stream, so they write while they read. The command
-    // may exit before reading its input (e.g. exit 2): a broken pipe is ignored.
-    let mut pipe = child.stdin.take().unwrap();
-    let input = stdin.to_string();
-    let feeder = std::thread::spawn(move || {
-        let _ = pipe.write_all(input.as_bytes());
-    });
-    let pid = child.id();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let _ = tx.send(child.wait_with_output().unwrap());
-    });
-    let out = rx.recv_timeout(Duration::from_secs(60)).unwrap_or_else(|_| {
-        let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
-        panic!("tlpm hung: {cmd:?}");
-    });
-    let _ = feeder.join();
-    out
-}
-
 fn stdout(o: &Output) -> String {
     String::from_utf8(o.stdout.clone()).unwrap()
-}
-
-fn vectors_dir(set: &str) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/vectors").join(set)
 }
 
 #[test]

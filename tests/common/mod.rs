@@ -76,16 +76,12 @@ impl Drop for Server {
     }
 }
 
-/// Runs `tlpm` with `stdin`, with a 60 s watchdog.
-pub fn tlpm(args: &[&str], stdin: &str) -> (Option<i32>, String, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_tlpm"))
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Fed from a thread: the batch commands stream, so they write while they read.
+/// Runs `cmd` with `stdin`, killing it if it takes more than 60 s (a watchdog against hangs).
+/// Standard input is fed from a thread: the batch commands stream, so they write while they
+/// read; a command that exits before reading its input (exit 2, say) leaves a broken pipe,
+/// which is ignored.
+pub fn run(mut cmd: Command, stdin: &str) -> std::process::Output {
+    let mut child = cmd.stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     let mut pipe = child.stdin.take().unwrap();
     let input = stdin.to_string();
     let feeder = std::thread::spawn(move || {
@@ -96,11 +92,19 @@ pub fn tlpm(args: &[&str], stdin: &str) -> (Option<i32>, String, String) {
     std::thread::spawn(move || {
         let _ = tx.send(child.wait_with_output().unwrap());
     });
-    let o = rx.recv_timeout(Duration::from_secs(60)).unwrap_or_else(|_| {
+    let out = rx.recv_timeout(Duration::from_secs(60)).unwrap_or_else(|_| {
         let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
-        panic!("tlpm {args:?} hung");
+        panic!("hung: {cmd:?}");
     });
     let _ = feeder.join();
+    out
+}
+
+/// Runs `tlpm` with `stdin` (see [`run`]): exit code, standard output, standard error.
+pub fn tlpm(args: &[&str], stdin: &str) -> (Option<i32>, String, String) {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_tlpm"));
+    cmd.args(args);
+    let o = run(cmd, stdin);
     (o.status.code(), String::from_utf8_lossy(&o.stdout).into(), String::from_utf8_lossy(&o.stderr).into())
 }
 
