@@ -158,11 +158,28 @@ fn eight_client_processes_lose_and_mismatch_nothing() {
 
 #[test]
 fn tlpm_bench_json_lists_the_server_and_its_baselines() {
-    let (code, out, err) = tlpm(&["bench", "--json", "--sizes", "1,64", "--scale", "0.02"], "");
+    let args = ["bench", "--json", "--sizes", "1,64", "--scale", "0.02", "--period-us", "1000", "--calls", "300"];
+    let (code, out, err) = tlpm(&[&args[..], &["--clients", "2", "--seconds", "0.3"]].concat(), "");
     assert_eq!(code, Some(0), "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let items = v.as_array().unwrap();
-    assert_eq!(items.len(), 11);
+    assert_eq!(items.len(), 14);
+    for c in items {
+        for key in ["name", "batch", "clients", "period_us", "p50_ns", "p99_ns", "p999_ns", "max_ns", "poses_per_s"] {
+            assert!(!c[key].is_null(), "{key} missing in {c}");
+        }
+    }
+    let periodic = items.iter().find(|c| c["name"] == "server-ik-periodic").expect("server-ik-periodic");
+    assert_eq!((periodic["period_us"].as_u64(), periodic["clients"].as_u64()), (Some(1000), Some(1)));
+    let cpu = periodic["server_cpu_pct"].as_f64().expect("the server's CPU share");
+    assert!((0.0..=200.0).contains(&cpu), "{periodic}");
+    for batch in [1, 4096] {
+        let c = items.iter().find(|c| c["name"] == "server-ik-clients" && c["batch"] == batch).expect("clients case");
+        assert_eq!(c["clients"], 2);
+        let ratio = c["slowest_over_fastest"].as_f64().unwrap();
+        assert!(ratio > 0.0 && ratio <= 1.0, "{c}");
+        assert!(c["server_cpu_pct"].as_f64().is_some(), "{c}");
+    }
     let idle = items.iter().find(|c| c["name"] == "server-ik-after-idle").expect("server-ik-after-idle");
     assert_eq!(idle["batch"], 1);
     for name in ["server-ik", "server-ik-in-place", "raw-iceoryx2", "unix-socket", "in-process-ik"] {
@@ -410,4 +427,56 @@ fn a_client_of_another_user_cannot_connect() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("another user") || err.contains("no tlpm-server"), "{err}");
+}
+
+/// A periodic caller is learned by the server (its stats line counts it), every answer stays
+/// right while the schedule adapts, and a caller that changes its rhythm, stops, or calls back
+/// to back is served as before; once it has stopped the server counts no periodic client.
+#[test]
+fn a_periodic_client_is_learned_and_served_through_rhythm_changes() {
+    let service = unique("periodic");
+    let (_server, log) = Server::start_logged(&service, &["--stats-secs", "1", "--lead-us", "150"]);
+    let g = tlpm_core::Geometry::default();
+    let mut c = Client::connect(&service).unwrap();
+    let mut calls = 0;
+    let mut call = |c: &mut Client, k: usize| {
+        let pose = [(k % 50) as f64, -10.0, 20.0, 1.0, 0.0, 0.0, 0.0];
+        let out = c.call(Op::Ik, 1, &pose).unwrap();
+        let want = g.ik_array(&pose);
+        assert_eq!(&out[..6], &want.inputs.to_array(), "call {k}");
+        assert_eq!(out[6], want.status.0 as f64);
+        calls += 1;
+    };
+    let periodic = |c: &mut Client, call: &mut dyn FnMut(&mut Client, usize), period_ms: u64, secs: f64| {
+        let start = Instant::now();
+        let period = Duration::from_millis(period_ms);
+        let mut k = 0;
+        while start.elapsed().as_secs_f64() < secs {
+            let due = start + period * k as u32;
+            if let Some(w) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(w);
+            }
+            call(c, k);
+            k += 1;
+        }
+    };
+    let periodic_lines = |log: &std::sync::mpsc::Receiver<String>| -> Vec<String> {
+        log.try_iter().filter(|l| l.contains("stats:")).collect()
+    };
+    // 2 ms for 2.5 s: learned, so a stats line while it runs counts one periodic client.
+    periodic(&mut c, &mut call, 2, 2.5);
+    let lines = periodic_lines(&log);
+    assert!(lines.iter().any(|l| l.contains(" 1 periodic clients")), "{lines:?}");
+    // Another rhythm (5 ms), then back to back, then silence: all answered right.
+    periodic(&mut c, &mut call, 5, 2.0);
+    for k in 0..500 {
+        call(&mut c, k);
+    }
+    std::thread::sleep(Duration::from_millis(2500));
+    let lines = periodic_lines(&log);
+    assert!(lines.last().is_some_and(|l| l.contains(" 0 periodic clients")), "{lines:?}");
+    for k in 0..20 {
+        call(&mut c, k);
+    }
+    assert!(calls > 1000, "{calls} calls");
 }

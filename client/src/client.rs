@@ -40,6 +40,10 @@ pub struct Client {
     wake_id: u64,
     /// Reused chunk buffers of [`Client::run`].
     chunk_in: Vec<f64>,
+    /// The requests the server still held when it last answered this client
+    /// ([`ResponseHeader::queued`]): while it is busy with others, this client blocks on its
+    /// wake-up listener instead of spinning against the server for a core.
+    queued_ahead: u32,
     /// Longest wait for an answer.
     pub timeout: Duration,
     /// How long to poll for an answer before blocking on the wake-up listener, on top of the
@@ -106,6 +110,7 @@ impl Client {
             notifier,
             wake_id,
             chunk_in: Vec::new(),
+            queued_ahead: 0,
             timeout: Duration::from_secs(10),
             spin: Duration::from_micros(50),
         };
@@ -211,7 +216,9 @@ impl Client {
     ) -> Result<R, CallError> {
         let _ = self.notifier.notify();
         let count = header.count as usize;
-        let resp = self.wait(pending, header.sequence, self.spin_budget(op, count))?;
+        let budget = if self.queued_ahead > 0 { Duration::ZERO } else { self.spin_budget(op, count) };
+        let resp = self.wait(pending, header.sequence, budget)?;
+        self.queued_ahead = resp.user_header().queued;
         let err = ErrorCode::from_u32(resp.user_header().error);
         if err != ErrorCode::Ok {
             return Err(CallError::Refused(err));
@@ -283,6 +290,10 @@ impl Client {
     /// How long a call polls for its answer before it blocks: [`Client::spin`] plus the
     /// expected service time of `count` rows of `op` (a blocked wake-up costs tens of µs, so
     /// waiting for a batch that is about to be answered is cheaper spinning), at most 5 ms.
+    /// When the server's last answer said it had other requests queued, the call blocks after
+    /// a few µs instead: the answer will wait behind those, and a spinning client would take a
+    /// core from the server (on a 2-core machine eight spinning callers got a third of one
+    /// caller's throughput).
     pub fn spin_budget(&self, op: Op, count: usize) -> Duration {
         let ns_per_row = op.kernel().map_or(0, Kernel::ns_per_row);
         (self.spin + Duration::from_nanos(ns_per_row * count as u64)).min(Duration::from_millis(5))

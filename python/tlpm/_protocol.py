@@ -37,7 +37,7 @@ class ResponseHeader(ctypes.Structure):
         ("op", ctypes.c_uint32),
         ("error", ctypes.c_uint32),
         ("count", ctypes.c_uint32),
-        ("reserved", ctypes.c_uint32),
+        ("queued", ctypes.c_uint32),
         ("sequence", ctypes.c_uint64),
         ("fingerprint", ctypes.c_uint64),
     ]

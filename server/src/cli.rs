@@ -32,6 +32,10 @@ struct Args {
     /// default: the number of cores.
     #[arg(long)]
     threads: Option<usize>,
+    /// Microseconds before a periodic client's next request is due that the server wakes and
+    /// polls for it (0: no periodic scheduling; more: fewer late wake-ups, more CPU).
+    #[arg(long, default_value_t = 150)]
+    lead_us: u64,
     /// Seconds between stats lines (0: none).
     #[arg(long, default_value_t = 10)]
     stats_secs: u64,
@@ -71,6 +75,7 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
         max_block: Duration::from_millis(args.max_block_ms.max(1)),
         stats_every: Duration::from_secs(args.stats_secs),
         threads: args.threads.unwrap_or_else(|| crate::ServerParams::default().threads),
+        lead: Duration::from_micros(args.lead_us),
     };
     let fp = geometry.fingerprint();
     let ready = || {

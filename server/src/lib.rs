@@ -11,6 +11,7 @@
 //! - [`serve`](mod@serve): [`run`], the service loop.
 //! - [`params`]: [`ServerParams`] and [`ServerError`].
 //! - `events`: the request listener and the per-client wake-ups.
+//! - [`schedule`]: the rhythm of periodic clients, and when to be awake for them.
 //! - `stats`: the periodic stats line.
 //! - [`cli`]: the `tlpm-server` command line (also `tlpm serve`).
 
@@ -20,6 +21,7 @@ pub mod cli;
 mod events;
 pub mod params;
 pub mod request;
+pub mod schedule;
 pub mod serve;
 mod stats;
 

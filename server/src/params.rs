@@ -21,6 +21,9 @@ pub struct ServerParams {
     pub stats_every: Duration,
     /// Kernel threads, the serving thread included: a large batch is split over them.
     pub threads: usize,
+    /// How long before a periodic client's next request is due the server wakes and polls
+    /// for it ([`crate::schedule`]); zero turns periodic scheduling off.
+    pub lead: Duration,
 }
 
 impl Default for ServerParams {
@@ -33,6 +36,7 @@ impl Default for ServerParams {
             max_block: Duration::from_millis(50),
             stats_every: Duration::from_secs(10),
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            lead: Duration::from_micros(150),
         }
     }
 }

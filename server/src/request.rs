@@ -71,7 +71,7 @@ pub fn respond(
         op: h.op,
         error: err as u32,
         count: if err == ErrorCode::Ok { h.count } else { 0 },
-        reserved: 0,
+        queued: 0,
         sequence: h.sequence,
         fingerprint,
     }

@@ -4,6 +4,7 @@
 use crate::events::{Events, Wake};
 use crate::params::{ServerError, ServerParams, ipc};
 use crate::request::{plan, respond};
+use crate::schedule::{Plan, Schedule};
 use crate::stats::Stats;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
@@ -16,6 +17,46 @@ use tlpm_wire::{RequestHeader, ResponseHeader};
 
 /// How often the server removes the resources of dead nodes.
 pub const CLEANUP_EVERY: Duration = Duration::from_secs(1);
+
+/// Below this, a wait for a periodic window is a precise sleep (the WaitSet counts whole
+/// milliseconds); above it, the server blocks on the WaitSet until this much is left.
+pub const PRECISE_SLEEP: Duration = Duration::from_micros(1500);
+
+/// An iceoryx2 request of the tlpm service.
+type Request = iceoryx2::active_request::ActiveRequest<ipc::Service, [f64], RequestHeader, [f64], ResponseHeader>;
+
+/// Requests taken from the port, each with its client's turn: a client's `k`-th pending
+/// request has turn `k` (clients told apart by wake id). Answering in turn order (a stable
+/// sort) gives each client one answer per round and keeps its own requests in order.
+#[derive(Default)]
+struct Pending {
+    requests: Vec<(usize, Request)>,
+    turns: Vec<(u64, usize)>,
+}
+
+impl Pending {
+    fn push(&mut self, r: Request) {
+        let id = r.user_header().wake_id;
+        let turn = match self.turns.iter_mut().find(|(w, _)| *w == id) {
+            Some((_, n)) => {
+                *n += 1;
+                *n - 1
+            }
+            None => {
+                self.turns.push((id, 1));
+                0
+            }
+        };
+        self.requests.push((turn, r));
+    }
+
+    /// The requests in turn order; empties the set.
+    fn drain_in_turns(&mut self) -> impl Iterator<Item = Request> + '_ {
+        self.turns.clear();
+        self.requests.sort_by_key(|(turn, _)| *turn);
+        self.requests.drain(..).map(|(_, r)| r)
+    }
+}
 
 /// Serves `g` until SIGINT/SIGTERM. Calls `on_ready` once the service is up.
 ///
@@ -87,59 +128,79 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
     if node.wait(Duration::ZERO).is_err() {
         return Ok(());
     }
+    // Periodic windows need a precise timer: the default timer slack (50 µs) would add to
+    // every late wake-up. Only this (serving) thread's slack changes.
+    if !params.lead.is_zero() && nix::sys::prctl::set_timerslack(1).is_err() {
+        tracing::warn!("cannot set the timer slack: periodic wake-ups will be late by up to 50 µs more");
+    }
     on_ready();
     let mut scratch = Scratch::default();
     let mut stats = Stats::new();
+    let mut schedule = Schedule::new(params.lead);
+    let mut pending = Pending::default();
+    let most = params.max_clients * params.max_in_flight;
     let mut last_busy = Instant::now();
     let mut last_cleanup = Instant::now();
     let mut spins = 0u32;
     // Set on SIGINT/SIGTERM: the loop serves what is queued once more, then ends.
     let mut stop = false;
     loop {
-        let mut served = false;
+        // Take every pending request first, then answer them one client after another
+        // (round robin, each client's own requests in order): iceoryx2 hands out requests
+        // connection by connection, which would let one client's queue go ahead of the others'.
         loop {
-            let req = match server.receive() {
-                Ok(Some(r)) => r,
+            match server.receive() {
+                Ok(Some(r)) => pending.push(r),
                 Ok(None) => break,
                 Err(e) => {
                     tracing::warn!("receive failed: {e:?}");
                     break;
                 }
-            };
-            served = true;
-            let t0 = Instant::now();
-            let h = *req.user_header();
-            let payload: &[f64] = req.payload();
-            let (verdict, out_len) = plan(&h, payload.len(), fp);
-            let count = if verdict.is_ok() { h.count as usize } else { 0 };
-            let response = match req.loan_slice(out_len) {
-                Ok(r) => Some(r),
-                Err(e) => {
-                    tracing::warn!("cannot loan a response of {out_len} values: {e:?}");
-                    req.loan_slice(0).ok()
-                }
-            };
-            let Some(mut response) = response else { continue };
-            let header = respond(g, fp, &h, verdict, payload, response.payload_mut(), &mut scratch);
-            *response.user_header_mut() = header;
-            match response.send() {
-                Ok(_) => {
-                    if h.wake_id != 0 {
-                        wake.notify(&events.notifier, h.wake_id);
-                    }
-                }
-                Err(e) => tracing::warn!("send failed: {e:?}"),
             }
-            stats.record(count, t0.elapsed());
+            if pending.requests.len() >= most {
+                break;
+            }
         }
-        if served {
+        if !pending.requests.is_empty() {
+            let now = Instant::now();
+            let total = pending.requests.len();
+            for (k, req) in pending.drain_in_turns().enumerate() {
+                let h = *req.user_header();
+                schedule.request(h.wake_id, now);
+                let t0 = Instant::now();
+                let payload: &[f64] = req.payload();
+                let (verdict, out_len) = plan(&h, payload.len(), fp);
+                let count = if verdict.is_ok() { h.count as usize } else { 0 };
+                let response = match req.loan_slice(out_len) {
+                    Ok(r) => Some(r),
+                    Err(e) => {
+                        tracing::warn!("cannot loan a response of {out_len} values: {e:?}");
+                        req.loan_slice(0).ok()
+                    }
+                };
+                let Some(mut response) = response else { continue };
+                let mut header = respond(g, fp, &h, verdict, payload, response.payload_mut(), &mut scratch);
+                // The requests still waiting behind this one: a hint for the client's next wait.
+                header.queued = (total - k - 1) as u32;
+                *response.user_header_mut() = header;
+                match response.send() {
+                    Ok(_) => {
+                        if h.wake_id != 0 {
+                            wake.notify(&events.notifier, h.wake_id);
+                        }
+                    }
+                    Err(e) => tracing::warn!("send failed: {e:?}"),
+                }
+                stats.record(count, t0.elapsed());
+            }
             last_busy = Instant::now();
+            continue;
         }
         if stop {
             break;
         }
         if params.stats_every > Duration::ZERO && stats.since.elapsed() >= params.stats_every {
-            stats.report();
+            stats.report(schedule.periodic_clients());
         }
         // Dead clients' ports (a client killed mid-request) are removed periodically, which
         // frees their slots.
@@ -151,38 +212,55 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
                 tracing::info!(removed = n, "removed resources of dead nodes");
             }
         }
-        let quiet = last_busy.elapsed();
-        if quiet < params.spin {
-            // Right after traffic: keep polling (a blocked wake-up costs tens of µs). Clients'
-            // notifications pile up unread meanwhile, which keeps their `notify` cheap. After
-            // the first 20 µs, poll with `yield_now`: when the scheduler has put a client on
-            // this core (it wakes the server on the client's core), the client runs at once
-            // instead of waiting for the end of the spin (measured: a call after 3 ms of quiet
-            // took ≈ the whole 1 ms spin with pure spinning).
-            if quiet < Duration::from_micros(20) {
-                std::hint::spin_loop();
-            } else {
-                std::thread::yield_now();
+        let now = Instant::now();
+        let quiet = now - last_busy;
+        let plan = if quiet < params.spin { Plan::PollUntil(last_busy + params.spin) } else { schedule.plan(now) };
+        match plan {
+            Plan::PollUntil(_) => {
+                // Right after traffic, or in a periodic client's window: keep polling (a
+                // blocked wake-up costs 100 µs and more on a VM). Clients' notifications pile
+                // up unread meanwhile, which keeps their `notify` cheap. After the first 20 µs,
+                // poll with `yield_now`: when the scheduler has put a client on this core, the
+                // client runs at once instead of waiting for the end of the spin.
+                if quiet < Duration::from_micros(20) {
+                    std::hint::spin_loop();
+                } else {
+                    std::thread::yield_now();
+                }
+                spins = spins.wrapping_add(1);
+                // `Node::wait` is a syscall: look for a termination request only now and then.
+                stop = spins.is_multiple_of(1024) && node.wait(Duration::ZERO).is_err();
             }
-            spins = spins.wrapping_add(1);
-            // `Node::wait` is a syscall: look for a termination request only now and then.
-            stop = spins.is_multiple_of(1024) && node.wait(Duration::ZERO).is_err();
-            continue;
-        }
-        // Idle: consume the notifications, look once more (a request sent before its
-        // notification was consumed), then block until a client notifies, the next periodic
-        // duty, or `max_block`.
-        let _ = events.listener.try_wait(|_| {});
-        if !server.has_requests().unwrap_or(true) {
-            let next_duty = CLEANUP_EVERY.saturating_sub(last_cleanup.elapsed());
-            let timeout = params.max_block.min(next_duty).max(Duration::from_micros(100));
-            match waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout) {
-                Ok(WaitSetRunResult::TerminationRequest) => stop = true,
-                Ok(WaitSetRunResult::Interrupt) => stop = node.wait(Duration::ZERO).is_err(),
-                Ok(_) => {}
-                Err(e) => {
-                    tracing::warn!("waitset: {e:?}");
-                    stop = node.wait(params.max_block).is_err();
+            Plan::SleepUntil(t) if t.saturating_duration_since(now) < PRECISE_SLEEP => {
+                // A periodic client's window opens soon: sleep on the precise timer. (The
+                // WaitSet's timeout counts whole milliseconds.) A request that comes meanwhile
+                // waits at most this long.
+                std::thread::sleep(t.saturating_duration_since(now));
+                stop = node.wait(Duration::ZERO).is_err();
+            }
+            Plan::SleepUntil(_) | Plan::Block => {
+                // Idle: consume the notifications, look once more (a request sent before its
+                // notification was consumed), then block until a client notifies, the next
+                // periodic duty, a periodic window (less the precise sleep), or `max_block`.
+                let _ = events.listener.try_wait(|_| {});
+                if !server.has_requests().unwrap_or(true) {
+                    let next_duty = CLEANUP_EVERY.saturating_sub(last_cleanup.elapsed());
+                    let mut timeout = params.max_block.min(next_duty);
+                    if let Plan::SleepUntil(t) = plan {
+                        timeout = timeout.min(t.saturating_duration_since(now).saturating_sub(PRECISE_SLEEP));
+                        // Whole milliseconds, rounded down (the WaitSet rounds up).
+                        timeout = Duration::from_millis(timeout.as_millis() as u64);
+                    }
+                    let timeout = timeout.max(Duration::from_micros(100));
+                    match waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout) {
+                        Ok(WaitSetRunResult::TerminationRequest) => stop = true,
+                        Ok(WaitSetRunResult::Interrupt) => stop = node.wait(Duration::ZERO).is_err(),
+                        Ok(_) => {}
+                        Err(e) => {
+                            tracing::warn!("waitset: {e:?}");
+                            stop = node.wait(params.max_block).is_err();
+                        }
+                    }
                 }
             }
         }

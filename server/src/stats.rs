@@ -23,13 +23,13 @@ impl Stats {
         }
     }
 
-    pub(crate) fn report(&mut self) {
+    pub(crate) fn report(&mut self, periodic_clients: usize) {
         let secs = self.since.elapsed().as_secs_f64();
         self.times_ns.sort_unstable();
         let pct =
             |p: f64| self.times_ns.get(((self.times_ns.len() as f64 * p) as usize).min(self.times_ns.len().max(1) - 1));
         tracing::info!(
-            "stats: {:.0} requests/s, {:.0} poses/s, service time p50 {} ns, p99 {} ns",
+            "stats: {:.0} requests/s, {:.0} poses/s, service time p50 {} ns, p99 {} ns, {periodic_clients} periodic clients",
             self.requests as f64 / secs,
             self.poses as f64 / secs,
             pct(0.5).copied().unwrap_or(0),

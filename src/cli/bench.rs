@@ -4,6 +4,7 @@
 
 use crate::stats::Percentiles;
 use faer::{MatMut, MatRef};
+use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
@@ -59,12 +60,17 @@ impl From<BenchError> for crate::error::CliError {
 pub struct Case {
     /// `server-ik` (typed call: copies in and out), `server-ik-in-place` (the zero-copy
     /// path), `server-ik-after-idle` (single poses after 3 ms of quiet: the server is blocked
-    /// on its WaitSet and the client's notification wakes it), `raw-iceoryx2`, `unix-socket` or
-    /// `in-process-ik`.
+    /// on its WaitSet and the client's notification wakes it), `server-ik-periodic` (one call
+    /// every `period_us`, as a controller calls), `server-ik-clients` (`clients` callers back
+    /// to back at once), `raw-iceoryx2`, `unix-socket` or `in-process-ik`.
     pub name: &'static str,
     /// Poses per request.
     pub batch: usize,
-    /// Round-trip percentiles in ns.
+    /// Concurrent callers (1 for one caller).
+    pub clients: usize,
+    /// The callers' period in µs (0: back to back).
+    pub period_us: u64,
+    /// Round-trip percentiles in ns (over every call of every caller).
     pub p50_ns: u64,
     /// 99th percentile.
     pub p99_ns: u64,
@@ -72,8 +78,14 @@ pub struct Case {
     pub p999_ns: u64,
     /// Slowest.
     pub max_ns: u64,
-    /// `batch / p50`.
+    /// Aggregate poses per second: `batch / p50` for one back-to-back caller, else the poses
+    /// answered over the wall time of the case.
     pub poses_per_s: f64,
+    /// The server process's CPU time over the case, in % of one core (from `/proc`; absent
+    /// for the baselines and when the server's process is not found).
+    pub server_cpu_pct: Option<f64>,
+    /// With several callers: the slowest caller's throughput over the fastest's.
+    pub slowest_over_fastest: Option<f64>,
 }
 
 impl Case {
@@ -82,20 +94,158 @@ impl Case {
         Case {
             name,
             batch,
+            clients: 1,
+            period_us: 0,
             p50_ns: p.p50,
             p99_ns: p.p99,
             p999_ns: p.p999,
             max_ns: p.max,
             poses_per_s: batch as f64 / (p.p50.max(1) as f64 * 1e-9),
+            server_cpu_pct: None,
+            slowest_over_fastest: None,
         }
     }
 
     fn json(&self) -> String {
+        let opt = |v: Option<f64>| v.map_or("null".to_string(), |x| format!("{x:.3}"));
         format!(
-            "{{\"name\": \"{}\", \"batch\": {}, \"p50_ns\": {}, \"p99_ns\": {}, \"p999_ns\": {}, \"max_ns\": {}, \"poses_per_s\": {:.1}}}",
-            self.name, self.batch, self.p50_ns, self.p99_ns, self.p999_ns, self.max_ns, self.poses_per_s
+            "{{\"name\": \"{}\", \"batch\": {}, \"clients\": {}, \"period_us\": {}, \"p50_ns\": {}, \"p99_ns\": {}, \"p999_ns\": {}, \"max_ns\": {}, \"poses_per_s\": {:.1}, \"server_cpu_pct\": {}, \"slowest_over_fastest\": {}}}",
+            self.name,
+            self.batch,
+            self.clients,
+            self.period_us,
+            self.p50_ns,
+            self.p99_ns,
+            self.p999_ns,
+            self.max_ns,
+            self.poses_per_s,
+            opt(self.server_cpu_pct),
+            opt(self.slowest_over_fastest)
         )
     }
+}
+
+/// CPU time of a process (all its threads) in ns, from `/proc/PID/task/*/schedstat`.
+pub fn process_cpu_ns(pid: u32) -> Option<u64> {
+    let mut total = 0;
+    for task in std::fs::read_dir(format!("/proc/{pid}/task")).ok()? {
+        let text = std::fs::read_to_string(task.ok()?.path().join("schedstat")).ok()?;
+        total += text.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(total)
+}
+
+/// The process id of the live `tlpm-server` of `service` (its iceoryx2 node is named
+/// `tlpm-server/<service>`).
+pub fn server_pid(service: &str) -> Option<u32> {
+    let wanted = tlpm_wire::names::server_node_name(service);
+    let mut pid = None;
+    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+        if let NodeState::<ipc::Service>::Alive(view) = state
+            && view.details().as_ref().is_some_and(|d| d.name().as_str() == wanted)
+        {
+            pid = view.id().pid::<ipc::Service>().ok().map(|p| p.value() as u32);
+            return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    });
+    pid
+}
+
+/// Measures the server's CPU share over what `f` does.
+struct CpuMeter {
+    pid: Option<u32>,
+    start: Option<(u64, Instant)>,
+}
+
+impl CpuMeter {
+    fn start(pid: Option<u32>) -> CpuMeter {
+        CpuMeter { pid, start: pid.and_then(process_cpu_ns).map(|ns| (ns, Instant::now())) }
+    }
+
+    /// % of one core since [`CpuMeter::start`].
+    fn pct(&self) -> Option<f64> {
+        let (ns0, t0) = self.start?;
+        let ns = process_cpu_ns(self.pid?)?;
+        Some((ns.saturating_sub(ns0)) as f64 / t0.elapsed().as_nanos().max(1) as f64 * 100.0)
+    }
+}
+
+/// Single-pose IK calls every `period` (absolute deadlines, so the rhythm does not drift), as
+/// a controller makes them: round trips from send to answer.
+pub fn periodic_case(client: &mut Client, period: Duration, calls: usize) -> Result<Case, BenchError> {
+    let pose = [10.0, -20.0, 30.0, 1.0, 0.0, 0.0, 0.0];
+    let pid = server_pid(client.service_name());
+    // Let the server learn the rhythm first (it needs a few periods).
+    let warm = 50;
+    let mut times = Vec::with_capacity(calls);
+    let mut meter = None;
+    let start = Instant::now();
+    for k in 0..warm + calls {
+        let due = start + period * k as u32;
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        if k == warm {
+            meter = Some(CpuMeter::start(pid));
+        }
+        let t0 = Instant::now();
+        client.call(Op::Ik, 1, &pose)?;
+        if k >= warm {
+            times.push(t0.elapsed().as_nanos() as u64);
+        }
+    }
+    let mut case = Case::from_times("server-ik-periodic", 1, times);
+    case.period_us = period.as_micros() as u64;
+    case.poses_per_s = 1.0 / period.as_secs_f64();
+    case.server_cpu_pct = meter.and_then(|m| m.pct());
+    Ok(case)
+}
+
+/// `clients` callers back to back at once for `seconds`, each with its own connection.
+pub fn concurrent_case(service: &str, clients: usize, batch: usize, seconds: f64) -> Result<Case, BenchError> {
+    let pid = server_pid(service);
+    let poses = pose_columns(&sample_poses(batch, 23, 120.0, 0.3));
+    let barrier = std::sync::Arc::new(std::sync::Barrier::new(clients + 1));
+    let handles: Vec<_> = (0..clients)
+        .map(|_| {
+            let (service, poses, barrier) = (service.to_string(), poses.clone(), barrier.clone());
+            std::thread::spawn(move || -> Result<(Vec<u64>, f64), BenchError> {
+                let c = Client::connect(&service);
+                barrier.wait();
+                let mut c = c.map_err(|e| BenchError::Baseline { case: "connect", detail: e.to_string() })?;
+                let end = Instant::now() + Duration::from_secs_f64(seconds);
+                let mut times = Vec::new();
+                let t0 = Instant::now();
+                while Instant::now() < end {
+                    let t = Instant::now();
+                    c.call(Op::Ik, batch, &poses)?;
+                    times.push(t.elapsed().as_nanos() as u64);
+                }
+                let rate = (times.len() * batch) as f64 / t0.elapsed().as_secs_f64();
+                Ok((times, rate))
+            })
+        })
+        .collect();
+    barrier.wait();
+    let meter = CpuMeter::start(pid);
+    let t0 = Instant::now();
+    let mut all = Vec::new();
+    let mut rates = Vec::new();
+    for h in handles {
+        let (t, r) = h.join().map_err(|_| BenchError::Baseline { case: "caller", detail: "panicked".into() })??;
+        all.extend(t);
+        rates.push(r);
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let poses = (all.len() * batch) as f64;
+    let mut case = Case::from_times("server-ik-clients", batch, all);
+    case.clients = clients;
+    case.poses_per_s = poses / wall;
+    case.server_cpu_pct = meter.pct();
+    let (lo, hi) = rates.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &r| (lo.min(r), hi.max(r)));
+    case.slowest_over_fastest = Some(if hi > 0.0 { lo / hi } else { 0.0 });
+    Ok(case)
 }
 
 /// Iterations per batch size (after a warm-up of a tenth as many).
@@ -223,11 +373,13 @@ fn unix_socket_case(batch: usize, iters: usize) -> Result<Case, BenchError> {
 /// Runs the benchmark against `client` for the given batch sizes.
 pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec<Case>, BenchError> {
     let mut cases = Vec::new();
+    let pid = server_pid(client.service_name());
     let g = client.geometry().clone();
     for &batch in sizes {
         let iters = iterations(batch, scale);
         let poses = pose_columns(&sample_poses(batch, 17, 120.0, 0.3));
         let mut failed = None;
+        let meter = CpuMeter::start(pid);
         let t = time_loop(iters, || {
             if let Err(e) = client.call(Op::Ik, batch, &poses) {
                 failed = Some(e);
@@ -236,7 +388,7 @@ pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec
         if let Some(e) = failed {
             return Err(e.into());
         }
-        cases.push(Case::from_times("server-ik", batch, t));
+        cases.push(Case { server_cpu_pct: meter.pct(), ..Case::from_times("server-ik", batch, t) });
         let mut sink = 0.0;
         let t = time_loop(iters, || {
             match client.call_in_place(Op::Ik, batch, |buf| buf.copy_from_slice(&poses), |out| out[0]) {
@@ -285,6 +437,52 @@ pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec
     Ok(cases)
 }
 
+/// What a benchmark run measures.
+#[derive(Clone, Debug)]
+pub struct BenchPlan {
+    /// Batch sizes of the back-to-back cases and their baselines.
+    pub sizes: Vec<usize>,
+    /// Scale of the back-to-back iteration counts.
+    pub scale: f64,
+    /// Periods of the periodic cases (µs).
+    pub period_us: Vec<u64>,
+    /// Calls per periodic case.
+    pub calls: usize,
+    /// Caller counts of the concurrent cases.
+    pub clients: Vec<usize>,
+    /// Seconds per concurrent case.
+    pub seconds: f64,
+}
+
+impl Default for BenchPlan {
+    /// The plan of `tlpm bench` without flags.
+    fn default() -> Self {
+        BenchPlan {
+            sizes: vec![1, 64, 4096, 65536],
+            scale: 1.0,
+            period_us: vec![1000, 2000, 10_000],
+            calls: 5000,
+            clients: vec![8, 16],
+            seconds: 3.0,
+        }
+    }
+}
+
+/// Runs every case of `plan` against `client`'s service.
+pub fn run(client: &mut Client, plan: &BenchPlan) -> Result<Vec<Case>, BenchError> {
+    let mut cases = run_cases(client, &plan.sizes, plan.scale)?;
+    for &p in plan.period_us.iter().filter(|&&p| p > 0) {
+        cases.push(periodic_case(client, Duration::from_micros(p), plan.calls.max(1))?);
+    }
+    let service = client.service_name().to_string();
+    for &n in plan.clients.iter().filter(|&&n| n > 0) {
+        for batch in [1, 4096] {
+            cases.push(concurrent_case(&service, n, batch, plan.seconds)?);
+        }
+    }
+    Ok(cases)
+}
+
 /// Prints the cases as a table, or as a JSON list with `json`.
 pub fn print(cases: &[Case], json: bool) {
     if json {
@@ -293,13 +491,34 @@ pub fn print(cases: &[Case], json: bool) {
         return;
     }
     println!(
-        "{:<20} {:>6} {:>10} {:>10} {:>10} {:>10} {:>14}",
-        "name", "batch", "p50_ns", "p99_ns", "p999_ns", "max_ns", "poses/s"
+        "{:<20} {:>6} {:>7} {:>9} {:>10} {:>10} {:>10} {:>10} {:>14} {:>8} {:>6}",
+        "name",
+        "batch",
+        "clients",
+        "period_us",
+        "p50_ns",
+        "p99_ns",
+        "p999_ns",
+        "max_ns",
+        "poses/s",
+        "srv_cpu%",
+        "min/max"
     );
+    let opt = |v: Option<f64>, d: usize| v.map_or("-".to_string(), |x| format!("{x:.d$}"));
     for c in cases {
         println!(
-            "{:<20} {:>6} {:>10} {:>10} {:>10} {:>10} {:>14.0}",
-            c.name, c.batch, c.p50_ns, c.p99_ns, c.p999_ns, c.max_ns, c.poses_per_s
+            "{:<20} {:>6} {:>7} {:>9} {:>10} {:>10} {:>10} {:>10} {:>14.0} {:>8} {:>6}",
+            c.name,
+            c.batch,
+            c.clients,
+            c.period_us,
+            c.p50_ns,
+            c.p99_ns,
+            c.p999_ns,
+            c.max_ns,
+            c.poses_per_s,
+            opt(c.server_cpu_pct, 1),
+            opt(c.slowest_over_fastest, 2)
         );
     }
 }

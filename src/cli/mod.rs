@@ -81,7 +81,21 @@ enum Command {
         /// Scale the iteration counts (e.g. 0.1 for a quick run).
         #[arg(long, default_value_t = 1.0)]
         scale: f64,
-        /// Print a JSON list of `{name, batch, p50_ns, p99_ns, p999_ns, max_ns, poses_per_s}`.
+        /// Periodic callers: one single-pose IK call every P µs, for each P (0: none).
+        #[arg(long, value_delimiter = ',', default_value = "1000,2000,10000")]
+        period_us: Vec<u64>,
+        /// Calls per periodic case (after 50 to let the server learn the rhythm).
+        #[arg(long, default_value_t = 5000)]
+        calls: usize,
+        /// Concurrent back-to-back callers, single pose and 4096-pose batches, for each count
+        /// (0: none).
+        #[arg(long, value_delimiter = ',', default_value = "8,16")]
+        clients: Vec<usize>,
+        /// Seconds per concurrent case.
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+        /// Print a JSON list of `{name, batch, clients, period_us, p50_ns, p99_ns, p999_ns,
+        /// max_ns, poses_per_s, server_cpu_pct, slowest_over_fastest}`.
         #[arg(long)]
         json: bool,
     },
@@ -290,7 +304,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
             drop(child);
             crate::text::print(&text)
         }
-        Command::Bench { service, sizes, scale, json } => {
+        Command::Bench { service, sizes, scale, period_us, calls, clients, seconds, json } => {
             let child = match service {
                 Some(_) => None,
                 None => Some(ChildServer::start()?),
@@ -300,7 +314,8 @@ fn run(cli: Cli) -> Result<(), CliError> {
             if let Some(&big) = sizes.iter().find(|&&n| n == 0 || n > MAX_BATCH) {
                 return Err(CliError::Input(format!("--sizes: {big} is outside 1..={MAX_BATCH}")));
             }
-            let cases = bench::run_cases(&mut client, &sizes, scale)?;
+            let plan = bench::BenchPlan { sizes, scale, period_us, calls, clients, seconds };
+            let cases = bench::run(&mut client, &plan)?;
             drop(client);
             drop(child);
             bench::print(&cases, json);

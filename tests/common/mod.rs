@@ -50,6 +50,39 @@ impl Server {
         Server { child }
     }
 
+    /// A server started with `extra` flags whose log lines (standard error, `RUST_LOG=info`)
+    /// arrive on the returned channel.
+    pub fn start_logged(service: &str, extra: &[&str]) -> (Server, mpsc::Receiver<String>) {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_tlpm-server"))
+            .args(["--service", service])
+            .args(extra)
+            .env("RUST_LOG", "info")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let (stdout, stderr) = (child.stdout.take().unwrap(), child.stderr.take().unwrap());
+        let (ready_tx, ready_rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if line.starts_with("ready") {
+                    let _ = ready_tx.send(());
+                }
+            }
+        });
+        let (log_tx, log_rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                let _ = log_tx.send(line);
+            }
+        });
+        if ready_rx.recv_timeout(Duration::from_secs(20)).is_err() {
+            let _ = child.kill();
+            panic!("tlpm-server on {service} did not print its ready line");
+        }
+        (Server { child }, log_rx)
+    }
+
     pub fn kill9(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();

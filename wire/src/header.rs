@@ -88,8 +88,10 @@ pub struct ResponseHeader {
     pub error: u32,
     /// Rows answered.
     pub count: u32,
-    /// Reserved.
-    pub reserved: u32,
+    /// Requests the server still held, to answer after this one, when it sent this response:
+    /// a hint for how long the client's next request will wait (0: the server was free). Old
+    /// clients ignore it (it was a reserved 0).
+    pub queued: u32,
     /// The request's sequence id.
     pub sequence: u64,
     /// The server's geometry fingerprint.
