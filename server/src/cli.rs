@@ -36,6 +36,10 @@ struct Args {
     /// polls for it (0: no periodic scheduling; more: fewer late wake-ups, more CPU).
     #[arg(long, default_value_t = 150)]
     lead_us: u64,
+    /// Nice value of the serving thread (0: leave it; below 0 needs CAP_SYS_NICE, else a
+    /// warning): keeps spinning callers from taking its core.
+    #[arg(long, default_value_t = -10, allow_negative_numbers = true)]
+    nice: i32,
     /// Seconds between stats lines (0: none).
     #[arg(long, default_value_t = 10)]
     stats_secs: u64,
@@ -76,6 +80,7 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
         stats_every: Duration::from_secs(args.stats_secs),
         threads: args.threads.unwrap_or_else(|| crate::ServerParams::default().threads),
         lead: Duration::from_micros(args.lead_us),
+        nice: args.nice,
     };
     let fp = geometry.fingerprint();
     let ready = || {

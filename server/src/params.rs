@@ -24,6 +24,9 @@ pub struct ServerParams {
     /// How long before a periodic client's next request is due the server wakes and polls
     /// for it ([`crate::schedule`]); zero turns periodic scheduling off.
     pub lead: Duration,
+    /// The nice value the serving thread asks for (0: leave it). Below zero needs
+    /// `CAP_SYS_NICE` (root); without it the server warns and serves at normal priority.
+    pub nice: i32,
 }
 
 impl Default for ServerParams {
@@ -37,6 +40,7 @@ impl Default for ServerParams {
             stats_every: Duration::from_secs(10),
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             lead: Duration::from_micros(150),
+            nice: -10,
         }
     }
 }

@@ -5,7 +5,8 @@
 //! A client's requests are grouped into *bursts* (requests that follow the previous one within
 //! [`BURST_GAP`], e.g. an IK and a tracking FK of one control cycle). Once
 //! [`MIN_BURSTS`] burst starts are known and their gaps are regular (most within
-//! [`TOLERANCE`] of their median), the median gap is the client's period. The next burst is
+//! [`TOLERANCE`] of their median), the median slope between pairs of starts is the client's
+//! period. The next burst is
 //! expected no earlier than the earliest of the recent starts projected forward by whole
 //! periods (a start the server saw late, because it was asleep, never moves the estimate
 //! later). The server wakes [`Schedule::lead`] before that, polls until the burst arrives or
@@ -20,8 +21,7 @@ use std::time::{Duration, Instant};
 pub const BURST_GAP: Duration = Duration::from_micros(150);
 /// Burst starts needed before a period is trusted.
 pub const MIN_BURSTS: usize = 8;
-/// Burst starts kept per client: the period is their mean gap, so a late start moves it by
-/// its lateness over this many.
+/// Burst starts kept per client.
 const KEEP: usize = 16;
 /// Recent starts projected forward to the next burst (fewer: less error from the period).
 const PROJECT: usize = 4;
@@ -37,8 +37,9 @@ const STALE: Duration = Duration::from_secs(5);
 
 #[derive(Debug, Default)]
 struct Rhythm {
-    /// Recent burst starts, oldest first.
-    starts: VecDeque<Instant>,
+    /// Recent burst starts with their cycle numbers (a skipped cycle skips a number), oldest
+    /// first.
+    starts: VecDeque<(i64, Instant)>,
     /// The latest request of the current burst.
     last: Option<Instant>,
     /// The period, once the gaps are regular.
@@ -47,53 +48,82 @@ struct Rhythm {
     due: Option<Instant>,
     /// Expected bursts in a row that did not come.
     misses: u32,
+    /// Whether the current burst started when it was expected (not early: a client catching
+    /// up after a stall calls back to back).
+    on_time: bool,
 }
 
 impl Rhythm {
-    fn request(&mut self, t: Instant) {
+    fn request(&mut self, t: Instant, lead: Duration) {
         let new_burst = self.last.is_none_or(|l| t.saturating_duration_since(l) > BURST_GAP);
         self.last = Some(t);
         if !new_burst {
             return;
         }
+        self.on_time = self.due.is_some_and(|d| t + lead + BURST_GAP >= d);
         self.misses = 0;
-        self.starts.push_back(t);
+        // The cycle number: one more than the last start's, or more if whole periods passed.
+        let cycle = match (self.starts.back(), self.period) {
+            (Some(&(c, prev)), Some(p)) => c + ((t - prev).as_secs_f64() / p.as_secs_f64()).round().max(1.0) as i64,
+            (Some(&(c, _)), None) => c + 1,
+            (None, _) => 0,
+        };
+        self.starts.push_back((cycle, t));
         if self.starts.len() > KEEP {
             self.starts.pop_front();
         }
         self.period = self.estimate();
+        if self.period.is_none() {
+            // Renumber: without a period the numbers are consecutive.
+            for (k, s) in self.starts.iter_mut().enumerate() {
+                s.0 = k as i64;
+            }
+        }
         self.due = self.period.map(|p| self.earliest_next(p));
     }
 
-    /// The mean gap of the recent starts, if most gaps are within [`TOLERANCE`] of their
-    /// median. (The mean: a client on absolute deadlines keeps its period exactly on average,
-    /// while each start is late by its own wake-up.)
+    /// The period: the median of the slopes between every two recent starts (Theil–Sen), in
+    /// time per cycle, when most gaps are regular. Each start is late by the client's own
+    /// wake-up, and the server sees a start late when it was busy or asleep; the median slope
+    /// shrugs off such outliers, where a mean or a first-to-last span would carry them into
+    /// every later window.
     fn estimate(&self) -> Option<Duration> {
         if self.starts.len() < MIN_BURSTS {
             return None;
         }
-        let mut gaps: Vec<Duration> =
-            self.starts.iter().zip(self.starts.iter().skip(1)).map(|(a, b)| *b - *a).collect();
-        gaps.sort_unstable();
+        let v: Vec<(i64, Instant)> = self.starts.iter().copied().collect();
+        let mut gaps: Vec<f64> =
+            v.windows(2).map(|w| (w[1].1 - w[0].1).as_secs_f64() / (w[1].0 - w[0].0).max(1) as f64).collect();
+        gaps.sort_unstable_by(f64::total_cmp);
         let median = gaps[gaps.len() / 2];
-        if median < PERIODS.0 || median > PERIODS.1 {
+        if median < PERIODS.0.as_secs_f64() || median > PERIODS.1.as_secs_f64() {
             return None;
         }
-        let tol = median.mul_f64(TOLERANCE);
-        let regular = gaps.iter().filter(|g| g.abs_diff(median) <= tol).count();
-        let span = *self.starts.back().expect("a start") - *self.starts.front().expect("a start");
-        (regular * 4 >= gaps.len() * 3).then_some(span / gaps.len() as u32)
+        let regular = gaps.iter().filter(|g| (*g - median).abs() <= TOLERANCE * median).count();
+        if regular * 4 < gaps.len() * 3 {
+            return None;
+        }
+        let mut slopes = Vec::with_capacity(v.len() * (v.len() - 1) / 2);
+        for i in 0..v.len() {
+            for j in i + 1..v.len() {
+                let cycles = v[j].0 - v[i].0;
+                if cycles > 0 {
+                    slopes.push((v[j].1 - v[i].1).as_secs_f64() / cycles as f64);
+                }
+            }
+        }
+        slopes.sort_unstable_by(f64::total_cmp);
+        Some(Duration::from_secs_f64(slopes[slopes.len() / 2]))
     }
 
-    /// The earliest of the recent starts projected forward to the next burst.
+    /// The earliest of the recent starts projected forward to the next cycle.
     fn earliest_next(&self, period: Duration) -> Instant {
-        let last = *self.starts.back().expect("a start");
+        let &(last_cycle, last) = self.starts.back().expect("a start");
         let n = self.starts.len();
         self.starts
             .iter()
-            .enumerate()
             .skip(n.saturating_sub(PROJECT))
-            .map(|(j, s)| *s + period * (n - j) as u32)
+            .map(|&(c, s)| s + period.mul_f64((last_cycle + 1 - c) as f64))
             .min()
             .unwrap_or(last + period)
     }
@@ -102,6 +132,8 @@ impl Rhythm {
 /// What the server should do while it has no request.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Plan {
+    /// Right after a request: poll (the serve loop decides this, not the schedule).
+    Spin,
     /// No periodic client: block until a notification.
     Block,
     /// A periodic client's burst is due: sleep until this instant, then poll.
@@ -117,7 +149,9 @@ pub struct Schedule {
     /// How long before a burst's earliest expected start the server is awake and polling
     /// (covers the server's own late wake-up from its timer).
     pub lead: Duration,
-    /// How long after the earliest expected start the server keeps polling for it.
+    /// How long after the earliest expected start the server keeps polling for it, at least
+    /// (half the period, at most 1 ms: a client's own wake-up is late by up to a few hundred
+    /// µs on a VM, and a request that comes after the window waits for the next one).
     pub grace: Duration,
 }
 
@@ -132,12 +166,18 @@ impl Schedule {
         if self.lead.is_zero() || wake_id == 0 {
             return;
         }
-        self.clients.entry(wake_id).or_default().request(t);
+        self.clients.entry(wake_id).or_default().request(t, self.lead);
     }
 
     /// Clients whose rhythm is known.
     pub fn periodic_clients(&self) -> usize {
         self.clients.values().filter(|r| r.period.is_some()).count()
+    }
+
+    /// Whether every one of `ids` is a periodic client whose last burst came on time (then
+    /// its next request is a period away).
+    pub fn all_on_time(&self, mut ids: impl Iterator<Item = u64>) -> bool {
+        ids.all(|id| self.clients.get(&id).is_some_and(|r| r.period.is_some() && r.on_time))
     }
 
     /// The period of one client, if known.
@@ -152,7 +192,8 @@ impl Schedule {
         self.clients.retain(|_, r| r.last.is_some_and(|l| now.saturating_duration_since(l) < STALE));
         for r in self.clients.values_mut() {
             let (Some(period), Some(due)) = (r.period, r.due) else { continue };
-            if now > due + grace.max(period / 4) {
+            let grace = grace.max(period / 2).min(Duration::from_millis(1));
+            if now > due + grace {
                 // Missed: expect the following one, or drop the rhythm.
                 r.misses += 1;
                 if r.misses >= MAX_MISSES {
@@ -207,7 +248,7 @@ mod tests {
         let Plan::SleepUntil(wake) = s.plan(t0 + us(9100)) else { panic!("no plan") };
         assert!(wake.duration_since(t0).abs_diff(us(9900)) <= us(10), "{:?}", wake.duration_since(t0));
         let Plan::PollUntil(until) = s.plan(wake + us(50)) else { panic!("not polling") };
-        assert!(until.duration_since(t0).abs_diff(us(10_300)) <= us(10));
+        assert!(until.duration_since(t0).abs_diff(us(10_500)) <= us(10), "{:?}", until.duration_since(t0));
         // It stops calling: three misses, then the server blocks again.
         let mut now = t0 + us(10_450);
         let mut plans = vec![];
@@ -248,8 +289,11 @@ mod tests {
         }
         assert_eq!(s.period_of(3), Some(us(1000)));
         for _ in 0..16 {
+            // The serve loop plans every time it has nothing to do.
+            for k in 1..20 {
+                s.plan(t + us(500 * k));
+            }
             t += us(10_000);
-            s.plan(t - us(1));
             s.request(3, t);
         }
         assert_eq!(s.period_of(3), Some(us(10_000)));

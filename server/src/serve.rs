@@ -18,9 +18,40 @@ use tlpm_wire::{RequestHeader, ResponseHeader};
 /// How often the server removes the resources of dead nodes.
 pub const CLEANUP_EVERY: Duration = Duration::from_secs(1);
 
+/// How long the server polls after a burst of periodic clients only (their next request is a
+/// period away; this covers the rest of a burst, such as an IK followed by a tracking FK).
+pub const BURST_SPIN: Duration = Duration::from_micros(50);
+
 /// Below this, a wait for a periodic window is a precise sleep (the WaitSet counts whole
 /// milliseconds); above it, the server blocks on the WaitSet until this much is left.
 pub const PRECISE_SLEEP: Duration = Duration::from_micros(1500);
+
+/// Asks for the nice value `nice` for the serving (calling) thread, through `renice` on its
+/// thread id. Callers that spin while they wait compete with the server for the cores, and
+/// the scheduler's fairness then gives the server one share among many: measured on the
+/// 2-core VM, eight back-to-back single-pose callers got 92 k answers/s at normal priority and
+/// 270–284 k/s with the server at nice -10 (one caller: 430 k/s).
+fn raise_priority(nice: i32) {
+    let tid = std::fs::read_link("/proc/thread-self")
+        .ok()
+        .and_then(|p| p.file_name().and_then(|n| n.to_str()).and_then(|n| n.parse::<u32>().ok()))
+        .unwrap_or_else(std::process::id);
+    let done = std::process::Command::new("renice")
+        .args(["-n", &nice.to_string(), "-p", &tid.to_string()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if done {
+        tracing::info!(nice, "serving thread reniced");
+    } else {
+        tracing::warn!(
+            nice,
+            "could not renice the serving thread (needs CAP_SYS_NICE for a negative value): many callers at once \
+             will share the cores with it at normal priority"
+        );
+    }
+}
 
 /// An iceoryx2 request of the tlpm service.
 type Request = iceoryx2::active_request::ActiveRequest<ipc::Service, [f64], RequestHeader, [f64], ResponseHeader>;
@@ -133,6 +164,9 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
     if !params.lead.is_zero() && nix::sys::prctl::set_timerslack(1).is_err() {
         tracing::warn!("cannot set the timer slack: periodic wake-ups will be late by up to 50 µs more");
     }
+    if params.nice != 0 {
+        raise_priority(params.nice);
+    }
     on_ready();
     let mut scratch = Scratch::default();
     let mut stats = Stats::new();
@@ -140,6 +174,8 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
     let mut pending = Pending::default();
     let most = params.max_clients * params.max_in_flight;
     let mut last_busy = Instant::now();
+    let mut spin = params.spin;
+    let mut last_ids: Vec<u64> = Vec::new();
     let mut last_cleanup = Instant::now();
     let mut spins = 0u32;
     // Set on SIGINT/SIGTERM: the loop serves what is queued once more, then ends.
@@ -157,7 +193,9 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
                     break;
                 }
             }
-            if pending.requests.len() >= most {
+            // One client alone needs no round robin: answer at once (a further `receive`
+            // costs ≈ 150 ns of a 2.2 µs round trip).
+            if pending.requests.len() >= most || service.dynamic_config().number_of_clients() <= 1 {
                 break;
             }
         }
@@ -167,6 +205,7 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
             for (k, req) in pending.drain_in_turns().enumerate() {
                 let h = *req.user_header();
                 schedule.request(h.wake_id, now);
+                last_ids.push(h.wake_id);
                 let t0 = Instant::now();
                 let payload: &[f64] = req.payload();
                 let (verdict, out_len) = plan(&h, payload.len(), fp);
@@ -194,6 +233,12 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
                 stats.record(count, t0.elapsed());
             }
             last_busy = Instant::now();
+            // A periodic client's next request is a period away: after its burst, spin only
+            // long enough for the rest of the burst (unless it came early: catching up, its
+            // next requests come back to back).
+            spin =
+                if schedule.all_on_time(last_ids.iter().copied()) { params.spin.min(BURST_SPIN) } else { params.spin };
+            last_ids.clear();
             continue;
         }
         if stop {
@@ -214,14 +259,14 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
         }
         let now = Instant::now();
         let quiet = now - last_busy;
-        let plan = if quiet < params.spin { Plan::PollUntil(last_busy + params.spin) } else { schedule.plan(now) };
+        let plan = if quiet < spin { Plan::Spin } else { schedule.plan(now) };
         match plan {
-            Plan::PollUntil(_) => {
-                // Right after traffic, or in a periodic client's window: keep polling (a
-                // blocked wake-up costs 100 µs and more on a VM). Clients' notifications pile
-                // up unread meanwhile, which keeps their `notify` cheap. After the first 20 µs,
-                // poll with `yield_now`: when the scheduler has put a client on this core, the
-                // client runs at once instead of waiting for the end of the spin.
+            Plan::Spin => {
+                // Right after traffic: keep polling (a blocked wake-up costs 100 µs and more on
+                // a VM). Clients' notifications pile up unread meanwhile, which keeps their
+                // `notify` cheap. After the first 20 µs, poll with `yield_now`: when the
+                // scheduler has put a client on this core, the client runs at once instead of
+                // waiting for the end of the spin.
                 if quiet < Duration::from_micros(20) {
                     std::hint::spin_loop();
                 } else {
@@ -230,6 +275,14 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
                 spins = spins.wrapping_add(1);
                 // `Node::wait` is a syscall: look for a termination request only now and then.
                 stop = spins.is_multiple_of(1024) && node.wait(Duration::ZERO).is_err();
+            }
+            Plan::PollUntil(_) => {
+                // In a periodic client's window: spin without yielding. (Measured on the 2-core
+                // VM at 1 kHz: polling with `yield_now` here kept the median round trip at
+                // 85 µs, as if the server slept; pure spinning brought it to 6–10 µs.)
+                std::hint::spin_loop();
+                spins = spins.wrapping_add(1);
+                stop = spins.is_multiple_of(4096) && node.wait(Duration::ZERO).is_err();
             }
             Plan::SleepUntil(t) if t.saturating_duration_since(now) < PRECISE_SLEEP => {
                 // A periodic client's window opens soon: sleep on the precise timer. (The
