@@ -59,7 +59,7 @@ impl From<BenchError> for crate::error::CliError {
 #[derive(Clone, Debug)]
 pub struct Case {
     /// `server-ik` (typed call: copies in and out), `server-ik-in-place` (the zero-copy
-    /// path), `server-ik-after-idle` (single poses after 3 ms of quiet: the server is blocked
+    /// path), `server-ik-after-idle` (single poses after 1.5–7.5 ms of quiet, at random: the server is blocked
     /// on its WaitSet and the client's notification wakes it), `server-ik-periodic` (one call
     /// every `period_us`, as a controller calls), `server-ik-clients` (`clients` callers back
     /// to back at once), `raw-iceoryx2`, `unix-socket` or `in-process-ik`.
@@ -402,12 +402,14 @@ pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec
         }
         cases.push(Case::from_times("server-ik-in-place", batch, t));
         if batch == 1 {
-            // The blocked path: 3 ms of quiet before each call, so the server has stopped
+            // The blocked path: 1.5–7.5 ms of quiet before each call, drawn at random (a fixed
+            // gap would be learned as a rhythm by the server), so the server has stopped
             // polling and sleeps on its WaitSet, and the client's notification must wake it.
             let quiet = ((200.0 * scale) as usize).max(10);
             let mut t = Vec::with_capacity(quiet);
+            let mut rng = tlpm_core::sample::SplitMix(41);
             for _ in 0..quiet {
-                std::thread::sleep(Duration::from_millis(3));
+                std::thread::sleep(Duration::from_micros(rng.uniform(1500.0, 7500.0) as u64));
                 let t0 = Instant::now();
                 if let Err(e) = client.call(Op::Ik, batch, &poses) {
                     failed = Some(e);
