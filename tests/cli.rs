@@ -291,3 +291,17 @@ fn bad_service_names_are_refused_by_both_binaries() {
         assert!(err.contains("service name"), "server {name:?}: {err}");
     }
 }
+
+/// `tlpm bench --kernels --json` times every in-process kernel at 4096 rows, without a server.
+#[test]
+fn bench_kernels_lists_every_kernel() {
+    let o = tlpm().args(["bench", "--kernels", "--json", "--scale", "0.02"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let names: Vec<&str> = v.as_array().unwrap().iter().map(|c| c["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["kernel-ik", "kernel-fk_all", "kernel-fk_track", "kernel-jacobian", "kernel-check"]);
+    for c in v.as_array().unwrap() {
+        assert_eq!(c["batch"], 4096);
+        assert!(c["poses_per_s"].as_f64().unwrap() > 0.0, "{c}");
+    }
+}

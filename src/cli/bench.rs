@@ -439,6 +439,44 @@ pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec
     Ok(cases)
 }
 
+/// Each in-process kernel on one thread at `n` rows (`tlpm bench --kernels`): `kernel-ik`,
+/// `kernel-fk_all`, `kernel-fk_track`, `kernel-jacobian`, `kernel-check`, timed for about
+/// `0.5 s × scale` each after a warm-up; `poses_per_s` is rows over the median call.
+pub fn kernel_cases(n: usize, scale: f64) -> Vec<Case> {
+    use tlpm_core::ops::{Kernel, Scratch};
+    const NAMES: [&str; 5] = ["kernel-ik", "kernel-fk_all", "kernel-fk_track", "kernel-jacobian", "kernel-check"];
+    let g = tlpm_core::Geometry::default();
+    let sampled = sample_poses(n, 17, 120.0, 0.3);
+    let poses = pose_columns(&sampled);
+    // Tracking hints: the true poses turned by ≈ 0.013 rad, as from the previous control cycle
+    // (the criterion benchmark's hints).
+    let turn = nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(0.01, -0.007, 0.004));
+    let hints: Vec<tlpm_core::Pose> =
+        sampled.iter().map(|p| tlpm_core::Pose::new(p.position, turn * p.orientation)).collect();
+    let hints = pose_columns(&hints);
+    let mut ik = vec![0.0; Kernel::Ik.output_len(n)];
+    let mut scratch = Scratch::default();
+    Kernel::Ik.run(&g, n, &poses, &mut ik, &mut scratch);
+    let inputs = &ik[..6 * n];
+    let mut cases = Vec::new();
+    for (k, name) in Kernel::ALL.into_iter().zip(NAMES) {
+        let input: Vec<f64> = match k {
+            Kernel::Ik | Kernel::Jacobian | Kernel::Check => poses.clone(),
+            Kernel::FkAll => inputs.to_vec(),
+            Kernel::FkTrack => inputs.iter().chain(&hints).copied().collect(),
+        };
+        let mut out = vec![0.0; k.output_len(n)];
+        let t0 = Instant::now();
+        k.run(&g, n, &input, &mut out, &mut scratch);
+        let once = t0.elapsed().max(Duration::from_nanos(1));
+        let iters = ((0.5 * scale / once.as_secs_f64()) as usize).clamp(3, 100_000);
+        let t = time_loop(iters, || k.run(&g, n, &input, &mut out, &mut scratch));
+        std::hint::black_box(&out);
+        cases.push(Case::from_times(name, n, t));
+    }
+    cases
+}
+
 /// What a benchmark run measures.
 #[derive(Clone, Debug)]
 pub struct BenchPlan {

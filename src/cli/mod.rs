@@ -81,6 +81,10 @@ enum Command {
         /// Scale the iteration counts (e.g. 0.1 for a quick run).
         #[arg(long, default_value_t = 1.0)]
         scale: f64,
+        /// Only the in-process kernels (one thread, 4096 rows each): `kernel-ik`,
+        /// `kernel-fk_all`, `kernel-fk_track`, `kernel-jacobian`, `kernel-check`; no server.
+        #[arg(long)]
+        kernels: bool,
         /// Periodic callers: one single-pose IK call every P µs, for each P (0: none).
         #[arg(long, value_delimiter = ',', default_value = "1000,2000,10000")]
         period_us: Vec<u64>,
@@ -304,7 +308,11 @@ fn run(cli: Cli) -> Result<(), CliError> {
             drop(child);
             crate::text::print(&text)
         }
-        Command::Bench { service, sizes, scale, period_us, calls, clients, seconds, json } => {
+        Command::Bench { kernels: true, scale, json, .. } => {
+            bench::print(&bench::kernel_cases(4096, scale), json);
+            Ok(())
+        }
+        Command::Bench { service, sizes, scale, period_us, calls, clients, seconds, json, .. } => {
             let child = match service {
                 Some(_) => None,
                 None => Some(ChildServer::start()?),
