@@ -29,7 +29,10 @@ fn spawn_soak(service: &str, seconds: &str, clients: &str, seed: u64) -> std::pr
 #[test]
 fn a_rogue_storm_leaves_well_behaved_clients_correct() {
     let service = unique("storm");
-    let _server = Server::start(&service, None);
+    // At normal priority: a server at nice -10 (the default) takes enough CPU from the rogue
+    // that its storm, on 2 cores beside two soak processes, fell under 50 rounds in half the
+    // runs. The storm is the harsher at `--nice 0`.
+    let _server = Server::start_with(&service, None, &["--nice", "0"]);
     let rogue = Command::new(env!("CARGO_BIN_EXE_tlpm-rogue"))
         .args(["--service", &service, "--seconds", "4"])
         .stdout(Stdio::piped())
