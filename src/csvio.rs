@@ -27,18 +27,9 @@ impl std::fmt::Display for CsvError {
 
 impl std::error::Error for CsvError {}
 
-/// Reads a CSV with a header that contains every column of `names` (in any order; extra
-/// columns are ignored) into structure-of-arrays columns: `out[k][row]`.
-/// Fields must parse as f64 (`nan`, `inf` are accepted and flagged later by the kernels).
-pub fn read_columns(input: impl Read, names: &[&str]) -> Result<Vec<Vec<f64>>, CsvError> {
-    let mut r = ColumnReader::new(input, names)?;
-    let mut soa = Vec::new();
-    let n = r.read_chunk(usize::MAX, &mut soa)?;
-    Ok((0..names.len()).map(|k| soa[k * n..(k + 1) * n].to_vec()).collect())
-}
-
-/// Reads the named columns of a CSV chunk by chunk, so that a batch command's memory stays
-/// flat in the input size.
+/// Reads the named columns of a CSV (in any order; extra columns are ignored) chunk by chunk,
+/// so that a batch command's memory stays flat in the input size. Fields must parse as f64
+/// (`nan`, `inf` are accepted and flagged later by the kernels).
 pub struct ColumnReader<R: Read> {
     rdr: csv::Reader<R>,
     index: Vec<usize>,
@@ -232,16 +223,23 @@ mod tests {
         assert_eq!(s, "nan");
     }
 
+    /// The whole input as SoA columns.
+    fn read_all(text: &str, names: &[&str]) -> Result<Vec<f64>, CsvError> {
+        let mut soa = Vec::new();
+        ColumnReader::new(text.as_bytes(), names)?.read_chunk(usize::MAX, &mut soa)?;
+        Ok(soa)
+    }
+
     #[test]
     fn unreadable_fields_name_line_and_column() {
         let text = "x,y\n1,2\n3,abc\n";
-        let e = read_columns(text.as_bytes(), &["x", "y"]).unwrap_err();
+        let e = read_all(text, &["x", "y"]).unwrap_err();
         assert_eq!((e.line, e.column), (3, 2));
-        let e = read_columns("x,y\n1\n".as_bytes(), &["x", "y"]).unwrap_err();
+        let e = read_all("x,y\n1\n", &["x", "y"]).unwrap_err();
         assert_eq!(e.line, 2);
-        let e = read_columns("x,z\n1,2\n".as_bytes(), &["x", "y"]).unwrap_err();
+        let e = read_all("x,z\n1,2\n", &["x", "y"]).unwrap_err();
         assert!(e.message.contains("`y`"));
-        let ok = read_columns("y, x\n2, nan\n".as_bytes(), &["x", "y"]).unwrap();
-        assert!(ok[0][0].is_nan() && ok[1][0] == 2.0);
+        let ok = read_all("y, x\n2, nan\n", &["x", "y"]).unwrap();
+        assert!(ok[0].is_nan() && ok[1] == 2.0);
     }
 }

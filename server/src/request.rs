@@ -24,10 +24,8 @@ pub fn validate(h: &RequestHeader, payload_len: usize, fingerprint: u64) -> Resu
     if count > MAX_BATCH {
         return Err(ErrorCode::TooLarge);
     }
-    if op == Op::Info {
-        return if payload_len == 0 { Ok(op) } else { Err(ErrorCode::BadLength) };
-    }
-    if payload_len != count * op.input_cols() {
+    // (INFO has no input columns: its payload must be empty, whatever the count.)
+    if payload_len != op.input_len(count) {
         return Err(ErrorCode::BadLength);
     }
     Ok(op)

@@ -162,22 +162,21 @@ impl Schedule {
     }
 
     /// Records a request of the client `wake_id` received at `t`.
-    pub fn request(&mut self, wake_id: u64, t: Instant) {
+    ///
+    /// Returns whether the client is periodic and its current burst came on time: then its
+    /// next request is a period away.
+    pub fn request(&mut self, wake_id: u64, t: Instant) -> bool {
         if self.lead.is_zero() || wake_id == 0 {
-            return;
+            return false;
         }
-        self.clients.entry(wake_id).or_default().request(t, self.lead);
+        let r = self.clients.entry(wake_id).or_default();
+        r.request(t, self.lead);
+        r.period.is_some() && r.on_time
     }
 
     /// Clients whose rhythm is known.
     pub fn periodic_clients(&self) -> usize {
         self.clients.values().filter(|r| r.period.is_some()).count()
-    }
-
-    /// Whether every one of `ids` is a periodic client whose last burst came on time (then
-    /// its next request is a period away).
-    pub fn all_on_time(&self, mut ids: impl Iterator<Item = u64>) -> bool {
-        ids.all(|id| self.clients.get(&id).is_some_and(|r| r.period.is_some() && r.on_time))
     }
 
     /// The period of one client, if known.

@@ -175,7 +175,6 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
     let most = params.max_clients * params.max_in_flight;
     let mut last_busy = Instant::now();
     let mut spin = params.spin;
-    let mut last_ids: Vec<u64> = Vec::new();
     let mut last_cleanup = Instant::now();
     let mut spins = 0u32;
     // Set on SIGINT/SIGTERM: the loop serves what is queued once more, then ends.
@@ -202,10 +201,10 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
         if !pending.requests.is_empty() {
             let now = Instant::now();
             let total = pending.requests.len();
+            let mut all_on_time = true;
             for (k, req) in pending.drain_in_turns().enumerate() {
                 let h = *req.user_header();
-                schedule.request(h.wake_id, now);
-                last_ids.push(h.wake_id);
+                all_on_time &= schedule.request(h.wake_id, now);
                 let t0 = Instant::now();
                 let payload: &[f64] = req.payload();
                 let (verdict, out_len) = plan(&h, payload.len(), fp);
@@ -236,9 +235,7 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
             // A periodic client's next request is a period away: after its burst, spin only
             // long enough for the rest of the burst (unless it came early: catching up, its
             // next requests come back to back).
-            spin =
-                if schedule.all_on_time(last_ids.iter().copied()) { params.spin.min(BURST_SPIN) } else { params.spin };
-            last_ids.clear();
+            spin = if all_on_time { params.spin.min(BURST_SPIN) } else { params.spin };
             continue;
         }
         if stop {

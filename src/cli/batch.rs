@@ -74,14 +74,25 @@ fn status_at(out: &[f64], k: usize) -> String {
     Status(out[k] as u32).to_string()
 }
 
-/// Reads `header` columns from the input chunk by chunk, runs `kernel` on each and hands
-/// `(first row, rows, input, output)` to `write`.
+/// Reads `header` columns from the input chunk by chunk, runs `kernel` on each (through the
+/// backend) and hands `(first row, rows, output)` to `write`.
 fn stream(
     b: &mut Backend,
     io: &BatchArgs,
     header: &[&str],
     kernel: Kernel,
-    mut write: impl FnMut(usize, usize, &[f64], &[f64]) -> Result<(), CliError>,
+    write: impl FnMut(usize, usize, &[f64]) -> Result<(), CliError>,
+) -> Result<(), CliError> {
+    stream_with(io, header, kernel, |n, input, out| b.run_into(kernel, n, input, out), write)
+}
+
+/// [`stream`] with any `run(rows, input, output)` in the layout of `kernel`.
+fn stream_with(
+    io: &BatchArgs,
+    header: &[&str],
+    kernel: Kernel,
+    mut run: impl FnMut(usize, &[f64], &mut [f64]) -> Result<(), CliError>,
+    mut write: impl FnMut(usize, usize, &[f64]) -> Result<(), CliError>,
 ) -> Result<(), CliError> {
     let mut r = ColumnReader::new(open_input(&io.input)?, header)?;
     let (mut input, mut out) = (Vec::new(), Vec::new());
@@ -92,15 +103,15 @@ fn stream(
             return Ok(());
         }
         out.resize(kernel.output_len(n), 0.0);
-        b.run_into(kernel, n, &input, &mut out)?;
-        write(r0, n, &input, &out)?;
+        run(n, &input, &mut out)?;
+        write(r0, n, &out)?;
     }
 }
 
 /// `tlpm ik [--modes=…]`.
 pub fn ik(b: &mut Backend, io: &BatchArgs, modes: Option<[i8; 3]>) -> Result<(), CliError> {
     let mut w = CsvOut::new(open_output(&io.output)?, &["l1", "l2", "l3", "phi1", "phi2", "phi3", "status"])?;
-    let mut rows = |n: usize, out: &[f64]| -> Result<(), CliError> {
+    let rows = |_, n: usize, out: &[f64]| -> Result<(), CliError> {
         for r in 0..n {
             let row: [f64; 6] = std::array::from_fn(|k| out[k * n + r]);
             w.row(&row, &[&status_at(out, 6 * n + r)])?;
@@ -108,34 +119,29 @@ pub fn ik(b: &mut Backend, io: &BatchArgs, modes: Option<[i8; 3]>) -> Result<(),
         Ok(())
     };
     match modes {
-        None => stream(b, io, &POSE_HEADER, Kernel::Ik, |_, n, _, out| rows(n, out))?,
+        None => stream(b, io, &POSE_HEADER, Kernel::Ik, rows)?,
         Some(m) => {
             let Backend::Local(g, _) = b else {
                 return Err(CliError::Input(
                     "--modes needs --local (the service answers with its configured modes)".into(),
                 ));
             };
-            let mut r = ColumnReader::new(open_input(&io.input)?, &POSE_HEADER)?;
-            let (mut data, mut out, mut st) = (Vec::new(), Vec::new(), Vec::new());
-            loop {
-                let n = r.read_chunk(chunk_rows(Kernel::Ik), &mut data)?;
-                if n == 0 {
-                    break;
-                }
-                out.resize(Kernel::Ik.output_len(n), 0.0);
+            let mut st = Vec::new();
+            let run = |n: usize, data: &[f64], out: &mut [f64]| {
                 st.resize(n, 0u32);
                 let (cols_out, status) = out.split_at_mut(6 * n);
                 batch::ik_with_modes(
                     g,
-                    MatRef::from_column_major_slice(&data, n, 7),
+                    MatRef::from_column_major_slice(data, n, 7),
                     MatMut::from_column_major_slice_mut(cols_out, n, 6),
                     &mut st,
                     m,
                 )
                 .map_err(|e| CliError::Input(e.to_string()))?;
                 statuses_to_f64(&st, status);
-                rows(n, &out)?;
-            }
+                Ok(())
+            };
+            stream_with(io, &POSE_HEADER, Kernel::Ik, run, rows)?;
         }
     }
     Ok(w.finish()?)
@@ -144,7 +150,7 @@ pub fn ik(b: &mut Backend, io: &BatchArgs, modes: Option<[i8; 3]>) -> Result<(),
 /// `tlpm fk [--all]`: every assembly mode, one row each.
 pub fn fk_all(b: &mut Backend, io: &BatchArgs) -> Result<(), CliError> {
     let mut w = CsvOut::new(open_output(&io.output)?, &FK_HEADER)?;
-    stream(b, io, &INPUT_HEADER, Kernel::FkAll, |r0, n, _, out| {
+    stream(b, io, &INPUT_HEADER, Kernel::FkAll, |r0, n, out| {
         let slots = batch::FK_SLOTS * n;
         for r in 0..n {
             let row = (r0 + r).to_string();
@@ -215,7 +221,7 @@ pub fn jacobian(b: &mut Backend, io: &BatchArgs) -> Result<(), CliError> {
     let header: Vec<&str> = header.iter().map(String::as_str).collect();
     let mut w = CsvOut::new(open_output(&io.output)?, &header)?;
     let mut row = vec![0.0; k];
-    stream(b, io, &POSE_HEADER, Kernel::Jacobian, |_, n, _, out| {
+    stream(b, io, &POSE_HEADER, Kernel::Jacobian, |_, n, out| {
         for r in 0..n {
             for (c, v) in row.iter_mut().enumerate() {
                 *v = out[c * n + r];
@@ -230,7 +236,7 @@ pub fn jacobian(b: &mut Backend, io: &BatchArgs) -> Result<(), CliError> {
 /// `tlpm check`.
 pub fn check(b: &mut Backend, io: &BatchArgs) -> Result<(), CliError> {
     let mut w = CsvOut::new(open_output(&io.output)?, &CHECK_HEADER)?;
-    stream(b, io, &POSE_HEADER, Kernel::Check, |_, n, _, out| {
+    stream(b, io, &POSE_HEADER, Kernel::Check, |_, n, out| {
         for r in 0..n {
             let row: [f64; 15] = std::array::from_fn(|c| out[c * n + r]);
             let flag = |c: usize| if out[c * n + r] == 1.0 { "true" } else { "false" };

@@ -8,12 +8,14 @@ use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
-use tlpm_client::{CallError, Client, Op};
+use tlpm_client::{CallError, Client, ConnectError, Op};
 use tlpm_core::sample::{pose_columns, sample_poses};
 
 /// Why a benchmark run stopped.
 #[derive(Debug)]
 pub enum BenchError {
+    /// A caller could not connect.
+    Connect(ConnectError),
     /// A call to the server failed.
     Call(CallError),
     /// A baseline (the raw iceoryx2 or Unix-socket echo) could not run.
@@ -28,6 +30,7 @@ pub enum BenchError {
 impl std::fmt::Display for BenchError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
+            BenchError::Connect(e) => e.fmt(f),
             BenchError::Call(e) => e.fmt(f),
             BenchError::Baseline { case, detail } => write!(f, "{case} baseline: {detail}"),
         }
@@ -37,6 +40,7 @@ impl std::fmt::Display for BenchError {
 impl std::error::Error for BenchError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
+            BenchError::Connect(e) => Some(e),
             BenchError::Call(e) => Some(e),
             BenchError::Baseline { .. } => None,
         }
@@ -213,7 +217,7 @@ pub fn concurrent_case(service: &str, clients: usize, batch: usize, seconds: f64
             std::thread::spawn(move || -> Result<(Vec<u64>, f64), BenchError> {
                 let c = Client::connect(&service);
                 barrier.wait();
-                let mut c = c.map_err(|e| BenchError::Baseline { case: "connect", detail: e.to_string() })?;
+                let mut c = c.map_err(BenchError::Connect)?;
                 let end = Instant::now() + Duration::from_secs_f64(seconds);
                 let mut times = Vec::new();
                 let t0 = Instant::now();

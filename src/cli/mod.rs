@@ -248,6 +248,17 @@ enum Command {
     },
 }
 
+/// A client of `service`, or, without one, of a private server started as a child process
+/// (stopped when the returned [`ChildServer`] is dropped: drop the client first).
+fn connect_or_start(service: Option<&str>) -> Result<(Client, Option<ChildServer>), CliError> {
+    let child = match service {
+        Some(_) => None,
+        None => Some(ChildServer::start()?),
+    };
+    let name = child.as_ref().map_or_else(|| service.unwrap_or_default().to_string(), |c| c.service.clone());
+    Ok((Client::connect(&name)?, child))
+}
+
 /// Runs the command line with `args` (including the program name); returns the exit code.
 pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32 {
     let cli = match Cli::try_parse_from(args) {
@@ -296,13 +307,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
             if conn.local {
                 return demo::run(conn.backend()?.geometry());
             }
-            // Without --service: a private server as a child process, stopped afterwards.
-            let child = match conn.service {
-                Some(_) => None,
-                None => Some(ChildServer::start()?),
-            };
-            let name = child.as_ref().map_or_else(|| conn.service.clone().unwrap_or_default(), |c| c.service.clone());
-            let mut client = Client::connect(&name)?;
+            let (mut client, child) = connect_or_start(conn.service.as_deref())?;
             let text = demo::report_service(&mut client)?;
             drop(client);
             drop(child);
@@ -313,15 +318,10 @@ fn run(cli: Cli) -> Result<(), CliError> {
             Ok(())
         }
         Command::Bench { service, sizes, scale, period_us, calls, clients, seconds, json, .. } => {
-            let child = match service {
-                Some(_) => None,
-                None => Some(ChildServer::start()?),
-            };
-            let name = child.as_ref().map_or_else(|| service.clone().unwrap_or_default(), |c| c.service.clone());
-            let mut client = Client::connect(&name)?;
             if let Some(&big) = sizes.iter().find(|&&n| n == 0 || n > MAX_BATCH) {
                 return Err(CliError::Input(format!("--sizes: {big} is outside 1..={MAX_BATCH}")));
             }
+            let (mut client, child) = connect_or_start(service.as_deref())?;
             let plan = bench::BenchPlan { sizes, scale, period_us, calls, clients, seconds };
             let cases = bench::run(&mut client, &plan)?;
             drop(client);

@@ -42,31 +42,15 @@ fn nums(v: &Value) -> Vec<f64> {
 /// The geometry TOML of a vector file's `geometry` object (radians → `_deg` keys).
 pub fn geometry_toml(g: &Value) -> Result<String, CliError> {
     let obj = g.as_object().ok_or_else(|| CliError::Input("the vector file has no `geometry` object".into()))?;
-    let keys: [(&str, &str, bool); 20] = [
-        ("L", "L", false),
-        ("h", "h", false),
-        ("eta1", "eta1_deg", true),
-        ("eta2", "eta2_deg", true),
-        ("alpha1", "alpha1_deg", true),
-        ("alpha2", "alpha2_deg", true),
-        ("beta2", "beta2_deg", true),
-        ("l_min", "l_min", false),
-        ("l_max", "l_max", false),
-        ("phi_min", "phi_min_deg", true),
-        ("phi_max", "phi_max_deg", true),
-        ("theta1_min", "theta1_min_deg", true),
-        ("theta1_max", "theta1_max_deg", true),
-        ("theta2_min", "theta2_min_deg", true),
-        ("theta2_max", "theta2_max_deg", true),
-        ("a", "a", false),
-        ("d_tip", "d_tip", false),
-        ("r1", "r1", false),
-        ("r2", "r2", false),
-        ("modes", "modes", false),
-    ];
-    let extra = [("l_offset", "l_offset", false), ("phi_offset", "phi_offset_deg", true)];
+    // The geometry file's keys, in contract order; `_deg` keys hold the vector file's radians
+    // (named without the suffix) in degrees. Then the per-limb offsets, where present.
+    let keys = tlpm_core::geometry::TOML_KEYS.into_iter().chain(["l_offset", "phi_offset_deg"]);
     let mut out = String::new();
-    for (json_key, toml_key, deg) in keys.into_iter().chain(extra) {
+    for toml_key in keys {
+        let (json_key, deg) = match toml_key.strip_suffix("_deg") {
+            Some(k) => (k, true),
+            None => (toml_key, false),
+        };
         let Some(v) = obj.get(json_key) else { continue };
         let conv = |x: f64| if deg { x.to_degrees() } else { x };
         let text = match v {
@@ -286,6 +270,7 @@ fn check_check(cases: &[Value], out: &[Row]) -> Vec<String> {
 pub fn run(dir: &Path, conn: &ConnArgs, ops: &[String], print_geometry: bool) -> Result<(), CliError> {
     let dir_name = dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().into());
     let mut results = vec![];
+    let mut current: Option<Backend> = None;
     for (op, file) in OPS {
         if !ops.is_empty() && !ops.iter().any(|o| o == op) {
             continue;
@@ -298,44 +283,33 @@ pub fn run(dir: &Path, conn: &ConnArgs, ops: &[String], print_geometry: bool) ->
         }
         let g = Geometry::from_toml_str(&toml)
             .map_err(|e| CliError::Input(format!("{}: {e}", dir.join(file).display())))?;
-        let mut b = if conn.local || conn.service.is_none() {
-            Backend::Local(Box::new(g), Default::default())
-        } else {
-            let b = Backend::open(false, conn.service.as_deref(), None)?;
-            if b.geometry().fingerprint() != g.fingerprint() {
-                return Err(CliError::Service(format!(
-                    "service `{}` serves geometry {:016x}, the vectors' geometry is {:016x} (start the server with \
-                     `--geometry` from `tlpm verify {} --print-geometry`)",
-                    conn.service.as_deref().unwrap_or_default(),
-                    b.geometry().fingerprint(),
-                    g.fingerprint(),
-                    dir.display()
-                )));
-            }
-            b
-        };
+        // One backend (one connection) serves every op of the same geometry.
+        if current.as_ref().is_none_or(|b: &Backend| b.geometry().fingerprint() != g.fingerprint()) {
+            current = Some(open_for(dir, conn, g)?);
+        }
+        let b = current.as_mut().expect("opened above");
         let cases = vec["cases"].as_array().cloned().unwrap_or_default();
         let tmp = TempDir::new()?;
         let bad = match op {
             "ik" => {
                 let rows: Vec<Vec<f64>> = cases.iter().map(|c| nums(&c["pose"])).collect();
-                let out = run_op(&mut b, &tmp.0, op, &POSE, &rows)?;
+                let out = run_op(b, &tmp.0, op, &POSE, &rows)?;
                 count_then(out.len(), cases.len(), || check_ik(&cases, &out))
             }
             "fk" => {
                 let rows: Vec<Vec<f64>> =
                     cases.iter().map(|c| nums(&c["l"]).into_iter().chain(nums(&c["phi"])).collect()).collect();
-                let out = run_op(&mut b, &tmp.0, op, &INPUTS, &rows)?;
+                let out = run_op(b, &tmp.0, op, &INPUTS, &rows)?;
                 check_fk(&cases, &out)
             }
             "jacobian" => {
                 let rows: Vec<Vec<f64>> = cases.iter().map(|c| nums(&c["pose"])).collect();
-                let out = run_op(&mut b, &tmp.0, op, &POSE, &rows)?;
+                let out = run_op(b, &tmp.0, op, &POSE, &rows)?;
                 count_then(out.len(), cases.len(), || check_jacobian(&cases, &out))
             }
             _ => {
                 let rows: Vec<Vec<f64>> = cases.iter().map(|c| nums(&c["pose"])).collect();
-                let out = run_op(&mut b, &tmp.0, op, &POSE, &rows)?;
+                let out = run_op(b, &tmp.0, op, &POSE, &rows)?;
                 count_then(out.len(), cases.len(), || check_check(&cases, &out))
             }
         };
@@ -352,6 +326,26 @@ pub fn run(dir: &Path, conn: &ConnArgs, ops: &[String], print_geometry: bool) ->
     } else {
         Err(CliError::Input(format!("{} of {} ops do not match the reference", results.len() - ok, results.len())))
     }
+}
+
+/// The backend `tlpm verify` checks: in process on `g`, or the server of `--service`, which must
+/// serve `g`.
+fn open_for(dir: &Path, conn: &ConnArgs, g: Geometry) -> Result<Backend, CliError> {
+    if conn.local || conn.service.is_none() {
+        return Ok(Backend::Local(Box::new(g), Default::default()));
+    }
+    let b = Backend::open(false, conn.service.as_deref(), None)?;
+    if b.geometry().fingerprint() != g.fingerprint() {
+        return Err(CliError::Service(format!(
+            "service `{}` serves geometry {:016x}, the vectors' geometry is {:016x} (start the server with \
+             `--geometry` from `tlpm verify {} --print-geometry`)",
+            conn.service.as_deref().unwrap_or_default(),
+            b.geometry().fingerprint(),
+            g.fingerprint(),
+            dir.display()
+        )));
+    }
+    Ok(b)
 }
 
 fn count_then(got: usize, want: usize, check: impl FnOnce() -> Vec<String>) -> Vec<String> {
