@@ -29,28 +29,37 @@ fn spawn_soak(service: &str, seconds: &str, clients: &str, seed: u64) -> std::pr
 #[test]
 fn a_rogue_storm_leaves_well_behaved_clients_correct() {
     let service = unique("storm");
-    // At normal priority: a server at nice -10 (the default) takes enough CPU from the rogue
-    // that its storm, on 2 cores beside two soak processes, fell under 50 rounds in half the
-    // runs. The storm is the harsher at `--nice 0`.
+    // The storm is a number of rounds, not a time: on a loaded 2-core machine its pace varies
+    // 2x from run to run (38-100 rounds in 4 s), so a timed storm was sometimes too mild to
+    // mean anything. Waves of soak clients call for as long as the rogue runs.
     let _server = Server::start_with(&service, None, &["--nice", "0"]);
-    let rogue = Command::new(env!("CARGO_BIN_EXE_tlpm-rogue"))
-        .args(["--service", &service, "--seconds", "4"])
+    let mut rogue = Command::new(env!("CARGO_BIN_EXE_tlpm-rogue"))
+        .args(["--service", &service, "--rounds", "60", "--seconds", "120"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let soaks: Vec<_> = (0..2).map(|k| spawn_soak(&service, "4", "2", k)).collect();
-    for s in soaks {
-        let o = s.wait_with_output().unwrap();
-        let out = String::from_utf8_lossy(&o.stdout);
-        assert!(o.status.success(), "soak failed: {out} {}", String::from_utf8_lossy(&o.stderr));
-        assert!(out.contains("lost 0, mismatched 0"), "{out}");
+    let mut waves = 0;
+    loop {
+        let soaks: Vec<_> = (0..2).map(|k| spawn_soak(&service, "1", "2", waves * 2 + k)).collect();
+        for s in soaks {
+            let o = s.wait_with_output().unwrap();
+            let out = String::from_utf8_lossy(&o.stdout);
+            assert!(o.status.success(), "soak failed: {out} {}", String::from_utf8_lossy(&o.stderr));
+            assert!(out.contains("lost 0, mismatched 0"), "{out}");
+        }
+        waves += 1;
+        if rogue.try_wait().unwrap().is_some() {
+            break;
+        }
     }
     let o = rogue.wait_with_output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{out} {}", String::from_utf8_lossy(&o.stderr));
     let rounds: u64 = out.split_whitespace().nth(1).unwrap().parse().unwrap();
-    assert!(rounds >= 50, "the storm was too mild to mean anything: {out}");
+    let garbage: u64 = out.split_whitespace().nth(4).unwrap().parse().unwrap();
+    assert!(rounds >= 60 && garbage >= 300, "the storm ended early (120 s deadline): {out}");
+    eprintln!("{out} beside {waves} waves of soak clients");
     // The server serves on, with every slot back.
     let mut c = Client::connect(&service).unwrap();
     assert_eq!(c.call(Op::Ik, 1, &HOME).unwrap()[6], 0.0);

@@ -4,7 +4,8 @@
 //! do not match, NaN payloads), fills its in-flight quota with valid requests whose responses
 //! it never reads, and disconnects by dropping everything.
 //!
-//! `tlpm-rogue --service NAME [--seconds 5] [--rate 0] [--until-eof] [--burn]` (`--rate`:
+//! `tlpm-rogue --service NAME [--seconds 5] [--rounds N] [--rate 0] [--until-eof] [--burn]`
+//! (`--rounds`: also stop after N rounds; `--rate`:
 //! rounds per second, 0: as fast as it can; `--until-eof`: also stop when standard input
 //! closes; `--burn`: no iceoryx2 at all, only a busy loop: the control that tells CPU
 //! contention from what the storm costs the server; `--nodes-only`: create and drop nodes
@@ -112,6 +113,7 @@ fn main() {
         std::process::exit(1);
     };
     let seconds: f64 = arg(&args, "--seconds").and_then(|s| s.parse().ok()).unwrap_or(5.0);
+    let max_rounds: u64 = arg(&args, "--rounds").and_then(|s| s.parse().ok()).unwrap_or(u64::MAX);
     let rate: f64 = arg(&args, "--rate").and_then(|s| s.parse().ok()).unwrap_or(0.0);
     if std::env::var_os("IOX2_LOG_LEVEL").is_none() {
         iceoryx2::prelude::set_log_level(LogLevel::Fatal);
@@ -139,7 +141,7 @@ fn main() {
         println!("burn: {:.2} s", t0.elapsed().as_secs_f64());
         return;
     }
-    while Instant::now() < deadline && !eof.load(std::sync::atomic::Ordering::Relaxed) {
+    while Instant::now() < deadline && !eof.load(std::sync::atomic::Ordering::Relaxed) && c.rounds < max_rounds {
         if let Err(e) = round(&service, &mut rng, &mut c) {
             c.errors += 1;
             first_error.get_or_insert(e);
