@@ -163,7 +163,7 @@ fn tlpm_bench_json_lists_the_server_and_its_baselines() {
     assert_eq!(code, Some(0), "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let items = v.as_array().unwrap();
-    assert_eq!(items.len(), 14);
+    assert_eq!(items.len(), 15);
     for c in items {
         for key in ["name", "batch", "clients", "period_us", "p50_ns", "p99_ns", "p999_ns", "max_ns", "poses_per_s"] {
             assert!(!c[key].is_null(), "{key} missing in {c}");
@@ -171,6 +171,8 @@ fn tlpm_bench_json_lists_the_server_and_its_baselines() {
     }
     let periodic = items.iter().find(|c| c["name"] == "server-ik-periodic").expect("server-ik-periodic");
     assert_eq!((periodic["period_us"].as_u64(), periodic["clients"].as_u64()), (Some(1000), Some(1)));
+    let floor = items.iter().find(|c| c["name"] == "raw-iceoryx2-periodic").expect("raw-iceoryx2-periodic");
+    assert_eq!((floor["period_us"].as_u64(), floor["batch"].as_u64()), (Some(1000), Some(1)));
     let cpu = periodic["server_cpu_pct"].as_f64().expect("the server's CPU share");
     assert!((0.0..=200.0).contains(&cpu), "{periodic}");
     for batch in [1, 4096] {
@@ -429,13 +431,30 @@ fn a_client_of_another_user_cannot_connect() {
     assert!(err.contains("another user") || err.contains("no tlpm-server"), "{err}");
 }
 
+/// The CPUs the thread `tid` of process `pid` may run on (`Cpus_allowed_list`).
+fn cpus_allowed(pid: u32, tid: u32) -> String {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/task/{tid}/status")).unwrap();
+    status.lines().find_map(|l| l.strip_prefix("Cpus_allowed_list:")).unwrap().trim().to_string()
+}
+
 /// A periodic caller is learned by the server (its stats line counts it), every answer stays
 /// right while the schedule adapts, and a caller that changes its rhythm, stops, or calls back
 /// to back is served as before; once it has stopped the server counts no periodic client.
+/// While the caller is periodic (and pinned to CPU 0) the serving thread keeps off CPU 0; once
+/// it has stopped, the serving thread may run anywhere again.
 #[test]
 fn a_periodic_client_is_learned_and_served_through_rhythm_changes() {
     let service = unique("periodic");
-    let (_server, log) = Server::start_logged(&service, &["--stats-secs", "1", "--lead-us", "150"]);
+    let (server, log) = Server::start_logged(&service, &["--stats-secs", "1", "--lead-us", "150"]);
+    let pid = server.child.id();
+    let everywhere = cpus_allowed(pid, pid);
+    let two_cpus = nix::sched::sched_getaffinity(nix::unistd::Pid::from_raw(0))
+        .is_ok_and(|s| s.is_set(0).unwrap_or(false) && (1..64).any(|k| s.is_set(k).unwrap_or(false)));
+    if two_cpus {
+        let mut only0 = nix::sched::CpuSet::new();
+        only0.set(0).unwrap();
+        nix::sched::sched_setaffinity(nix::unistd::Pid::from_raw(0), &only0).unwrap();
+    }
     let g = tlpm_core::Geometry::default();
     let mut c = Client::connect(&service).unwrap();
     let mut calls = 0;
@@ -465,6 +484,10 @@ fn a_periodic_client_is_learned_and_served_through_rhythm_changes() {
     };
     // 2 ms for 2.5 s: learned, so a stats line while it runs counts one periodic client.
     periodic(&mut c, &mut call, 2, 2.5);
+    let while_periodic = cpus_allowed(pid, pid);
+    if two_cpus {
+        assert!(!while_periodic.split(',').any(|r| r.starts_with('0')), "{while_periodic} (at start: {everywhere})");
+    }
     let lines = periodic_lines(&log);
     assert!(lines.iter().any(|l| l.contains(" 1 periodic clients")), "{lines:?}");
     // Another rhythm (5 ms), then back to back, then silence: all answered right.
@@ -475,6 +498,7 @@ fn a_periodic_client_is_learned_and_served_through_rhythm_changes() {
     std::thread::sleep(Duration::from_millis(2500));
     let lines = periodic_lines(&log);
     assert!(lines.last().is_some_and(|l| l.contains(" 0 periodic clients")), "{lines:?}");
+    assert_eq!(cpus_allowed(pid, pid), everywhere);
     for k in 0..20 {
         call(&mut c, k);
     }

@@ -156,6 +156,8 @@ impl Client {
             sequence: self.sequence,
             fingerprint: self.fingerprint,
             wake_id: self.wake_id,
+            cpu: current_cpu(),
+            reserved: 0,
         }
     }
 
@@ -214,7 +216,6 @@ impl Client {
         op: Op,
         read: impl FnOnce(&[f64]) -> R,
     ) -> Result<R, CallError> {
-        let _ = self.notifier.notify();
         let count = header.count as usize;
         let budget = if self.queued_ahead > 0 { Duration::ZERO } else { self.spin_budget(op, count) };
         let resp = self.wait(pending, header.sequence, budget)?;
@@ -303,10 +304,18 @@ impl Client {
     /// then yielding the core), then blocks on the wake-up listener, which the server notifies
     /// once it has sent the answer. Checks every 100 ms whether the server is gone; gives up
     /// after [`Client::timeout`].
+    ///
+    /// The server's request listener is notified only when no answer has come within
+    /// [`NOTIFY_AFTER`] (and always before this client blocks): a server that polls, back to
+    /// back or in a periodic client's window, has answered by then, and the notification would
+    /// only have cost a system call; a server that sleeps needs it, and is woken a few µs later.
+    /// A server never blocks with a request in its port (it looks once more after consuming its
+    /// notifications), so a request sent without a notification is answered all the same.
     fn wait(&self, pending: &Pending, sequence: u64, budget: Duration) -> Result<Response, CallError> {
         let start = Instant::now();
         let mut last_check = start;
         let mut spins = 0u32;
+        let mut notified = false;
         loop {
             match pending.receive() {
                 Ok(Some(resp)) => {
@@ -318,6 +327,10 @@ impl Client {
                 }
                 Ok(None) => {}
                 Err(e) => return Err(IpcError::new("receive", e).into()),
+            }
+            if !notified && (spins >= 1000 || start.elapsed() >= NOTIFY_AFTER) {
+                let _ = self.notifier.notify();
+                notified = true;
             }
             spins += 1;
             if spins < 1000 {
@@ -358,6 +371,16 @@ impl Client {
         cleanup_dead_nodes();
         self.service.dynamic_config().number_of_servers() == 0
     }
+}
+
+/// How long a call waits for its answer before it notifies the server's request listener (see
+/// `Client::wait`).
+pub const NOTIFY_AFTER: Duration = Duration::from_micros(5);
+
+/// The CPU this thread runs on, plus one (0 if unknown): `sched_getcpu`, a vDSO call of tens
+/// of ns.
+fn current_cpu() -> u32 {
+    nix::sched::sched_getcpu().ok().and_then(|c| u32::try_from(c + 1).ok()).unwrap_or(0)
 }
 
 /// `input` if it holds `count` rows of `op`, else the error that says why not.

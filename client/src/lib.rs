@@ -29,6 +29,6 @@
 mod client;
 pub mod error;
 
-pub use client::Client;
+pub use client::{Client, NOTIFY_AFTER};
 pub use error::{CallError, ConnectError};
 pub use tlpm_wire::{ErrorCode, Op};

@@ -117,7 +117,7 @@ def test_info_states_the_servers_geometry(make_server):
         g = info["geometry"]
         for key, want in vec["geometry"].items():
             assert np.allclose(g[key], want, rtol=1e-12, atol=1e-12), key
-        assert info["max_batch"] == tlpm.MAX_BATCH and info["protocol_version"] == 1
+        assert info["max_batch"] == tlpm.MAX_BATCH and info["protocol_version"] == 2
         assert info["fingerprint"] != 0
 
 
@@ -213,6 +213,7 @@ def test_the_iceoryx2_python_slice_traps_exist_and_the_client_avoids_them(server
     req = port.loan_slice_uninit(7 * n)
     h = req.user_header().contents
     h.magic, h.version, h.op, h.count, h.sequence, h.fingerprint, h.wake_id = MAGIC, PROTOCOL_VERSION, 1, n, 1, 0, 0
+    h.cpu, h.reserved = 0, 0
     cols = np.frombuffer((ctypes.c_double * (7 * n)).from_address(req.payload_ptr))
     cols[:] = 0.0
     cols[3 * n : 4 * n] = 1.0  # qw = 1

@@ -4,13 +4,14 @@ import ctypes
 import enum
 
 MAGIC = int.from_bytes(b"TLPM", "little")
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 MAX_BATCH = 65_536
 FK_SLOTS = 16
 
 
 class RequestHeader(ctypes.Structure):
-    """`TlpmRequestHeader`: 40 bytes, little-endian, no padding."""
+    """`TlpmRequestHeader`: 48 bytes, little-endian, no padding. `cpu`: the sender's CPU
+    plus one (0: unknown), so that the server polls for a periodic caller on another CPU."""
 
     _fields_ = [
         ("magic", ctypes.c_uint32),
@@ -20,6 +21,8 @@ class RequestHeader(ctypes.Structure):
         ("sequence", ctypes.c_uint64),
         ("fingerprint", ctypes.c_uint64),
         ("wake_id", ctypes.c_uint64),
+        ("cpu", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
     ]
 
     @staticmethod
@@ -48,7 +51,7 @@ class ResponseHeader(ctypes.Structure):
         return "TlpmResponseHeader"
 
 
-assert ctypes.sizeof(RequestHeader) == 40 and ctypes.sizeof(ResponseHeader) == 40
+assert ctypes.sizeof(RequestHeader) == 48 and ctypes.sizeof(ResponseHeader) == 40
 
 
 class Op(enum.IntEnum):

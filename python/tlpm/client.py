@@ -31,6 +31,17 @@ from ._protocol import (
 )
 
 
+_sched_getcpu = getattr(ctypes.CDLL(None), "sched_getcpu", None)
+
+
+def _cpu_plus_one() -> int:
+    """The CPU this thread runs on, plus one (0: unknown)."""
+    if _sched_getcpu is None:
+        return 0
+    c = _sched_getcpu()
+    return c + 1 if c >= 0 else 0
+
+
 class TlpmError(Exception):
     """Base class of the client's errors."""
 
@@ -361,6 +372,8 @@ class Client:
         h.sequence = seq
         h.fingerprint = self._fingerprint
         h.wake_id = self.wake_id
+        h.cpu = _cpu_plus_one()
+        h.reserved = 0
         pending = _raw_method(req, "__assume_init", "assume_init")().send()
         self._notifier.notify()
         resp = pending.receive()

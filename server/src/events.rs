@@ -73,6 +73,11 @@ impl Wake {
         }
     }
 
+    /// How many wake ids have a cached key.
+    pub(crate) fn len(&self) -> usize {
+        self.keys.len()
+    }
+
     pub(crate) fn forget_all(&mut self) {
         self.keys.clear();
     }

@@ -76,7 +76,7 @@ pub fn respond(
 }
 
 /// Decodes a request from raw bytes as a fuzzer or a hostile client could lay them out: the
-/// first 40 bytes are the [`RequestHeader`] (little-endian fields), the rest `f64`s (a ragged
+/// first 48 bytes are the [`RequestHeader`] (little-endian fields), the rest `f64`s (a ragged
 /// tail is ignored, as iceoryx2 would never deliver one).
 pub fn decode_raw(bytes: &[u8]) -> Option<(RequestHeader, Vec<f64>)> {
     let h = RequestHeader::from_le_bytes(bytes)?;

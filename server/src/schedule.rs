@@ -51,6 +51,8 @@ struct Rhythm {
     /// Whether the current burst started when it was expected (not early: a client catching
     /// up after a stall calls back to back).
     on_time: bool,
+    /// The CPU the client sent its latest request from, plus one (0: unknown).
+    cpu: u32,
 }
 
 impl Rhythm {
@@ -153,24 +155,29 @@ pub struct Schedule {
     /// (half the period, at most 1 ms: a client's own wake-up is late by up to a few hundred
     /// µs on a VM, and a request that comes after the window waits for the next one).
     pub grace: Duration,
+    /// The CPU (plus one, 0: none) of the client whose window the latest [`Schedule::plan`]
+    /// chose.
+    avoid: u32,
 }
 
 impl Schedule {
     /// A schedule with the given lead; `lead = 0` turns periodic scheduling off.
     pub fn new(lead: Duration) -> Schedule {
-        Schedule { clients: HashMap::new(), lead, grace: Duration::from_micros(300) }
+        Schedule { clients: HashMap::new(), lead, grace: Duration::from_micros(300), avoid: 0 }
     }
 
-    /// Records a request of the client `wake_id` received at `t`.
+    /// Records a request of the client `wake_id` received at `t`, sent from CPU `cpu - 1`
+    /// (`cpu` 0: unknown).
     ///
     /// Returns whether the client is periodic and its current burst came on time: then its
     /// next request is a period away.
-    pub fn request(&mut self, wake_id: u64, t: Instant) -> bool {
+    pub fn request(&mut self, wake_id: u64, t: Instant, cpu: u32) -> bool {
         if self.lead.is_zero() || wake_id == 0 {
             return false;
         }
         let r = self.clients.entry(wake_id).or_default();
         r.request(t, self.lead);
+        r.cpu = cpu;
         r.period.is_some() && r.on_time
     }
 
@@ -184,10 +191,17 @@ impl Schedule {
         self.clients.get(&wake_id).and_then(|r| r.period)
     }
 
+    /// The CPU that the client of the planned window sends from, if known: the server polls
+    /// elsewhere (a caller woken on the CPU where the server polls waits behind it: measured on
+    /// the 2-core VM at 1 kHz, every such call took ≈ 100 µs instead of 8 µs).
+    pub fn avoid_cpu(&self) -> Option<usize> {
+        (self.avoid > 0).then(|| self.avoid as usize - 1)
+    }
+
     /// What to do at `now` with no request pending; counts the bursts that did not come.
     pub fn plan(&mut self, now: Instant) -> Plan {
         let (lead, grace) = (self.lead, self.grace);
-        let mut next: Option<Instant> = None;
+        let mut next: Option<(Instant, u32)> = None;
         self.clients.retain(|_, r| r.last.is_some_and(|l| now.saturating_duration_since(l) < STALE));
         for r in self.clients.values_mut() {
             let (Some(period), Some(due)) = (r.period, r.due) else { continue };
@@ -210,13 +224,15 @@ impl Schedule {
             let due = r.due.expect("set above");
             let window = (due.checked_sub(lead).unwrap_or(due), due + grace);
             if now >= window.0 && now < window.1 {
+                self.avoid = r.cpu;
                 return Plan::PollUntil(window.1);
             }
-            if now < window.0 {
-                next = Some(next.map_or(window.0, |n| n.min(window.0)));
+            if now < window.0 && next.is_none_or(|(t, _)| window.0 < t) {
+                next = Some((window.0, r.cpu));
             }
         }
-        next.map_or(Plan::Block, Plan::SleepUntil)
+        self.avoid = next.map_or(0, |(_, cpu)| cpu);
+        next.map_or(Plan::Block, |(t, _)| Plan::SleepUntil(t))
     }
 }
 
@@ -237,14 +253,16 @@ mod tests {
         let late = [0, 40, 10, 200, 5, 60, 0, 30, 120, 20];
         for (k, l) in late.iter().enumerate() {
             let t = t0 + us(1000 * k as u64 + l);
-            s.request(7, t);
-            s.request(7, t + us(3)); // the second request of the cycle
+            s.request(7, t, 2);
+            s.request(7, t + us(3), 2); // the second request of the cycle
         }
         let period = s.period_of(7).expect("a period");
         assert!(period.abs_diff(us(1000)) <= us(3), "{period:?}");
         // The last starts came 120, 20, 0, 30 µs late: the earliest projection is ≈ 10.000 ms,
         // so the server plans to wake 100 µs before it.
         let Plan::SleepUntil(wake) = s.plan(t0 + us(9100)) else { panic!("no plan") };
+        // The client sends from CPU 1 (2 on the wire): the window is polled elsewhere.
+        assert_eq!(s.avoid_cpu(), Some(1));
         assert!(wake.duration_since(t0).abs_diff(us(9900)) <= us(10), "{:?}", wake.duration_since(t0));
         let Plan::PollUntil(until) = s.plan(wake + us(50)) else { panic!("not polling") };
         assert!(until.duration_since(t0).abs_diff(us(10_500)) <= us(10), "{:?}", until.duration_since(t0));
@@ -256,6 +274,7 @@ mod tests {
             now += us(1000);
         }
         assert_eq!(s.plan(now), Plan::Block, "{plans:?}");
+        assert_eq!(s.avoid_cpu(), None);
         assert_eq!(s.periodic_clients(), 0);
     }
 
@@ -267,10 +286,10 @@ mod tests {
         let mut t = t0;
         for k in 0..40u64 {
             t += us(500 + (k * 7919) % 5000); // 0.5 – 5.5 ms, irregular
-            s.request(1, t);
+            s.request(1, t, 0);
         }
         for k in 0..1000u64 {
-            s.request(2, t0 + us(2 * k)); // every 2 µs: one long burst
+            s.request(2, t0 + us(2 * k), 0); // every 2 µs: one long burst
         }
         assert_eq!(s.periodic_clients(), 0);
         assert_eq!(s.plan(t), Plan::Block);
@@ -284,7 +303,7 @@ mod tests {
         let mut t = t0;
         for _ in 0..12 {
             t += us(1000);
-            s.request(3, t);
+            s.request(3, t, 0);
         }
         assert_eq!(s.period_of(3), Some(us(1000)));
         for _ in 0..16 {
@@ -293,7 +312,7 @@ mod tests {
                 s.plan(t + us(500 * k));
             }
             t += us(10_000);
-            s.request(3, t);
+            s.request(3, t, 0);
         }
         assert_eq!(s.period_of(3), Some(us(10_000)));
     }

@@ -8,6 +8,9 @@ use crate::schedule::{Plan, Schedule};
 use crate::stats::Stats;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 use tlpm_core::Geometry;
 use tlpm_core::ops::Scratch;
@@ -15,7 +18,9 @@ use tlpm_wire::names::{check_service_name, server_node_name, service_name};
 use tlpm_wire::nodes::{cleanup_dead_nodes, quiet_ipc_log};
 use tlpm_wire::{RequestHeader, ResponseHeader};
 
-/// How often the server removes the resources of dead nodes.
+/// How often the server removes the resources of dead nodes (on a thread of its own: with a
+/// few hundred nodes on the machine one pass takes milliseconds, which the serving thread
+/// must not spend inside a periodic client's window).
 pub const CLEANUP_EVERY: Duration = Duration::from_secs(1);
 
 /// How long the server polls after a burst of periodic clients only (their next request is a
@@ -53,6 +58,42 @@ fn raise_priority(nice: i32) {
     }
 }
 
+/// The serving thread's CPU affinity: the CPUs it may run on at start, and the one it keeps off
+/// while it polls for a periodic client (that client's CPU), if any.
+struct Affinity {
+    base: Option<nix::sched::CpuSet>,
+    avoided: Option<usize>,
+}
+
+impl Affinity {
+    fn new() -> Affinity {
+        let base = nix::sched::sched_getaffinity(nix::unistd::Pid::from_raw(0)).ok();
+        Affinity { base, avoided: None }
+    }
+
+    /// Runs the serving thread anywhere it could at start except on `cpu` (`None`: anywhere).
+    /// Does nothing when no other CPU is allowed, or when the choice is unchanged.
+    fn avoid(&mut self, cpu: Option<usize>) {
+        let Some(base) = self.base else { return };
+        if cpu == self.avoided {
+            return;
+        }
+        let mut set = base;
+        if let Some(c) = cpu {
+            if !base.is_set(c).unwrap_or(false) {
+                return;
+            }
+            let _ = set.unset(c);
+            if (0..nix::sched::CpuSet::count()).all(|k| !set.is_set(k).unwrap_or(false)) {
+                return;
+            }
+        }
+        if nix::sched::sched_setaffinity(nix::unistd::Pid::from_raw(0), &set).is_ok() {
+            self.avoided = cpu;
+        }
+    }
+}
+
 /// An iceoryx2 request of the tlpm service.
 type Request = iceoryx2::active_request::ActiveRequest<ipc::Service, [f64], RequestHeader, [f64], ResponseHeader>;
 
@@ -87,6 +128,28 @@ impl Pending {
         self.requests.sort_by_key(|(turn, _)| *turn);
         self.requests.drain(..).map(|(_, r)| r)
     }
+}
+
+/// The dead-node cleanup, every [`CLEANUP_EVERY`] on its own thread until the returned sender
+/// is dropped. The counter counts the passes that removed something (the serving thread then
+/// forgets its cached wake-up keys: a removed client's key may be handed out again).
+fn spawn_cleanup() -> (mpsc::Sender<()>, Arc<AtomicU64>) {
+    let (tx, rx) = mpsc::channel::<()>();
+    let removals = Arc::new(AtomicU64::new(0));
+    let counter = removals.clone();
+    let spawned = std::thread::Builder::new().name("tlpm-cleanup".into()).spawn(move || {
+        while let Err(mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(CLEANUP_EVERY) {
+            let n = cleanup_dead_nodes();
+            if n > 0 {
+                counter.fetch_add(1, Ordering::Release);
+                tracing::info!(removed = n, "removed resources of dead nodes");
+            }
+        }
+    });
+    if let Err(e) = spawned {
+        tracing::warn!("cannot start the cleanup thread ({e}): slots of killed clients stay taken");
+    }
+    (tx, removals)
 }
 
 /// Serves `g` until SIGINT/SIGTERM. Calls `on_ready` once the service is up.
@@ -164,6 +227,9 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
     if !params.lead.is_zero() && nix::sys::prctl::set_timerslack(1).is_err() {
         tracing::warn!("cannot set the timer slack: periodic wake-ups will be late by up to 50 µs more");
     }
+    // Before the renice: a thread inherits its creator's nice value, and the cleanup runs at
+    // normal priority.
+    let (_cleanup, removals) = spawn_cleanup();
     if params.nice != 0 {
         raise_priority(params.nice);
     }
@@ -175,7 +241,8 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
     let most = params.max_clients * params.max_in_flight;
     let mut last_busy = Instant::now();
     let mut spin = params.spin;
-    let mut last_cleanup = Instant::now();
+    let mut removals_seen = 0;
+    let mut affinity = Affinity::new();
     let mut spins = 0u32;
     // Set on SIGINT/SIGTERM: the loop serves what is queued once more, then ends.
     let mut stop = false;
@@ -204,7 +271,7 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
             let mut all_on_time = true;
             for (k, req) in pending.drain_in_turns().enumerate() {
                 let h = *req.user_header();
-                all_on_time &= schedule.request(h.wake_id, now);
+                all_on_time &= schedule.request(h.wake_id, now, h.cpu);
                 let t0 = Instant::now();
                 let payload: &[f64] = req.payload();
                 let (verdict, out_len) = plan(&h, payload.len(), fp);
@@ -244,15 +311,12 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
         if params.stats_every > Duration::ZERO && stats.since.elapsed() >= params.stats_every {
             stats.report(schedule.periodic_clients());
         }
-        // Dead clients' ports (a client killed mid-request) are removed periodically, which
-        // frees their slots.
-        if last_cleanup.elapsed() >= CLEANUP_EVERY {
-            last_cleanup = Instant::now();
+        // Dead clients' ports (a client killed mid-request) are removed by the cleanup thread,
+        // which frees their slots; their cached wake-up keys go with them.
+        let seen = removals.load(Ordering::Acquire);
+        if seen != removals_seen || wake.len() > 4 * params.max_clients {
+            removals_seen = seen;
             wake.forget_all();
-            let n = cleanup_dead_nodes();
-            if n > 0 {
-                tracing::info!(removed = n, "removed resources of dead nodes");
-            }
         }
         let now = Instant::now();
         let quiet = now - last_busy;
@@ -277,6 +341,7 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
                 // In a periodic client's window: spin without yielding. (Measured on the 2-core
                 // VM at 1 kHz: polling with `yield_now` here kept the median round trip at
                 // 85 µs, as if the server slept; pure spinning brought it to 6–10 µs.)
+                affinity.avoid(schedule.avoid_cpu());
                 std::hint::spin_loop();
                 spins = spins.wrapping_add(1);
                 stop = spins.is_multiple_of(4096) && node.wait(Duration::ZERO).is_err();
@@ -284,18 +349,23 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
             Plan::SleepUntil(t) if t.saturating_duration_since(now) < PRECISE_SLEEP => {
                 // A periodic client's window opens soon: sleep on the precise timer. (The
                 // WaitSet's timeout counts whole milliseconds.) A request that comes meanwhile
-                // waits at most this long.
+                // waits at most this long. Off the CPU of the client of that window: woken there
+                // it would wait behind the polling server.
+                affinity.avoid(schedule.avoid_cpu());
                 std::thread::sleep(t.saturating_duration_since(now));
+                stats.woke_late(Instant::now().saturating_duration_since(t));
                 stop = node.wait(Duration::ZERO).is_err();
             }
             Plan::SleepUntil(_) | Plan::Block => {
+                if plan == Plan::Block {
+                    affinity.avoid(None);
+                }
                 // Idle: consume the notifications, look once more (a request sent before its
-                // notification was consumed), then block until a client notifies, the next
-                // periodic duty, a periodic window (less the precise sleep), or `max_block`.
+                // notification was consumed), then block until a client notifies, a periodic
+                // window (less the precise sleep), or `max_block`.
                 let _ = events.listener.try_wait(|_| {});
                 if !server.has_requests().unwrap_or(true) {
-                    let next_duty = CLEANUP_EVERY.saturating_sub(last_cleanup.elapsed());
-                    let mut timeout = params.max_block.min(next_duty);
+                    let mut timeout = params.max_block;
                     if let Plan::SleepUntil(t) = plan {
                         timeout = timeout.min(t.saturating_duration_since(now).saturating_sub(PRECISE_SLEEP));
                         // Whole milliseconds, rounded down (the WaitSet rounds up).

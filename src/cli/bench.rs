@@ -66,7 +66,8 @@ pub struct Case {
     /// path), `server-ik-after-idle` (single poses after 1.5–7.5 ms of quiet, at random: the server is blocked
     /// on its WaitSet and the client's notification wakes it), `server-ik-periodic` (one call
     /// every `period_us`, as a controller calls), `server-ik-clients` (`clients` callers back
-    /// to back at once), `raw-iceoryx2`, `unix-socket` or `in-process-ik`.
+    /// to back at once), `raw-iceoryx2`, `raw-iceoryx2-periodic` (the periodic calls against an
+    /// echo server that never sleeps: the machine's floor), `unix-socket` or `in-process-ik`.
     pub name: &'static str,
     /// Poses per request.
     pub batch: usize,
@@ -276,8 +277,9 @@ fn time_loop(n: usize, mut f: impl FnMut()) -> Vec<u64> {
         .collect()
 }
 
-/// A raw iceoryx2 request-response echo: `[u8]` in, the response's byte count out.
-fn raw_iceoryx2_case(batch: usize, iters: usize) -> Result<Case, BenchError> {
+/// A raw iceoryx2 request-response echo: `[u8]` in, the response's byte count out; with a
+/// `period`, one call every period to an echo server that spins without pause.
+fn raw_iceoryx2_case(batch: usize, iters: usize, period: Option<Duration>) -> Result<Case, BenchError> {
     let err = |detail: String| BenchError::Baseline { case: "raw iceoryx2", detail };
     let name = format!("tlpm-bench-raw-{}-{batch}", std::process::id());
     let (in_bytes, out_bytes) = (batch * 7 * 8, batch * 7 * 8);
@@ -316,7 +318,7 @@ fn raw_iceoryx2_case(batch: usize, iters: usize) -> Result<Case, BenchError> {
         svc.client_builder().initial_max_slice_len(in_bytes.max(1)).create().map_err(|e| err(format!("{e:?}")))?;
     let payload = vec![7u8; in_bytes];
     let mut failed = None;
-    let t = time_loop(iters, || {
+    let mut call = || {
         let req = match client.loan_slice_uninit(in_bytes) {
             Ok(r) => r.write_from_slice(&payload),
             Err(e) => {
@@ -340,13 +342,36 @@ fn raw_iceoryx2_case(batch: usize, iters: usize) -> Result<Case, BenchError> {
             }
             std::hint::spin_loop();
         }
-    });
+    };
+    let t = match period {
+        None => time_loop(iters, call),
+        Some(period) => {
+            // The caller sleeps to absolute deadlines, as `periodic_case` does; the echo server
+            // never sleeps: the floor of a periodic caller's round trip on this machine.
+            let start = Instant::now();
+            let mut t = Vec::with_capacity(iters);
+            for k in 0..iters {
+                if let Some(wait) = (start + period * k as u32).checked_duration_since(Instant::now()) {
+                    std::thread::sleep(wait);
+                }
+                let t0 = Instant::now();
+                call();
+                t.push(t0.elapsed().as_nanos() as u64);
+            }
+            t
+        }
+    };
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = server.join();
     if let Some(e) = failed {
         return Err(err(e));
     }
-    Ok(Case::from_times("raw-iceoryx2", batch, t))
+    let mut case = Case::from_times(if period.is_some() { "raw-iceoryx2-periodic" } else { "raw-iceoryx2" }, batch, t);
+    if let Some(p) = period {
+        case.period_us = p.as_micros() as u64;
+        case.poses_per_s = 1.0 / p.as_secs_f64();
+    }
+    Ok(case)
 }
 
 /// A Unix-socket echo of the same bytes (request bytes in, response bytes back).
@@ -425,7 +450,7 @@ pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec
             }
             cases.push(Case::from_times("server-ik-after-idle", batch, t));
         }
-        cases.push(raw_iceoryx2_case(batch, iters)?);
+        cases.push(raw_iceoryx2_case(batch, iters, None)?);
         cases.push(unix_socket_case(batch, iters)?);
         let mut out = vec![0.0; 6 * batch];
         let mut st = vec![0u32; batch];
@@ -517,6 +542,7 @@ pub fn run(client: &mut Client, plan: &BenchPlan) -> Result<Vec<Case>, BenchErro
     let mut cases = run_cases(client, &plan.sizes, plan.scale)?;
     for &p in plan.period_us.iter().filter(|&&p| p > 0) {
         cases.push(periodic_case(client, Duration::from_micros(p), plan.calls.max(1))?);
+        cases.push(raw_iceoryx2_case(1, plan.calls.max(1), Some(Duration::from_micros(p)))?);
     }
     let service = client.service_name().to_string();
     for &n in plan.clients.iter().filter(|&&n| n > 0) {

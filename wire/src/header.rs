@@ -4,13 +4,13 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Protocol version; a request of another version gets
 /// [`ErrorCode::BadVersion`](crate::ErrorCode::BadVersion).
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 /// `"TLPM"` little-endian: the first field of every header.
 pub const MAGIC: u32 = u32::from_le_bytes(*b"TLPM");
 /// Largest batch a request may carry.
 pub const MAX_BATCH: usize = 65_536;
 
-/// The request's user header (40 bytes, `#[repr(C)]`).
+/// The request's user header (48 bytes, `#[repr(C)]`).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[type_name("TlpmRequestHeader")]
@@ -32,10 +32,16 @@ pub struct RequestHeader {
     /// [`wake_service_name`](crate::names::wake_service_name) event service once the response
     /// is sent; 0 asks for no notification (the client polls).
     pub wake_id: u64,
+    /// The CPU the requester ran on when it sent, plus one (0: unknown). A periodic caller
+    /// sleeps and wakes there; the server keeps its polling windows for that caller off this
+    /// CPU, so that the woken caller does not wait behind the polling server.
+    pub cpu: u32,
+    /// Zero.
+    pub reserved: u32,
 }
 
 /// Bytes of a [`RequestHeader`].
-pub const REQUEST_HEADER_BYTES: usize = 40;
+pub const REQUEST_HEADER_BYTES: usize = 48;
 
 impl RequestHeader {
     /// A header of the current protocol for `count` rows of `op`.
@@ -53,6 +59,8 @@ impl RequestHeader {
         for (k, v) in [self.sequence, self.fingerprint, self.wake_id].into_iter().enumerate() {
             b[16 + 8 * k..24 + 8 * k].copy_from_slice(&v.to_le_bytes());
         }
+        b[40..44].copy_from_slice(&self.cpu.to_le_bytes());
+        b[44..48].copy_from_slice(&self.reserved.to_le_bytes());
         b
     }
 
@@ -69,6 +77,8 @@ impl RequestHeader {
             sequence: u64_at(16),
             fingerprint: u64_at(24),
             wake_id: u64_at(32),
+            cpu: u32_at(40),
+            reserved: u32_at(44),
         })
     }
 }
@@ -115,9 +125,11 @@ mod tests {
             sequence: 77,
             wake_id: 5,
             fingerprint: u64::MAX - 3,
+            cpu: 3,
+            reserved: 0xdead_beef,
             ..RequestHeader::new(crate::Op::Jacobian, 1)
         };
         assert_eq!(RequestHeader::from_le_bytes(&h.to_le_bytes()), Some(h));
-        assert_eq!(RequestHeader::from_le_bytes(&[0; 39]), None);
+        assert_eq!(RequestHeader::from_le_bytes(&[0; 47]), None);
     }
 }

@@ -1,4 +1,4 @@
-//! Fuzz target: arbitrary bytes as a request (40-byte header, then f64 payload) through the
+//! Fuzz target: arbitrary bytes as a request (48-byte header, then f64 payload) through the
 //! server's request path (`plan`, `respond`, the kernels), checking the response invariants.
 #![no_main]
 
