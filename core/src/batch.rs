@@ -22,7 +22,7 @@
 //! - [`check`] → `theta1_1..3, theta2_1..3, dz_12, dz_23, dz_31, ds_…, dzs_…, angle_ok,
 //!   distance_ok` (the two booleans as 1.0 / 0.0).
 
-use crate::fk::{TrackParams, fk_branch, position_raw, track_raw};
+use crate::fk::{TrackParams, position_raw, track_raw};
 use crate::geometry::Geometry;
 use crate::interference::check_lanes;
 use crate::jacobian::jacobian_lanes;
@@ -357,30 +357,113 @@ pub fn fk_all(
     let a = in_cols::<INPUT_COLS>(inputs, "inputs", n)?;
     let out = out_cols::<POSE_COLS>(out, "out", FK_SLOTS * n)?;
     shape("slot_status", slot_status.len(), 1, FK_SLOTS * n, 1)?;
-    let mut total = 0;
-    let mut buf = [([0.0; 7], Status::OK); 8];
-    for r in 0..n {
-        let x: [f64; 6] = std::array::from_fn(|k| a[k][r]);
-        let mut count = 0;
-        for (half, up) in [(0usize, true), (1, false)] {
-            let m = fk_branch(g, &x, up, &mut buf);
-            for slot in 0..8 {
-                let row = FK_SLOTS * r + 8 * half + slot;
-                let (pose, st) = if slot < m { buf[slot] } else { ([f64::NAN; 7], Status::NO_ASSEMBLY) };
-                for k in 0..7 {
-                    out[k][row] = pose[k];
+    let mut rows = FkAllRows { g, a, out, slot_status, status, total: 0 };
+    Arch::new().dispatch(&mut rows);
+    Ok(rows.total)
+}
+
+/// The rows of [`fk_all`] inside a SIMD dispatch: per register of inputs and branch, the
+/// positions, axes and resultants one by one, the resultants' roots (Aberth–Ehrlich, the
+/// costliest step) for the whole register at once, then candidates and polish one by one.
+struct FkAllRows<'a> {
+    g: &'a Geometry,
+    a: [&'a [f64]; INPUT_COLS],
+    out: [&'a mut [f64]; POSE_COLS],
+    slot_status: &'a mut [u32],
+    status: &'a mut [u32],
+    total: usize,
+}
+
+impl WithSimd for &mut FkAllRows<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) {
+        let n = self.status.len();
+        let w = Lane::<S>::WIDTH;
+        let mut r0 = 0;
+        while r0 < n {
+            let m = w.min(n - r0);
+            let xs: [[f64; 6]; 16] = std::array::from_fn(|l| std::array::from_fn(|k| if l < m { self.a[k][r0 + l] } else { 0.0 }));
+            let mut counts = [0usize; 16];
+            for (half, up) in [(0usize, true), (1, false)] {
+                let mut bufs = [[([0.0; 7], Status::OK); 8]; 16];
+                let setups: [Option<crate::fk::BranchSetup>; 16] =
+                    std::array::from_fn(|l| if l < m { crate::fk::branch_setup(self.g, &xs[l], up) } else { None });
+                // The register's polynomials of full degree (the others, rare, go one by one;
+                // idle lanes carry T^8 - 1).
+                let full = |l: usize| setups[l].as_ref().is_some_and(|b| b.orient.deg == 8);
+                let mut coef = [[0.0f64; 16]; 9];
+                let mut radius = [1.0f64; 16];
+                for l in 0..w {
+                    if full(l) {
+                        let o = &setups[l].as_ref().expect("full").orient;
+                        for j in 0..9 {
+                            coef[j][l] = o.p[j];
+                        }
+                        radius[l] = crate::fk::start_radius(&o.p, 8);
+                    } else {
+                        coef[0][l] = -1.0;
+                        coef[8][l] = 1.0;
+                    }
                 }
-                slot_status[row] = st.0;
+                let (mut re_l, mut im_l) = ([Lane::load(simd, &radius[..w]); 8], [Lane::load(simd, &radius[..w]); 8]);
+                if (0..m).any(full) {
+                    let p: [Lane<S>; 9] = std::array::from_fn(|j| Lane::load(simd, &coef[j][..w]));
+                    crate::fk::aberth(&p, 8, Lane::load(simd, &radius[..w]), &mut re_l, &mut im_l);
+                }
+                let mut re = [[0.0f64; 16]; 8];
+                let mut im = [[0.0f64; 16]; 8];
+                for k in 0..8 {
+                    re_l[k].store(&mut re[k][..w]);
+                    im_l[k].store(&mut im[k][..w]);
+                }
+                for l in 0..m {
+                    let Some(b) = &setups[l] else { continue };
+                    let (mut zr, mut zi) = ([0.0; 8], [0.0; 8]);
+                    if full(l) {
+                        for k in 0..8 {
+                            zr[k] = re[k][l];
+                            zi[k] = im[k][l];
+                        }
+                    } else if b.orient.deg > 0 {
+                        let o = &b.orient;
+                        crate::fk::aberth::<f64>(&o.p, o.deg, crate::fk::start_radius(&o.p, o.deg), &mut zr, &mut zi);
+                    }
+                    let c = crate::fk::branch_finish(self.g, &xs[l], b, &zr, &zi, &mut bufs[l]);
+                    for slot in 0..8 {
+                        let row = FK_SLOTS * (r0 + l) + 8 * half + slot;
+                        let (pose, st) = if slot < c { bufs[l][slot] } else { ([f64::NAN; 7], Status::NO_ASSEMBLY) };
+                        for k in 0..7 {
+                            self.out[k][row] = pose[k];
+                        }
+                        self.slot_status[row] = st.0;
+                    }
+                    counts[l] += c;
+                }
+                for l in 0..m {
+                    if setups[l].is_none() {
+                        for slot in 0..8 {
+                            let row = FK_SLOTS * (r0 + l) + 8 * half + slot;
+                            for k in 0..7 {
+                                self.out[k][row] = f64::NAN;
+                            }
+                            self.slot_status[row] = Status::NO_ASSEMBLY.0;
+                        }
+                    }
+                }
             }
-            count += m;
+            for l in 0..m {
+                let x = &xs[l];
+                let mut st = crate::fk::input_limit_flags(self.g, x);
+                st.set_if(!x.iter().all(|v| v.is_finite()), Status::INVALID_INPUT);
+                st.set_if(counts[l] == 0, Status::NO_ASSEMBLY);
+                self.status[r0 + l] = st.0;
+                self.total += counts[l];
+            }
+            r0 += m;
         }
-        let mut st = crate::fk::input_limit_flags(g, &x);
-        st.set_if(!x.iter().all(|v| v.is_finite()), Status::INVALID_INPUT);
-        st.set_if(count == 0, Status::NO_ASSEMBLY);
-        status[r] = st.0;
-        total += count;
     }
-    Ok(total)
 }
 
 /// Batch Jacobian: `poses` n×7 → `out` n×41 (`J` row-major, then `det_jdir, det_d, det_b,

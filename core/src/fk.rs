@@ -16,7 +16,7 @@ use crate::limb::{Derived, limb_frame, r1_axis};
 use crate::math::{self, V, V3, cross, dot};
 use crate::pose::{Inputs, Pose};
 use crate::status::Status;
-use nalgebra::{Complex, Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 /// Position branch of an assembly mode.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -314,74 +314,88 @@ fn half_angle_quadratic(c: [f64; 3]) -> Poly<3> {
     [c[0] + c[2], 2.0 * c[1], c[2] - c[0]]
 }
 
-/// All complex roots of the polynomial `p` (lowest degree first, `deg` its degree, leading
-/// coefficient nonzero) by Aberth–Ehrlich iteration. Returns the number of roots.
-fn poly_roots(p: &[f64], deg: usize, out: &mut [Complex<f64>; 8]) -> usize {
-    if deg == 0 {
-        return 0;
-    }
+/// The radius of the Aberth start circle for `p` (normalised, degree `deg`): the circle of the
+/// roots' geometric mean `|p0/pn|^(1/n)` (Cauchy's bound when `p0 = 0`), which puts the starts
+/// among the roots rather than far outside them.
+pub(crate) fn start_radius(p: &[f64; 9], deg: usize) -> f64 {
     let lead = p[deg];
-    // Cauchy-style bound for the initial circle.
-    // Start on the circle of the roots' geometric mean |p0/pn|^(1/n) (Cauchy's bound when
-    // p0 = 0), which puts the starts among the roots rather than far outside them.
     let mut bound = 0.0f64;
     for &c in &p[..deg] {
         bound = bound.max((c / lead).abs());
     }
     let gm = (p[0] / lead).abs().powf(1.0 / deg as f64);
-    let radius = if gm > 0.0 && gm.is_finite() { gm } else { 1.0 + bound }.clamp(1e-3, 1e8);
+    if gm > 0.0 && gm.is_finite() { gm } else { 1.0 + bound }.clamp(1e-3, 1e8)
+}
+
+/// All complex roots `(re, im)` of the polynomial `p` (lowest degree first, degree `deg` ≥ 1,
+/// leading coefficient nonzero) by Aberth–Ehrlich iteration from the circle of `radius`,
+/// generic over the lane type: one register of polynomials (all of degree `deg`) at once,
+/// lane by lane the same operations as on one `f64` (each lane's roots freeze on their own,
+/// so a batch gives the per-pose roots bit for bit).
+///
+/// Each root freezes once its step is below 1e-12 of its size (the SO(3) Newton polish that
+/// follows supplies the last digits); the iteration ends when every root of every lane has
+/// frozen, after at most 100 sweeps.
+#[inline(always)]
+pub(crate) fn aberth<T: Real>(p: &[T; 9], deg: usize, radius: T, re: &mut [T; 8], im: &mut [T; 8]) {
+    let one = radius.k(1.0);
+    let zero = radius.k(0.0);
     // Start on a circle, rotated off the axes (a generic start avoids symmetric stalls).
-    for (k, z) in out.iter_mut().enumerate().take(deg) {
+    for k in 0..deg {
         let ang = std::f64::consts::TAU * (k as f64 + 0.25) / deg as f64 + 0.4;
-        *z = Complex::new(radius * ang.cos(), radius * ang.sin());
+        re[k] = radius * radius.k(ang.cos());
+        im[k] = radius * radius.k(ang.sin());
     }
-    let eval = |z: Complex<f64>| {
-        let mut v = Complex::new(p[deg], 0.0);
-        let mut dv = Complex::new(0.0, 0.0);
-        for k in (0..deg).rev() {
-            dv = dv * z + v;
-            v = v * z + p[k];
-        }
-        (v, dv)
-    };
-    // Each root is frozen once its relative step is below 1e-12 (the SO(3) Newton polish that
-    // follows supplies the last digits); the iteration ends when all are frozen.
-    let mut done = [false; 8];
+    let no = !one.true_mask();
+    let mut done = [no; 8];
     for _ in 0..100 {
-        let mut all_done = true;
+        let mut all_done = one.true_mask();
         for k in 0..deg {
-            if done[k] {
+            let active = !done[k];
+            if !T::any(active) {
                 continue;
             }
-            let z = out[k];
-            let (v, dv) = eval(z);
-            if v.norm_sqr() == 0.0 {
-                done[k] = true;
-                continue;
+            let (zr, zi) = (re[k], im[k]);
+            // p(z) and p'(z) by Horner.
+            let (mut vr, mut vi, mut dr, mut di) = (p[deg], zero, zero, zero);
+            for j in (0..deg).rev() {
+                let (ndr, ndi) = (dr * zr - di * zi + vr, dr * zi + di * zr + vi);
+                dr = ndr;
+                di = ndi;
+                let (nvr, nvi) = (vr * zr - vi * zi + p[j], vr * zi + vi * zr);
+                vr = nvr;
+                vi = nvi;
             }
-            let ratio = v / dv;
-            let mut sum = Complex::new(0.0, 0.0);
-            for (j, zj) in out.iter().enumerate().take(deg) {
+            let vzero = (vr * vr + vi * vi).le(zero);
+            // ratio = p / p'.
+            let den = dr * dr + di * di;
+            let (rr, ri) = ((vr * dr + vi * di) / den, (vi * dr - vr * di) / den);
+            // The repulsion of the other roots: Σ 1/(z - z_j).
+            let (mut sr, mut si) = (zero, zero);
+            for j in 0..deg {
                 if j != k {
-                    sum += (z - zj).inv();
+                    let (er, ei) = (zr - re[j], zi - im[j]);
+                    let inv = one / (er * er + ei * ei);
+                    sr = sr + er * inv;
+                    si = si - ei * inv;
                 }
             }
-            let step = ratio / (Complex::new(1.0, 0.0) - ratio * sum);
-            if step.re.is_finite() && step.im.is_finite() {
-                out[k] = z - step;
-                if step.norm_sqr() < 1e-24 * (1.0 + z.norm_sqr()) {
-                    done[k] = true;
-                }
-            } else {
-                done[k] = true;
-            }
-            all_done &= done[k];
+            // step = ratio / (1 - ratio · sum).
+            let (qr, qi) = (one - (rr * sr - ri * si), -(rr * si + ri * sr));
+            let den = qr * qr + qi * qi;
+            let (tr, ti) = ((rr * qr + ri * qi) / den, (ri * qr - rr * qi) / den);
+            let finite = tr.is_finite() & ti.is_finite();
+            let update = active & !vzero & finite;
+            re[k] = T::select(update, zr - tr, zr);
+            im[k] = T::select(update, zi - ti, zi);
+            let small = (tr * tr + ti * ti).lt(radius.k(1e-24) * (one + zr * zr + zi * zi));
+            done[k] = done[k] | (active & (vzero | !finite | small));
+            all_done = all_done & done[k];
         }
-        if all_done {
+        if !T::any(!all_done) {
             break;
         }
     }
-    deg
 }
 
 /// Rotation matrix (row-major) about the unit axis `k` by angle `t` (Rodrigues).
@@ -439,9 +453,21 @@ fn polish(d: &Derived, w: &[V3; 3], mut r: [V3; 3]) -> ([V3; 3], f64) {
 /// Closure residual below which a polished candidate is accepted as a solution.
 pub const FK_ACCEPT_RESIDUAL: f64 = 1e-11;
 
-/// Every real orientation `R` with `(R v_i')·w_i = cos α2` (model.md §5). Writes the
-/// solutions' quaternions (`w ≥ 0`) to `out` and returns how many (≤ 8).
-pub(crate) fn all_orientations(d: &Derived, w: &[V3; 3], out: &mut [[f64; 4]; 8]) -> usize {
+/// The spherical sub-problem of one input and branch reduced to one polynomial: the frame
+/// (`R_b`, the cone point `n1`), the bilinear forms of constraints 2 and 3, and their
+/// degree-8 resultant in `T = tan(t/2)`, normalised.
+pub(crate) struct OrientSetup {
+    rb: [V3; 3],
+    n1: V3,
+    m: [[[f64; 3]; 3]; 2],
+    /// The resultant (lowest degree first), scaled to a largest coefficient of 1.
+    pub(crate) p: [f64; 9],
+    /// Its degree once vanishing leading terms are dropped; 0 when it has no roots to find.
+    pub(crate) deg: usize,
+}
+
+/// Sets up the spherical sub-problem for the R1 axes `w` (model.md §5).
+pub(crate) fn orient_setup(d: &Derived, w: &[V3; 3]) -> OrientSetup {
     let (c_a2, s_a2) = (d.c_a2, (1.0 - d.c_a2 * d.c_a2).max(0.0).sqrt());
     let w1 = w[0];
     // Orthonormal basis (k1, k2) of the plane normal to w1.
@@ -499,24 +525,41 @@ pub(crate) fn all_orientations(d: &Derived, w: &[V3; 3], out: &mut [[f64; 4]; 8]
     let z: Poly<5> = poly_sub(&poly_mul(&a1, &b0), &poly_mul(&a0, &b1));
     let res: Poly<9> = poly_sub(&poly_mul(&x, &x), &poly_mul(&y, &z));
     let scale_c = res.iter().fold(0.0f64, |a, c| a.max(c.abs()));
-    // Candidate t values: the real(ish) roots, plus t = π (T = ∞) for leading terms that vanish.
-    let mut ts: [(f64, f64); 9] = [(0.0, 0.0); 9];
-    let mut nt = 0;
+    let mut p = [0.0; 9];
+    let mut deg = 0;
     if scale_c > 0.0 && scale_c.is_finite() {
-        let p: [f64; 9] = res.map(|c| c / scale_c);
-        let mut deg = 8;
+        p = res.map(|c| c / scale_c);
+        deg = 8;
         while deg > 0 && p[deg].abs() < 1e-13 {
             deg -= 1;
         }
-        let mut roots = [Complex::new(0.0, 0.0); 8];
-        let nr = poly_roots(&p, deg, &mut roots);
-        for z in roots.iter().take(nr) {
-            if z.im.abs() <= 1e-4 * (1.0 + z.norm()) {
-                let t = z.re;
-                let den = 1.0 + t * t;
-                ts[nt] = ((1.0 - t * t) / den, 2.0 * t / den);
-                nt += 1;
-            }
+    }
+    OrientSetup { rb, n1, m, p, deg }
+}
+
+/// The orientations from the resultant's complex roots `(re, im)` (the first `setup.deg`):
+/// each real(ish) root, and `t = π` (`T = ∞`, for leading terms that vanish), gives the angle
+/// about `w1`; the second angle follows from constraints 2 and 3; each candidate is polished
+/// by Newton on SO(3) and kept if it closes. Returns how many were written to `out`.
+pub(crate) fn orient_finish(
+    d: &Derived,
+    w: &[V3; 3],
+    setup: &OrientSetup,
+    re: &[f64; 8],
+    im: &[f64; 8],
+    out: &mut [[f64; 4]; 8],
+) -> usize {
+    let OrientSetup { rb, n1, m, .. } = *setup;
+    let w1 = w[0];
+    let mut ts: [(f64, f64); 9] = [(0.0, 0.0); 9];
+    let mut nt = 0;
+    for k in 0..setup.deg {
+        let (zr, zi) = (re[k], im[k]);
+        if zi.abs() <= 1e-4 * (1.0 + (zr * zr + zi * zi).sqrt()) {
+            let t = zr;
+            let den = 1.0 + t * t;
+            ts[nt] = ((1.0 - t * t) / den, 2.0 * t / den);
+            nt += 1;
         }
     }
     ts[nt] = (-1.0, 0.0);
@@ -607,25 +650,60 @@ pub(crate) fn orientation_flags(d: &Derived, p: V3, q: [f64; 4], w: &[V3; 3]) ->
     st
 }
 
-/// One branch's assembly modes written into `out` as `(pose array, status)`.
-pub(crate) fn fk_branch(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64; 7], Status); 8]) -> usize {
+/// One input's branch up to the polynomial: its position, the R1 axes and the resultant.
+pub(crate) struct BranchSetup {
+    p: V3,
+    st: Status,
+    w: [V3; 3],
+    pub(crate) orient: OrientSetup,
+}
+
+/// The setup of one branch, `None` when it has no assembly (no position, or a degenerate R1
+/// axis).
+pub(crate) fn branch_setup(g: &Geometry, inp: &[f64; 6], up: bool) -> Option<BranchSetup> {
     let d = g.derived();
     let (p, st) = position_raw(d, g.params().h, [inp[0], inp[1], inp[2]], up);
     if st.intersects(Status::NO_ASSEMBLY) {
-        return 0;
+        return None;
     }
     let (w, min_ua) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
     if !(min_ua >= SINGULAR_EPS) {
-        return 0;
+        return None;
     }
+    Some(BranchSetup { p, st, w, orient: orient_setup(d, &w) })
+}
+
+/// The assembly modes of a set-up branch from its resultant's roots `(re, im)`, written into
+/// `out` as `(pose array, status)`; returns how many.
+pub(crate) fn branch_finish(
+    g: &Geometry,
+    inp: &[f64; 6],
+    b: &BranchSetup,
+    re: &[f64; 8],
+    im: &[f64; 8],
+    out: &mut [([f64; 7], Status); 8],
+) -> usize {
+    let d = g.derived();
     let mut qs = [[0.0; 4]; 8];
-    let n = all_orientations(d, &w, &mut qs);
-    let base = st | input_limit_flags(g, inp);
+    let n = orient_finish(d, &b.w, &b.orient, re, im, &mut qs);
+    let base = b.st | input_limit_flags(g, inp);
+    let p = b.p;
     for k in 0..n {
         let q = qs[k];
-        out[k] = ([p[0], p[1], p[2], q[0], q[1], q[2], q[3]], base | orientation_flags(d, p, q, &w));
+        out[k] = ([p[0], p[1], p[2], q[0], q[1], q[2], q[3]], base | orientation_flags(d, p, q, &b.w));
     }
     n
+}
+
+/// One branch's assembly modes written into `out` as `(pose array, status)`.
+pub(crate) fn fk_branch(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64; 7], Status); 8]) -> usize {
+    let Some(b) = branch_setup(g, inp, up) else { return 0 };
+    let (mut re, mut im) = ([0.0; 8], [0.0; 8]);
+    let o = &b.orient;
+    if o.deg > 0 {
+        aberth::<f64>(&o.p, o.deg, start_radius(&o.p, o.deg), &mut re, &mut im);
+    }
+    branch_finish(g, inp, &b, &re, &im, out)
 }
 
 impl Geometry {
