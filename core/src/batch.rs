@@ -384,7 +384,8 @@ impl WithSimd for &mut FkAllRows<'_> {
         let mut r0 = 0;
         while r0 < n {
             let m = w.min(n - r0);
-            let xs: [[f64; 6]; 16] = std::array::from_fn(|l| std::array::from_fn(|k| if l < m { self.a[k][r0 + l] } else { 0.0 }));
+            let xs: [[f64; 6]; 16] =
+                std::array::from_fn(|l| std::array::from_fn(|k| if l < m { self.a[k][r0 + l] } else { 0.0 }));
             let mut counts = [0usize; 16];
             for (half, up) in [(0usize, true), (1, false)] {
                 let mut bufs = [[([0.0; 7], Status::OK); 8]; 16];

@@ -367,23 +367,42 @@ pub(crate) fn aberth<T: Real>(p: &[T; 9], deg: usize, radius: T, re: &mut [T; 8]
                 vi = nvi;
             }
             let vzero = (vr * vr + vi * vi).le(zero);
-            // ratio = p / p'.
-            let den = dr * dr + di * di;
-            let (rr, ri) = ((vr * dr + vi * di) / den, (vi * dr - vr * di) / den);
-            // The repulsion of the other roots: Σ 1/(z - z_j).
+            // The repulsion of the other roots, S = Σ 1/(z - z_j), two terms per division:
+            // 1/a = b/(ab) and 1/b = a/(ab) for the squared distances a, b.
             let (mut sr, mut si) = (zero, zero);
+            let mut others = [0usize; 7];
+            let mut no = 0;
             for j in 0..deg {
                 if j != k {
-                    let (er, ei) = (zr - re[j], zi - im[j]);
-                    let inv = one / (er * er + ei * ei);
-                    sr = sr + er * inv;
-                    si = si - ei * inv;
+                    others[no] = j;
+                    no += 1;
                 }
             }
-            // step = ratio / (1 - ratio · sum).
-            let (qr, qi) = (one - (rr * sr - ri * si), -(rr * si + ri * sr));
-            let den = qr * qr + qi * qi;
-            let (tr, ti) = ((rr * qr + ri * qi) / den, (ri * qr - rr * qi) / den);
+            let mut m = 0;
+            while m < no {
+                let j = others[m];
+                let (er, ei) = (zr - re[j], zi - im[j]);
+                let a = er * er + ei * ei;
+                if m + 1 < no {
+                    let j2 = others[m + 1];
+                    let (fr, fi) = (zr - re[j2], zi - im[j2]);
+                    let b = fr * fr + fi * fi;
+                    let inv = one / (a * b);
+                    let (ia, ib) = (b * inv, a * inv);
+                    sr = sr + er * ia + fr * ib;
+                    si = si - ei * ia - fi * ib;
+                    m += 2;
+                } else {
+                    let ia = one / a;
+                    sr = sr + er * ia;
+                    si = si - ei * ia;
+                    m += 1;
+                }
+            }
+            // The Aberth step p / (p' - p·S): one division.
+            let (qr, qi) = (dr - (vr * sr - vi * si), di - (vr * si + vi * sr));
+            let inv = one / (qr * qr + qi * qi);
+            let (tr, ti) = ((vr * qr + vi * qi) * inv, (vi * qr - vr * qi) * inv);
             let finite = tr.is_finite() & ti.is_finite();
             let update = active & !vzero & finite;
             re[k] = T::select(update, zr - tr, zr);
@@ -562,8 +581,10 @@ pub(crate) fn orient_finish(
             nt += 1;
         }
     }
-    ts[nt] = (-1.0, 0.0);
-    nt += 1;
+    if setup.deg < 8 {
+        ts[nt] = (-1.0, 0.0);
+        nt += 1;
+    }
     let mut count = 0usize;
     let mut push = |r: [V3; 3], out: &mut [[f64; 4]; 8]| {
         let (r, resid) = polish(d, w, r);
@@ -636,16 +657,24 @@ fn to_pose(p: V3, q: [f64; 4]) -> Pose {
     Pose::new(Vector3::new(p[0], p[1], p[2]), UnitQuaternion::new_unchecked(Quaternion::new(q[0], q[1], q[2], q[3])))
 }
 
-/// Solution flags of an FK orientation: det D and the b_i.
-pub(crate) fn orientation_flags(d: &Derived, p: V3, q: [f64; 4], w: &[V3; 3]) -> Status {
+/// `u_i × w_i` per limb at the position `p`: the part of the inverse-singularity test that
+/// every orientation of a branch shares.
+fn limb_normals(d: &Derived, p: V3, w: &[V3; 3]) -> [V3; 3] {
+    std::array::from_fn(|i| {
+        let (_, u, _, _, _) = limb_frame(d, i, p);
+        cross(u, w[i])
+    })
+}
+
+/// Solution flags of an FK orientation: det D and the b_i (`uw`: [`limb_normals`]).
+fn orientation_flags(d: &Derived, q: [f64; 4], w: &[V3; 3], uw: &[V3; 3]) -> Status {
     let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
     let (_, rows) = closures(d, &r, w);
     let mut st = Status::OK;
     st.set_if(math::det3(rows[0], rows[1], rows[2]).abs() < SINGULAR_EPS, Status::ORIENTATION_SINGULAR);
     for i in 0..3 {
-        let (_, u, _, _, _) = limb_frame(d, i, p);
         let v = math::mat_vec(&r, d.vp[i]);
-        st.set_if(dot(v, cross(u, w[i])).abs() < SINGULAR_EPS, Status::INVERSE_SINGULAR);
+        st.set_if(dot(v, uw[i]).abs() < SINGULAR_EPS, Status::INVERSE_SINGULAR);
     }
     st
 }
@@ -688,9 +717,10 @@ pub(crate) fn branch_finish(
     let n = orient_finish(d, &b.w, &b.orient, re, im, &mut qs);
     let base = b.st | input_limit_flags(g, inp);
     let p = b.p;
+    let uw = limb_normals(d, p, &b.w);
     for k in 0..n {
         let q = qs[k];
-        out[k] = ([p[0], p[1], p[2], q[0], q[1], q[2], q[3]], base | orientation_flags(d, p, q, &b.w));
+        out[k] = ([p[0], p[1], p[2], q[0], q[1], q[2], q[3]], base | orientation_flags(d, q, &b.w, &uw));
     }
     n
 }

@@ -315,6 +315,56 @@ fn batch_results_equal_the_per_pose_path_bit_for_bit() {
             }
         }
         assert!(converged > n / 2);
+
+        // All-solution FK batch (one register of resultants at a time, a ragged tail) vs
+        // per-pose, slot by slot; a third of the rows with wide random rotary inputs.
+        let mut fk_in = inputs.clone();
+        let mut rng = SplitMix(77);
+        for r in (0..n).step_by(3) {
+            for k in 3..6 {
+                fk_in[k * n + r] = rng.uniform(-3.0, 3.0);
+            }
+        }
+        let slots = batch::FK_SLOTS * n;
+        let mut out = vec![0.0; 7 * slots];
+        let mut slot_st = vec![0u32; slots];
+        let total = batch::fk_all(
+            &g,
+            MatRef::from_column_major_slice(&fk_in, n, 6),
+            MatMut::from_column_major_slice_mut(&mut out, slots, 7),
+            &mut slot_st,
+            &mut st,
+        )
+        .unwrap();
+        let mut modes = 0;
+        for r in 0..n {
+            let inp = Inputs::from_array(std::array::from_fn(|k| fk_in[k * n + r]));
+            let one = g.fk_all(&inp);
+            assert_eq!(st[r], one.status.0, "fk_all row {r}");
+            for (half, branch) in [(0, tlpm_core::Branch::Up), (1, tlpm_core::Branch::Down)] {
+                let mine: Vec<_> = one.modes.iter().filter(|m| m.branch == branch).collect();
+                for slot in 0..8 {
+                    let row = batch::FK_SLOTS * r + 8 * half + slot;
+                    match mine.get(slot) {
+                        Some(m) => {
+                            let a = m.pose.to_array();
+                            for k in 0..7 {
+                                assert_eq!(
+                                    out[k * slots + row].to_bits(),
+                                    a[k].to_bits(),
+                                    "fk_all row {r} slot {slot}"
+                                );
+                            }
+                            assert_eq!(slot_st[row], m.status.0, "fk_all row {r} slot {slot}");
+                        }
+                        None => assert_eq!(Status(slot_st[row]), Status::NO_ASSEMBLY, "fk_all row {r} slot {slot}"),
+                    }
+                }
+            }
+            modes += one.modes.len();
+        }
+        assert_eq!(total, modes);
+        assert!(modes > 4 * n, "{modes} modes for {n} inputs");
     }
 }
 
