@@ -393,7 +393,9 @@ impl WithSimd for &mut FkAllRows<'_> {
                     std::array::from_fn(|l| if l < m { crate::fk::branch_setup(self.g, &xs[l], up) } else { None });
                 // The register's polynomials of full degree (the others, rare, go one by one;
                 // idle lanes carry T^8 - 1).
-                let full = |l: usize| setups[l].as_ref().is_some_and(|b| b.orient.deg == 8);
+                // One polynomial alone goes the scalar way (a register of idle lanes costs more).
+                let n_full = (0..m).filter(|&l| setups[l].as_ref().is_some_and(|b| b.orient.deg == 8)).count();
+                let full = |l: usize| n_full >= 2 && setups[l].as_ref().is_some_and(|b| b.orient.deg == 8);
                 let mut coef = [[0.0f64; 16]; 9];
                 let mut radius = [1.0f64; 16];
                 for l in 0..w {

@@ -118,7 +118,7 @@ impl Kernel {
             Kernel::Ik => 6144,
             Kernel::FkTrack => 2048,
             Kernel::Jacobian | Kernel::Check => 1024,
-            Kernel::FkAll => 16,
+            Kernel::FkAll => 40,
         }
     }
 
@@ -129,7 +129,7 @@ impl Kernel {
             Kernel::FkTrack => 100,
             Kernel::Check => 120,
             Kernel::Jacobian => 150,
-            Kernel::FkAll => 10_000,
+            Kernel::FkAll => 4_000,
         }
     }
 
@@ -331,7 +331,7 @@ mod tests {
             (Kernel::Jacobian, 2_051),
             (Kernel::Check, 2_051),
             (Kernel::FkTrack, 4_099),
-            (Kernel::FkAll, 37),
+            (Kernel::FkAll, 83),
         ] {
             assert!(n / 2 >= k.min_split_rows(), "{k:?} would not split");
             let poses = pose_columns(&sample_poses(n, 5, 120.0, 0.3));
