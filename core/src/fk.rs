@@ -440,20 +440,20 @@ fn mat_mul(a: &[V3; 3], b: &[V3; 3]) -> [V3; 3] {
 /// Newton polish of `R` on the three closures with the exact exponential update.
 /// Returns the polished rotation and its residual.
 fn polish(d: &Derived, w: &[V3; 3], mut r: [V3; 3]) -> ([V3; 3], f64) {
-    let mut res = f64::INFINITY;
     for _ in 0..30 {
         let (f, rows) = closures(d, &r, w);
-        res = f[0].abs().max(f[1].abs()).max(f[2].abs());
+        let res = f[0].abs().max(f[1].abs()).max(f[2].abs());
         if res < 1e-15 {
-            break;
+            // Converged: `res` is the residual of the `r` returned (no second evaluation).
+            return (r, res);
         }
         let (dl, det) = solve3(&rows, [-f[0], -f[1], -f[2]]);
         if !det.is_finite() || det.abs() < 1e-14 {
-            break;
+            return (r, res);
         }
         let len = math::norm(dl);
         if !len.is_finite() {
-            break;
+            return (r, res);
         }
         let len_c = len.min(0.5);
         if len > 0.0 {
@@ -465,8 +465,7 @@ fn polish(d: &Derived, w: &[V3; 3], mut r: [V3; 3]) -> ([V3; 3], f64) {
         }
     }
     let (f, _) = closures(d, &r, w);
-    res = res.min(f[0].abs().max(f[1].abs()).max(f[2].abs()));
-    (r, res)
+    (r, f[0].abs().max(f[1].abs()).max(f[2].abs()))
 }
 
 /// Closure residual below which a polished candidate is accepted as a solution.
