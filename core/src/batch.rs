@@ -7,7 +7,7 @@
 //!
 //! The loops run inside a [`pulp::Arch::dispatch`]: the body is compiled once per
 //! instruction set (AVX-512 / AVX2+FMA / scalar) and the best one available is picked at run
-//! time, so the branch-free kernel functions (see [`crate::math`]) are vectorised by the
+//! time, so the branch-free kernel functions (`core/src/math.rs`) are vectorised by the
 //! compiler without `target-cpu=native`. The per-pose API runs the very same kernel
 //! functions, so batch results equal per-pose results bit for bit. Kernels never allocate.
 //!
