@@ -422,18 +422,26 @@ impl WithSimd for &mut FkAllRows<'_> {
                     im_l[k].store(&mut im[k][..w]);
                 }
                 for l in 0..m {
-                    let Some(b) = &setups[l] else { continue };
-                    let (mut zr, mut zi) = ([0.0; 8], [0.0; 8]);
-                    if full(l) {
-                        for k in 0..8 {
-                            zr[k] = re[k][l];
-                            zi[k] = im[k][l];
+                    let mut c = 0;
+                    if let Some(b) = &setups[l] {
+                        let (mut zr, mut zi) = ([0.0; 8], [0.0; 8]);
+                        if full(l) {
+                            for k in 0..8 {
+                                zr[k] = re[k][l];
+                                zi[k] = im[k][l];
+                            }
+                        } else if b.orient.deg > 0 {
+                            let o = &b.orient;
+                            crate::fk::aberth::<f64>(
+                                &o.p,
+                                o.deg,
+                                crate::fk::start_radius(&o.p, o.deg),
+                                &mut zr,
+                                &mut zi,
+                            );
                         }
-                    } else if b.orient.deg > 0 {
-                        let o = &b.orient;
-                        crate::fk::aberth::<f64>(&o.p, o.deg, crate::fk::start_radius(&o.p, o.deg), &mut zr, &mut zi);
+                        c = crate::fk::branch_finish(self.g, &xs[l], b, &zr, &zi, &mut bufs[l]);
                     }
-                    let c = crate::fk::branch_finish(self.g, &xs[l], b, &zr, &zi, &mut bufs[l]);
                     for slot in 0..8 {
                         let row = FK_SLOTS * (r0 + l) + 8 * half + slot;
                         let (pose, st) = if slot < c { bufs[l][slot] } else { ([f64::NAN; 7], Status::NO_ASSEMBLY) };
@@ -443,17 +451,6 @@ impl WithSimd for &mut FkAllRows<'_> {
                         self.slot_status[row] = st.0;
                     }
                     counts[l] += c;
-                }
-                for l in 0..m {
-                    if setups[l].is_none() {
-                        for slot in 0..8 {
-                            let row = FK_SLOTS * (r0 + l) + 8 * half + slot;
-                            for k in 0..7 {
-                                self.out[k][row] = f64::NAN;
-                            }
-                            self.slot_status[row] = Status::NO_ASSEMBLY.0;
-                        }
-                    }
                 }
             }
             for l in 0..m {
