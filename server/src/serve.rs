@@ -71,26 +71,23 @@ impl Affinity {
         Affinity { base, avoided: None }
     }
 
-    /// Runs the serving thread anywhere it could at start except on `cpu` (`None`: anywhere).
-    /// Does nothing when no other CPU is allowed, or when the choice is unchanged.
+    /// Runs the serving thread anywhere it could at start except on `cpu` (`None`: anywhere;
+    /// anywhere too when `cpu` is the only CPU allowed). A system call only when the choice
+    /// changes.
     fn avoid(&mut self, cpu: Option<usize>) {
         let Some(base) = self.base else { return };
         if cpu == self.avoided {
             return;
         }
+        self.avoided = cpu;
         let mut set = base;
         if let Some(c) = cpu {
-            if !base.is_set(c).unwrap_or(false) {
-                return;
-            }
             let _ = set.unset(c);
             if (0..nix::sched::CpuSet::count()).all(|k| !set.is_set(k).unwrap_or(false)) {
-                return;
+                set = base;
             }
         }
-        if nix::sched::sched_setaffinity(nix::unistd::Pid::from_raw(0), &set).is_ok() {
-            self.avoided = cpu;
-        }
+        let _ = nix::sched::sched_setaffinity(nix::unistd::Pid::from_raw(0), &set);
     }
 }
 
