@@ -391,15 +391,19 @@ impl WithSimd for &mut FkAllRows<'_> {
                 let mut bufs = [[([0.0; 7], Status::OK); 8]; 16];
                 let setups: [Option<crate::fk::BranchSetup>; 16] =
                     std::array::from_fn(|l| if l < m { crate::fk::branch_setup(self.g, &xs[l], up) } else { None });
-                // The register's polynomials of full degree (the others, rare, go one by one;
-                // idle lanes carry T^8 - 1).
-                // One polynomial alone goes the scalar way (a register of idle lanes costs more).
-                let n_full = (0..m).filter(|&l| setups[l].as_ref().is_some_and(|b| b.orient.deg == 8)).count();
-                let full = |l: usize| n_full >= 2 && setups[l].as_ref().is_some_and(|b| b.orient.deg == 8);
+                // The register's polynomials of full degree go through the lanes together; the
+                // others (rare), and a full one alone (a register of idle lanes costs more), go
+                // one by one. Idle lanes carry T^8 - 1.
+                let mut full: [bool; 16] =
+                    std::array::from_fn(|l| setups[l].as_ref().is_some_and(|b| b.orient.deg == 8));
+                let in_lanes = full.iter().filter(|&&f| f).count() >= 2;
+                if !in_lanes {
+                    full = [false; 16];
+                }
                 let mut coef = [[0.0f64; 16]; 9];
                 let mut radius = [1.0f64; 16];
                 for l in 0..w {
-                    if full(l) {
+                    if full[l] {
                         let o = &setups[l].as_ref().expect("full").orient;
                         for j in 0..9 {
                             coef[j][l] = o.p[j];
@@ -411,7 +415,7 @@ impl WithSimd for &mut FkAllRows<'_> {
                     }
                 }
                 let (mut re_l, mut im_l) = ([Lane::load(simd, &radius[..w]); 8], [Lane::load(simd, &radius[..w]); 8]);
-                if (0..m).any(full) {
+                if in_lanes {
                     let p: [Lane<S>; 9] = std::array::from_fn(|j| Lane::load(simd, &coef[j][..w]));
                     crate::fk::aberth(&p, 8, Lane::load(simd, &radius[..w]), &mut re_l, &mut im_l);
                 }
@@ -424,22 +428,11 @@ impl WithSimd for &mut FkAllRows<'_> {
                 for l in 0..m {
                     let mut c = 0;
                     if let Some(b) = &setups[l] {
-                        let (mut zr, mut zi) = ([0.0; 8], [0.0; 8]);
-                        if full(l) {
-                            for k in 0..8 {
-                                zr[k] = re[k][l];
-                                zi[k] = im[k][l];
-                            }
-                        } else if b.orient.deg > 0 {
-                            let o = &b.orient;
-                            crate::fk::aberth::<f64>(
-                                &o.p,
-                                o.deg,
-                                crate::fk::start_radius(&o.p, o.deg),
-                                &mut zr,
-                                &mut zi,
-                            );
-                        }
+                        let (zr, zi) = if full[l] {
+                            (std::array::from_fn(|k| re[k][l]), std::array::from_fn(|k| im[k][l]))
+                        } else {
+                            crate::fk::scalar_roots(&b.orient)
+                        };
                         c = crate::fk::branch_finish(self.g, &xs[l], b, &zr, &zi, &mut bufs[l]);
                     }
                     for slot in 0..8 {

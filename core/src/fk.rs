@@ -346,8 +346,7 @@ pub(crate) fn aberth<T: Real>(p: &[T; 9], deg: usize, radius: T, re: &mut [T; 8]
         re[k] = radius * radius.k(ang.cos());
         im[k] = radius * radius.k(ang.sin());
     }
-    let no = !one.true_mask();
-    let mut done = [no; 8];
+    let mut done = [!one.true_mask(); 8];
     for _ in 0..100 {
         let mut all_done = one.true_mask();
         for k in 0..deg {
@@ -371,19 +370,19 @@ pub(crate) fn aberth<T: Real>(p: &[T; 9], deg: usize, radius: T, re: &mut [T; 8]
             // 1/a = b/(ab) and 1/b = a/(ab) for the squared distances a, b.
             let (mut sr, mut si) = (zero, zero);
             let mut others = [0usize; 7];
-            let mut no = 0;
+            let mut n_others = 0;
             for j in 0..deg {
                 if j != k {
-                    others[no] = j;
-                    no += 1;
+                    others[n_others] = j;
+                    n_others += 1;
                 }
             }
             let mut m = 0;
-            while m < no {
+            while m < n_others {
                 let j = others[m];
                 let (er, ei) = (zr - re[j], zi - im[j]);
                 let a = er * er + ei * ei;
-                if m + 1 < no {
+                if m + 1 < n_others {
                     let j2 = others[m + 1];
                     let (fr, fi) = (zr - re[j2], zi - im[j2]);
                     let b = fr * fr + fi * fi;
@@ -724,14 +723,19 @@ pub(crate) fn branch_finish(
     n
 }
 
-/// One branch's assembly modes written into `out` as `(pose array, status)`.
-pub(crate) fn fk_branch(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64; 7], Status); 8]) -> usize {
-    let Some(b) = branch_setup(g, inp, up) else { return 0 };
+/// The resultant's roots `(re, im)` for one polynomial alone (none when `deg` is 0).
+pub(crate) fn scalar_roots(o: &OrientSetup) -> ([f64; 8], [f64; 8]) {
     let (mut re, mut im) = ([0.0; 8], [0.0; 8]);
-    let o = &b.orient;
     if o.deg > 0 {
         aberth::<f64>(&o.p, o.deg, start_radius(&o.p, o.deg), &mut re, &mut im);
     }
+    (re, im)
+}
+
+/// One branch's assembly modes written into `out` as `(pose array, status)`.
+pub(crate) fn fk_branch(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64; 7], Status); 8]) -> usize {
+    let Some(b) = branch_setup(g, inp, up) else { return 0 };
+    let (re, im) = scalar_roots(&b.orient);
     branch_finish(g, inp, &b, &re, &im, out)
 }
 
