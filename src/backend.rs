@@ -4,6 +4,7 @@
 use crate::error::CliError;
 use std::path::Path;
 use tlpm_client::Client;
+use tlpm_remote::RemoteClient;
 use tlpm_core::Geometry;
 use tlpm_core::ops::{Kernel, Scratch};
 
@@ -16,28 +17,39 @@ pub enum Backend {
     Local(Box<Geometry>, Scratch),
     /// A connected server.
     Service(Box<Client>),
+    /// A server reached through a `tlpm-gateway`.
+    Remote(Box<RemoteClient>),
 }
 
 impl Backend {
-    /// `--local` (with `geometry`, default: the embedded one) or a connection to `service`
-    /// (default [`DEFAULT_SERVICE`]), whose geometry must then match `geometry` if given.
-    pub fn open(local: bool, service: Option<&str>, geometry: Option<&Path>) -> Result<Backend, CliError> {
+    /// `--local` (with `geometry`, default: the embedded one), or a connection to `service`
+    /// (default [`DEFAULT_SERVICE`]) — through the gateway at `remote` if given — whose
+    /// geometry must then match `geometry` if given.
+    pub fn open(
+        local: bool,
+        service: Option<&str>,
+        remote: Option<&str>,
+        geometry: Option<&Path>,
+    ) -> Result<Backend, CliError> {
         if local {
             return Ok(Backend::Local(Box::new(load_geometry(geometry)?), Scratch::default()));
         }
         let wanted = geometry.map(|p| load_geometry(Some(p))).transpose()?;
         let name = service.unwrap_or(DEFAULT_SERVICE);
-        let client = Client::connect(name)?;
+        let b = match remote {
+            Some(endpoint) => Backend::Remote(Box::new(RemoteClient::connect(endpoint, name)?)),
+            None => Backend::Service(Box::new(Client::connect(name)?)),
+        };
         if let Some(g) = wanted
-            && g.fingerprint() != client.fingerprint()
+            && g.fingerprint() != b.geometry().fingerprint()
         {
             return Err(CliError::Service(format!(
                 "service `{name}` serves geometry {:016x}, but --geometry gives {:016x}",
-                client.fingerprint(),
+                b.geometry().fingerprint(),
                 g.fingerprint()
             )));
         }
-        Ok(Backend::Service(Box::new(client)))
+        Ok(b)
     }
 
     /// The geometry the kinematics use.
@@ -45,6 +57,7 @@ impl Backend {
         match self {
             Backend::Local(g, _) => g,
             Backend::Service(c) => c.geometry(),
+            Backend::Remote(c) => c.geometry(),
         }
     }
 
@@ -53,6 +66,7 @@ impl Backend {
         match self {
             Backend::Local(..) => "in process".into(),
             Backend::Service(c) => format!("through service `{}`", c.service_name()),
+            Backend::Remote(c) => format!("through service `{}` at {}", c.service_name(), c.endpoint()),
         }
     }
 
@@ -69,6 +83,7 @@ impl Backend {
         match self {
             Backend::Local(g, scratch) => kernel.run_split(g, n, input, out, scratch),
             Backend::Service(c) => c.run(kernel, n, input, out)?,
+            Backend::Remote(c) => c.run(kernel, n, input, out)?,
         }
         Ok(())
     }

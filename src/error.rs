@@ -55,13 +55,16 @@ impl From<CallError> for CliError {
 
 impl From<ConnectError> for CliError {
     fn from(e: ConnectError) -> Self {
-        match e {
+        match &e {
             ConnectError::NoServer { service } => CliError::Service(format!(
                 "no tlpm-server answers on service `{service}` (start one with `tlpm-server --service {service}`, or \
                  use --local)"
             )),
             ConnectError::BadName(m) => CliError::Input(format!("--service: {m}")),
-            other => CliError::Service(other.to_string()),
+            ConnectError::NoGateway { .. } => CliError::Service(format!(
+                "{e} (start one beside the server with `tlpm-gateway --service NAME --listen ENDPOINT`)"
+            )),
+            _ => CliError::Service(e.to_string()),
         }
     }
 }

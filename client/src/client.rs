@@ -4,7 +4,8 @@ use crate::error::{CallError, ConnectError};
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
 use tlpm_core::Geometry;
-use tlpm_core::ops::{Kernel, gather_rows, scatter_rows};
+use crate::calls::{Calls, input_of, run_chunked};
+use tlpm_core::ops::Kernel;
 use tlpm_wire::names::{
     check_service_name, client_node_name, request_event_name, service_name, wake_listener_name, wake_service_name,
 };
@@ -168,7 +169,7 @@ impl Client {
     }
 
     /// [`Client::call`] handing the response payload to `read` in place.
-    fn call_copy<R>(
+    pub fn call_copy<R>(
         &mut self,
         op: Op,
         count: usize,
@@ -238,43 +239,33 @@ impl Client {
     /// [`MAX_BATCH`] and each answer is written into its rows of `out`
     /// (`kernel.output_len(n)` values, the layout of [`tlpm_core::ops`]).
     pub fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), CallError> {
-        let op = Op::of(kernel);
-        input_of(op, n, input)?;
-        if out.len() != kernel.output_len(n) {
-            return Err(CallError::BadInput { len: out.len(), count: n, cols: kernel.output_per_row() });
-        }
-        if n <= MAX_BATCH {
-            return self.call_copy(op, n, input, |resp| out.copy_from_slice(resp));
-        }
-        let mut chunk_in = std::mem::take(&mut self.chunk_in);
-        let mut r0 = 0;
-        let result = loop {
-            if r0 >= n {
-                break Ok(());
-            }
-            let r1 = (r0 + MAX_BATCH).min(n);
-            chunk_in.clear();
-            gather_rows(input, n, r0, r1, kernel.input_blocks(), &mut chunk_in);
-            let sent = self
-                .call_copy(op, r1 - r0, &chunk_in, |resp| scatter_rows(resp, out, n, r0, r1, kernel.output_blocks()));
-            if let Err(e) = sent {
-                break Err(e);
-            }
-            r0 = r1;
-        };
-        self.chunk_in = chunk_in;
+        let mut chunk = std::mem::take(&mut self.chunk_in);
+        let result = run_chunked(self, kernel, n, input, out, &mut chunk);
+        self.chunk_in = chunk;
         result
     }
 
     /// Sends a request with any header and payload (for tests of the server's checks) and
     /// returns the response header and payload. Fills in a fresh sequence id.
-    pub fn call_raw(
+    pub fn call_raw(&mut self, header: RequestHeader, input: &[f64]) -> Result<(ResponseHeader, Vec<f64>), CallError> {
+        self.relay(header, input, |h, p| (*h, p.to_vec()))
+    }
+
+    /// Sends a request that another party made (a `tlpm-gateway` forwards its remote callers'
+    /// requests so) and hands the response header and payload to `read` in place. The header
+    /// goes as it is, checks included, but for this client's sequence id, wake id and CPU;
+    /// the response header handed over carries the original sequence id again.
+    pub fn relay<R>(
         &mut self,
         mut header: RequestHeader,
         input: &[f64],
-    ) -> Result<(ResponseHeader, Vec<f64>), CallError> {
+        read: impl FnOnce(&ResponseHeader, &[f64]) -> R,
+    ) -> Result<R, CallError> {
+        let theirs = header.sequence;
         self.sequence += 1;
         header.sequence = self.sequence;
+        header.wake_id = self.wake_id;
+        header.cpu = current_cpu();
         let req = self.port.loan_slice_uninit(input.len()).map_err(IpcError::of("loan"))?;
         let mut req = req.write_from_slice(input);
         *req.user_header_mut() = header;
@@ -285,7 +276,7 @@ impl Client {
             None => self.spin,
         };
         let resp = self.wait(&pending, header.sequence, budget)?;
-        Ok((*resp.user_header(), resp.payload().to_vec()))
+        Ok(read(&ResponseHeader { sequence: theirs, ..*resp.user_header() }, resp.payload()))
     }
 
     /// How long a call polls for its answer before it blocks: [`Client::spin`] plus the
@@ -383,12 +374,19 @@ fn current_cpu() -> u32 {
     nix::sched::sched_getcpu().ok().and_then(|c| u32::try_from(c + 1).ok()).unwrap_or(0)
 }
 
-/// `input` if it holds `count` rows of `op`, else the error that says why not.
-fn input_of(op: Op, count: usize, input: &[f64]) -> Result<&[f64], CallError> {
-    if input.len() == op.input_len(count) {
-        Ok(input)
-    } else {
-        Err(CallError::BadInput { len: input.len(), count, cols: op.input_cols() })
+impl Calls for Client {
+    fn call_with<R>(
+        &mut self,
+        op: Op,
+        count: usize,
+        input: &[f64],
+        read: impl FnOnce(&[f64]) -> R,
+    ) -> Result<R, CallError> {
+        self.call_copy(op, count, input, read)
+    }
+
+    fn geometry(&self) -> &Geometry {
+        &self.geometry
     }
 }
 

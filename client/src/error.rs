@@ -1,6 +1,36 @@
 //! The errors of connecting and calling.
 
+use std::sync::Arc;
 use tlpm_wire::{ErrorCode, IpcError, MAX_BATCH, NameError};
+
+/// A failure of the network layer under a remote connection (Zenoh's error as the
+/// [`source`](std::error::Error::source)). The local [`Client`](crate::Client) never returns
+/// it; `tlpm_remote::RemoteClient` does.
+#[derive(Clone, Debug)]
+pub struct NetError {
+    /// The step that failed (`"open session"`, `"send query"`, …).
+    pub what: &'static str,
+    source: Arc<dyn std::error::Error + Send + Sync>,
+}
+
+impl NetError {
+    /// Wraps the network layer's error `e` of step `what`.
+    pub fn new(what: &'static str, e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> NetError {
+        NetError { what, source: Arc::from(e.into()) }
+    }
+}
+
+impl std::fmt::Display for NetError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "network: {}: {}", self.what, self.source)
+    }
+}
+
+impl std::error::Error for NetError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        Some(&*self.source)
+    }
+}
 
 /// Why [`Client::connect`](crate::Client::connect) failed.
 #[derive(Clone, Debug)]
@@ -26,6 +56,18 @@ pub enum ConnectError {
     Node(IpcError),
     /// iceoryx2 failed.
     Ipc(IpcError),
+    /// A remote connection: no `tlpm-gateway` could be reached at the endpoint, or none there
+    /// serves this service.
+    NoGateway {
+        /// The endpoint asked for (`tcp/127.0.0.1:7447`).
+        endpoint: String,
+        /// The service name.
+        service: String,
+        /// What happened.
+        detail: String,
+    },
+    /// A remote connection: the network layer failed otherwise.
+    Net(NetError),
 }
 
 /// Why a call failed.
@@ -52,6 +94,14 @@ pub enum CallError {
     Protocol(String),
     /// iceoryx2 failed.
     Ipc(IpcError),
+    /// A remote connection: the gateway went away (or stopped serving the service) before
+    /// answering.
+    GatewayGone {
+        /// The gateway's endpoint.
+        endpoint: String,
+    },
+    /// A remote connection: the network layer failed otherwise.
+    Net(NetError),
 }
 
 impl std::fmt::Display for ConnectError {
@@ -67,6 +117,10 @@ impl std::fmt::Display for ConnectError {
                  owner-only: a service of another user cannot be reached"
             ),
             ConnectError::Ipc(e) => e.fmt(f),
+            ConnectError::NoGateway { endpoint, service, detail } => {
+                write!(f, "no tlpm-gateway for service `{service}` answers at {endpoint}: {detail}")
+            }
+            ConnectError::Net(e) => e.fmt(f),
         }
     }
 }
@@ -83,6 +137,8 @@ impl std::fmt::Display for CallError {
             CallError::Refused(e) => write!(f, "the server refused the request: {e}"),
             CallError::Protocol(m) => write!(f, "protocol error: {m}"),
             CallError::Ipc(e) => e.fmt(f),
+            CallError::GatewayGone { endpoint } => write!(f, "the tlpm-gateway at {endpoint} went away before answering"),
+            CallError::Net(e) => e.fmt(f),
         }
     }
 }
@@ -93,6 +149,7 @@ impl std::error::Error for ConnectError {
             ConnectError::BadName(e) => Some(e),
             ConnectError::Info(e) => Some(&**e),
             ConnectError::Node(e) | ConnectError::Ipc(e) => Some(e),
+            ConnectError::Net(e) => Some(e),
             _ => None,
         }
     }
@@ -102,6 +159,7 @@ impl std::error::Error for CallError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             CallError::Ipc(e) => Some(e),
+            CallError::Net(e) => Some(e),
             _ => None,
         }
     }

@@ -11,6 +11,8 @@
 //!   [`MAX_BATCH`](tlpm_wire::MAX_BATCH)), [`Client::call_raw`] (any header, for tests), and
 //!   the [`Evaluator`](tlpm_core::workspace::Evaluator) impl that runs the workspace analysis
 //!   through a server.
+//! - [`calls`]: the [`Calls`] trait that every connection (this crate's [`Client`], and
+//!   `tlpm-remote`'s client through a gateway) implements, and [`run_chunked`] on top of it.
 //! - [`error`]: [`ConnectError`] and [`CallError`].
 //!
 //! The protocol itself is `tlpm-wire`; the kernels and the response layout are
@@ -26,9 +28,11 @@
 
 #![forbid(unsafe_code)]
 
+pub mod calls;
 mod client;
 pub mod error;
 
+pub use calls::{Calls, run_chunked};
 pub use client::{Client, NOTIFY_AFTER};
-pub use error::{CallError, ConnectError};
+pub use error::{CallError, ConnectError, NetError};
 pub use tlpm_wire::{ErrorCode, Op};

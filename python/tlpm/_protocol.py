@@ -90,6 +90,8 @@ class ErrorCode(enum.IntEnum):
     TOO_LARGE = 5
     GEOMETRY_MISMATCH = 6
     INTERNAL = 7
+    BUSY = 8  # from a tlpm-gateway: its queue is full
+    NO_SERVER = 9  # from a tlpm-gateway: no tlpm-server behind it
 
 
 class Status(enum.IntFlag):

@@ -7,11 +7,16 @@ use std::path::PathBuf;
 #[derive(Args, Debug, Clone)]
 pub struct ConnArgs {
     /// Compute in this process (no server).
-    #[arg(long, conflicts_with = "service")]
+    #[arg(long, conflicts_with_all = ["service", "remote"])]
     pub local: bool,
-    /// Use the `tlpm-server` on this iceoryx2 service.
+    /// Use the `tlpm-server` on this iceoryx2 service (with `--remote`: the service behind
+    /// the gateway).
     #[arg(long, value_name = "NAME")]
     pub service: Option<String>,
+    /// Reach the server through the `tlpm-gateway` at this Zenoh endpoint
+    /// (e.g. tcp/127.0.0.1:7447).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub remote: Option<String>,
     /// Geometry file (TOML, docs/cli.md); with `--service` it must match the server's.
     #[arg(long, value_name = "FILE")]
     pub geometry: Option<PathBuf>,
@@ -20,7 +25,7 @@ pub struct ConnArgs {
 impl ConnArgs {
     /// Opens the backend these flags name.
     pub fn backend(&self) -> Result<crate::backend::Backend, crate::error::CliError> {
-        crate::backend::Backend::open(self.local, self.service.as_deref(), self.geometry.as_deref())
+        crate::backend::Backend::open(self.local, self.service.as_deref(), self.remote.as_deref(), self.geometry.as_deref())
     }
 }
 

@@ -102,7 +102,7 @@ fn run_op(b: &mut Backend, dir: &Path, op: &str, header: &[&str], rows: &[Vec<f6
     }
     std::fs::write(&input, text)?;
     let io = BatchArgs {
-        conn: ConnArgs { local: false, service: None, geometry: None },
+        conn: ConnArgs { local: false, service: None, remote: None, geometry: None },
         input: Some(input),
         output: Some(output.clone()),
     };
@@ -331,15 +331,15 @@ pub fn run(dir: &Path, conn: &ConnArgs, ops: &[String], print_geometry: bool) ->
 /// The backend `tlpm verify` checks: in process on `g`, or the server of `--service`, which must
 /// serve `g`.
 fn open_for(dir: &Path, conn: &ConnArgs, g: Geometry) -> Result<Backend, CliError> {
-    if conn.local || conn.service.is_none() {
+    if conn.local || (conn.service.is_none() && conn.remote.is_none()) {
         return Ok(Backend::Local(Box::new(g), Default::default()));
     }
-    let b = Backend::open(false, conn.service.as_deref(), None)?;
+    let b = Backend::open(false, conn.service.as_deref(), conn.remote.as_deref(), None)?;
     if b.geometry().fingerprint() != g.fingerprint() {
         return Err(CliError::Service(format!(
             "service `{}` serves geometry {:016x}, the vectors' geometry is {:016x} (start the server with \
              `--geometry` from `tlpm verify {} --print-geometry`)",
-            conn.service.as_deref().unwrap_or_default(),
+            conn.service.as_deref().unwrap_or(crate::backend::DEFAULT_SERVICE),
             b.geometry().fingerprint(),
             g.fingerprint(),
             dir.display()

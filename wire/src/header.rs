@@ -108,6 +108,40 @@ pub struct ResponseHeader {
     pub fingerprint: u64,
 }
 
+/// Bytes of a [`ResponseHeader`].
+pub const RESPONSE_HEADER_BYTES: usize = 40;
+
+impl ResponseHeader {
+    /// The header's little-endian byte form (the `#[repr(C)]` layout on a little-endian
+    /// machine).
+    pub fn to_le_bytes(&self) -> [u8; RESPONSE_HEADER_BYTES] {
+        let mut b = [0u8; RESPONSE_HEADER_BYTES];
+        for (k, v) in [self.magic, self.version, self.op, self.error, self.count, self.queued].into_iter().enumerate() {
+            b[4 * k..4 * k + 4].copy_from_slice(&v.to_le_bytes());
+        }
+        b[24..32].copy_from_slice(&self.sequence.to_le_bytes());
+        b[32..40].copy_from_slice(&self.fingerprint.to_le_bytes());
+        b
+    }
+
+    /// Reads a header from the first [`RESPONSE_HEADER_BYTES`] of `bytes` (`None` if shorter).
+    pub fn from_le_bytes(bytes: &[u8]) -> Option<ResponseHeader> {
+        let bytes = bytes.get(..RESPONSE_HEADER_BYTES)?;
+        let u32_at = |k: usize| u32::from_le_bytes([bytes[k], bytes[k + 1], bytes[k + 2], bytes[k + 3]]);
+        let u64_at = |k: usize| u64::from(u32_at(k)) | (u64::from(u32_at(k + 4)) << 32);
+        Some(ResponseHeader {
+            magic: u32_at(0),
+            version: u32_at(4),
+            op: u32_at(8),
+            error: u32_at(12),
+            count: u32_at(16),
+            queued: u32_at(20),
+            sequence: u64_at(24),
+            fingerprint: u64_at(32),
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -115,7 +149,7 @@ mod tests {
     #[test]
     fn headers_have_the_documented_layout() {
         assert_eq!(std::mem::size_of::<RequestHeader>(), REQUEST_HEADER_BYTES);
-        assert_eq!(std::mem::size_of::<ResponseHeader>(), 40);
+        assert_eq!(std::mem::size_of::<ResponseHeader>(), RESPONSE_HEADER_BYTES);
         assert_eq!(MAGIC, 0x4d50_4c54);
     }
 
@@ -131,5 +165,8 @@ mod tests {
         };
         assert_eq!(RequestHeader::from_le_bytes(&h.to_le_bytes()), Some(h));
         assert_eq!(RequestHeader::from_le_bytes(&[0; 47]), None);
+        let r = ResponseHeader { magic: MAGIC, op: 4, error: 6, count: 2, queued: 1, sequence: 77, fingerprint: 5, version: 2 };
+        assert_eq!(ResponseHeader::from_le_bytes(&r.to_le_bytes()), Some(r));
+        assert_eq!(ResponseHeader::from_le_bytes(&[0; 39]), None);
     }
 }

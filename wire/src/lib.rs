@@ -13,6 +13,7 @@
 //!   [`ErrorCode`].
 //! - [`header`]: [`RequestHeader`], [`ResponseHeader`], [`MAGIC`], [`PROTOCOL_VERSION`],
 //!   [`MAX_BATCH`], and the little-endian byte form of a request.
+//! - [`bytes`]: a whole request or response as little-endian bytes (for the network).
 //! - [`names`]: service names and the iceoryx2 names derived from them.
 //! - [`info`]: the [`Op::Info`] payload (the geometry and its fingerprint).
 //! - [`nodes`]: removal of dead iceoryx2 nodes' resources.
@@ -27,6 +28,7 @@
 
 #![forbid(unsafe_code)]
 
+pub mod bytes;
 pub mod error;
 pub mod header;
 pub mod info;
@@ -35,7 +37,9 @@ pub mod nodes;
 pub mod op;
 
 pub use error::IpcError;
-pub use header::{MAGIC, MAX_BATCH, PROTOCOL_VERSION, RequestHeader, ResponseHeader};
+pub use header::{
+    MAGIC, MAX_BATCH, PROTOCOL_VERSION, REQUEST_HEADER_BYTES, RESPONSE_HEADER_BYTES, RequestHeader, ResponseHeader,
+};
 pub use info::{INFO_LEN, geometry_from_info, info_payload};
 pub use names::NameError;
 pub use op::{ErrorCode, Op};

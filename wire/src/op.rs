@@ -90,11 +90,17 @@ pub enum ErrorCode {
     GeometryMismatch = 6,
     /// The server could not allocate the response.
     Internal = 7,
+    /// Sent by a `tlpm-gateway`, never by a server: its queue of waiting queries is full; try
+    /// again later.
+    Busy = 8,
+    /// Sent by a `tlpm-gateway`, never by a server: no `tlpm-server` serves the gateway's
+    /// service (none started, or it went away during the call).
+    NoServer = 9,
 }
 
 impl ErrorCode {
     /// Every code.
-    pub const ALL: [ErrorCode; 8] = [
+    pub const ALL: [ErrorCode; 10] = [
         ErrorCode::Ok,
         ErrorCode::BadMagic,
         ErrorCode::BadVersion,
@@ -103,6 +109,8 @@ impl ErrorCode {
         ErrorCode::TooLarge,
         ErrorCode::GeometryMismatch,
         ErrorCode::Internal,
+        ErrorCode::Busy,
+        ErrorCode::NoServer,
     ];
 
     /// From the wire value (an unknown value reads as [`ErrorCode::Internal`]).
@@ -122,6 +130,8 @@ impl std::fmt::Display for ErrorCode {
             ErrorCode::TooLarge => "batch too large",
             ErrorCode::GeometryMismatch => "geometry mismatch",
             ErrorCode::Internal => "internal server error",
+            ErrorCode::Busy => "the gateway is busy (its queue is full)",
+            ErrorCode::NoServer => "the gateway reaches no tlpm-server",
         })
     }
 }

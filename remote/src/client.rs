@@ -1,0 +1,257 @@
+//! [`RemoteClient`]: a connection to a tlpm service through a `tlpm-gateway`, with the calls
+//! and errors of the local [`Client`](tlpm_client::Client).
+
+use crate::config::{Role, call_key, session_config};
+use std::time::{Duration, Instant};
+use tlpm_client::calls::{Calls, input_of, run_chunked};
+use tlpm_client::{CallError, ConnectError, NetError};
+use tlpm_core::Geometry;
+use tlpm_core::ops::Kernel;
+use tlpm_wire::bytes::{decode_response, encode_request};
+use tlpm_wire::names::check_service_name;
+use tlpm_wire::{ErrorCode, MAGIC, MAX_BATCH, Op, RequestHeader, ResponseHeader};
+use zenoh::Wait;
+
+/// A connection to one tlpm service through the `tlpm-gateway` at an endpoint.
+pub struct RemoteClient {
+    session: zenoh::Session,
+    key: zenoh::key_expr::KeyExpr<'static>,
+    endpoint: String,
+    name: String,
+    geometry: Geometry,
+    fingerprint: u64,
+    sequence: u64,
+    chunk: Vec<f64>,
+    /// Longest wait for an answer (on top of the expected service time of the request).
+    pub timeout: Duration,
+    /// How long a call polls for its answer before it blocks (a blocked thread wakes tens of
+    /// µs later on a loaded machine).
+    pub spin: Duration,
+}
+
+impl std::fmt::Debug for RemoteClient {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RemoteClient")
+            .field("endpoint", &self.endpoint)
+            .field("service", &self.name)
+            .field("fingerprint", &self.fingerprint)
+            .finish()
+    }
+}
+
+impl RemoteClient {
+    /// Connects to the gateway at `endpoint` (`tcp/HOST:PORT`) that serves `service`, and asks
+    /// the server behind it for its geometry.
+    pub fn connect(endpoint: &str, service: &str) -> Result<RemoteClient, ConnectError> {
+        RemoteClient::connect_with(endpoint, service, None)
+    }
+
+    /// [`RemoteClient::connect`] with a Zenoh configuration file (credentials, TLS); its
+    /// endpoints are replaced by `endpoint` and scouting is off.
+    pub fn connect_with(
+        endpoint: &str,
+        service: &str,
+        config: Option<&std::path::Path>,
+    ) -> Result<RemoteClient, ConnectError> {
+        check_service_name(service).map_err(ConnectError::BadName)?;
+        let no_gateway = |detail: String| ConnectError::NoGateway {
+            endpoint: endpoint.to_string(),
+            service: service.to_string(),
+            detail,
+        };
+        let cfg = session_config(Role::Caller, &[], &[endpoint.to_string()], config)
+            .map_err(|e| ConnectError::Net(NetError::new("configure", e)))?;
+        let session = zenoh::open(cfg).wait().map_err(|e| no_gateway(format!("cannot connect ({})", zenoh_message(&*e))))?;
+        let key = zenoh::key_expr::KeyExpr::new(call_key(service))
+            .map_err(|e| ConnectError::Net(NetError::new("key expression", e)))?;
+        let mut c = RemoteClient {
+            session,
+            key,
+            endpoint: endpoint.to_string(),
+            name: service.to_string(),
+            geometry: Geometry::default(),
+            fingerprint: 0,
+            sequence: 0,
+            chunk: Vec::new(),
+            timeout: Duration::from_secs(10),
+            spin: Duration::from_micros(300),
+        };
+        // Right after the session opens, the gateway's queryable may not be known yet: a
+        // query without an answer is tried again for a moment.
+        let start = Instant::now();
+        let info = loop {
+            match c.call(Op::Info, 0, &[]) {
+                Err(CallError::GatewayGone { .. }) if start.elapsed() < Duration::from_millis(500) => {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                other => break other,
+            }
+        };
+        let info = info.map_err(|e| match e {
+            CallError::GatewayGone { .. } => no_gateway("the endpoint answers, but no gateway there serves this service".into()),
+            CallError::ServerGone => ConnectError::NoServer { service: service.to_string() },
+            other => ConnectError::Info(Box::new(other)),
+        })?;
+        let (g, fp) = tlpm_wire::geometry_from_info(&info)
+            .ok_or_else(|| ConnectError::Protocol { service: service.to_string(), detail: "bad INFO payload".into() })?;
+        c.geometry = g;
+        c.fingerprint = fp;
+        Ok(c)
+    }
+
+    /// The gateway's endpoint.
+    pub fn endpoint(&self) -> &str {
+        &self.endpoint
+    }
+
+    /// The service name behind the gateway.
+    pub fn service_name(&self) -> &str {
+        &self.name
+    }
+
+    /// The server's geometry.
+    pub fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+
+    /// The server's geometry fingerprint.
+    pub fn fingerprint(&self) -> u64 {
+        self.fingerprint
+    }
+
+    /// Sends one request (`count` rows of `op.input_cols()` SoA columns) and waits for its
+    /// response payload (the layout of [`tlpm_core::ops`]).
+    pub fn call(&mut self, op: Op, count: usize, input: &[f64]) -> Result<Vec<f64>, CallError> {
+        self.call_copy(op, count, input, <[f64]>::to_vec)
+    }
+
+    /// [`RemoteClient::call`] handing the response payload to `read`.
+    pub fn call_copy<R>(
+        &mut self,
+        op: Op,
+        count: usize,
+        input: &[f64],
+        read: impl FnOnce(&[f64]) -> R,
+    ) -> Result<R, CallError> {
+        if count > MAX_BATCH {
+            return Err(CallError::TooLarge(count));
+        }
+        let input = input_of(op, count, input)?;
+        self.sequence += 1;
+        let header = RequestHeader {
+            sequence: self.sequence,
+            fingerprint: self.fingerprint,
+            ..RequestHeader::new(op, count as u32)
+        };
+        let (h, payload) = self.exchange(&header, input)?;
+        if h.magic != MAGIC || h.sequence != header.sequence {
+            return Err(CallError::Protocol(format!("response for sequence {} to {}", h.sequence, header.sequence)));
+        }
+        match ErrorCode::from_u32(h.error) {
+            ErrorCode::Ok => {}
+            ErrorCode::NoServer => return Err(CallError::ServerGone),
+            e => return Err(CallError::Refused(e)),
+        }
+        if payload.len() != op.output_len(count) {
+            return Err(CallError::Protocol(format!("{} values, expected {}", payload.len(), op.output_len(count))));
+        }
+        Ok(read(&payload))
+    }
+
+    /// Runs `n` rows of `kernel` on the server, any `n` (chunks of at most [`MAX_BATCH`] rows);
+    /// `out` gets `kernel.output_len(n)` values.
+    pub fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), CallError> {
+        let mut chunk = std::mem::take(&mut self.chunk);
+        let result = run_chunked(self, kernel, n, input, out, &mut chunk);
+        self.chunk = chunk;
+        result
+    }
+
+    /// Sends a request with any header and payload (for tests of the gateway's and the
+    /// server's checks) and returns the response header and payload as they came.
+    pub fn call_raw(&mut self, header: RequestHeader, input: &[f64]) -> Result<(ResponseHeader, Vec<f64>), CallError> {
+        self.exchange(&header, input)
+    }
+
+    /// Sends any bytes as a query (malformed ones included) and returns the reply's bytes.
+    pub fn call_bytes(&mut self, bytes: Vec<u8>, budget: Duration) -> Result<Vec<u8>, CallError> {
+        let replies = self
+            .session
+            .get(&self.key)
+            .payload(bytes)
+            .timeout(self.timeout + budget)
+            .wait()
+            .map_err(|e| CallError::Net(NetError::new("send query", e)))?;
+        let start = Instant::now();
+        let gone = || CallError::GatewayGone { endpoint: self.endpoint.clone() };
+        let reply = loop {
+            match replies.try_recv() {
+                Ok(Some(r)) => break r,
+                Ok(None) if start.elapsed() < budget.min(Duration::from_millis(5)) + self.spin => {
+                    std::hint::spin_loop();
+                }
+                Ok(None) => match replies.recv_timeout(self.timeout + budget) {
+                    Ok(Some(r)) => break r,
+                    Ok(None) => return Err(CallError::Timeout),
+                    Err(_) if start.elapsed() >= self.timeout + budget => return Err(CallError::Timeout),
+                    Err(_) => return Err(gone()),
+                },
+                // The query ended without a reply: the gateway closed, or none serves the key.
+                Err(_) => return Err(gone()),
+            }
+        };
+        match reply.result() {
+            Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+            Err(e) => Err(CallError::Protocol(format!(
+                "the gateway replied with an error: {}",
+                String::from_utf8_lossy(&e.payload().to_bytes())
+            ))),
+        }
+    }
+
+    /// One request's bytes out, its response's header and payload back.
+    fn exchange(&mut self, header: &RequestHeader, input: &[f64]) -> Result<(ResponseHeader, Vec<f64>), CallError> {
+        let budget = match Op::from_u32(header.op) {
+            Some(op) => Duration::from_nanos(op.kernel().map_or(0, Kernel::ns_per_row) * u64::from(header.count)),
+            None => Duration::ZERO,
+        };
+        let bytes = self.call_bytes(encode_request(header, input), budget)?;
+        decode_response(&bytes)
+            .ok_or_else(|| CallError::Protocol(format!("a reply of {} bytes is not a response", bytes.len())))
+    }
+}
+
+/// Zenoh's error message without the source location it appends (` at /path/file.rs:447.`).
+fn zenoh_message(e: &dyn std::fmt::Display) -> String {
+    let text = e.to_string();
+    text.split(" at /").next().unwrap_or(&text).trim_end().trim_end_matches('!').to_string()
+}
+
+impl Calls for RemoteClient {
+    fn call_with<R>(
+        &mut self,
+        op: Op,
+        count: usize,
+        input: &[f64],
+        read: impl FnOnce(&[f64]) -> R,
+    ) -> Result<R, CallError> {
+        self.call_copy(op, count, input, read)
+    }
+
+    fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+}
+
+/// The workspace analysis through a gateway.
+impl tlpm_core::workspace::Evaluator for RemoteClient {
+    type Error = CallError;
+
+    fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+
+    fn eval(&mut self, kernel: Kernel, poses: &[f64], n: usize, out: &mut [f64]) -> Result<(), CallError> {
+        self.run(kernel, n, &poses[..kernel.input_cols() * n], &mut out[..kernel.output_len(n)])
+    }
+}

@@ -1,0 +1,275 @@
+//! The gateway: a Zenoh queryable on `tlpm/<name>/call` in front of the local service
+//! `<name>`. Each query carries one request's bytes (`tlpm_wire::bytes`); the gateway's
+//! workers, each an ordinary [`Client`] of the local server, relay it and reply with the
+//! response's bytes. The server is not touched and does not know.
+//!
+//! Flow and bounds: Zenoh's receiving thread takes a query, refuses it at once if it is larger
+//! than any well-formed request ([`ErrorCode::TooLarge`]) or if the queue is full — in count
+//! or in bytes — ([`ErrorCode::Busy`]), and queues it otherwise. `workers` threads take
+//! queries from the queue, so that several are in flight. A worker without a server replies
+//! [`ErrorCode::NoServer`] and tries to connect again on its next query.
+
+use crate::config::{ConfigError, Role, call_key, check_exposure, listen_endpoints, session_config};
+use iceoryx2::prelude::*;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use std::time::{Duration, Instant};
+use tlpm_client::{CallError, Client, ConnectError};
+use tlpm_wire::bytes::{decode_request, encode_response, max_request_bytes, refusal};
+use tlpm_wire::names::check_service_name;
+use tlpm_wire::{ErrorCode, RequestHeader};
+use zenoh::Wait;
+use zenoh::query::Query;
+
+/// What a gateway serves, and how.
+#[derive(Clone, Debug)]
+pub struct GatewayParams {
+    /// The local service (and the key `tlpm/<service>/call`).
+    pub service: String,
+    /// Zenoh endpoints to listen on (empty: the configuration file's, else
+    /// [`DEFAULT_ENDPOINT`](crate::config::DEFAULT_ENDPOINT)).
+    pub listen: Vec<String>,
+    /// Zenoh endpoints to connect to (a router, say).
+    pub connect: Vec<String>,
+    /// A Zenoh configuration file (JSON5): authentication, TLS, transport settings.
+    pub config: Option<PathBuf>,
+    /// Listen beyond the loopback interface without authentication.
+    pub insecure: bool,
+    /// Threads that relay queries (each holds one client slot of the server).
+    pub workers: usize,
+    /// Most queries waiting for a worker; more are answered [`ErrorCode::Busy`].
+    pub queue: usize,
+    /// Most bytes of queries waiting for a worker; more are answered [`ErrorCode::Busy`].
+    pub queue_bytes: usize,
+}
+
+impl Default for GatewayParams {
+    fn default() -> Self {
+        GatewayParams {
+            service: "tlpm".into(),
+            listen: Vec::new(),
+            connect: Vec::new(),
+            config: None,
+            insecure: false,
+            workers: 2,
+            queue: 64,
+            queue_bytes: 128 << 20,
+        }
+    }
+}
+
+/// Why a gateway could not serve.
+#[derive(Debug)]
+pub enum GatewayError {
+    /// The service name is not valid.
+    BadName(tlpm_wire::NameError),
+    /// A bad endpoint or configuration, or an exposure refused ([`check_exposure`]).
+    Config(ConfigError),
+    /// Zenoh could not open the session (an endpoint in use, say) or declare the queryable.
+    Zenoh(String),
+    /// iceoryx2 failed (the node that receives SIGINT/SIGTERM).
+    Ipc(tlpm_wire::IpcError),
+}
+
+impl std::fmt::Display for GatewayError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            GatewayError::BadName(e) => write!(f, "invalid service name: {e}"),
+            GatewayError::Config(e) => e.fmt(f),
+            GatewayError::Zenoh(e) => write!(f, "zenoh: {e}"),
+            GatewayError::Ipc(e) => e.fmt(f),
+        }
+    }
+}
+
+impl std::error::Error for GatewayError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            GatewayError::BadName(e) => Some(e),
+            GatewayError::Config(e) => Some(e),
+            GatewayError::Ipc(e) => Some(e),
+            GatewayError::Zenoh(_) => None,
+        }
+    }
+}
+
+/// What a running gateway reports once it serves.
+#[derive(Clone, Debug)]
+pub struct Ready {
+    /// The key expression of its queryable.
+    pub key: String,
+    /// The endpoints it listens on.
+    pub listening: Vec<String>,
+}
+
+/// Counters of a gateway's work.
+#[derive(Debug, Default)]
+struct Counters {
+    relayed: AtomicU64,
+    busy: AtomicU64,
+    malformed: AtomicU64,
+    no_server: AtomicU64,
+}
+
+/// The queue between Zenoh's receiving thread and the workers.
+struct Queue {
+    tx: SyncSender<Query>,
+    bytes: AtomicUsize,
+    max_bytes: usize,
+}
+
+/// Serves `params.service` through Zenoh until SIGINT/SIGTERM. Calls `on_ready` once the
+/// queryable is declared (whether or not a server is up yet).
+pub fn run(params: &GatewayParams, on_ready: impl FnOnce(&Ready)) -> Result<(), GatewayError> {
+    check_service_name(&params.service).map_err(GatewayError::BadName)?;
+    let cfg = session_config(Role::Gateway, &params.listen, &params.connect, params.config.as_deref())
+        .map_err(GatewayError::Config)?;
+    check_exposure(&cfg, params.insecure).map_err(GatewayError::Config)?;
+    if params.insecure {
+        for e in listen_endpoints(&cfg).iter().filter(|e| !crate::config::is_loopback(e)) {
+            tracing::warn!(endpoint = %e, "--insecure: listening beyond loopback without authentication");
+        }
+    }
+    // The node only receives SIGINT/SIGTERM (iceoryx2 installs the handler on the first check).
+    tlpm_wire::nodes::quiet_ipc_log(LogLevel::Error);
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<ipc::Service>()
+        .map_err(|e| GatewayError::Ipc(tlpm_wire::IpcError::new("create node", e)))?;
+    if node.wait(Duration::ZERO).is_err() {
+        return Ok(());
+    }
+    let listening = listen_endpoints(&cfg);
+    let session = zenoh::open(cfg).wait().map_err(|e| GatewayError::Zenoh(format!("open session: {e}")))?;
+    let key = call_key(&params.service);
+    let (tx, rx) = sync_channel::<Query>(params.queue.max(1));
+    let queue = Arc::new(Queue { tx, bytes: AtomicUsize::new(0), max_bytes: params.queue_bytes });
+    let counters = Arc::new(Counters::default());
+    let rx = Arc::new(std::sync::Mutex::new(rx));
+    let workers: Vec<_> = (0..params.workers.max(1))
+        .map(|k| {
+            let (rx, queue, counters, service) = (rx.clone(), queue.clone(), counters.clone(), params.service.clone());
+            std::thread::Builder::new()
+                .name(format!("tlpm-gw-{k}"))
+                .spawn(move || work(&service, &rx, &queue, &counters))
+                .expect("spawn a gateway worker")
+        })
+        .collect();
+    let (q, c) = (queue.clone(), counters.clone());
+    let queryable = session
+        .declare_queryable(&key)
+        .callback(move |query| admit(query, &q, &c))
+        .wait()
+        .map_err(|e| GatewayError::Zenoh(format!("declare queryable {key}: {e}")))?;
+    on_ready(&Ready { key: key.clone(), listening });
+    let mut last = Instant::now();
+    while node.wait(Duration::from_millis(100)).is_ok() {
+        if last.elapsed() >= Duration::from_secs(10) {
+            last = Instant::now();
+            tracing::info!(
+                relayed = counters.relayed.load(Ordering::Relaxed),
+                busy = counters.busy.load(Ordering::Relaxed),
+                malformed = counters.malformed.load(Ordering::Relaxed),
+                no_server = counters.no_server.load(Ordering::Relaxed),
+                "stats"
+            );
+        }
+    }
+    tracing::info!("termination requested: stopping");
+    drop(queryable);
+    // Closing the queue (its last sender is the callback's, gone with the queryable) ends the
+    // workers once they have answered what was queued.
+    drop(queue);
+    for w in workers {
+        let _ = w.join();
+    }
+    let _ = session.close().wait();
+    Ok(())
+}
+
+/// Zenoh's receiving thread: refuses what is too large or finds the queue full, queues the rest.
+fn admit(query: Query, queue: &Queue, counters: &Counters) {
+    let len = query.payload().map_or(0, |p| p.len());
+    if len > max_request_bytes() {
+        counters.malformed.fetch_add(1, Ordering::Relaxed);
+        return refuse(query, ErrorCode::TooLarge);
+    }
+    if queue.bytes.load(Ordering::Relaxed) + len > queue.max_bytes {
+        counters.busy.fetch_add(1, Ordering::Relaxed);
+        return refuse(query, ErrorCode::Busy);
+    }
+    queue.bytes.fetch_add(len, Ordering::Relaxed);
+    match queue.tx.try_send(query) {
+        Ok(()) => {}
+        Err(TrySendError::Full(query) | TrySendError::Disconnected(query)) => {
+            queue.bytes.fetch_sub(len, Ordering::Relaxed);
+            counters.busy.fetch_add(1, Ordering::Relaxed);
+            refuse(query, ErrorCode::Busy);
+        }
+    }
+}
+
+/// Replies to `query` with a refusal (its header echoed as far as it can be read).
+fn refuse(query: Query, code: ErrorCode) {
+    let header = query.payload().and_then(|p| RequestHeader::from_le_bytes(&p.to_bytes()));
+    reply(&query, encode_response(&refusal(header.as_ref(), code), &[]));
+}
+
+fn reply(query: &Query, bytes: Vec<u8>) {
+    if let Err(e) = query.reply(query.key_expr().clone(), bytes).wait() {
+        tracing::debug!(error = %e, "reply not sent (the caller is gone?)");
+    }
+}
+
+/// A worker: relays queued queries through its own client of the local service.
+fn work(service: &str, rx: &std::sync::Mutex<Receiver<Query>>, queue: &Queue, counters: &Counters) {
+    let mut client: Option<Client> = None;
+    loop {
+        let next = rx.lock().map(|r| r.recv());
+        let Ok(Ok(query)) = next else { return };
+        let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        queue.bytes.fetch_sub(bytes.len(), Ordering::Relaxed);
+        let answer = relay(service, &mut client, &bytes, counters);
+        reply(&query, answer);
+    }
+}
+
+/// The response bytes to one query's `bytes`.
+fn relay(service: &str, client: &mut Option<Client>, bytes: &[u8], counters: &Counters) -> Vec<u8> {
+    let (header, payload) = match decode_request(bytes) {
+        Ok(r) => r,
+        Err(code) => {
+            counters.malformed.fetch_add(1, Ordering::Relaxed);
+            return encode_response(&refusal(RequestHeader::from_le_bytes(bytes).as_ref(), code), &[]);
+        }
+    };
+    if client.is_none() {
+        match Client::connect(service) {
+            Ok(c) => {
+                tracing::info!(service, fingerprint = format!("{:016x}", c.fingerprint()), "connected to the server");
+                *client = Some(c);
+            }
+            Err(ConnectError::NoServer { .. }) => {}
+            Err(e) => tracing::warn!(error = %e, "cannot connect to the server"),
+        }
+    }
+    let Some(c) = client.as_mut() else {
+        counters.no_server.fetch_add(1, Ordering::Relaxed);
+        return encode_response(&refusal(Some(&header), ErrorCode::NoServer), &[]);
+    };
+    match c.relay(header, &payload, encode_response) {
+        Ok(b) => {
+            counters.relayed.fetch_add(1, Ordering::Relaxed);
+            b
+        }
+        Err(e) => {
+            tracing::warn!(error = %e, "the server did not answer: reconnecting on the next query");
+            *client = None;
+            counters.no_server.fetch_add(1, Ordering::Relaxed);
+            let code = if matches!(e, CallError::Protocol(_)) { ErrorCode::Internal } else { ErrorCode::NoServer };
+            encode_response(&refusal(Some(&header), code), &[])
+        }
+    }
+}
