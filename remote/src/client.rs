@@ -1,7 +1,7 @@
 //! [`RemoteClient`]: a connection to a tlpm service through a `tlpm-gateway`, with the calls
 //! and errors of the local [`Client`](tlpm_client::Client).
 
-use crate::config::{Role, call_key, session_config};
+use crate::config::{Role, call_key, session_config, zenoh_message};
 use std::time::{Duration, Instant};
 use tlpm_client::calls::{Calls, input_of, run_chunked};
 use tlpm_client::{CallError, ConnectError, NetError};
@@ -187,8 +187,14 @@ impl RemoteClient {
         let reply = loop {
             match replies.try_recv() {
                 Ok(Some(r)) => break r,
+                // Spin for a few µs, then yield the core (to the gateway and the server, when
+                // they run on this machine) until the spin budget is spent, then block.
                 Ok(None) if start.elapsed() < budget.min(Duration::from_millis(5)) + self.spin => {
-                    std::hint::spin_loop();
+                    if start.elapsed() < Duration::from_micros(20) {
+                        std::hint::spin_loop();
+                    } else {
+                        std::thread::yield_now();
+                    }
                 }
                 Ok(None) => match replies.recv_timeout(self.timeout + budget) {
                     Ok(Some(r)) => break r,
@@ -219,12 +225,6 @@ impl RemoteClient {
         decode_response(&bytes)
             .ok_or_else(|| CallError::Protocol(format!("a reply of {} bytes is not a response", bytes.len())))
     }
-}
-
-/// Zenoh's error message without the source location it appends (` at /path/file.rs:447.`).
-fn zenoh_message(e: &dyn std::fmt::Display) -> String {
-    let text = e.to_string();
-    text.split(" at /").next().unwrap_or(&text).trim_end().trim_end_matches('!').to_string()
 }
 
 impl Calls for RemoteClient {

@@ -57,6 +57,13 @@ pub fn session_config(
     set(&mut c, "mode", format!("\"{mode}\""))?;
     set(&mut c, "scouting/multicast/enabled", "false".into())?;
     set(&mut c, "scouting/gossip/enabled", "false".into())?;
+    // Large batches (a 4096-pose IK request is 229 KB, 4 Zenoh batches of 64 KB) go through
+    // 2.5× faster with 16 batches queued per link instead of 2 and an 8 MiB receive buffer
+    // (measured on loopback: 4096-pose echo 1.1–1.3 ms → 0.4–0.6 ms).
+    if file.is_none() {
+        set(&mut c, "transport/link/tx/queue/size/data", "16".into())?;
+        set(&mut c, "transport/link/rx/buffer_size", (8 << 20).to_string())?;
+    }
     match role {
         Role::Gateway => {
             let l = if listen.is_empty() && file.is_none() { vec![DEFAULT_ENDPOINT.to_string()] } else { listen.to_vec() };
@@ -101,6 +108,18 @@ pub fn has_user_password(c: &zenoh::Config) -> bool {
     get("transport/auth/usrpwd/user").is_some() || get("transport/auth/usrpwd/dictionary_file").is_some()
 }
 
+/// Zenoh's error message without the source locations it appends (` at /path/file.rs:447.`).
+pub fn zenoh_message(e: &dyn std::fmt::Display) -> String {
+    let text = e.to_string();
+    let mut out = String::new();
+    for (k, part) in text.split(" at /").enumerate() {
+        // After the first part, each piece starts with the rest of a path: drop up to its end.
+        let rest = if k == 0 { part } else { part.split_once(". ").map_or("", |(_, r)| r) };
+        out.push_str(rest);
+    }
+    out.trim_end().trim_end_matches(['!', '.']).to_string()
+}
+
 /// Whether `endpoint` (`proto/host:port`, metadata after `?` or `#` ignored) listens on the
 /// loopback interface only: a loopback IP address, or `localhost`.
 pub fn is_loopback(endpoint: &str) -> bool {
@@ -132,6 +151,15 @@ pub fn check_exposure(c: &zenoh::Config, insecure: bool) -> Result<(), ConfigErr
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn zenoh_messages_lose_their_source_paths() {
+        assert_eq!(
+            zenoh_message(&"Unable to connect to any of [x]!  at /root/z/orchestrator.rs:447."),
+            "Unable to connect to any of [x]"
+        );
+        assert_eq!(zenoh_message(&"plain"), "plain");
+    }
 
     #[test]
     fn loopback_endpoints_are_told_apart() {

@@ -9,12 +9,12 @@
 //! queries from the queue, so that several are in flight. A worker without a server replies
 //! [`ErrorCode::NoServer`] and tries to connect again on its next query.
 
-use crate::config::{ConfigError, Role, call_key, check_exposure, listen_endpoints, session_config};
+use crate::config::{ConfigError, Role, call_key, check_exposure, listen_endpoints, session_config, zenoh_message};
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
-use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
 use std::time::{Duration, Instant};
 use tlpm_client::{CallError, Client, ConnectError};
 use tlpm_wire::bytes::{decode_request, encode_response, max_request_bytes, refusal};
@@ -113,11 +113,13 @@ struct Counters {
     no_server: AtomicU64,
 }
 
-/// The queue between Zenoh's receiving thread and the workers.
-struct Queue {
-    tx: SyncSender<Query>,
+/// What Zenoh's receiving thread and the workers share: the bytes queued and the counters.
+struct Shared {
     bytes: AtomicUsize,
     max_bytes: usize,
+    counters: Counters,
+    /// Set once termination is requested: workers stop when the queue is empty.
+    stop: AtomicBool,
 }
 
 /// Serves `params.service` through Zenoh until SIGINT/SIGTERM. Calls `on_ready` once the
@@ -142,46 +144,50 @@ pub fn run(params: &GatewayParams, on_ready: impl FnOnce(&Ready)) -> Result<(), 
         return Ok(());
     }
     let listening = listen_endpoints(&cfg);
-    let session = zenoh::open(cfg).wait().map_err(|e| GatewayError::Zenoh(format!("open session: {e}")))?;
+    let session = zenoh::open(cfg).wait().map_err(|e| GatewayError::Zenoh(format!("open session: {}", zenoh_message(&*e))))?;
     let key = call_key(&params.service);
     let (tx, rx) = sync_channel::<Query>(params.queue.max(1));
-    let queue = Arc::new(Queue { tx, bytes: AtomicUsize::new(0), max_bytes: params.queue_bytes });
-    let counters = Arc::new(Counters::default());
+    let shared = Arc::new(Shared {
+        bytes: AtomicUsize::new(0),
+        max_bytes: params.queue_bytes,
+        counters: Counters::default(),
+        stop: AtomicBool::new(false),
+    });
     let rx = Arc::new(std::sync::Mutex::new(rx));
     let workers: Vec<_> = (0..params.workers.max(1))
         .map(|k| {
-            let (rx, queue, counters, service) = (rx.clone(), queue.clone(), counters.clone(), params.service.clone());
+            let (rx, shared, service) = (rx.clone(), shared.clone(), params.service.clone());
             std::thread::Builder::new()
                 .name(format!("tlpm-gw-{k}"))
-                .spawn(move || work(&service, &rx, &queue, &counters))
+                .spawn(move || work(&service, &rx, &shared))
                 .expect("spawn a gateway worker")
         })
         .collect();
-    let (q, c) = (queue.clone(), counters.clone());
+    let sh = shared.clone();
     let queryable = session
         .declare_queryable(&key)
-        .callback(move |query| admit(query, &q, &c))
+        .callback(move |query| admit(query, &tx, &sh))
         .wait()
-        .map_err(|e| GatewayError::Zenoh(format!("declare queryable {key}: {e}")))?;
+        .map_err(|e| GatewayError::Zenoh(format!("declare queryable {key}: {}", zenoh_message(&*e))))?;
     on_ready(&Ready { key: key.clone(), listening });
     let mut last = Instant::now();
     while node.wait(Duration::from_millis(100)).is_ok() {
         if last.elapsed() >= Duration::from_secs(10) {
             last = Instant::now();
+            let c = &shared.counters;
             tracing::info!(
-                relayed = counters.relayed.load(Ordering::Relaxed),
-                busy = counters.busy.load(Ordering::Relaxed),
-                malformed = counters.malformed.load(Ordering::Relaxed),
-                no_server = counters.no_server.load(Ordering::Relaxed),
+                relayed = c.relayed.load(Ordering::Relaxed),
+                busy = c.busy.load(Ordering::Relaxed),
+                malformed = c.malformed.load(Ordering::Relaxed),
+                no_server = c.no_server.load(Ordering::Relaxed),
                 "stats"
             );
         }
     }
     tracing::info!("termination requested: stopping");
+    // No new queries; the workers answer what is queued, then stop.
     drop(queryable);
-    // Closing the queue (its last sender is the callback's, gone with the queryable) ends the
-    // workers once they have answered what was queued.
-    drop(queue);
+    shared.stop.store(true, Ordering::Relaxed);
     for w in workers {
         let _ = w.join();
     }
@@ -190,21 +196,22 @@ pub fn run(params: &GatewayParams, on_ready: impl FnOnce(&Ready)) -> Result<(), 
 }
 
 /// Zenoh's receiving thread: refuses what is too large or finds the queue full, queues the rest.
-fn admit(query: Query, queue: &Queue, counters: &Counters) {
+fn admit(query: Query, tx: &SyncSender<Query>, shared: &Shared) {
     let len = query.payload().map_or(0, |p| p.len());
+    let counters = &shared.counters;
     if len > max_request_bytes() {
         counters.malformed.fetch_add(1, Ordering::Relaxed);
         return refuse(query, ErrorCode::TooLarge);
     }
-    if queue.bytes.load(Ordering::Relaxed) + len > queue.max_bytes {
+    if shared.bytes.load(Ordering::Relaxed) + len > shared.max_bytes {
         counters.busy.fetch_add(1, Ordering::Relaxed);
         return refuse(query, ErrorCode::Busy);
     }
-    queue.bytes.fetch_add(len, Ordering::Relaxed);
-    match queue.tx.try_send(query) {
+    shared.bytes.fetch_add(len, Ordering::Relaxed);
+    match tx.try_send(query) {
         Ok(()) => {}
         Err(TrySendError::Full(query) | TrySendError::Disconnected(query)) => {
-            queue.bytes.fetch_sub(len, Ordering::Relaxed);
+            shared.bytes.fetch_sub(len, Ordering::Relaxed);
             counters.busy.fetch_add(1, Ordering::Relaxed);
             refuse(query, ErrorCode::Busy);
         }
@@ -224,14 +231,21 @@ fn reply(query: &Query, bytes: Vec<u8>) {
 }
 
 /// A worker: relays queued queries through its own client of the local service.
-fn work(service: &str, rx: &std::sync::Mutex<Receiver<Query>>, queue: &Queue, counters: &Counters) {
+fn work(service: &str, rx: &std::sync::Mutex<Receiver<Query>>, shared: &Shared) {
     let mut client: Option<Client> = None;
     loop {
-        let next = rx.lock().map(|r| r.recv());
-        let Ok(Ok(query)) = next else { return };
+        let next = match rx.lock() {
+            Ok(r) => r.recv_timeout(Duration::from_millis(100)),
+            Err(_) => return,
+        };
+        let query = match next {
+            Ok(q) => q,
+            Err(RecvTimeoutError::Timeout) if !shared.stop.load(Ordering::Relaxed) => continue,
+            Err(_) => return,
+        };
         let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-        queue.bytes.fetch_sub(bytes.len(), Ordering::Relaxed);
-        let answer = relay(service, &mut client, &bytes, counters);
+        shared.bytes.fetch_sub(bytes.len(), Ordering::Relaxed);
+        let answer = relay(service, &mut client, &bytes, &shared.counters);
         reply(&query, answer);
     }
 }

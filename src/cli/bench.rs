@@ -67,7 +67,9 @@ pub struct Case {
     /// on its WaitSet and the client's notification wakes it), `server-ik-periodic` (one call
     /// every `period_us`, as a controller calls), `server-ik-clients` (`clients` callers back
     /// to back at once), `raw-iceoryx2`, `raw-iceoryx2-periodic` (the periodic calls against an
-    /// echo server that never sleeps: the machine's floor), `unix-socket` or `in-process-ik`.
+    /// echo server that never sleeps: the machine's floor), `unix-socket`, `in-process-ik`;
+    /// with `--remote`: `remote-ik` (through the gateway) and `tcp-echo` (the same bytes over
+    /// loopback TCP).
     pub name: &'static str,
     /// Poses per request.
     pub batch: usize,
@@ -464,6 +466,77 @@ pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec
             .expect("shapes");
         });
         cases.push(Case::from_times("in-process-ik", batch, t));
+    }
+    Ok(cases)
+}
+
+/// A TCP echo over loopback of the same bytes as a remote IK call of `batch` poses (request
+/// header and payload in, response header and payload back, `TCP_NODELAY` on both ends): the
+/// baseline of the remote cases.
+fn tcp_echo_case(batch: usize, iters: usize) -> Result<Case, BenchError> {
+    let fail = |e: std::io::Error| BenchError::Baseline { case: "tcp echo", detail: e.to_string() };
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").map_err(fail)?;
+    let addr = listener.local_addr().map_err(fail)?;
+    let (in_bytes, out_bytes) = (48 + batch * 7 * 8, 40 + batch * 7 * 8);
+    let echo = std::thread::spawn(move || {
+        let Ok((mut s, _)) = listener.accept() else { return };
+        let _ = s.set_nodelay(true);
+        let mut buf = vec![0u8; in_bytes];
+        let out = vec![1u8; out_bytes];
+        while s.read_exact(&mut buf).is_ok() {
+            if s.write_all(&out).is_err() {
+                break;
+            }
+        }
+    });
+    let mut c = std::net::TcpStream::connect(addr).map_err(fail)?;
+    c.set_nodelay(true).map_err(fail)?;
+    let req = vec![7u8; in_bytes];
+    let mut resp = vec![0u8; out_bytes];
+    let t = time_loop(iters, || {
+        c.write_all(&req).expect("tcp write");
+        c.read_exact(&mut resp).expect("tcp read");
+    });
+    drop(c);
+    let _ = echo.join();
+    Ok(Case::from_times("tcp-echo", batch, t))
+}
+
+/// `tlpm bench --remote`: IK round trips through the gateway (`remote-ik`), next to a TCP echo
+/// of the same bytes over loopback (`tcp-echo`) and, when `local` is given, the local iceoryx2
+/// path to the same server (`server-ik`), for each batch size, in the same run.
+pub fn run_remote(
+    remote: &mut tlpm_remote::RemoteClient,
+    mut local: Option<&mut Client>,
+    sizes: &[usize],
+    scale: f64,
+) -> Result<Vec<Case>, BenchError> {
+    let mut cases = Vec::new();
+    for &batch in sizes {
+        let iters = iterations(batch, scale / 4.0);
+        let poses = pose_columns(&sample_poses(batch, 17, 120.0, 0.3));
+        let mut failed = None;
+        let t = time_loop(iters, || {
+            if let Err(e) = remote.call(Op::Ik, batch, &poses) {
+                failed = Some(e);
+            }
+        });
+        if let Some(e) = failed.take() {
+            return Err(e.into());
+        }
+        cases.push(Case::from_times("remote-ik", batch, t));
+        cases.push(tcp_echo_case(batch, iters)?);
+        if let Some(c) = local.as_deref_mut() {
+            let t = time_loop(iters, || {
+                if let Err(e) = c.call(Op::Ik, batch, &poses) {
+                    failed = Some(e);
+                }
+            });
+            if let Some(e) = failed.take() {
+                return Err(e.into());
+            }
+            cases.push(Case::from_times("server-ik", batch, t));
+        }
     }
     Ok(cases)
 }

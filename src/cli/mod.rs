@@ -75,6 +75,10 @@ enum Command {
         /// The service to measure (default: a private server).
         #[arg(long)]
         service: Option<String>,
+        /// Measure the `tlpm-gateway` at this Zenoh endpoint instead (remote IK round trips
+        /// next to a TCP echo of the same bytes and the local path to the same service).
+        #[arg(long, value_name = "ENDPOINT")]
+        remote: Option<String>,
         /// Batch sizes.
         #[arg(long, value_delimiter = ',', default_value = "1,64,4096,65536")]
         sizes: Vec<usize>,
@@ -108,6 +112,9 @@ enum Command {
         /// The service to load.
         #[arg(long, default_value = DEFAULT_SERVICE)]
         service: String,
+        /// Load it through the `tlpm-gateway` at this Zenoh endpoint.
+        #[arg(long, value_name = "ENDPOINT")]
+        remote: Option<String>,
         /// Client threads, each with its own connection.
         #[arg(long, default_value_t = 1)]
         clients: usize,
@@ -317,9 +324,18 @@ fn run(cli: Cli) -> Result<(), CliError> {
             bench::print(&bench::kernel_cases(4096, scale), json);
             Ok(())
         }
-        Command::Bench { service, sizes, scale, period_us, calls, clients, seconds, json, .. } => {
+        Command::Bench { service, remote, sizes, scale, period_us, calls, clients, seconds, json, .. } => {
             if let Some(&big) = sizes.iter().find(|&&n| n == 0 || n > MAX_BATCH) {
                 return Err(CliError::Input(format!("--sizes: {big} is outside 1..={MAX_BATCH}")));
+            }
+            if let Some(endpoint) = remote {
+                let name = service.as_deref().unwrap_or(DEFAULT_SERVICE);
+                let mut r = tlpm_remote::RemoteClient::connect(&endpoint, name)?;
+                // The local path to the same server, when it runs on this machine.
+                let mut local = Client::connect(name).ok();
+                let cases = bench::run_remote(&mut r, local.as_mut(), &sizes, scale)?;
+                bench::print(&cases, json);
+                return Ok(());
             }
             let (mut client, child) = connect_or_start(service.as_deref())?;
             let plan = bench::BenchPlan { sizes, scale, period_us, calls, clients, seconds };
@@ -329,11 +345,12 @@ fn run(cli: Cli) -> Result<(), CliError> {
             bench::print(&cases, json);
             Ok(())
         }
-        Command::Soak { service, clients, requests, seconds, seed, sample, json } => {
+        Command::Soak { service, remote, clients, requests, seconds, seed, sample, json } => {
             if sample == 0 {
                 return Err(CliError::Input("--sample must be at least 1".into()));
             }
-            soak::run(&service, clients.max(1), requests, seconds, seed, sample, json)
+            let target = soak::Target { service, remote };
+            soak::run(&target, clients.max(1), requests, seconds, seed, sample, json)
         }
         Command::Workspace { conn, sample, json, out, csv, slices, size } => {
             let mut b = conn.backend()?;

@@ -2,14 +2,15 @@
 //!
 //! Each client thread sends mixed requests (IK, Jacobian, check, tracking FK, all-solution
 //! FK) of random batch sizes, checks the sequence id, op, count and length of every response
-//! (inside [`Client::call`]) and compares every `sample`-th response (default: every one) with
+//! (inside the client's call) and compares every `sample`-th response (default: every one) with
 //! the in-process core bit for bit. A request that errors is *lost*; a response that differs
 //! is *mismatched*.
 
 use crate::error::CliError;
 use crate::stats::Percentiles;
 use std::time::{Duration, Instant};
-use tlpm_client::{Client, Op};
+use tlpm_client::{Calls, Client, Op};
+use tlpm_remote::RemoteClient;
 use tlpm_core::ops::Scratch;
 use tlpm_core::sample::{SplitMix, pose_columns, sample_poses};
 
@@ -28,16 +29,40 @@ pub struct SoakReport {
     pub times_ns: Vec<u64>,
 }
 
-/// Runs one client: `requests` requests (or until `deadline`).
+/// Where a soak's clients connect.
+#[derive(Clone, Debug)]
+pub struct Target {
+    /// The service name.
+    pub service: String,
+    /// The gateway's endpoint, for remote clients.
+    pub remote: Option<String>,
+}
+
+/// Runs one client of `target`: `requests` requests (or until `deadline`).
 pub fn soak_client(
-    service: &str,
+    target: &Target,
     requests: u64,
     deadline: Option<Instant>,
     seed: u64,
     sample: u64,
 ) -> Result<SoakReport, CliError> {
-    let mut c = Client::connect(service)?;
-    c.timeout = Duration::from_secs(5);
+    let timeout = Duration::from_secs(5);
+    match &target.remote {
+        None => {
+            let mut c = Client::connect(&target.service)?;
+            c.timeout = timeout;
+            Ok(soak_with(&mut c, requests, deadline, seed, sample))
+        }
+        Some(endpoint) => {
+            let mut c = RemoteClient::connect(endpoint, &target.service)?;
+            c.timeout = timeout;
+            Ok(soak_with(&mut c, requests, deadline, seed, sample))
+        }
+    }
+}
+
+/// The requests of [`soak_client`] through any connection.
+fn soak_with(c: &mut impl Calls, requests: u64, deadline: Option<Instant>, seed: u64, sample: u64) -> SoakReport {
     let g = c.geometry().clone();
     let mut rng = SplitMix(seed);
     let mut scratch = Scratch::default();
@@ -65,7 +90,7 @@ pub fn soak_client(
         let check = rep.requests % sample.max(1) == 0;
         rep.requests += 1;
         let t0 = Instant::now();
-        match c.call(op, n, &input) {
+        match c.call_with(op, n, &input, <[f64]>::to_vec) {
             Ok(got) => {
                 rep.times_ns.push(t0.elapsed().as_nanos() as u64);
                 let mut same = got.len() == op.output_len(n);
@@ -81,13 +106,13 @@ pub fn soak_client(
             Err(_) => rep.lost += 1,
         }
     }
-    Ok(rep)
+    rep
 }
 
 /// Runs `clients` threads and prints the summary; fails when anything was lost or mismatched.
 #[allow(clippy::too_many_arguments)]
 pub fn run(
-    service: &str,
+    target: &Target,
     clients: usize,
     requests: u64,
     seconds: Option<f64>,
@@ -100,9 +125,9 @@ pub fn run(
     let t0 = Instant::now();
     let handles: Vec<_> = (0..clients)
         .map(|k| {
-            let service = service.to_string();
+            let target = target.clone();
             std::thread::spawn(move || {
-                soak_client(&service, requests, deadline, seed.wrapping_add(k as u64 * 7919), sample)
+                soak_client(&target, requests, deadline, seed.wrapping_add(k as u64 * 7919), sample)
             })
         })
         .collect();
