@@ -3,6 +3,8 @@
 >>> import numpy as np, tlpm
 >>> with tlpm.Client("tlpm") as c:                       # doctest: +SKIP
 ...     l, phi, status = c.ik(np.array([[0, 0, 0, 1, 0, 0, 0.0]]))
+>>> with tlpm.RemoteClient("tcp/127.0.0.1:7447") as c:   # doctest: +SKIP
+...     l, phi, status = c.ik(np.array([[0, 0, 0, 1, 0, 0, 0.0]]))
 """
 
 from ._protocol import MAX_BATCH, PROTOCOL_VERSION, ErrorCode, Op, Status
@@ -18,6 +20,7 @@ from .client import (
     Timeout,
     TlpmError,
 )
+from .remote import GatewayGone, NoGateway, RemoteClient
 
 __all__ = [
     "MAX_BATCH",
@@ -26,11 +29,14 @@ __all__ = [
     "Client",
     "ErrorCode",
     "FkSolutions",
+    "GatewayGone",
     "JacobianResult",
+    "NoGateway",
     "NoServer",
     "Op",
     "ProtocolError",
     "Refused",
+    "RemoteClient",
     "ServerGone",
     "Status",
     "Timeout",

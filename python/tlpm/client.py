@@ -159,60 +159,16 @@ def _raw_method(obj, name: str, public: str):
     return getattr(obj, name, None) or getattr(obj, public)
 
 
-class Client:
-    """A connection to one tlpm service.
+class _Calls:
+    """The typed calls of a connection (`Client` over shared memory, `RemoteClient` through a
+    `tlpm-gateway`): each subclass sends one request with `_call`."""
 
-    `Client(service="tlpm")` opens the service, checks that a server is there and asks it for
-    its geometry (`info()`). Calls take (n, k) float64 C-contiguous arrays and return arrays
-    (statuses as uint32; see `tlpm.Status`). Batches above 65 536 rows are sent in chunks.
-    """
+    name: str
+    _fingerprint: int = 0
+    _max_batch: int = MAX_BATCH
 
-    def __init__(self, service: str = "tlpm", *, timeout: float = 10.0, spin_us: float = 50.0):
-        check_service_name(service)
-        if "IOX2_LOG_LEVEL" not in os.environ:
-            iox2.set_log_level(iox2.LogLevel.Error)
-        self.name = service
-        self.timeout = timeout
-        self.spin_us = spin_us
-        self._sequence = 0
-        self._node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
-        try:
-            sname = iox2.ServiceName.new(service_name(service))
-            wname = iox2.ServiceName.new(wake_service_name(service))
-            rname = iox2.ServiceName.new(request_event_name(service))
-        except Exception as e:
-            raise ValueError(f"invalid service name {service!r}: {e}") from None
-        try:
-            self._service = (
-                self._node.service_builder(sname)
-                .request_response(iox2.Slice[ctypes.c_double], iox2.Slice[ctypes.c_double])
-                .request_header(RequestHeader)
-                .response_header(ResponseHeader)
-                .open()
-            )
-        except Exception:
-            raise NoServer(f"no tlpm-server answers on service {service!r}") from None
-        if self._service.dynamic_config.number_of_servers == 0:
-            raise NoServer(f"no tlpm-server answers on service {service!r}")
-        self._port = (
-            self._service.client_builder()
-            .initial_max_slice_len(4096 * 13)
-            .allocation_strategy(iox2.AllocationStrategy.PowerOfTwo)
-            .backpressure_strategy(iox2.BackpressureStrategy.RetryUntilDelivered)
-            .create()
-        )
-        try:
-            wake = self._node.service_builder(wname).event().open()
-            requests = self._node.service_builder(rname).event().open()
-        except Exception:
-            raise NoServer(f"service {service!r} has no tlpm wake-up services") from None
-        self.wake_id = secrets.randbits(64) or 1
-        self._listener = wake.listener_builder().name(iox2.PortName.new(wake_listener_name(self.wake_id))).create()
-        self._notifier = requests.notifier_builder().create()
-        self._fingerprint = 0
-        self._max_batch = MAX_BATCH
-        self._loan = _raw_method(self._port, "__loan_slice_uninit", "loan_slice_uninit")
-        values = self._call(Op.INFO, 0, None)
+    def _load_info(self, values) -> None:
+        """Reads the geometry, fingerprint and batch limit from an INFO payload."""
         self._geometry = {}
         i = 0
         for key, k in GEOMETRY_KEYS:
@@ -324,6 +280,78 @@ class Client:
         self._batched(Op.CHECK, n, _soa_fill(p), read)
         return CheckResult(meas[0], meas[1], meas[2], meas[3], meas[4], ok[0], ok[1], st)
 
+    def __enter__(self) -> "_Calls":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _batched(self, op: Op, n: int, fill, read) -> None:
+        """Sends rows [lo, hi) in chunks of at most the server's batch limit."""
+        step = self._max_batch
+        for lo in range(0, n, step):
+            hi = min(n, lo + step)
+            self._call(op, hi - lo, fill, read, lo)
+
+    def _call(self, op: Op, count: int, fill, read=None, lo: int = 0):
+        raise NotImplementedError
+
+
+class Client(_Calls):
+    """A connection to one tlpm service.
+
+    `Client(service="tlpm")` opens the service, checks that a server is there and asks it for
+    its geometry (`info()`). Calls take (n, k) float64 C-contiguous arrays and return arrays
+    (statuses as uint32; see `tlpm.Status`). Batches above 65 536 rows are sent in chunks.
+    """
+
+    def __init__(self, service: str = "tlpm", *, timeout: float = 10.0, spin_us: float = 50.0):
+        check_service_name(service)
+        if "IOX2_LOG_LEVEL" not in os.environ:
+            iox2.set_log_level(iox2.LogLevel.Error)
+        self.name = service
+        self.timeout = timeout
+        self.spin_us = spin_us
+        self._sequence = 0
+        self._node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
+        try:
+            sname = iox2.ServiceName.new(service_name(service))
+            wname = iox2.ServiceName.new(wake_service_name(service))
+            rname = iox2.ServiceName.new(request_event_name(service))
+        except Exception as e:
+            raise ValueError(f"invalid service name {service!r}: {e}") from None
+        try:
+            self._service = (
+                self._node.service_builder(sname)
+                .request_response(iox2.Slice[ctypes.c_double], iox2.Slice[ctypes.c_double])
+                .request_header(RequestHeader)
+                .response_header(ResponseHeader)
+                .open()
+            )
+        except Exception:
+            raise NoServer(f"no tlpm-server answers on service {service!r}") from None
+        if self._service.dynamic_config.number_of_servers == 0:
+            raise NoServer(f"no tlpm-server answers on service {service!r}")
+        self._port = (
+            self._service.client_builder()
+            .initial_max_slice_len(4096 * 13)
+            .allocation_strategy(iox2.AllocationStrategy.PowerOfTwo)
+            .backpressure_strategy(iox2.BackpressureStrategy.RetryUntilDelivered)
+            .create()
+        )
+        try:
+            wake = self._node.service_builder(wname).event().open()
+            requests = self._node.service_builder(rname).event().open()
+        except Exception:
+            raise NoServer(f"service {service!r} has no tlpm wake-up services") from None
+        self.wake_id = secrets.randbits(64) or 1
+        self._listener = wake.listener_builder().name(iox2.PortName.new(wake_listener_name(self.wake_id))).create()
+        self._notifier = requests.notifier_builder().create()
+        self._fingerprint = 0
+        self._max_batch = MAX_BATCH
+        self._loan = _raw_method(self._port, "__loan_slice_uninit", "loan_slice_uninit")
+        self._load_info(self._call(Op.INFO, 0, None))
+
     def close(self) -> None:
         """Releases the ports (also done when the client is garbage-collected)."""
         for attr in ("_listener", "_notifier", "_port"):
@@ -332,20 +360,7 @@ class Client:
                 port.delete()
                 setattr(self, attr, None)
 
-    def __enter__(self) -> "Client":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
     # -- the request path -----------------------------------------------------------------
-
-    def _batched(self, op: Op, n: int, fill, read) -> None:
-        """Sends rows [lo, hi) in chunks of at most the server's batch limit."""
-        step = self._max_batch
-        for lo in range(0, n, step):
-            hi = min(n, lo + step)
-            self._call(op, hi - lo, fill, read, lo)
 
     def _call(self, op: Op, count: int, fill, read=None, lo: int = 0):
         """One request for rows [lo, lo + count): loans it, `fill(lo, hi, payload)`s its SoA
