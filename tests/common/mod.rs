@@ -32,22 +32,7 @@ impl Server {
         if let Some(g) = geometry {
             cmd.arg("--geometry").arg(g);
         }
-        let mut child = cmd.stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
-        let stdout = child.stdout.take().unwrap();
-        let (tx, rx) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
-                let Ok(line) = line else { break };
-                if line.starts_with("ready") {
-                    let _ = tx.send(());
-                }
-            }
-        });
-        if rx.recv_timeout(Duration::from_secs(20)).is_err() {
-            let _ = child.kill();
-            panic!("tlpm-server on {service} did not print its ready line");
-        }
-        Server { child }
+        Server { child: spawn_ready(cmd, &format!("tlpm-server on {service}")) }
     }
 
     /// A server started with `extra` flags whose log lines (standard error, `RUST_LOG=info`)
@@ -100,6 +85,55 @@ impl Server {
             assert!(t0.elapsed() < Duration::from_secs(10), "server did not stop");
             std::thread::sleep(Duration::from_millis(10));
         }
+    }
+}
+
+/// Spawns `cmd` (standard error discarded) and waits, at most 20 s, for its `ready` line.
+fn spawn_ready(mut cmd: Command, what: &str) -> Child {
+    let mut child = cmd.stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if line.starts_with("ready") {
+                let _ = tx.send(());
+            }
+        }
+    });
+    if rx.recv_timeout(Duration::from_secs(20)).is_err() {
+        let _ = child.kill();
+        panic!("{what} did not print its ready line");
+    }
+    child
+}
+
+/// A free TCP port on 127.0.0.1 (bound and released: another process could take it first,
+/// which the loopback-only tests accept).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// A running `tlpm-gateway` listening on 127.0.0.1, killed on drop (it is a [`Server`] for
+/// killing and stopping).
+pub struct Gateway {
+    /// The process (`kill9`, `terminate`).
+    pub process: Server,
+    /// Its endpoint, `tcp/127.0.0.1:PORT`.
+    pub endpoint: String,
+}
+
+impl Gateway {
+    /// A gateway for `service` on a free loopback port, with `extra` flags.
+    pub fn start(service: &str, extra: &[&str]) -> Gateway {
+        Gateway::start_on(service, &format!("tcp/127.0.0.1:{}", free_port()), extra)
+    }
+
+    /// A gateway for `service` listening on `endpoint`.
+    pub fn start_on(service: &str, endpoint: &str, extra: &[&str]) -> Gateway {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_tlpm-gateway"));
+        cmd.args(["--service", service, "--listen", endpoint]).args(extra);
+        let child = spawn_ready(cmd, &format!("tlpm-gateway for {service}"));
+        Gateway { process: Server { child }, endpoint: endpoint.to_string() }
     }
 }
 
