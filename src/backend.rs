@@ -4,9 +4,9 @@
 use crate::error::CliError;
 use std::path::Path;
 use tlpm_client::Client;
-use tlpm_remote::RemoteClient;
 use tlpm_core::Geometry;
 use tlpm_core::ops::{Kernel, Scratch};
+use tlpm_remote::RemoteClient;
 
 /// The default service name used when neither `--local` nor `--service` is given.
 pub const DEFAULT_SERVICE: &str = "tlpm";

@@ -1,10 +1,10 @@
 //! [`Client`]: one connection to a tlpm service.
 
+use crate::calls::{Calls, input_of, run_chunked};
 use crate::error::{CallError, ConnectError};
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
 use tlpm_core::Geometry;
-use crate::calls::{Calls, input_of, run_chunked};
 use tlpm_core::ops::Kernel;
 use tlpm_wire::names::{
     check_service_name, client_node_name, request_event_name, service_name, wake_listener_name, wake_service_name,

@@ -137,7 +137,9 @@ impl std::fmt::Display for CallError {
             CallError::Refused(e) => write!(f, "the server refused the request: {e}"),
             CallError::Protocol(m) => write!(f, "protocol error: {m}"),
             CallError::Ipc(e) => e.fmt(f),
-            CallError::GatewayGone { endpoint } => write!(f, "the tlpm-gateway at {endpoint} went away before answering"),
+            CallError::GatewayGone { endpoint } => {
+                write!(f, "the tlpm-gateway at {endpoint} went away before answering")
+            }
             CallError::Net(e) => e.fmt(f),
         }
     }

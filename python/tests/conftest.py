@@ -84,3 +84,48 @@ def make_server(tmp_path):
 def server(make_server):
     """A server on the embedded default geometry."""
     return make_server()
+
+
+def free_port():
+    """A free TCP port on 127.0.0.1 (bound and released)."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Gateway:
+    """A running `tlpm-gateway` for `service` on a loopback port; stopped with SIGTERM."""
+
+    def __init__(self, service, extra=()):
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        exe = BIN_DIR / "tlpm-gateway"
+        cmd = [str(exe), "--service", service, "--listen", self.endpoint, *extra]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        lines = queue.Queue()
+        threading.Thread(target=lambda: [lines.put(l) for l in self.proc.stdout], daemon=True).start()
+        try:
+            line = lines.get(timeout=20)
+        except queue.Empty:
+            self.proc.kill()
+            pytest.fail("tlpm-gateway did not print its ready line")
+        assert line.startswith("ready"), line
+
+    kill9 = Server.kill9
+    stop = Server.stop
+
+
+@pytest.fixture
+def make_gateway():
+    """`make_gateway(service, extra=())` starts a gateway; all are stopped afterwards."""
+    gateways = []
+
+    def make(service, extra=()):
+        g = Gateway(service, extra)
+        gateways.append(g)
+        return g
+
+    yield make
+    for g in gateways:
+        g.stop()

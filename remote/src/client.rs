@@ -61,7 +61,8 @@ impl RemoteClient {
         };
         let cfg = session_config(Role::Caller, &[], &[endpoint.to_string()], config)
             .map_err(|e| ConnectError::Net(NetError::new("configure", e)))?;
-        let session = zenoh::open(cfg).wait().map_err(|e| no_gateway(format!("cannot connect ({})", zenoh_message(&*e))))?;
+        let session =
+            zenoh::open(cfg).wait().map_err(|e| no_gateway(format!("cannot connect ({})", zenoh_message(&*e))))?;
         let key = zenoh::key_expr::KeyExpr::new(call_key(service))
             .map_err(|e| ConnectError::Net(NetError::new("key expression", e)))?;
         let mut c = RemoteClient {
@@ -88,12 +89,16 @@ impl RemoteClient {
             }
         };
         let info = info.map_err(|e| match e {
-            CallError::GatewayGone { .. } => no_gateway("the endpoint answers, but no gateway there serves this service".into()),
+            CallError::GatewayGone { .. } => {
+                no_gateway("the endpoint answers, but no gateway there serves this service".into())
+            }
             CallError::ServerGone => ConnectError::NoServer { service: service.to_string() },
             other => ConnectError::Info(Box::new(other)),
         })?;
-        let (g, fp) = tlpm_wire::geometry_from_info(&info)
-            .ok_or_else(|| ConnectError::Protocol { service: service.to_string(), detail: "bad INFO payload".into() })?;
+        let (g, fp) = tlpm_wire::geometry_from_info(&info).ok_or_else(|| ConnectError::Protocol {
+            service: service.to_string(),
+            detail: "bad INFO payload".into(),
+        })?;
         c.geometry = g;
         c.fingerprint = fp;
         Ok(c)

@@ -66,7 +66,8 @@ pub fn session_config(
     }
     match role {
         Role::Gateway => {
-            let l = if listen.is_empty() && file.is_none() { vec![DEFAULT_ENDPOINT.to_string()] } else { listen.to_vec() };
+            let l =
+                if listen.is_empty() && file.is_none() { vec![DEFAULT_ENDPOINT.to_string()] } else { listen.to_vec() };
             if !l.is_empty() {
                 set(&mut c, "listen/endpoints", list(&l))?;
             }
@@ -163,7 +164,9 @@ mod tests {
 
     #[test]
     fn loopback_endpoints_are_told_apart() {
-        for e in ["tcp/127.0.0.1:7447", "tcp/127.3.4.5:1", "tcp/[::1]:7447", "tcp/localhost:7447", "tcp/[::1]:7447#iface=lo"] {
+        for e in
+            ["tcp/127.0.0.1:7447", "tcp/127.3.4.5:1", "tcp/[::1]:7447", "tcp/localhost:7447", "tcp/[::1]:7447#iface=lo"]
+        {
             assert!(is_loopback(e), "{e}");
         }
         for e in ["tcp/0.0.0.0:7447", "tcp/[::]:7447", "tcp/192.168.1.10:7447", "tcp/robot.local:7447", "tcp7447", ""] {

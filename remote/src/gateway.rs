@@ -144,7 +144,8 @@ pub fn run(params: &GatewayParams, on_ready: impl FnOnce(&Ready)) -> Result<(), 
         return Ok(());
     }
     let listening = listen_endpoints(&cfg);
-    let session = zenoh::open(cfg).wait().map_err(|e| GatewayError::Zenoh(format!("open session: {}", zenoh_message(&*e))))?;
+    let session =
+        zenoh::open(cfg).wait().map_err(|e| GatewayError::Zenoh(format!("open session: {}", zenoh_message(&*e))))?;
     let key = call_key(&params.service);
     let (tx, rx) = sync_channel::<Query>(params.queue.max(1));
     let shared = Arc::new(Shared {

@@ -13,7 +13,7 @@
 //! - [`config`]: session configurations (explicit endpoints, multicast and gossip scouting
 //!   off in every one), the loopback check, the key expression.
 //! - [`gateway`]: the gateway ([`gateway::run`]): bounded queue, workers, refusals.
-//! - [`client`]: [`RemoteClient`].
+//! - [`client`]: the remote caller, [`RemoteClient`].
 //! - [`cli`]: the `tlpm-gateway` command line.
 //!
 //! ```no_run

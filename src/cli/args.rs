@@ -25,7 +25,12 @@ pub struct ConnArgs {
 impl ConnArgs {
     /// Opens the backend these flags name.
     pub fn backend(&self) -> Result<crate::backend::Backend, crate::error::CliError> {
-        crate::backend::Backend::open(self.local, self.service.as_deref(), self.remote.as_deref(), self.geometry.as_deref())
+        crate::backend::Backend::open(
+            self.local,
+            self.service.as_deref(),
+            self.remote.as_deref(),
+            self.geometry.as_deref(),
+        )
     }
 }
 

@@ -10,9 +10,9 @@ use crate::error::CliError;
 use crate::stats::Percentiles;
 use std::time::{Duration, Instant};
 use tlpm_client::{Calls, Client, Op};
-use tlpm_remote::RemoteClient;
 use tlpm_core::ops::Scratch;
 use tlpm_core::sample::{SplitMix, pose_columns, sample_poses};
+use tlpm_remote::RemoteClient;
 
 /// What one soak run saw.
 #[derive(Clone, Debug, Default)]

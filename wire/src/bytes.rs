@@ -55,7 +55,7 @@ pub fn decode_response(bytes: &[u8]) -> Option<(ResponseHeader, Vec<f64>)> {
 
 /// The little-endian `f64`s of `bytes` (`None` unless its length is a multiple of 8).
 pub fn f64s(bytes: &[u8]) -> Option<Vec<f64>> {
-    if bytes.len() % 8 != 0 {
+    if !bytes.len().is_multiple_of(8) {
         return None;
     }
     Some(bytes.chunks_exact(8).map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])).collect())

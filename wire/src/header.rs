@@ -165,7 +165,16 @@ mod tests {
         };
         assert_eq!(RequestHeader::from_le_bytes(&h.to_le_bytes()), Some(h));
         assert_eq!(RequestHeader::from_le_bytes(&[0; 47]), None);
-        let r = ResponseHeader { magic: MAGIC, op: 4, error: 6, count: 2, queued: 1, sequence: 77, fingerprint: 5, version: 2 };
+        let r = ResponseHeader {
+            magic: MAGIC,
+            op: 4,
+            error: 6,
+            count: 2,
+            queued: 1,
+            sequence: 77,
+            fingerprint: 5,
+            version: 2,
+        };
         assert_eq!(ResponseHeader::from_le_bytes(&r.to_le_bytes()), Some(r));
         assert_eq!(ResponseHeader::from_le_bytes(&[0; 39]), None);
     }
