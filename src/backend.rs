@@ -23,12 +23,12 @@ pub enum Backend {
 
 impl Backend {
     /// `--local` (with `geometry`, default: the embedded one), or a connection to `service`
-    /// (default [`DEFAULT_SERVICE`]) — through the gateway at `remote` if given — whose
-    /// geometry must then match `geometry` if given.
+    /// (default [`DEFAULT_SERVICE`]) — through the gateway at `remote` (endpoint, Zenoh
+    /// configuration file) if given — whose geometry must then match `geometry` if given.
     pub fn open(
         local: bool,
         service: Option<&str>,
-        remote: Option<&str>,
+        remote: Option<(&str, Option<&Path>)>,
         geometry: Option<&Path>,
     ) -> Result<Backend, CliError> {
         if local {
@@ -37,7 +37,7 @@ impl Backend {
         let wanted = geometry.map(|p| load_geometry(Some(p))).transpose()?;
         let name = service.unwrap_or(DEFAULT_SERVICE);
         let b = match remote {
-            Some(endpoint) => Backend::Remote(Box::new(RemoteClient::connect(endpoint, name)?)),
+            Some((endpoint, config)) => Backend::Remote(Box::new(RemoteClient::connect_with(endpoint, name, config)?)),
             None => Backend::Service(Box::new(Client::connect(name)?)),
         };
         if let Some(g) = wanted

@@ -271,3 +271,41 @@ fn four_remote_soak_clients_lose_and_mismatch_nothing() {
     assert_eq!((v["lost"].as_u64(), v["mismatched"].as_u64()), (Some(0), Some(0)), "{out}");
     assert_eq!(v["checked"], 40_000);
 }
+
+#[test]
+fn a_gateway_with_user_password_authentication_serves_only_callers_with_the_password() {
+    let dir = tempdir("remote-auth");
+    let dict = dir.join("callers.txt");
+    std::fs::write(&dict, "cell:s3cret\n").unwrap();
+    let gw_cfg = dir.join("gateway.json5");
+    std::fs::write(
+        &gw_cfg,
+        format!(
+            r#"{{ transport: {{ auth: {{ usrpwd: {{ user: "gw", password: "gw", dictionary_file: "{}" }} }} }} }}"#,
+            dict.display()
+        ),
+    )
+    .unwrap();
+    let caller = |password: &str| {
+        let p = dir.join(format!("caller-{password}.json5"));
+        std::fs::write(
+            &p,
+            format!(r#"{{ transport: {{ auth: {{ usrpwd: {{ user: "cell", password: "{password}" }} }} }} }}"#),
+        )
+        .unwrap();
+        p
+    };
+    let service = unique("rauth");
+    let _server = Server::start(&service, None);
+    let gw = Gateway::start(&service, &["--config", gw_cfg.to_str().unwrap()]);
+    let base = ["info", "--service", service.as_str(), "--remote", gw.endpoint.as_str()];
+    let good = caller("s3cret");
+    let (code, out, err) = tlpm(&[&base[..], &["--remote-config", good.to_str().unwrap()]].concat(), "");
+    assert_eq!(code, Some(0), "{err}");
+    assert!(out.contains("fingerprint"));
+    let bad = caller("wrong");
+    let (code, _, err) = tlpm(&[&base[..], &["--remote-config", bad.to_str().unwrap()]].concat(), "");
+    assert_eq!(code, Some(2), "a wrong password was let in: {err}");
+    let (code, _, _) = tlpm(&base, "");
+    assert_eq!(code, Some(2), "a caller without credentials was let in");
+}

@@ -53,30 +53,8 @@ impl RemoteClient {
         service: &str,
         config: Option<&std::path::Path>,
     ) -> Result<RemoteClient, ConnectError> {
-        check_service_name(service).map_err(ConnectError::BadName)?;
-        let no_gateway = |detail: String| ConnectError::NoGateway {
-            endpoint: endpoint.to_string(),
-            service: service.to_string(),
-            detail,
-        };
-        let cfg = session_config(Role::Caller, &[], &[endpoint.to_string()], config)
-            .map_err(|e| ConnectError::Net(NetError::new("configure", e)))?;
-        let session =
-            zenoh::open(cfg).wait().map_err(|e| no_gateway(format!("cannot connect ({})", zenoh_message(&*e))))?;
-        let key = zenoh::key_expr::KeyExpr::new(call_key(service))
-            .map_err(|e| ConnectError::Net(NetError::new("key expression", e)))?;
-        let mut c = RemoteClient {
-            session,
-            key,
-            endpoint: endpoint.to_string(),
-            name: service.to_string(),
-            geometry: Geometry::default(),
-            fingerprint: 0,
-            sequence: 0,
-            chunk: Vec::new(),
-            timeout: Duration::from_secs(10),
-            spin: Duration::from_micros(300),
-        };
+        let mut c = RemoteClient::open(endpoint, service, config)?;
+        let no_gateway = |detail: String| no_gateway(endpoint, service, detail);
         // Right after the session opens, the gateway's queryable may not be known yet: a
         // query without an answer is tried again for a moment.
         let start = Instant::now();
@@ -102,6 +80,31 @@ impl RemoteClient {
         c.geometry = g;
         c.fingerprint = fp;
         Ok(c)
+    }
+
+    /// A session to `endpoint` for `service`'s key, without asking for the geometry (for
+    /// [`RemoteClient::call_bytes`] against any queryable, such as the benchmark's echo).
+    pub fn open(endpoint: &str, service: &str, config: Option<&std::path::Path>) -> Result<RemoteClient, ConnectError> {
+        check_service_name(service).map_err(ConnectError::BadName)?;
+        let no_gateway = |detail: String| no_gateway(endpoint, service, detail);
+        let cfg = session_config(Role::Caller, &[], &[endpoint.to_string()], config)
+            .map_err(|e| ConnectError::Net(NetError::new("configure", e)))?;
+        let session =
+            zenoh::open(cfg).wait().map_err(|e| no_gateway(format!("cannot connect ({})", zenoh_message(&*e))))?;
+        let key = zenoh::key_expr::KeyExpr::new(call_key(service))
+            .map_err(|e| ConnectError::Net(NetError::new("key expression", e)))?;
+        Ok(RemoteClient {
+            session,
+            key,
+            endpoint: endpoint.to_string(),
+            name: service.to_string(),
+            geometry: Geometry::default(),
+            fingerprint: 0,
+            sequence: 0,
+            chunk: Vec::new(),
+            timeout: Duration::from_secs(10),
+            spin: Duration::from_micros(300),
+        })
     }
 
     /// The gateway's endpoint.
@@ -246,6 +249,11 @@ impl Calls for RemoteClient {
     fn geometry(&self) -> &Geometry {
         &self.geometry
     }
+}
+
+/// [`ConnectError::NoGateway`] for `service` at `endpoint`.
+fn no_gateway(endpoint: &str, service: &str, detail: String) -> ConnectError {
+    ConnectError::NoGateway { endpoint: endpoint.to_string(), service: service.to_string(), detail }
 }
 
 /// The workspace analysis through a gateway.

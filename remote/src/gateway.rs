@@ -244,9 +244,11 @@ fn work(service: &str, rx: &std::sync::Mutex<Receiver<Query>>, shared: &Shared) 
             Err(RecvTimeoutError::Timeout) if !shared.stop.load(Ordering::Relaxed) => continue,
             Err(_) => return,
         };
-        let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        // Borrowed from the query when Zenoh received it in one piece (no copy).
+        let bytes = query.payload().map(|p| p.to_bytes()).unwrap_or_default();
         shared.bytes.fetch_sub(bytes.len(), Ordering::Relaxed);
         let answer = relay(service, &mut client, &bytes, &shared.counters);
+        drop(bytes);
         reply(&query, answer);
     }
 }

@@ -14,6 +14,7 @@
 //!   off in every one), the loopback check, the key expression.
 //! - [`gateway`]: the gateway ([`gateway::run`]): bounded queue, workers, refusals.
 //! - [`client`]: the remote caller, [`RemoteClient`].
+//! - [`echo`]: a Zenoh echo of a remote call's sizes, the transport's floor for the benchmark.
 //! - [`cli`]: the `tlpm-gateway` command line.
 //!
 //! ```no_run
@@ -29,6 +30,7 @@
 pub mod cli;
 pub mod client;
 pub mod config;
+pub mod echo;
 pub mod gateway;
 
 pub use client::RemoteClient;

@@ -17,6 +17,9 @@ pub struct ConnArgs {
     /// (e.g. tcp/127.0.0.1:7447).
     #[arg(long, value_name = "ENDPOINT")]
     pub remote: Option<String>,
+    /// Zenoh configuration file for `--remote` (JSON5: the user/password a gateway asks for).
+    #[arg(long, value_name = "FILE", requires = "remote")]
+    pub remote_config: Option<PathBuf>,
     /// Geometry file (TOML, docs/cli.md); with `--service` it must match the server's.
     #[arg(long, value_name = "FILE")]
     pub geometry: Option<PathBuf>,
@@ -25,12 +28,8 @@ pub struct ConnArgs {
 impl ConnArgs {
     /// Opens the backend these flags name.
     pub fn backend(&self) -> Result<crate::backend::Backend, crate::error::CliError> {
-        crate::backend::Backend::open(
-            self.local,
-            self.service.as_deref(),
-            self.remote.as_deref(),
-            self.geometry.as_deref(),
-        )
+        let remote = self.remote.as_deref().map(|e| (e, self.remote_config.as_deref()));
+        crate::backend::Backend::open(self.local, self.service.as_deref(), remote, self.geometry.as_deref())
     }
 }
 

@@ -68,8 +68,8 @@ pub struct Case {
     /// every `period_us`, as a controller calls), `server-ik-clients` (`clients` callers back
     /// to back at once), `raw-iceoryx2`, `raw-iceoryx2-periodic` (the periodic calls against an
     /// echo server that never sleeps: the machine's floor), `unix-socket`, `in-process-ik`;
-    /// with `--remote`: `remote-ik` (through the gateway) and `tcp-echo` (the same bytes over
-    /// loopback TCP).
+    /// with `--remote`: `remote-ik` (through the gateway), `tcp-echo` (the same bytes over
+    /// loopback TCP) and `zenoh-echo` (the same bytes through a bare Zenoh queryable).
     pub name: &'static str,
     /// Poses per request.
     pub batch: usize,
@@ -502,8 +502,28 @@ fn tcp_echo_case(batch: usize, iters: usize) -> Result<Case, BenchError> {
     Ok(Case::from_times("tcp-echo", batch, t))
 }
 
+/// A Zenoh echo of the same bytes (`zenoh-echo`): a queryable in a session of its own on a
+/// loopback port, called as the remote client calls the gateway. The transport's floor.
+fn zenoh_echo_case(batch: usize, iters: usize) -> Result<Case, BenchError> {
+    let fail = |detail: String| BenchError::Baseline { case: "zenoh echo", detail };
+    let echo = tlpm_remote::echo::ZenohEcho::start(40 + batch * 7 * 8).map_err(fail)?;
+    let mut c = echo.caller().map_err(fail)?;
+    let req = vec![7u8; 48 + batch * 7 * 8];
+    let mut failed = None;
+    let t = time_loop(iters, || {
+        if let Err(e) = c.call_bytes(req.clone(), Duration::ZERO) {
+            failed = Some(e);
+        }
+    });
+    match failed {
+        Some(e) => Err(e.into()),
+        None => Ok(Case::from_times("zenoh-echo", batch, t)),
+    }
+}
+
 /// `tlpm bench --remote`: IK round trips through the gateway (`remote-ik`), next to a TCP echo
-/// of the same bytes over loopback (`tcp-echo`) and, when `local` is given, the local iceoryx2
+/// of the same bytes over loopback (`tcp-echo`), a Zenoh echo of them (`zenoh-echo`) and, when
+/// `local` is given, the local iceoryx2
 /// path to the same server (`server-ik`), for each batch size, in the same run.
 pub fn run_remote(
     remote: &mut tlpm_remote::RemoteClient,
@@ -526,6 +546,7 @@ pub fn run_remote(
         }
         cases.push(Case::from_times("remote-ik", batch, t));
         cases.push(tcp_echo_case(batch, iters)?);
+        cases.push(zenoh_echo_case(batch, iters)?);
         if let Some(c) = local.as_deref_mut() {
             let t = time_loop(iters, || {
                 if let Err(e) = c.call(Op::Ik, batch, &poses) {

@@ -102,7 +102,7 @@ fn run_op(b: &mut Backend, dir: &Path, op: &str, header: &[&str], rows: &[Vec<f6
     }
     std::fs::write(&input, text)?;
     let io = BatchArgs {
-        conn: ConnArgs { local: false, service: None, remote: None, geometry: None },
+        conn: ConnArgs { local: false, service: None, remote: None, remote_config: None, geometry: None },
         input: Some(input),
         output: Some(output.clone()),
     };
@@ -334,7 +334,8 @@ fn open_for(dir: &Path, conn: &ConnArgs, g: Geometry) -> Result<Backend, CliErro
     if conn.local || (conn.service.is_none() && conn.remote.is_none()) {
         return Ok(Backend::Local(Box::new(g), Default::default()));
     }
-    let b = Backend::open(false, conn.service.as_deref(), conn.remote.as_deref(), None)?;
+    let remote = conn.remote.as_deref().map(|e| (e, conn.remote_config.as_deref()));
+    let b = Backend::open(false, conn.service.as_deref(), remote, None)?;
     if b.geometry().fingerprint() != g.fingerprint() {
         return Err(CliError::Service(format!(
             "service `{}` serves geometry {:016x}, the vectors' geometry is {:016x} (start the server with \
