@@ -257,8 +257,21 @@ impl Client {
     /// the response header handed over carries the original sequence id again.
     pub fn relay<R>(
         &mut self,
-        mut header: RequestHeader,
+        header: RequestHeader,
         input: &[f64],
+        read: impl FnOnce(&ResponseHeader, &[f64]) -> R,
+    ) -> Result<R, CallError> {
+        self.relay_with(header, input.len(), |i| input[i], read)
+    }
+
+    /// [`Client::relay`] of a payload of `len` values that `value(i)` writes straight into the
+    /// loaned shared memory (a gateway decodes them from the query's bytes so, without an
+    /// intermediate copy).
+    pub fn relay_with<R>(
+        &mut self,
+        mut header: RequestHeader,
+        len: usize,
+        value: impl FnMut(usize) -> f64,
         read: impl FnOnce(&ResponseHeader, &[f64]) -> R,
     ) -> Result<R, CallError> {
         let theirs = header.sequence;
@@ -266,8 +279,8 @@ impl Client {
         header.sequence = self.sequence;
         header.wake_id = self.wake_id;
         header.cpu = current_cpu();
-        let req = self.port.loan_slice_uninit(input.len()).map_err(IpcError::of("loan"))?;
-        let mut req = req.write_from_slice(input);
+        let req = self.port.loan_slice_uninit(len).map_err(IpcError::of("loan"))?;
+        let mut req = req.write_from_fn(value);
         *req.user_header_mut() = header;
         let pending = req.send().map_err(IpcError::of("send"))?;
         let _ = self.notifier.notify();

@@ -7,9 +7,9 @@ use tlpm_client::calls::{Calls, input_of, run_chunked};
 use tlpm_client::{CallError, ConnectError, NetError};
 use tlpm_core::Geometry;
 use tlpm_core::ops::Kernel;
-use tlpm_wire::bytes::{decode_response, encode_request};
+use tlpm_wire::bytes::{encode_request, f64_at};
 use tlpm_wire::names::check_service_name;
-use tlpm_wire::{ErrorCode, MAGIC, MAX_BATCH, Op, RequestHeader, ResponseHeader};
+use tlpm_wire::{ErrorCode, MAGIC, MAX_BATCH, Op, RESPONSE_HEADER_BYTES, RequestHeader, ResponseHeader};
 use zenoh::Wait;
 
 /// A connection to one tlpm service through the `tlpm-gateway` at an endpoint.
@@ -22,6 +22,8 @@ pub struct RemoteClient {
     fingerprint: u64,
     sequence: u64,
     chunk: Vec<f64>,
+    /// Reused buffer of the last response's values.
+    values: Vec<f64>,
     /// Longest wait for an answer (on top of the expected service time of the request).
     pub timeout: Duration,
     /// How long a call polls for its answer before it blocks (a blocked thread wakes tens of
@@ -102,6 +104,7 @@ impl RemoteClient {
             fingerprint: 0,
             sequence: 0,
             chunk: Vec::new(),
+            values: Vec::new(),
             timeout: Duration::from_secs(10),
             spin: Duration::from_micros(300),
         })
@@ -151,19 +154,31 @@ impl RemoteClient {
             fingerprint: self.fingerprint,
             ..RequestHeader::new(op, count as u32)
         };
-        let (h, payload) = self.exchange(&header, input)?;
-        if h.magic != MAGIC || h.sequence != header.sequence {
-            return Err(CallError::Protocol(format!("response for sequence {} to {}", h.sequence, header.sequence)));
-        }
-        match ErrorCode::from_u32(h.error) {
-            ErrorCode::Ok => {}
-            ErrorCode::NoServer => return Err(CallError::ServerGone),
-            e => return Err(CallError::Refused(e)),
-        }
-        if payload.len() != op.output_len(count) {
-            return Err(CallError::Protocol(format!("{} values, expected {}", payload.len(), op.output_len(count))));
-        }
-        Ok(read(&payload))
+        let mut values = std::mem::take(&mut self.values);
+        let h = self.exchange(&header, input, |h, p| {
+            values.clear();
+            values.extend((0..p.len() / 8).map(|i| f64_at(p, i)));
+            *h
+        });
+        let result = h.and_then(|h| {
+            if h.magic != MAGIC || h.sequence != header.sequence {
+                return Err(CallError::Protocol(format!(
+                    "response for sequence {} to {}",
+                    h.sequence, header.sequence
+                )));
+            }
+            match ErrorCode::from_u32(h.error) {
+                ErrorCode::Ok => {}
+                ErrorCode::NoServer => return Err(CallError::ServerGone),
+                e => return Err(CallError::Refused(e)),
+            }
+            if values.len() != op.output_len(count) {
+                return Err(CallError::Protocol(format!("{} values, expected {}", values.len(), op.output_len(count))));
+            }
+            Ok(read(&values))
+        });
+        self.values = values;
+        result
     }
 
     /// Runs `n` rows of `kernel` on the server, any `n` (chunks of at most [`MAX_BATCH`] rows);
@@ -178,11 +193,19 @@ impl RemoteClient {
     /// Sends a request with any header and payload (for tests of the gateway's and the
     /// server's checks) and returns the response header and payload as they came.
     pub fn call_raw(&mut self, header: RequestHeader, input: &[f64]) -> Result<(ResponseHeader, Vec<f64>), CallError> {
-        self.exchange(&header, input)
+        self.exchange(&header, input, |h, p| (*h, (0..p.len() / 8).map(|i| f64_at(p, i)).collect()))
     }
 
     /// Sends any bytes as a query (malformed ones included) and returns the reply's bytes.
     pub fn call_bytes(&mut self, bytes: Vec<u8>, budget: Duration) -> Result<Vec<u8>, CallError> {
+        Ok(self.query(bytes, budget)?.to_bytes().into_owned())
+    }
+
+    /// Sends `bytes` as a query and waits for the reply's payload: polls for `spin` plus
+    /// `budget` (the expected service time, at most 5 ms; spinning for the first 20 µs, then
+    /// yielding the core to the gateway and the server when they run on this machine), then
+    /// blocks until [`RemoteClient::timeout`] more has passed.
+    fn query(&mut self, bytes: Vec<u8>, budget: Duration) -> Result<zenoh::bytes::ZBytes, CallError> {
         let replies = self
             .session
             .get(&self.key)
@@ -195,8 +218,6 @@ impl RemoteClient {
         let reply = loop {
             match replies.try_recv() {
                 Ok(Some(r)) => break r,
-                // Spin for a few µs, then yield the core (to the gateway and the server, when
-                // they run on this machine) until the spin budget is spent, then block.
                 Ok(None) if start.elapsed() < budget.min(Duration::from_millis(5)) + self.spin => {
                     if start.elapsed() < Duration::from_micros(20) {
                         std::hint::spin_loop();
@@ -214,8 +235,8 @@ impl RemoteClient {
                 Err(_) => return Err(gone()),
             }
         };
-        match reply.result() {
-            Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+        match reply.into_result() {
+            Ok(sample) => Ok(sample.payload().clone()),
             Err(e) => Err(CallError::Protocol(format!(
                 "the gateway replied with an error: {}",
                 String::from_utf8_lossy(&e.payload().to_bytes())
@@ -223,15 +244,27 @@ impl RemoteClient {
         }
     }
 
-    /// One request's bytes out, its response's header and payload back.
-    fn exchange(&mut self, header: &RequestHeader, input: &[f64]) -> Result<(ResponseHeader, Vec<f64>), CallError> {
+    /// One request out; its response's header and payload bytes (a whole number of `f64`s)
+    /// handed to `read`, in place when Zenoh received the reply in one piece.
+    fn exchange<R>(
+        &mut self,
+        header: &RequestHeader,
+        input: &[f64],
+        read: impl FnOnce(&ResponseHeader, &[u8]) -> R,
+    ) -> Result<R, CallError> {
         let budget = match Op::from_u32(header.op) {
             Some(op) => Duration::from_nanos(op.kernel().map_or(0, Kernel::ns_per_row) * u64::from(header.count)),
             None => Duration::ZERO,
         };
-        let bytes = self.call_bytes(encode_request(header, input), budget)?;
-        decode_response(&bytes)
-            .ok_or_else(|| CallError::Protocol(format!("a reply of {} bytes is not a response", bytes.len())))
+        let payload = self.query(encode_request(header, input), budget)?;
+        let bytes = payload.to_bytes();
+        let not_a_response = || CallError::Protocol(format!("a reply of {} bytes is not a response", bytes.len()));
+        let h = ResponseHeader::from_le_bytes(&bytes).ok_or_else(not_a_response)?;
+        let values = &bytes[RESPONSE_HEADER_BYTES..];
+        if !values.len().is_multiple_of(8) {
+            return Err(not_a_response());
+        }
+        Ok(read(&h, values))
     }
 }
 

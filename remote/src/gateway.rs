@@ -4,8 +4,9 @@
 //! response's bytes. The server is not touched and does not know.
 //!
 //! Flow and bounds: Zenoh's receiving thread takes a query, refuses it at once if it is larger
-//! than any well-formed request ([`ErrorCode::TooLarge`]) or if the queue is full — in count
-//! or in bytes — ([`ErrorCode::Busy`]), and queues it otherwise. `workers` threads take
+//! than any well-formed request ([`ErrorCode::TooLarge`]), answers it itself if nothing is
+//! queued and its expected service time is at most [`INLINE_BUDGET`], refuses it if the queue
+//! is full — in count or in bytes — ([`ErrorCode::Busy`]), and queues it otherwise. `workers` threads take
 //! queries from the queue, so that several are in flight. A worker without a server replies
 //! [`ErrorCode::NoServer`] and tries to connect again on its next query.
 
@@ -17,7 +18,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
 use std::time::{Duration, Instant};
 use tlpm_client::{CallError, Client, ConnectError};
-use tlpm_wire::bytes::{decode_request, encode_response, max_request_bytes, refusal};
+use tlpm_wire::bytes::{encode_response, f64_at, max_request_bytes, refusal, split_request};
 use tlpm_wire::names::check_service_name;
 use tlpm_wire::{ErrorCode, RequestHeader};
 use zenoh::Wait;
@@ -164,10 +165,10 @@ pub fn run(params: &GatewayParams, on_ready: impl FnOnce(&Ready)) -> Result<(), 
                 .expect("spawn a gateway worker")
         })
         .collect();
-    let sh = shared.clone();
+    let (sh, svc) = (shared.clone(), params.service.clone());
     let queryable = session
         .declare_queryable(&key)
-        .callback(move |query| admit(query, &tx, &sh))
+        .callback(move |query| admit(query, &tx, &sh, &svc))
         .wait()
         .map_err(|e| GatewayError::Zenoh(format!("declare queryable {key}: {}", zenoh_message(&*e))))?;
     on_ready(&Ready { key: key.clone(), listening });
@@ -196,13 +197,43 @@ pub fn run(params: &GatewayParams, on_ready: impl FnOnce(&Ready)) -> Result<(), 
     Ok(())
 }
 
-/// Zenoh's receiving thread: refuses what is too large or finds the queue full, queues the rest.
-fn admit(query: Query, tx: &SyncSender<Query>, shared: &Shared) {
+/// Requests whose expected service time is at most this are answered on Zenoh's receiving
+/// thread itself when nothing is queued: a hand-over to a worker costs a thread wake-up (tens
+/// of µs on a loaded machine), more than such a request takes.
+pub const INLINE_BUDGET: Duration = Duration::from_micros(100);
+
+/// How long an inline call waits for the server before it gives up (short: Zenoh's receiving
+/// thread serves the link meanwhile).
+const INLINE_TIMEOUT: Duration = Duration::from_secs(1);
+
+thread_local! {
+    /// The client of the local service that a Zenoh receiving thread answers inline with.
+    static INLINE: std::cell::RefCell<Option<Client>> = const { std::cell::RefCell::new(None) };
+}
+
+/// Whether `bytes` is a request small enough to answer inline ([`INLINE_BUDGET`]).
+fn small(bytes: &[u8]) -> bool {
+    let Some(h) = RequestHeader::from_le_bytes(bytes) else { return true };
+    let ns = tlpm_wire::Op::from_u32(h.op).and_then(tlpm_wire::Op::kernel).map_or(0, |k| k.ns_per_row());
+    (h.count as u64).min(tlpm_wire::MAX_BATCH as u64) * ns <= INLINE_BUDGET.as_nanos() as u64
+}
+
+/// Zenoh's receiving thread: refuses what is too large or finds the queue full, answers small
+/// requests itself while nothing is queued, queues the rest.
+fn admit(query: Query, tx: &SyncSender<Query>, shared: &Shared, service: &str) {
     let len = query.payload().map_or(0, |p| p.len());
     let counters = &shared.counters;
     if len > max_request_bytes() {
         counters.malformed.fetch_add(1, Ordering::Relaxed);
         return refuse(query, ErrorCode::TooLarge);
+    }
+    if shared.bytes.load(Ordering::Relaxed) == 0 {
+        let bytes = query.payload().map(|p| p.to_bytes()).unwrap_or_default();
+        if small(&bytes) {
+            let answer = INLINE.with(|c| relay(service, &mut c.borrow_mut(), &bytes, counters, INLINE_TIMEOUT));
+            drop(bytes);
+            return reply(&query, answer);
+        }
     }
     if shared.bytes.load(Ordering::Relaxed) + len > shared.max_bytes {
         counters.busy.fetch_add(1, Ordering::Relaxed);
@@ -231,6 +262,10 @@ fn reply(query: &Query, bytes: Vec<u8>) {
     }
 }
 
+/// How long a worker's call waits for the server (a batch of 65 536 all-solution FK rows
+/// takes about 0.3 s on two cores).
+const WORKER_TIMEOUT: Duration = Duration::from_secs(10);
+
 /// A worker: relays queued queries through its own client of the local service.
 fn work(service: &str, rx: &std::sync::Mutex<Receiver<Query>>, shared: &Shared) {
     let mut client: Option<Client> = None;
@@ -247,15 +282,15 @@ fn work(service: &str, rx: &std::sync::Mutex<Receiver<Query>>, shared: &Shared) 
         // Borrowed from the query when Zenoh received it in one piece (no copy).
         let bytes = query.payload().map(|p| p.to_bytes()).unwrap_or_default();
         shared.bytes.fetch_sub(bytes.len(), Ordering::Relaxed);
-        let answer = relay(service, &mut client, &bytes, &shared.counters);
+        let answer = relay(service, &mut client, &bytes, &shared.counters, WORKER_TIMEOUT);
         drop(bytes);
         reply(&query, answer);
     }
 }
 
 /// The response bytes to one query's `bytes`.
-fn relay(service: &str, client: &mut Option<Client>, bytes: &[u8], counters: &Counters) -> Vec<u8> {
-    let (header, payload) = match decode_request(bytes) {
+fn relay(service: &str, client: &mut Option<Client>, bytes: &[u8], counters: &Counters, timeout: Duration) -> Vec<u8> {
+    let (header, payload) = match split_request(bytes) {
         Ok(r) => r,
         Err(code) => {
             counters.malformed.fetch_add(1, Ordering::Relaxed);
@@ -264,8 +299,9 @@ fn relay(service: &str, client: &mut Option<Client>, bytes: &[u8], counters: &Co
     };
     if client.is_none() {
         match Client::connect(service) {
-            Ok(c) => {
+            Ok(mut c) => {
                 tracing::info!(service, fingerprint = format!("{:016x}", c.fingerprint()), "connected to the server");
+                c.timeout = timeout;
                 *client = Some(c);
             }
             Err(ConnectError::NoServer { .. }) => {}
@@ -276,7 +312,7 @@ fn relay(service: &str, client: &mut Option<Client>, bytes: &[u8], counters: &Co
         counters.no_server.fetch_add(1, Ordering::Relaxed);
         return encode_response(&refusal(Some(&header), ErrorCode::NoServer), &[]);
     };
-    match c.relay(header, &payload, encode_response) {
+    match c.relay_with(header, payload.len() / 8, |i| f64_at(payload, i), encode_response) {
         Ok(b) => {
             counters.relayed.fetch_add(1, Ordering::Relaxed);
             b

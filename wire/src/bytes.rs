@@ -42,9 +42,16 @@ pub fn extend_f64s(b: &mut Vec<u8>, values: &[f64]) {
 /// A request's header and payload, or [`ErrorCode::BadLength`] if `bytes` is shorter than a
 /// header or its payload is not a whole number of `f64`s (the other checks are the server's).
 pub fn decode_request(bytes: &[u8]) -> Result<(RequestHeader, Vec<f64>), ErrorCode> {
+    let (header, payload) = split_request(bytes)?;
+    Ok((header, f64s(payload).ok_or(ErrorCode::BadLength)?))
+}
+
+/// A request's header and its payload's bytes (a whole number of `f64`s), or
+/// [`ErrorCode::BadLength`].
+pub fn split_request(bytes: &[u8]) -> Result<(RequestHeader, &[u8]), ErrorCode> {
     let header = RequestHeader::from_le_bytes(bytes).ok_or(ErrorCode::BadLength)?;
-    let payload = f64s(&bytes[REQUEST_HEADER_BYTES..]).ok_or(ErrorCode::BadLength)?;
-    Ok((header, payload))
+    let payload = &bytes[REQUEST_HEADER_BYTES..];
+    if payload.len().is_multiple_of(8) { Ok((header, payload)) } else { Err(ErrorCode::BadLength) }
 }
 
 /// A response's header and payload (`None` if `bytes` is too short or not whole `f64`s).
@@ -53,12 +60,18 @@ pub fn decode_response(bytes: &[u8]) -> Option<(ResponseHeader, Vec<f64>)> {
     Some((header, f64s(&bytes[RESPONSE_HEADER_BYTES..])?))
 }
 
+/// The `i`-th little-endian `f64` of `bytes` (whose length is a multiple of 8).
+pub fn f64_at(bytes: &[u8], i: usize) -> f64 {
+    let c = &bytes[8 * i..8 * i + 8];
+    f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])
+}
+
 /// The little-endian `f64`s of `bytes` (`None` unless its length is a multiple of 8).
 pub fn f64s(bytes: &[u8]) -> Option<Vec<f64>> {
     if !bytes.len().is_multiple_of(8) {
         return None;
     }
-    Some(bytes.chunks_exact(8).map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])).collect())
+    Some((0..bytes.len() / 8).map(|i| f64_at(bytes, i)).collect())
 }
 
 /// The response that refuses `request` (as far as it could be read) with `code`: no payload,
