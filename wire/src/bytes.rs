@@ -32,10 +32,12 @@ pub fn encode_response(header: &ResponseHeader, payload: &[f64]) -> Vec<u8> {
     b
 }
 
-/// Appends `values` little-endian.
+/// Appends `values` little-endian (one resize, then 8-byte stores the compiler vectorises).
 pub fn extend_f64s(b: &mut Vec<u8>, values: &[f64]) {
-    for v in values {
-        b.extend_from_slice(&v.to_le_bytes());
+    let start = b.len();
+    b.resize(start + 8 * values.len(), 0);
+    for (dst, v) in b[start..].chunks_exact_mut(8).zip(values) {
+        dst.copy_from_slice(&v.to_le_bytes());
     }
 }
 
