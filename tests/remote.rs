@@ -309,3 +309,23 @@ fn a_gateway_with_user_password_authentication_serves_only_callers_with_the_pass
     let (code, _, _) = tlpm(&base, "");
     assert_eq!(code, Some(2), "a caller without credentials was let in");
 }
+
+#[test]
+fn bench_remote_reports_the_gateway_next_to_its_baselines() {
+    let service = unique("rbench");
+    let _server = Server::start(&service, None);
+    let gw = Gateway::start(&service, &[]);
+    let (code, out, err) = tlpm(
+        &["bench", "--remote", &gw.endpoint, "--service", &service, "--sizes", "1,64", "--scale", "0.02", "--json"],
+        "",
+    );
+    assert_eq!(code, Some(0), "{err}");
+    let cases: Vec<serde_json::Value> = serde_json::from_str(&out).unwrap();
+    for name in ["remote-ik", "tcp-echo", "zenoh-echo", "server-ik"] {
+        for batch in [1, 64] {
+            let c = cases.iter().find(|c| c["name"] == name && c["batch"] == batch);
+            let c = c.unwrap_or_else(|| panic!("no {name} case at batch {batch}: {out}"));
+            assert!(c["p50_ns"].as_u64().unwrap() > 0 && c["poses_per_s"].as_f64().unwrap() > 0.0, "{c}");
+        }
+    }
+}

@@ -29,6 +29,20 @@ def geometry_toml(geometry, tmp_path):
     return out.stdout
 
 
+def spawn_ready(cmd, what):
+    """Starts `cmd` (standard error discarded) and waits, at most 20 s, for its `ready` line."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    lines = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(l) for l in proc.stdout], daemon=True).start()
+    try:
+        line = lines.get(timeout=20)
+    except queue.Empty:
+        proc.kill()
+        pytest.fail(f"{what} did not print its ready line")
+    assert line.startswith("ready"), line
+    return proc
+
+
 class Server:
     """A running `tlpm-server` on a private service; stopped with SIGTERM (or killed)."""
 
@@ -42,15 +56,7 @@ class Server:
             path = tmp_path / "geometry.toml"
             path.write_text(geometry_toml(geometry, tmp_path))
             cmd += ["--geometry", str(path)]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-        lines = queue.Queue()
-        threading.Thread(target=lambda: [lines.put(l) for l in self.proc.stdout], daemon=True).start()
-        try:
-            line = lines.get(timeout=20)
-        except queue.Empty:
-            self.proc.kill()
-            pytest.fail("tlpm-server did not print its ready line")
-        assert line.startswith("ready"), line
+        self.proc = spawn_ready(cmd, "tlpm-server")
 
     def kill9(self):
         self.proc.kill()
@@ -102,15 +108,7 @@ class Gateway:
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         exe = BIN_DIR / "tlpm-gateway"
         cmd = [str(exe), "--service", service, "--listen", self.endpoint, *extra]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-        lines = queue.Queue()
-        threading.Thread(target=lambda: [lines.put(l) for l in self.proc.stdout], daemon=True).start()
-        try:
-            line = lines.get(timeout=20)
-        except queue.Empty:
-            self.proc.kill()
-            pytest.fail("tlpm-gateway did not print its ready line")
-        assert line.startswith("ready"), line
+        self.proc = spawn_ready(cmd, "tlpm-gateway")
 
     kill9 = Server.kill9
     stop = Server.stop
