@@ -285,7 +285,7 @@ impl Client {
         let pending = req.send().map_err(IpcError::of("send"))?;
         let _ = self.notifier.notify();
         let budget = match Op::from_u32(header.op) {
-            Some(op) => self.spin_budget(op, (header.count as usize).min(MAX_BATCH)),
+            Some(op) => self.spin_budget(op, header.count as usize),
             None => self.spin,
         };
         let resp = self.wait(&pending, header.sequence, budget)?;
@@ -300,8 +300,7 @@ impl Client {
     /// core from the server (on a 2-core machine eight spinning callers got a third of one
     /// caller's throughput).
     pub fn spin_budget(&self, op: Op, count: usize) -> Duration {
-        let ns_per_row = op.kernel().map_or(0, Kernel::ns_per_row);
-        (self.spin + Duration::from_nanos(ns_per_row * count as u64)).min(Duration::from_millis(5))
+        (self.spin + op.service_time(count)).min(Duration::from_millis(5))
     }
 
     /// Waits for the response to `pending`: polls for `budget` (spinning for the first few µs,

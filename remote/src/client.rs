@@ -7,7 +7,7 @@ use tlpm_client::calls::{Calls, input_of, run_chunked};
 use tlpm_client::{CallError, ConnectError, NetError};
 use tlpm_core::Geometry;
 use tlpm_core::ops::Kernel;
-use tlpm_wire::bytes::{encode_request, f64_at};
+use tlpm_wire::bytes::{encode_request, f64_at, f64s};
 use tlpm_wire::names::check_service_name;
 use tlpm_wire::{ErrorCode, MAGIC, MAX_BATCH, Op, RESPONSE_HEADER_BYTES, RequestHeader, ResponseHeader};
 use zenoh::Wait;
@@ -193,7 +193,7 @@ impl RemoteClient {
     /// Sends a request with any header and payload (for tests of the gateway's and the
     /// server's checks) and returns the response header and payload as they came.
     pub fn call_raw(&mut self, header: RequestHeader, input: &[f64]) -> Result<(ResponseHeader, Vec<f64>), CallError> {
-        self.exchange(&header, input, |h, p| (*h, (0..p.len() / 8).map(|i| f64_at(p, i)).collect()))
+        self.exchange(&header, input, |h, p| (*h, f64s(p).unwrap_or_default()))
     }
 
     /// Sends any bytes as a query (malformed ones included) and returns the reply's bytes.
@@ -252,10 +252,7 @@ impl RemoteClient {
         input: &[f64],
         read: impl FnOnce(&ResponseHeader, &[u8]) -> R,
     ) -> Result<R, CallError> {
-        let budget = match Op::from_u32(header.op) {
-            Some(op) => Duration::from_nanos(op.kernel().map_or(0, Kernel::ns_per_row) * u64::from(header.count)),
-            None => Duration::ZERO,
-        };
+        let budget = Op::from_u32(header.op).map_or(Duration::ZERO, |op| op.service_time(header.count as usize));
         let payload = self.query(encode_request(header, input), budget)?;
         let bytes = payload.to_bytes();
         let not_a_response = || CallError::Protocol(format!("a reply of {} bytes is not a response", bytes.len()));

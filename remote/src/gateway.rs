@@ -214,8 +214,7 @@ thread_local! {
 /// Whether `bytes` is a request small enough to answer inline ([`INLINE_BUDGET`]).
 fn small(bytes: &[u8]) -> bool {
     let Some(h) = RequestHeader::from_le_bytes(bytes) else { return true };
-    let ns = tlpm_wire::Op::from_u32(h.op).and_then(tlpm_wire::Op::kernel).map_or(0, |k| k.ns_per_row());
-    (h.count as u64).min(tlpm_wire::MAX_BATCH as u64) * ns <= INLINE_BUDGET.as_nanos() as u64
+    tlpm_wire::Op::from_u32(h.op).is_none_or(|op| op.service_time(h.count as usize) <= INLINE_BUDGET)
 }
 
 /// Zenoh's receiving thread: refuses what is too large or finds the queue full, answers small

@@ -41,15 +41,9 @@ pub fn extend_f64s(b: &mut Vec<u8>, values: &[f64]) {
     }
 }
 
-/// A request's header and payload, or [`ErrorCode::BadLength`] if `bytes` is shorter than a
-/// header or its payload is not a whole number of `f64`s (the other checks are the server's).
-pub fn decode_request(bytes: &[u8]) -> Result<(RequestHeader, Vec<f64>), ErrorCode> {
-    let (header, payload) = split_request(bytes)?;
-    Ok((header, f64s(payload).ok_or(ErrorCode::BadLength)?))
-}
-
-/// A request's header and its payload's bytes (a whole number of `f64`s), or
-/// [`ErrorCode::BadLength`].
+/// A request's header and its payload's bytes, or [`ErrorCode::BadLength`] if `bytes` is
+/// shorter than a header or its payload is not a whole number of `f64`s (the other checks are
+/// the server's).
 pub fn split_request(bytes: &[u8]) -> Result<(RequestHeader, &[u8]), ErrorCode> {
     let header = RequestHeader::from_le_bytes(bytes).ok_or(ErrorCode::BadLength)?;
     let payload = &bytes[REQUEST_HEADER_BYTES..];
@@ -99,7 +93,9 @@ mod tests {
     fn requests_and_responses_round_trip_through_bytes() {
         let h = RequestHeader { sequence: 9, ..RequestHeader::new(Op::Ik, 1) };
         let p = [0.5, -1.0, 2.0, 1.0, 0.0, 0.0, f64::NAN];
-        let (h2, p2) = decode_request(&encode_request(&h, &p)).unwrap();
+        let bytes = encode_request(&h, &p);
+        let (h2, p2) = split_request(&bytes).unwrap();
+        let p2 = f64s(p2).unwrap();
         assert_eq!(h2, h);
         assert_eq!(p2[..6], p[..6]);
         assert!(p2[6].is_nan());
@@ -110,9 +106,9 @@ mod tests {
 
     #[test]
     fn malformed_bytes_are_refused_not_misread() {
-        assert_eq!(decode_request(&[0; 47]), Err(ErrorCode::BadLength));
-        assert_eq!(decode_request(&[0; 51]), Err(ErrorCode::BadLength));
-        assert!(decode_request(&[0; 56]).is_ok());
+        assert_eq!(split_request(&[0; 47]), Err(ErrorCode::BadLength));
+        assert_eq!(split_request(&[0; 51]), Err(ErrorCode::BadLength));
+        assert!(split_request(&[0; 56]).is_ok());
         assert_eq!(decode_response(&[0; 39]), None);
         assert_eq!(decode_response(&[0; 41]), None);
         assert_eq!(max_request_bytes(), 48 + 8 * MAX_BATCH * 13); // fk --track: 6 readings, 7 pose hints

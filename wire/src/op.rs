@@ -68,6 +68,14 @@ impl Op {
     pub fn output_len(self, count: usize) -> usize {
         self.kernel().map_or(INFO_LEN, |k| k.output_len(count))
     }
+
+    /// The expected kernel time of `count` rows on one core ([`Kernel::ns_per_row`]), with
+    /// `count` clamped to [`MAX_BATCH`](crate::MAX_BATCH): a malformed count never makes a wait
+    /// budget longer than the largest request's.
+    pub fn service_time(self, count: usize) -> std::time::Duration {
+        let ns_per_row = self.kernel().map_or(0, Kernel::ns_per_row);
+        std::time::Duration::from_nanos(ns_per_row * count.min(crate::MAX_BATCH) as u64)
+    }
 }
 
 /// Request-level outcome in [`ResponseHeader::error`](crate::ResponseHeader::error).
@@ -155,6 +163,10 @@ mod tests {
             [7, 129, 8, 42, 18]
         );
         assert_eq!(Op::Info.output_len(0), INFO_LEN);
+        assert_eq!(Op::Info.service_time(5), std::time::Duration::ZERO);
+        // A malformed count cannot stretch a wait beyond the largest request's.
+        assert_eq!(Op::FkAll.service_time(u32::MAX as usize), Op::FkAll.service_time(crate::MAX_BATCH));
+        assert!(Op::Ik.service_time(2) > Op::Ik.service_time(1));
     }
 
     #[test]
