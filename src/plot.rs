@@ -262,9 +262,8 @@ pub fn map_png(
     let centre = |(i, j): (usize, usize)| (b[0][0] + (i as f64 + 1.0) * dx, b[1][0] + (j as f64 + 1.0) * dy);
     c.draw_series(inverse.iter().map(|&ij| Circle::new(centre(ij), 2, MAGENTA.filled()))).map_err(err)?;
     c.draw_series(orient.iter().map(|&ij| Circle::new(centre(ij), 2, RED.filled()))).map_err(err)?;
-    let h = g.params().h;
     if va == 2 {
-        let zline = -h;
+        let zline = g.base_top();
         c.draw_series(LineSeries::new([(b[0][0], zline), (b[0][1], zline)], BLACK.stroke_width(3))).map_err(err)?;
         // Base points in the plane (p → q_i is position singular too).
         let q = g.base_points();
@@ -339,10 +338,10 @@ pub fn draw_png(path: &Path, size: (u32, u32), g: &Geometry, panels: &[Panel], t
     let areas = root.split_evenly((rows, cols));
     // One scale for every panel: the base and every platform point.
     let gp = g.params();
-    let reach = gp.l_base + gp.r1.max(gp.r2) + 50.0;
+    let reach = gp.l_base.iter().cloned().fold(0.0, f64::max) + gp.r1.max(gp.r2) + 50.0;
     let zs: Vec<f64> = panels.iter().map(|p| p.pose.position.z).collect();
-    let zlo = zs.iter().cloned().fold(-gp.h, f64::min) - gp.r1.max(gp.r2);
-    let zhi = zs.iter().cloned().fold(-gp.h, f64::max) + gp.r1.max(gp.r2) + 20.0;
+    let zlo = zs.iter().cloned().fold(g.base_top(), f64::min) - gp.r1.max(gp.r2);
+    let zhi = zs.iter().cloned().fold(g.base_top(), f64::max) + gp.r1.max(gp.r2) + 20.0;
     let xy = panels.iter().map(|p| p.pose.position.x.abs().max(p.pose.position.y.abs())).fold(reach, f64::max);
     for (area, &(k, yaw, pitch, what)) in areas.iter().zip(&views) {
         let panel = &panels[k];

@@ -142,7 +142,7 @@ fn jacobian_and_check_write_the_contract_columns() {
 
 #[test]
 fn check_vectors_pass_on_both_public_sets_through_the_cli() {
-    for set in ["default", "alt"] {
+    for set in ["default", "alt", "perlimb"] {
         let o = tlpm().arg("verify").arg(vectors_dir(set)).output().unwrap();
         let text = String::from_utf8_lossy(&o.stdout);
         assert!(o.status.success(), "{set}: {text}{}", String::from_utf8_lossy(&o.stderr));

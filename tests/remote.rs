@@ -21,7 +21,7 @@ const POSES: &str =
 #[test]
 fn vectors_and_every_command_through_a_gateway_equal_the_local_core() {
     let dir = tempdir("remote-vectors");
-    for set in ["default", "alt"] {
+    for set in ["default", "alt", "perlimb"] {
         let service = unique(&format!("rv-{set}"));
         let geom = vector_geometry(set, &dir);
         let _server = Server::start(&service, Some(&geom));

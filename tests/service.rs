@@ -14,7 +14,7 @@ use common::*;
 #[test]
 fn check_vectors_pass_through_the_service_on_both_geometries() {
     let dir = tempdir("vectors");
-    for set in ["default", "alt"] {
+    for set in ["default", "alt", "perlimb"] {
         let service = unique(&format!("cv-{set}"));
         let geom = vector_geometry(set, &dir);
         let _server = Server::start(&service, Some(&geom));

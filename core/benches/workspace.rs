@@ -13,7 +13,6 @@ use tlpm_core::{Geometry, Pose};
 
 fn per_pose_reachable_and_usable(g: &Geometry, n: usize) -> (usize, usize) {
     let grid = Grid::cube(g, n);
-    let gp = g.params();
     let (mut reach, mut usable) = (0, 0);
     for iz in 0..n {
         for iy in 0..n {
@@ -23,7 +22,7 @@ fn per_pose_reachable_and_usable(g: &Geometry, n: usize) -> (usize, usize) {
                     UnitQuaternion::identity(),
                 );
                 let l = g.ik(&p).inputs.l;
-                if !(p.position.z > -gp.h && l.iter().all(|&x| x >= gp.l_min && x <= gp.l_max)) {
+                if !(p.position.z > g.base_top() && (0..3).all(|i| g.in_stroke(i, l[i]))) {
                     continue;
                 }
                 reach += 1;

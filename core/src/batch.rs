@@ -515,14 +515,14 @@ struct PositionKernel<'a>(&'a Geometry, bool);
 impl RowKernel<3, 0, FK_POSITION_COLS> for PositionKernel<'_> {
     #[inline(always)]
     fn row(&self, x: &[f64; 3], _: &[f64; 0]) -> ([f64; 3], Status) {
-        let (p, st) = position_raw(self.0.derived(), self.0.params().h, *x, self.1);
+        let (p, st) = position_raw(self.0.derived(), *x, self.1);
         (p, st)
     }
     #[inline(always)]
     fn row_simd<S: Simd>(&self, _: S, x: &[Lane<S>; 3], _: &[Lane<S>; 0]) -> ([Lane<S>; 3], LaneBits<S>) {
         let t = x[0].true_mask();
         let up = if self.1 { t } else { !t };
-        crate::fk::position_lanes(self.0.derived(), self.0.params().h, *x, up)
+        crate::fk::position_lanes(self.0.derived(), *x, up)
     }
 }
 

@@ -77,21 +77,37 @@ impl Default for TrackParams {
     }
 }
 
-/// Position FK of one branch per lane (model.md §5): `(p, status bits)`; `up` selects the
-/// branch per lane.
+/// Position FK of one branch per lane (model.md §5, §8a): `(p, status bits)`; `l` are the
+/// prismatic readings, `up` selects the branch per lane.
 #[inline(always)]
-pub(crate) fn position_lanes<T: Real>(d: &Derived, h: f64, l: [T; 3], up: T::Mask) -> (V<T>, T::Bits) {
+pub(crate) fn position_lanes<T: Real>(d: &Derived, l: [T; 3], up: T::Mask) -> (V<T>, T::Bits) {
     let c = |v: f64| l[0].k(v);
-    let rho = [c(d.l0[0]) + l[0], c(d.l0[1]) + l[1], c(d.l0[2]) + l[2]];
+    let rho = [c(d.rho0[0]) + l[0], c(d.rho0[1]) + l[1], c(d.rho0[2]) + l[2]];
     let rhs = [c(d.pos_k[0]) - rho[0] * rho[0] + rho[1] * rho[1], c(d.pos_k[1]) - rho[0] * rho[0] + rho[2] * rho[2]];
     let x = c(d.pos_inv[0][0]) * rhs[0] + c(d.pos_inv[0][1]) * rhs[1];
     let y = c(d.pos_inv[1][0]) * rhs[0] + c(d.pos_inv[1][1]) * rhs[1];
     let dx = x - c(d.q[0][0]);
     let dy = y - c(d.q[0][1]);
-    let rad = rho[0] * rho[0] - dx * dx - dy * dy;
-    let root = rad.max(c(0.0)).sqrt();
-    let z = T::select(up, c(-h) + root, c(-h) - root);
     let zero = c(0.0);
+    let (x, y, z, rad, root) = if d.tilted {
+        // (x, y) = (x0, y0) + z g; with s = z + h_1 and e = (x0, y0) - q_1xy - h_1 g, sphere 1
+        // is (1 + |g|²) s² + 2 (e·g) s + |e|² - ρ_1² = 0; the larger s is on the upward side.
+        let (gx, gy) = (c(d.pos_g[0]), c(d.pos_g[1]));
+        let h1 = c(-d.q[0][2]);
+        let (ex, ey) = (dx - gx * h1, dy - gy * h1);
+        let a = c(1.0) + gx * gx + gy * gy;
+        let eg = ex * gx + ey * gy;
+        let rad = eg * eg + a * (rho[0] * rho[0] - ex * ex - ey * ey);
+        let root = rad.max(zero).sqrt();
+        let s = T::select(up, root - eg, -root - eg) / a;
+        let z = s - h1;
+        (x + gx * z, y + gy * z, z, rad, root)
+    } else {
+        let rad = rho[0] * rho[0] - dx * dx - dy * dy;
+        let root = rad.max(zero).sqrt();
+        let h = c(d.q[0][2]);
+        (x, y, T::select(up, h + root, h - root), rad, root)
+    };
     let ok = rho[0].gt(zero) & rho[1].gt(zero) & rho[2].gt(zero) & rad.ge(zero);
     let mut st = T::bits_if(!ok, Status::NO_ASSEMBLY.0);
     st = st | T::bits_if(root.lt(c(SINGULAR_EPS) * rho[0]), Status::POSITION_SINGULAR.0);
@@ -101,21 +117,25 @@ pub(crate) fn position_lanes<T: Real>(d: &Derived, h: f64, l: [T; 3], up: T::Mas
 
 /// Position FK of one branch for one input: `(p, status)`.
 #[inline(always)]
-pub(crate) fn position_raw(d: &Derived, h: f64, l: [f64; 3], up: bool) -> (V3, Status) {
-    let (p, st) = position_lanes::<f64>(d, h, l, up);
+pub(crate) fn position_raw(d: &Derived, l: [f64; 3], up: bool) -> (V3, Status) {
+    let (p, st) = position_lanes::<f64>(d, l, up);
     (p, Status(st))
 }
 
-/// Flags for inputs outside the stroke or the rotary range, per lane.
+/// Flags for inputs (readings) whose model values lie outside the stroke or the rotary range,
+/// per lane.
 #[inline(always)]
 pub(crate) fn input_limit_bits<T: Real>(g: &Geometry, inp: &[T; 6]) -> T::Bits {
     let gp = g.params();
+    let d = g.derived();
     let c = |v: f64| inp[0].k(v);
     let mut st = inp[0].zero_bits();
     for i in 0..3 {
-        let l_ok = inp[i].ge(c(gp.l_min)) & inp[i].le(c(gp.l_max));
+        let l = if d.l_off[i] != 0.0 { inp[i] + c(d.l_off[i]) } else { inp[i] };
+        let l_ok = l.ge(c(gp.l_min)) & l.le(c(gp.l_max));
         st = st | T::bits_if(!l_ok, Status::OUT_OF_STROKE.0);
         let ph = inp[3 + i];
+        let ph = if d.phi_off[i] != 0.0 { math::wrap_angle(ph + c(d.phi_off[i])) } else { ph };
         let p_ok = ph.ge(c(gp.phi_min)) & ph.le(c(gp.phi_max));
         st = st | T::bits_if(!p_ok, Status::ANGLE_OUT_OF_RANGE.0);
     }
@@ -128,7 +148,8 @@ pub(crate) fn input_limit_flags(g: &Geometry, inp: &[f64; 6]) -> Status {
     Status(input_limit_bits::<f64>(g, inp))
 }
 
-/// R1 axes `w_i` at position `p` for the rotary inputs `φ` (absolute `ψ = φ + ψ_home`), and
+/// R1 axes `w_i` at position `p` for the rotary readings `φ` (absolute
+/// `ψ = φ + φ_offset + ψ_home`), and
 /// the smallest `|a_i × u_i|`.
 #[inline(always)]
 pub(crate) fn r1_axes<T: Real>(d: &Derived, p: V<T>, phi: [T; 3]) -> ([V<T>; 3], T) {
@@ -138,8 +159,8 @@ pub(crate) fn r1_axes<T: Real>(d: &Derived, p: V<T>, phi: [T; 3]) -> ([V<T>; 3],
     let mut min_ua = kc(f64::INFINITY);
     for i in 0..3 {
         let (_, u, e1, e2, cn) = limb_frame(d, i, p);
-        let (s, c) = math::sincos(phi[i] + kc(d.psi_home[i]));
-        w[i] = r1_axis(d, u, e1, e2, c, s);
+        let (s, c) = math::sincos(phi[i] + kc(d.psi_zero[i]));
+        w[i] = r1_axis(d, i, u, e1, e2, c, s);
         min_ua = min_ua.min(cn);
     }
     (w, min_ua)
@@ -154,7 +175,7 @@ fn closures<T: Real>(d: &Derived, r: &[V<T>; 3], w: &[V<T>; 3]) -> ([T; 3], [V<T
     let mut rows = [[z; 3]; 3];
     for i in 0..3 {
         let v = math::mat_vec(r, math::splat3(w[0][0], d.vp[i]));
-        f[i] = dot(v, w[i]) - kc(d.c_a2);
+        f[i] = dot(v, w[i]) - kc(d.c_a2[i]);
         rows[i] = cross(v, w[i]);
     }
     (f, rows)
@@ -210,8 +231,8 @@ pub(crate) fn track_lanes<T: Real>(g: &Geometry, inp: &[T; 6], hint: &[T; 7], tp
     let (_, hint_ok) = pose_matrix(hint);
     let inputs_ok = inp.iter().fold(inp[0].true_mask(), |a, x| a & x.is_finite());
     let valid = hint_ok & inputs_ok;
-    let up = hint[2].ge(c(-g.params().h));
-    let (p, mut st) = position_lanes(d, g.params().h, [inp[0], inp[1], inp[2]], up);
+    let up = d.above_base([hint[0], hint[1], hint[2]]);
+    let (p, mut st) = position_lanes(d, [inp[0], inp[1], inp[2]], up);
     st = st | input_limit_bits(g, inp);
     let (w, min_ua) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
     st = st | T::bits_if(!min_ua.ge(c(SINGULAR_EPS)), Status::U_JOINT_SINGULAR.0);
@@ -485,7 +506,8 @@ pub(crate) struct OrientSetup {
 
 /// Sets up the spherical sub-problem for the R1 axes `w` (model.md §5).
 pub(crate) fn orient_setup(d: &Derived, w: &[V3; 3]) -> OrientSetup {
-    let (c_a2, s_a2) = (d.c_a2, (1.0 - d.c_a2 * d.c_a2).max(0.0).sqrt());
+    // The cone of limb 1 has half-angle α2_1; constraints 2 and 3 close with α2_2, α2_3.
+    let (c_a2, s_a2) = (d.c_a2[0], (1.0 - d.c_a2[0] * d.c_a2[0]).max(0.0).sqrt());
     let w1 = w[0];
     // Orthonormal basis (k1, k2) of the plane normal to w1.
     let helper = if w1[0].abs() < 0.6 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
@@ -528,7 +550,7 @@ pub(crate) fn orient_setup(d: &Derived, w: &[V3; 3]) -> OrientSetup {
                 m[idx][j][k] = dot(ys_[j], ms_[k]);
             }
         }
-        m[idx][2][2] -= c_a2;
+        m[idx][2][2] -= d.c_a2[i];
     }
     // Coefficients of U², U, 1 as T-quadratics.
     let coef = |mm: &[[f64; 3]; 3]| {
@@ -689,7 +711,7 @@ pub(crate) struct BranchSetup {
 /// axis).
 pub(crate) fn branch_setup(g: &Geometry, inp: &[f64; 6], up: bool) -> Option<BranchSetup> {
     let d = g.derived();
-    let (p, st) = position_raw(d, g.params().h, [inp[0], inp[1], inp[2]], up);
+    let (p, st) = position_raw(d, [inp[0], inp[1], inp[2]], up);
     if st.intersects(Status::NO_ASSEMBLY) {
         return None;
     }
@@ -752,7 +774,7 @@ impl Geometry {
     /// assert!((down.z + 1280.0).abs() < 1e-9); // the paper's Table 1 mirror solution
     /// ```
     pub fn fk_position(&self, l: [f64; 3], branch: Branch) -> Option<Vector3<f64>> {
-        let (p, st) = position_raw(self.derived(), self.params().h, l, branch == Branch::Up);
+        let (p, st) = position_raw(self.derived(), l, branch == Branch::Up);
         (!st.intersects(Status::NO_ASSEMBLY)).then(|| Vector3::new(p[0], p[1], p[2]))
     }
 
@@ -821,14 +843,14 @@ impl Geometry {
         closures(d, &r, &w).0
     }
 
-    /// `|p - q_i| - l_i0 - l_i` for each limb: zero when the pose's position matches the
+    /// `|p - q_i| - l_i0 - l_offset_i - l_i` for each limb: zero when the pose's position matches the
     /// prismatic inputs.
     pub fn length_residuals(&self, inputs: &Inputs, pose: &Pose) -> [f64; 3] {
         let d = self.derived();
         let p = pose.position;
         std::array::from_fn(|i| {
             let q = d.q[i];
-            ((p.x - q[0]).powi(2) + (p.y - q[1]).powi(2) + (p.z - q[2]).powi(2)).sqrt() - d.l0[i] - inputs.l[i]
+            ((p.x - q[0]).powi(2) + (p.y - q[1]).powi(2) + (p.z - q[2]).powi(2)).sqrt() - d.rho0[i] - inputs.l[i]
         })
     }
 }

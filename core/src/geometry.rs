@@ -18,11 +18,11 @@ pub struct Geometry {
     derived: Derived,
 }
 
-/// Largest geometry file read (a geometry has 20 keys; anything this size is not one).
+/// Largest geometry file read (a geometry has 22 keys; anything this size is not one).
 pub const MAX_TOML_BYTES: u64 = 1 << 20;
 
-/// The TOML keys, in contract order.
-pub const TOML_KEYS: [&str; 20] = [
+/// The TOML keys, in contract order (the encoder offsets of model.md §8a last).
+pub const TOML_KEYS: [&str; 22] = [
     "L",
     "h",
     "eta1_deg",
@@ -43,7 +43,12 @@ pub const TOML_KEYS: [&str; 20] = [
     "r1",
     "r2",
     "modes",
+    "l_offset",
+    "phi_offset_deg",
 ];
+
+/// The keys that take one number (every limb) or an array of 3 (per limb, model.md §8a).
+pub const PER_LIMB_KEYS: [&str; 7] = ["L", "h", "alpha1_deg", "alpha2_deg", "beta2_deg", "l_offset", "phi_offset_deg"];
 
 impl Default for Geometry {
     /// The project's default geometry (model.md §2).
@@ -75,11 +80,11 @@ impl Geometry {
     /// ```
     /// use tlpm_core::Geometry;
     /// let g = Geometry::from_toml_str("L = 250.0\nmodes = [1, -1, 1]").unwrap();
-    /// assert_eq!(g.params().l_base, 250.0);
+    /// assert_eq!(g.params().l_base, [250.0; 3]);
     /// assert_eq!(Geometry::from_toml_str("Q = 1").unwrap_err().key, "Q");
     /// let back = Geometry::from_toml_str(&g.to_toml()).unwrap();
     /// assert_eq!(back.params().modes, [1, -1, 1]);
-    /// assert!((back.params().alpha1 - g.params().alpha1).abs() < 1e-15);
+    /// assert!((back.params().alpha1[0] - g.params().alpha1[0]).abs() < 1e-15);
     /// ```
     pub fn from_toml_str(text: &str) -> Result<Geometry, GeometryError> {
         let table: toml::Table =
@@ -87,13 +92,13 @@ impl Geometry {
         let mut p = GeometryParams::default();
         for (key, value) in &table {
             match key.as_str() {
-                "L" => p.l_base = number(key, value)?,
-                "h" => p.h = number(key, value)?,
+                "L" => p.l_base = per_limb(key, value)?,
+                "h" => p.h = per_limb(key, value)?,
                 "eta1_deg" => p.eta1 = triple(key, value)?.map(f64::to_radians),
                 "eta2_deg" => p.eta2 = triple(key, value)?.map(f64::to_radians),
-                "alpha1_deg" => p.alpha1 = number(key, value)?.to_radians(),
-                "alpha2_deg" => p.alpha2 = number(key, value)?.to_radians(),
-                "beta2_deg" => p.beta2 = number(key, value)?.to_radians(),
+                "alpha1_deg" => p.alpha1 = per_limb(key, value)?.map(f64::to_radians),
+                "alpha2_deg" => p.alpha2 = per_limb(key, value)?.map(f64::to_radians),
+                "beta2_deg" => p.beta2 = per_limb(key, value)?.map(f64::to_radians),
                 "l_min" => p.l_min = number(key, value)?,
                 "l_max" => p.l_max = number(key, value)?,
                 "phi_min_deg" => p.phi_min = number(key, value)?.to_radians(),
@@ -107,6 +112,8 @@ impl Geometry {
                 "r1" => p.r1 = number(key, value)?,
                 "r2" => p.r2 = number(key, value)?,
                 "modes" => p.modes = modes(key, value)?,
+                "l_offset" => p.l_offset = per_limb(key, value)?,
+                "phi_offset_deg" => p.phi_offset = per_limb(key, value)?.map(f64::to_radians),
                 _ => {
                     return Err(err(key, format!("unknown key (known keys: {})", TOML_KEYS.join(", "))));
                 }
@@ -136,23 +143,33 @@ impl Geometry {
     }
 
     /// The TOML form of this geometry (reads back to the same values, angles to within an ulp
-    /// of the degree conversion).
+    /// of the degree conversion). A per-limb key whose three values are equal is written as
+    /// one number; the encoder offsets only when some is set.
+    ///
+    /// ```
+    /// use tlpm_core::Geometry;
+    /// let g = Geometry::from_toml_str("h = [590, 600, 584]\nl_offset = [1.5, 0, 0]").unwrap();
+    /// let text = g.to_toml();
+    /// assert!(text.contains("h = [590.0, 600.0, 584.0]") && text.contains("L = 300.0"));
+    /// assert_eq!(Geometry::from_toml_str(&text).unwrap().params().l_offset, [1.5, 0.0, 0.0]);
+    /// ```
     pub fn to_toml(&self) -> String {
         let p = &self.params;
         let d = |x: f64| x.to_degrees();
-        let arr = |a: [f64; 3]| format!("[{:?}, {:?}, {:?}]", d(a[0]), d(a[1]), d(a[2]));
-        format!(
-            "L = {:?}\nh = {:?}\neta1_deg = {}\neta2_deg = {}\nalpha1_deg = {:?}\nalpha2_deg = {:?}\n\
-             beta2_deg = {:?}\nl_min = {:?}\nl_max = {:?}\nphi_min_deg = {:?}\nphi_max_deg = {:?}\n\
+        let arr = |a: [f64; 3]| format!("[{:?}, {:?}, {:?}]", a[0], a[1], a[2]);
+        let limb = |a: [f64; 3]| if a[0] == a[1] && a[1] == a[2] { format!("{:?}", a[0]) } else { arr(a) };
+        let mut out = format!(
+            "L = {}\nh = {}\neta1_deg = {}\neta2_deg = {}\nalpha1_deg = {}\nalpha2_deg = {}\n\
+             beta2_deg = {}\nl_min = {:?}\nl_max = {:?}\nphi_min_deg = {:?}\nphi_max_deg = {:?}\n\
              theta1_min_deg = {:?}\ntheta1_max_deg = {:?}\ntheta2_min_deg = {:?}\n\
              theta2_max_deg = {:?}\na = {:?}\nd_tip = {:?}\nr1 = {:?}\nr2 = {:?}\nmodes = [{}, {}, {}]\n",
-            p.l_base,
-            p.h,
-            arr(p.eta1),
-            arr(p.eta2),
-            d(p.alpha1),
-            d(p.alpha2),
-            d(p.beta2),
+            limb(p.l_base),
+            limb(p.h),
+            arr(p.eta1.map(d)),
+            arr(p.eta2.map(d)),
+            limb(p.alpha1.map(d)),
+            limb(p.alpha2.map(d)),
+            limb(p.beta2.map(d)),
             p.l_min,
             p.l_max,
             d(p.phi_min),
@@ -168,7 +185,11 @@ impl Geometry {
             p.modes[0],
             p.modes[1],
             p.modes[2]
-        )
+        );
+        if p.l_offset != [0.0; 3] || p.phi_offset != [0.0; 3] {
+            out.push_str(&format!("l_offset = {}\nphi_offset_deg = {}\n", arr(p.l_offset), arr(p.phi_offset.map(d))));
+        }
+        out
     }
 
     /// The parameters this geometry was built from.
@@ -194,6 +215,30 @@ impl Geometry {
     /// U-joint fixed axes `a_i`.
     pub fn u_axes(&self) -> [V3; 3] {
         self.derived.ua
+    }
+
+    /// Unit upward normal `n` (`n_z > 0`) of the base plane through `q_1, q_2, q_3` and
+    /// `n·q_1`: `(0, 0, 1)` and `-h` on a level base.
+    pub fn base_plane(&self) -> (V3, f64) {
+        (self.derived.base_n, self.derived.base_d)
+    }
+
+    /// Whether `p` is on the upward side of the base plane (or in it): where the **up**
+    /// branch of position FK lies (model.md §8a; `z ≥ -h` on a level base).
+    pub fn above_base(&self, p: &nalgebra::Vector3<f64>) -> bool {
+        self.derived.above_base([p.x, p.y, p.z])
+    }
+
+    /// Whether the model length of prismatic reading `l` of limb `i` (`l + l_offset_i`) is
+    /// within the stroke.
+    pub fn in_stroke(&self, i: usize, l: f64) -> bool {
+        let m = l + self.params.l_offset[i];
+        m >= self.params.l_min && m <= self.params.l_max
+    }
+
+    /// The highest base point's `z` (`-h` on a level base): the base plane's top.
+    pub fn base_top(&self) -> f64 {
+        self.derived.q.iter().map(|q| q[2]).fold(f64::NEG_INFINITY, f64::max)
     }
 
     /// Home limb lengths `l_i0 = |q_i|`.
@@ -232,6 +277,14 @@ fn number(key: &str, v: &toml::Value) -> Result<f64, GeometryError> {
     }
 }
 
+/// One number for every limb, or an array of 3.
+fn per_limb(key: &str, v: &toml::Value) -> Result<[f64; 3], GeometryError> {
+    match v {
+        toml::Value::Array(_) => triple(key, v),
+        _ => Ok([number(key, v)?; 3]),
+    }
+}
+
 fn triple(key: &str, v: &toml::Value) -> Result<[f64; 3], GeometryError> {
     let arr =
         v.as_array().ok_or_else(|| err(key, format!("expected an array of 3 numbers, found {}", v.type_str())))?;
@@ -259,6 +312,22 @@ fn modes(key: &str, v: &toml::Value) -> Result<[i8; 3], GeometryError> {
     Ok(out)
 }
 
+fn open_angle_check(key: &str, x: f64, lo: f64, hi: f64) -> Result<(), GeometryError> {
+    if x.is_finite() && x > lo && x < hi {
+        Ok(())
+    } else {
+        Err(err(
+            key,
+            format!(
+                "must lie strictly between {} and {} degrees, found {}",
+                lo.to_degrees(),
+                hi.to_degrees(),
+                x.to_degrees()
+            ),
+        ))
+    }
+}
+
 fn validate(p: &GeometryParams) -> Result<(), GeometryError> {
     let finite = |key: &str, x: f64| {
         if x.is_finite() { Ok(()) } else { Err(err(key, format!("must be finite, found {x}"))) }
@@ -267,32 +336,24 @@ fn validate(p: &GeometryParams) -> Result<(), GeometryError> {
         finite(key, x)?;
         if x > 0.0 { Ok(()) } else { Err(err(key, format!("must be positive, found {x}"))) }
     };
-    positive("L", p.l_base)?;
-    positive("h", p.h)?;
-    for (key, arr) in [("eta1_deg", p.eta1), ("eta2_deg", p.eta2)] {
+    for i in 0..3 {
+        positive("L", p.l_base[i])?;
+        positive("h", p.h[i])?;
+    }
+    for (key, arr) in [("eta1_deg", p.eta1), ("eta2_deg", p.eta2), ("l_offset", p.l_offset)] {
         for x in arr {
             finite(key, x)?;
         }
     }
-    let open_angle = |key: &str, x: f64, lo: f64, hi: f64| {
-        finite(key, x)?;
-        if x > lo && x < hi {
-            Ok(())
-        } else {
-            Err(err(
-                key,
-                format!(
-                    "must lie strictly between {} and {} degrees, found {}",
-                    lo.to_degrees(),
-                    hi.to_degrees(),
-                    x.to_degrees()
-                ),
-            ))
-        }
-    };
-    open_angle("alpha1_deg", p.alpha1, 0.0, PI)?;
-    open_angle("alpha2_deg", p.alpha2, 0.0, PI)?;
-    open_angle("beta2_deg", p.beta2, 0.0, PI)?;
+    for x in p.phi_offset {
+        open_angle_check("phi_offset_deg", x, -PI, PI)?;
+    }
+    let open_angle = open_angle_check;
+    for i in 0..3 {
+        open_angle("alpha1_deg", p.alpha1[i], 0.0, PI)?;
+        open_angle("alpha2_deg", p.alpha2[i], 0.0, PI)?;
+        open_angle("beta2_deg", p.beta2[i], 0.0, PI)?;
+    }
     finite("l_min", p.l_min)?;
     finite("l_max", p.l_max)?;
     if p.l_min >= p.l_max {
@@ -385,7 +446,7 @@ mod tests {
         let a = Geometry::from_toml_str(&g.to_toml()).unwrap();
         let b = Geometry::from_toml_str(&a.to_toml()).unwrap();
         assert_eq!(a.fingerprint(), b.fingerprint());
-        assert!((a.params().beta2 - g.params().beta2).abs() < 1e-15);
+        assert!((a.params().beta2[1] - g.params().beta2[1]).abs() < 1e-15);
         let other = Geometry::from_toml_str("L = 301").unwrap();
         assert_ne!(other.fingerprint(), g.fingerprint());
         assert_eq!(Geometry::from_toml_str("").unwrap(), g);

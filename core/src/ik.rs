@@ -89,9 +89,9 @@ pub(crate) fn limb_ik_lean<T: Real>(
     let cd = cross(math::splat3(p[0], d.ua[i]), dv);
     let cn = dot(cd, cd).sqrt();
     let v = math::mat_vec(r, math::splat3(p[0], d.vp[i]));
-    let ak = c(d.s_a1) * rho * dot(cd, v);
-    let bk = c(d.s_a1) * dot(cross(dv, cd), v);
-    let ck = (c(d.c_a2) * rho - c(d.c_a1) * dot(dv, v)) * cn;
+    let ak = c(d.s_a1[i]) * rho * dot(cd, v);
+    let bk = c(d.s_a1[i]) * dot(cross(dv, cd), v);
+    let ck = (c(d.c_a2[i]) * rho - c(d.c_a1[i]) * dot(dv, v)) * cn;
     let r2 = ak * ak + bk * bk;
     let s2 = r2 - ck * ck;
     let reachable = s2.ge(c(0.0)) & r2.gt(c(0.0));
@@ -131,8 +131,8 @@ pub(crate) fn ik_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> ([
         ua_bad = ua_bad | !ua_ok;
         inv_bad = inv_bad | (reachable & !inv_ok);
         rho_bad = rho_bad | !rho.gt(c(0.0));
-        l[i] = T::select(valid, li, nan);
-        phi[i] = T::select(valid & reachable, ph, nan);
+        l[i] = T::select(valid, d.l_reading(i, li), nan);
+        phi[i] = T::select(valid & reachable, d.phi_reading(i, ph), nan);
     }
     let st = T::bits_if(stroke_bad, Status::OUT_OF_STROKE.0)
         | T::bits_if(range_bad, Status::ANGLE_OUT_OF_RANGE.0)
@@ -215,7 +215,7 @@ impl Geometry {
     /// let limbs = g.limb_axes(&Pose::home()).unwrap();
     /// // The closure of every limb: w_i · v_i = cos α2.
     /// for l in limbs {
-    ///     assert!((l.w.dot(&l.v) - g.params().alpha2.cos()).abs() < 1e-12);
+    ///     assert!((l.w.dot(&l.v) - g.params().alpha2[0].cos()).abs() < 1e-12);
     /// }
     /// ```
     pub fn limb_axes(&self, pose: &Pose) -> Option<[LimbAxes; 3]> {
@@ -232,8 +232,8 @@ impl Geometry {
             let u = (pose.position - qi).normalize();
             let e1 = v3(ua[i]).cross(&u).normalize();
             let e2 = u.cross(&e1);
-            let psi = ik.inputs.phi[i] + psi_home[i];
-            let w = gp.alpha1.cos() * u + gp.alpha1.sin() * (psi.cos() * e1 + psi.sin() * e2);
+            let psi = ik.inputs.phi[i] + gp.phi_offset[i] + psi_home[i];
+            let w = gp.alpha1[i].cos() * u + gp.alpha1[i].sin() * (psi.cos() * e1 + psi.sin() * e2);
             LimbAxes { q: qi, u, w, v: pose.orientation * v3(vp[i]) }
         });
         Some(axes)

@@ -21,7 +21,7 @@ pub(crate) fn grad_w_dot_v<T: Real>(d: &Derived, i: usize, k: &LimbIk<T>) -> V<T
     let gu = u_vjp(u, inv_rho, v);
     let g1 = e1_vjp(u, e1, ua, inv_rho, inv_cn, v);
     let g2 = math::sub(e1_vjp(u, e1, ua, inv_rho, inv_cn, cross(v, u)), u_vjp(u, inv_rho, cross(v, e1)));
-    let (a, b, c1) = (c(d.s_a1) * k.cos_psi, c(d.s_a1) * k.sin_psi, c(d.c_a1));
+    let (a, b, c1) = (c(d.s_a1[i]) * k.cos_psi, c(d.s_a1[i]) * k.sin_psi, c(d.c_a1[i]));
     [c1 * gu[0] + a * g1[0] + b * g2[0], c1 * gu[1] + a * g1[1] + b * g2[1], c1 * gu[2] + a * g1[2] + b * g2[2]]
 }
 

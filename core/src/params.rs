@@ -6,20 +6,21 @@ use std::fmt;
 /// The free parameters of the geometry (model.md §2), in radians and millimetres.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GeometryParams {
-    /// Base circle radius `L`.
-    pub l_base: f64,
-    /// Height `h` of the home `p` above the base plane.
-    pub h: f64,
+    /// Base circle radius `L_i` of each limb's base point (model.md §8a: one value per limb;
+    /// the drawing has all three equal).
+    pub l_base: [f64; 3],
+    /// Height `h_i` of the home `p` above each limb's base point.
+    pub h: [f64; 3],
     /// Base azimuths `η_i1` of `q_i`.
     pub eta1: [f64; 3],
     /// Platform azimuths `η_i2` of `v_i'`.
     pub eta2: [f64; 3],
-    /// Angle `α1` between limb axis `u_i` and R1 axis `w_i`.
-    pub alpha1: f64,
-    /// Angle `α2` between R1 axis `w_i` and R2 axis `v_i`.
-    pub alpha2: f64,
-    /// Polar angle `β2` of `v_i'` from the platform `z'` axis.
-    pub beta2: f64,
+    /// Angle `α1_i` between limb axis `u_i` and R1 axis `w_i`, per limb.
+    pub alpha1: [f64; 3],
+    /// Angle `α2_i` between R1 axis `w_i` and R2 axis `v_i`, per limb.
+    pub alpha2: [f64; 3],
+    /// Polar angle `β2_i` of `v_i'` from the platform `z'` axis, per limb.
+    pub beta2: [f64; 3],
     /// Lower stroke limit of each prismatic input (relative to `l_i0`).
     pub l_min: f64,
     /// Upper stroke limit.
@@ -46,71 +47,83 @@ pub struct GeometryParams {
     pub r2: f64,
     /// Working mode `σ_i ∈ {+1, -1}` of each limb's IK branch.
     pub modes: [i8; 3],
+    /// Prismatic encoder offsets (mm): model length = reading + offset (model.md §8a).
+    pub l_offset: [f64; 3],
+    /// Rotary encoder offsets (rad): model angle = reading + offset.
+    pub phi_offset: [f64; 3],
 }
 
 /// Number of values in [`GeometryParams::to_values`].
-pub const PARAM_VALUES: usize = 26;
+pub const PARAM_VALUES: usize = 42;
 
 impl GeometryParams {
-    /// Every parameter as one flat list, in the TOML contract's key order (lengths in mm,
-    /// angles in radians, the three `eta1`, `eta2` and `modes` entries each, modes as ±1.0).
+    /// Every parameter as one flat list, in the TOML contract's key order, every per-limb key
+    /// as its three values (lengths in mm, angles in radians, modes as ±1.0), then
+    /// `l_offset` and `phi_offset`.
     pub fn to_values(&self) -> [f64; PARAM_VALUES] {
         let p = self;
-        [
-            p.l_base,
-            p.h,
-            p.eta1[0],
-            p.eta1[1],
-            p.eta1[2],
-            p.eta2[0],
-            p.eta2[1],
-            p.eta2[2],
-            p.alpha1,
-            p.alpha2,
-            p.beta2,
-            p.l_min,
-            p.l_max,
-            p.phi_min,
-            p.phi_max,
-            p.theta1_min,
-            p.theta1_max,
-            p.theta2_min,
-            p.theta2_max,
-            p.a,
-            p.d_tip,
-            p.r1,
-            p.r2,
-            p.modes[0] as f64,
-            p.modes[1] as f64,
-            p.modes[2] as f64,
-        ]
+        let mut v = [0.0; PARAM_VALUES];
+        let mut k = 0;
+        let mut put = |xs: &[f64]| {
+            v[k..k + xs.len()].copy_from_slice(xs);
+            k += xs.len();
+        };
+        put(&p.l_base);
+        put(&p.h);
+        put(&p.eta1);
+        put(&p.eta2);
+        put(&p.alpha1);
+        put(&p.alpha2);
+        put(&p.beta2);
+        put(&[p.l_min, p.l_max, p.phi_min, p.phi_max, p.theta1_min, p.theta1_max, p.theta2_min, p.theta2_max]);
+        put(&[p.a, p.d_tip, p.r1, p.r2]);
+        put(&p.modes.map(f64::from));
+        put(&p.l_offset);
+        put(&p.phi_offset);
+        v
     }
 
     /// The inverse of [`GeometryParams::to_values`] (a mode below zero is -1, else +1).
     pub fn from_values(v: &[f64; PARAM_VALUES]) -> GeometryParams {
+        let t = |k: usize| [v[k], v[k + 1], v[k + 2]];
         let m = |x: f64| if x < 0.0 { -1 } else { 1 };
         GeometryParams {
-            l_base: v[0],
-            h: v[1],
-            eta1: [v[2], v[3], v[4]],
-            eta2: [v[5], v[6], v[7]],
-            alpha1: v[8],
-            alpha2: v[9],
-            beta2: v[10],
-            l_min: v[11],
-            l_max: v[12],
-            phi_min: v[13],
-            phi_max: v[14],
-            theta1_min: v[15],
-            theta1_max: v[16],
-            theta2_min: v[17],
-            theta2_max: v[18],
-            a: v[19],
-            d_tip: v[20],
-            r1: v[21],
-            r2: v[22],
-            modes: [m(v[23]), m(v[24]), m(v[25])],
+            l_base: t(0),
+            h: t(3),
+            eta1: t(6),
+            eta2: t(9),
+            alpha1: t(12),
+            alpha2: t(15),
+            beta2: t(18),
+            l_min: v[21],
+            l_max: v[22],
+            phi_min: v[23],
+            phi_max: v[24],
+            theta1_min: v[25],
+            theta1_max: v[26],
+            theta2_min: v[27],
+            theta2_max: v[28],
+            a: v[29],
+            d_tip: v[30],
+            r1: v[31],
+            r2: v[32],
+            modes: [m(v[33]), m(v[34]), m(v[35])],
+            l_offset: t(36),
+            phi_offset: t(39),
         }
+    }
+
+    /// Whether every per-limb value is the same for the three limbs and no encoder offset is
+    /// set: the drawing's symmetric form, which the geometry file writes with single numbers.
+    pub fn is_uniform(&self) -> bool {
+        let same = |a: [f64; 3]| a[0] == a[1] && a[1] == a[2];
+        same(self.l_base)
+            && same(self.h)
+            && same(self.alpha1)
+            && same(self.alpha2)
+            && same(self.beta2)
+            && self.l_offset == [0.0; 3]
+            && self.phi_offset == [0.0; 3]
     }
 }
 
@@ -118,13 +131,13 @@ impl Default for GeometryParams {
     fn default() -> Self {
         let third = 2.0 * PI / 3.0;
         GeometryParams {
-            l_base: 300.0,
-            h: 590.0,
+            l_base: [300.0; 3],
+            h: [590.0; 3],
             eta1: [0.0, third, 2.0 * third],
             eta2: [0.0, third, 2.0 * third],
-            alpha1: PI / 2.0,
-            alpha2: PI / 2.0,
-            beta2: PI / 4.0,
+            alpha1: [PI / 2.0; 3],
+            alpha2: [PI / 2.0; 3],
+            beta2: [PI / 4.0; 3],
             l_min: -150.0,
             l_max: 250.0,
             phi_min: -PI,
@@ -138,6 +151,8 @@ impl Default for GeometryParams {
             r1: 120.0,
             r2: 120.0,
             modes: [1, 1, 1],
+            l_offset: [0.0; 3],
+            phi_offset: [0.0; 3],
         }
     }
 }

@@ -105,7 +105,7 @@ impl Grid {
 }
 
 /// The axis-aligned box that holds the reachable set: the intersection of the boxes around
-/// the three balls `|p - q_i| ≤ l_i0 + l_max`, and `z ≥ -h`.
+/// the three balls `|p - q_i| ≤ l_i0 + l_max`, and `z` above the lowest base point.
 pub fn bounding_box(g: &Geometry) -> [[f64; 2]; 3] {
     let q = g.base_points();
     let rmax = g.l0().map(|l0| l0 + g.params().l_max);
@@ -116,7 +116,8 @@ pub fn bounding_box(g: &Geometry) -> [[f64; 2]; 3] {
             b[k][1] = b[k][1].min(q[i][k] + rmax[i]);
         }
     }
-    b[2][0] = b[2][0].max(-g.params().h);
+    let low = g.base_points().iter().map(|q| q[2]).fold(f64::INFINITY, f64::min);
+    b[2][0] = b[2][0].max(low);
     b
 }
 
@@ -244,10 +245,11 @@ fn finish_bounds(b: &mut [[f64; 2]; 3], count: usize) {
     }
 }
 
-/// Reachable (model.md §8): up branch (`z > -h`) and every stroke `l_i ∈ [l_min, l_max]` (NaN
-/// is not).
-fn stroke_reachable(gp: &crate::GeometryParams, z: f64, l: [f64; 3]) -> bool {
-    z > -gp.h && l.iter().all(|&li| li >= gp.l_min && li <= gp.l_max)
+/// Reachable (model.md §8): strictly above the base plane (`z > -h` on a level base) and every
+/// model stroke `l_i + l_offset_i ∈ [l_min, l_max]` (NaN is not).
+fn stroke_reachable(g: &Geometry, p: [f64; 3], l: [f64; 3]) -> bool {
+    let (n, d) = g.base_plane();
+    n[0] * p[0] + n[1] * p[1] + n[2] * p[2] > d && (0..3).all(|i| g.in_stroke(i, l[i]))
 }
 
 /// Largest batch [`sample_with`] sends in one call (the service's batch limit).
@@ -286,7 +288,6 @@ pub fn sample_with<E: Evaluator>(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<WorkspaceReport, E::Error> {
     let g = ev.geometry().clone();
-    let gp = g.params();
     let grid = Grid::cube(&g, params.resolution);
     let [nx, ny, nz] = grid.n;
     let slice = nx * ny;
@@ -342,7 +343,8 @@ pub fn sample_with<E: Evaluator>(
         reach_pos.clear();
         reach_idx.clear();
         for r in 0..n {
-            if stroke_reachable(gp, pos[2 * n + r], [out_ik[r], out_ik[n + r], out_ik[2 * n + r]]) {
+            if stroke_reachable(&g, [pos[r], pos[n + r], pos[2 * n + r]], [out_ik[r], out_ik[n + r], out_ik[2 * n + r]])
+            {
                 reach_idx.push(z0 * slice + r);
             }
         }
@@ -658,7 +660,8 @@ pub fn map_plane<E: Evaluator>(
         for r in 0..m {
             let c = j0 * n + r;
             let col = |o: &[f64], k: usize| o[k * m + r];
-            let reachable = stroke_reachable(gp, pos[2 * m + r], [0, 1, 2].map(|k| col(&out_ik, k)));
+            let reachable =
+                stroke_reachable(&g, [pos[r], pos[m + r], pos[2 * m + r]], [0, 1, 2].map(|k| col(&out_ik, k)));
             let st_j = Status(col(&out_jac, 41) as u32);
             let st_c = Status(col(&out_chk, 17) as u32);
             let (kj, ko) = (col(&out_jac, 39), col(&out_jac, 40));
@@ -721,12 +724,12 @@ mod tests {
         let d = |x: f64| x.to_radians();
         // The limits, link sizes and modes are the defaults'.
         crate::Geometry::new(crate::GeometryParams {
-            l_base: 250.0,
-            h: 520.0,
+            l_base: [250.0; 3],
+            h: [520.0; 3],
             eta2: [d(20.0), d(140.0), d(260.0)],
-            alpha1: d(80.0),
-            alpha2: d(100.0),
-            beta2: d(35.0),
+            alpha1: [d(80.0); 3],
+            alpha2: [d(100.0); 3],
+            beta2: [d(35.0); 3],
             l_min: -120.0,
             l_max: 200.0,
             ..crate::GeometryParams::default()
@@ -771,14 +774,13 @@ mod tests {
     /// The per-pose API on the same grid, written independently of [`sample_with`].
     fn per_pose_grid(g: &Geometry, resolution: usize, qs: &[UnitQuaternion<f64>], kmax: f64) -> (usize, usize, f64) {
         let grid = Grid::cube(g, resolution);
-        let gp = g.params();
         let (mut reach, mut usable, mut sum) = (0, 0, 0.0);
         for iz in 0..resolution {
             for iy in 0..resolution {
                 for ix in 0..resolution {
                     let p = Vector3::new(grid.coord(0, ix), grid.coord(1, iy), grid.coord(2, iz));
                     let l = g.ik(&Pose::new(p, UnitQuaternion::identity())).inputs.l;
-                    if !(p.z > -gp.h && l.iter().all(|&x| x >= gp.l_min && x <= gp.l_max)) {
+                    if !(stroke_reachable(g, [p.x, p.y, p.z], l)) {
                         continue;
                     }
                     reach += 1;
@@ -840,8 +842,7 @@ mod tests {
             );
             let pose = Pose::new(p, UnitQuaternion::identity());
             let ik = g.ik(&pose);
-            let gp = g.params();
-            let reach = p.z > -gp.h && ik.inputs.l.iter().all(|&x| x >= gp.l_min && x <= gp.l_max);
+            let reach = stroke_reachable(&g, [p.x, p.y, p.z], ik.inputs.l);
             let j = g.jacobian(&pose);
             let c = g.check(&pose);
             if reach

@@ -32,7 +32,7 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
 
     #[test]
-    fn fk_of_ik_contains_the_pose_and_every_solution_closes(pose in pose_strategy(), which in 0usize..2) {
+    fn fk_of_ik_contains_the_pose_and_every_solution_closes(pose in pose_strategy(), which in 0usize..3) {
         let g = &geometries()[which];
         let ik = g.ik(&pose);
         prop_assume!(!ik.status.intersects(Status::UNREACHABLE | Status::INVALID_INPUT));
@@ -49,7 +49,7 @@ proptest! {
     }
 
     #[test]
-    fn jacobians_match_central_differences_and_invert_each_other(pose in pose_strategy(), which in 0usize..2) {
+    fn jacobians_match_central_differences_and_invert_each_other(pose in pose_strategy(), which in 0usize..3) {
         let g = &geometries()[which];
         let jac = g.jacobian(&pose);
         prop_assume!(jac.status.is_ok() && jac.cond_jdir < 50.0 && jac.cond_orient < 50.0);
@@ -98,7 +98,7 @@ proptest! {
     }
 
     #[test]
-    fn tracking_fk_returns_the_pose_from_a_nearby_hint(pose in pose_strategy(), which in 0usize..2,
+    fn tracking_fk_returns_the_pose_from_a_nearby_hint(pose in pose_strategy(), which in 0usize..3,
                                                        dx in prop::array::uniform3(-0.05..0.05f64)) {
         let g = &geometries()[which];
         let ik = g.ik(&pose);
@@ -111,7 +111,7 @@ proptest! {
     }
 
     #[test]
-    fn tracking_fk_never_returns_a_pose_that_does_not_close(pose in pose_strategy(), which in 0usize..2,
+    fn tracking_fk_never_returns_a_pose_that_does_not_close(pose in pose_strategy(), which in 0usize..3,
                                                            axis in prop::array::uniform3(-3.0..3.0f64)) {
         let g = &geometries()[which];
         let ik = g.ik(&pose);
@@ -131,7 +131,7 @@ proptest! {
     }
 
     #[test]
-    fn no_input_bits_panic_and_non_finite_rows_are_flagged(bits in prop::array::uniform7(any::<u64>()), which in 0usize..2) {
+    fn no_input_bits_panic_and_non_finite_rows_are_flagged(bits in prop::array::uniform7(any::<u64>()), which in 0usize..3) {
         let g = &geometries()[which];
         let x: [f64; 7] = bits.map(f64::from_bits);
         let ik = g.ik_array(&x);
@@ -181,7 +181,7 @@ fn fk_misses_no_solution_that_multi_start_newton_finds() {
     let mut inputs_checked = 0;
     let mut brute_total = 0;
     for k in 0..220 {
-        let g = &gs[k % 2];
+        let g = &gs[k % gs.len()];
         // Random inputs from random poses, plus some wide random rotary inputs.
         let poses = tlpm_core::sample::sample_poses(1, 1000 + k as u64, 130.0, 1.2);
         let mut inp = g.ik(&poses[0]).inputs;

@@ -17,7 +17,7 @@ from tlpm._protocol import MAGIC, PROTOCOL_VERSION, RequestHeader, ResponseHeade
 
 from conftest import VECTORS
 
-SETS = ["default", "alt"]
+SETS = ["default", "alt", "perlimb"]
 
 
 def vectors(name, file):

@@ -441,7 +441,7 @@ pub fn cmd_map<E: Evaluator<Error = CliError>>(
         "singular curves: {} cells along det D = 0 (orientation), {} along the b_i = 0 edge (inverse); base plane z = {}",
         orient_cells.len(),
         inverse_cells.len(),
-        -g.params().h
+        g.base_top()
     )?;
     writeln!(so, "GCI of this plane (mean 1/κ(J_dir) over its usable cells): {:.4}", map.gci)?;
     writeln!(
@@ -657,7 +657,7 @@ mod tests {
         let e = design_geometry(&base, &v, &[-200.0]).unwrap_err();
         assert!(e.contains("l_m"), "{e}");
         let ok = design_geometry(&base, &[parse_vary("L=280").unwrap()], &[280.0]).unwrap();
-        assert_eq!(ok.params().l_base, 280.0);
+        assert_eq!(ok.params().l_base, [280.0; 3]);
     }
 
     #[test]

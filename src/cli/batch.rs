@@ -180,7 +180,7 @@ pub fn fk_track(b: &mut Backend, io: &BatchArgs, hint: &Path) -> Result<(), CliE
     let hint_err = |e: crate::csvio::CsvError| CliError::Input(format!("hint file {}: {e}", hint.display()));
     let mut inputs = ColumnReader::new(open_input(&io.input)?, &INPUT_HEADER)?;
     let mut hints = ColumnReader::new(open_file(hint)?, &POSE_HEADER).map_err(hint_err)?;
-    let h = b.geometry().params().h;
+    let g = b.geometry().clone();
     let mut w = CsvOut::new(open_output(&io.output)?, &FK_HEADER)?;
     let (mut data, mut hdata, mut out) = (Vec::new(), Vec::new(), Vec::new());
     let chunk = chunk_rows(Kernel::FkTrack);
@@ -206,7 +206,8 @@ pub fn fk_track(b: &mut Backend, io: &BatchArgs, hint: &Path) -> Result<(), CliE
         b.run_into(Kernel::FkTrack, n, &data, &mut out)?;
         for r in 0..n {
             let pose: [f64; 7] = std::array::from_fn(|c| out[c * n + r]);
-            let branch = if hdata[2 * n + r] >= -h { "up" } else { "down" };
+            let hp = nalgebra::Vector3::new(hdata[r], hdata[n + r], hdata[2 * n + r]);
+            let branch = if g.above_base(&hp) { "up" } else { "down" };
             w.row_prefixed(&[&(r0 + r).to_string(), branch], &pose, &[&status_at(&out, 7 * n + r)])?;
         }
     }

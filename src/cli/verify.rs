@@ -42,9 +42,9 @@ fn nums(v: &Value) -> Vec<f64> {
 /// The geometry TOML of a vector file's `geometry` object (radians → `_deg` keys).
 pub fn geometry_toml(g: &Value) -> Result<String, CliError> {
     let obj = g.as_object().ok_or_else(|| CliError::Input("the vector file has no `geometry` object".into()))?;
-    // The geometry file's keys, in contract order; `_deg` keys hold the vector file's radians
-    // (named without the suffix) in degrees. Then the per-limb offsets, where present.
-    let keys = tlpm_core::geometry::TOML_KEYS.into_iter().chain(["l_offset", "phi_offset_deg"]);
+    // The geometry file's keys, in contract order (the encoder offsets last, where present);
+    // `_deg` keys hold the vector file's radians (named without the suffix) in degrees.
+    let keys = tlpm_core::geometry::TOML_KEYS;
     let mut out = String::new();
     for toml_key in keys {
         let (json_key, deg) = match toml_key.strip_suffix("_deg") {

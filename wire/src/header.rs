@@ -4,7 +4,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Protocol version; a request of another version gets
 /// [`ErrorCode::BadVersion`](crate::ErrorCode::BadVersion).
-pub const PROTOCOL_VERSION: u32 = 2;
+pub const PROTOCOL_VERSION: u32 = 3;
 /// `"TLPM"` little-endian: the first field of every header.
 pub const MAGIC: u32 = u32::from_le_bytes(*b"TLPM");
 /// Largest batch a request may carry.

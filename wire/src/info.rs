@@ -4,9 +4,10 @@ use crate::MAX_BATCH;
 use tlpm_core::geometry::PARAM_VALUES;
 use tlpm_core::{Geometry, GeometryParams};
 
-/// Length of the [`Op::Info`](crate::Op::Info) payload: the 26 geometry values in the TOML
-/// contract's key order (lengths in mm, angles in radians, the three `eta` and `modes` entries
-/// each, modes as ±1.0), then the fingerprint's low and high 32 bits, then [`MAX_BATCH`].
+/// Length of the [`Op::Info`](crate::Op::Info) payload: the 42 geometry values of
+/// [`GeometryParams::to_values`] (the TOML contract's key order, every per-limb key as its
+/// three values, lengths in mm, angles in radians, modes as ±1.0, then `l_offset` and
+/// `phi_offset`), then the fingerprint's low and high 32 bits, then [`MAX_BATCH`].
 pub const INFO_LEN: usize = PARAM_VALUES + 3;
 
 /// The [`Op::Info`](crate::Op::Info) payload of a geometry.
@@ -37,7 +38,10 @@ mod tests {
 
     #[test]
     fn info_payload_round_trips_the_geometry_and_fingerprint() {
-        let g = Geometry::from_toml_str("L = 250\nalpha1_deg = 80\nmodes = [1, -1, 1]").unwrap();
+        let g = Geometry::from_toml_str(
+            "L = 250\nalpha1_deg = [80, 85, 90]\nh = [590, 600, 584]\nmodes = [1, -1, 1]\nl_offset = [1, 0, -1]\nphi_offset_deg = [0, 2, 0]",
+        )
+        .unwrap();
         let (back, fp) = geometry_from_info(&info_payload(&g)).unwrap();
         assert_eq!(back, g);
         assert_eq!(fp, g.fingerprint());

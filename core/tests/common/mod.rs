@@ -26,18 +26,27 @@ pub fn arr<const N: usize>(v: &Value) -> [f64; N] {
     std::array::from_fn(|i| f(&a[i]))
 }
 
+/// A per-limb value: one number (every limb) or an array of 3; absent → `default`.
+pub fn limb(v: &Value, default: f64) -> [f64; 3] {
+    match v {
+        Value::Array(_) => arr(v),
+        Value::Null => [default; 3],
+        _ => [f(v); 3],
+    }
+}
+
 /// The geometry a vector file was made with.
 pub fn geometry(v: &Value) -> Geometry {
     let g = &v["geometry"];
     let m = g["modes"].as_array().unwrap();
     let p = GeometryParams {
-        l_base: f(&g["L"]),
-        h: f(&g["h"]),
+        l_base: limb(&g["L"], f64::NAN),
+        h: limb(&g["h"], f64::NAN),
         eta1: arr(&g["eta1"]),
         eta2: arr(&g["eta2"]),
-        alpha1: f(&g["alpha1"]),
-        alpha2: f(&g["alpha2"]),
-        beta2: f(&g["beta2"]),
+        alpha1: limb(&g["alpha1"], f64::NAN),
+        alpha2: limb(&g["alpha2"], f64::NAN),
+        beta2: limb(&g["beta2"], f64::NAN),
         l_min: f(&g["l_min"]),
         l_max: f(&g["l_max"]),
         phi_min: f(&g["phi_min"]),
@@ -51,6 +60,8 @@ pub fn geometry(v: &Value) -> Geometry {
         r1: f(&g["r1"]),
         r2: f(&g["r2"]),
         modes: std::array::from_fn(|i| m[i].as_i64().unwrap() as i8),
+        l_offset: limb(&g["l_offset"], 0.0),
+        phi_offset: limb(&g["phi_offset"], 0.0),
     };
     Geometry::new(p).unwrap()
 }
@@ -59,4 +70,4 @@ pub fn angdiff(a: f64, b: f64) -> f64 {
     ((a - b + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI).abs()
 }
 
-pub const SETS: [&str; 2] = ["default", "alt"];
+pub const SETS: [&str; 3] = ["default", "alt", "perlimb"];
