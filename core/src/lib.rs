@@ -17,6 +17,8 @@
 //! - [`ops`]: each service operation named once (its input and output columns) and run over
 //!   flat SoA buffers, on one thread or split over a rayon pool.
 //! - [`sample`]: seeded random poses (benchmarks, load runs, tests).
+//! - [`calib`]: calibration of a built robot from measured poses (per-limb geometry and encoder
+//!   offsets by Levenberg–Marquardt on faer least squares) and measurement planning.
 //! - internal: `params` (the free parameters), `limb` (one limb's frame and IK, the derived
 //!   constants), `lanes` and `math` (the branch-free arithmetic both paths share).
 //!
@@ -33,6 +35,7 @@
 #![forbid(unsafe_code)]
 
 pub mod batch;
+pub mod calib;
 pub mod fk;
 pub mod geometry;
 pub mod ik;

@@ -486,10 +486,12 @@ pub struct Vary {
     pub values: Vec<f64>,
 }
 
-/// The keys of the geometry file that hold three values (`--vary` takes scalars only).
-const TRIPLE_KEYS: [&str; 3] = ["eta1_deg", "eta2_deg", "modes"];
+/// The keys of the geometry file that `--vary` leaves alone: the ones that only hold three
+/// values, and the encoder offsets (they shift readings, not the design).
+const TRIPLE_KEYS: [&str; 5] = ["eta1_deg", "eta2_deg", "modes", "l_offset", "phi_offset_deg"];
 
-/// Scalar keys of the geometry file that `--vary` accepts: the contract's keys but the triples.
+/// Scalar keys of the geometry file that `--vary` accepts (every limb at once): the
+/// contract's keys but the triples and the encoder offsets.
 pub fn sweep_keys() -> impl Iterator<Item = &'static str> {
     tlpm_core::geometry::TOML_KEYS.into_iter().filter(|k| !TRIPLE_KEYS.contains(k))
 }

@@ -1,0 +1,761 @@
+//! Calibration: the per-limb geometry and encoder offsets of a built robot, identified from
+//! measured poses and the joint readings at them (`docs/calibration.md`).
+//!
+//! Inverse calibration: for each measurement, the IK of the measured pose with the current
+//! parameters minus the readings, scaled by the noise of each kind. Levenberg–Marquardt on
+//! column-scaled parameters, each step a faer QR least-squares solve of the damped system; the
+//! Jacobian is exact, by forward-mode dual numbers ([`dual`]) through the model ([`model`]).
+//! The readings of limb `i` depend only on limb `i`'s nine parameters, so the `6N × 27`
+//! Jacobian is block diagonal and each limb is solved as its own `2N × 9` problem (the
+//! blocks' singular values together are the whole Jacobian's).
+//!
+//! - Identifiability: singular values of the column-scaled Jacobian; a direction below
+//!   [`CalOptions::min_singular`] (relative) names the parameters that the data cannot
+//!   separate, and the one that dominates it is held at its nominal value, until none is left.
+//! - Outliers: a first pass reweighted with Cauchy weights; a row with a residual above
+//!   [`CalOptions::outlier_sigma`] robust standard deviations (1.4826 × MAD per kind) is
+//!   listed and left out of the final, unweighted fit.
+//! - Standard deviations from the covariance: the sandwich `(JᵀJ)⁻¹ (Σ J_kᵀ r_k r_kᵀ J_k)
+//!   (JᵀJ)⁻¹` over the measurements, which stays right when the noise varies from pose to pose
+//!   (as pose-measurement noise seen through the IK does); [`Calibration::sigma_ratio`] is the
+//!   residuals' RMS against the stated noise.
+
+mod dual;
+pub mod model;
+pub mod plan;
+
+use crate::geometry::Geometry;
+use crate::pose::QUAT_NORM_TOL;
+use crate::status::Status;
+use faer::Mat;
+use faer::linalg::solvers::SolveLstsq;
+use model::{LIMB_PARAMS, PARAM_KEYS, is_angle, limb_params, limb_readings, limb_readings_grad, with_limb_params};
+use rayon::prelude::*;
+use std::fmt;
+
+/// One measurement: the joint readings `l1, l2, l3` (mm, relative to home) and `φ1, φ2, φ3`
+/// (rad), and the platform pose measured in the fixed frame `[x, y, z, qw, qx, qy, qz]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Measurement {
+    /// The caller's row number (reported with rejections and outliers).
+    pub row: usize,
+    /// `l1, l2, l3, φ1, φ2, φ3`.
+    pub readings: [f64; 6],
+    /// `x, y, z, qw, qx, qy, qz`.
+    pub pose: [f64; 7],
+}
+
+/// Which parameters to identify: `free[i][k]` for limb `i` and parameter `k` of
+/// [`model::PARAM_KEYS`].
+pub type ParamSet = [[bool; LIMB_PARAMS]; 3];
+
+/// Tuning of [`calibrate`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct CalOptions {
+    /// Parameters to identify (the rest keep their nominal values).
+    pub free: ParamSet,
+    /// Noise of a prismatic residual (mm).
+    pub sigma_mm: f64,
+    /// Noise of a rotary residual (degrees).
+    pub sigma_deg: f64,
+    /// Most Levenberg–Marquardt iterations per fit.
+    pub max_iterations: usize,
+    /// A row with a residual above this many robust standard deviations is an outlier.
+    pub outlier_sigma: f64,
+    /// A singular value of the column-scaled Jacobian below this fraction of the largest
+    /// marks a direction the data cannot determine.
+    pub min_singular: f64,
+}
+
+impl Default for CalOptions {
+    fn default() -> Self {
+        CalOptions {
+            free: [[true; LIMB_PARAMS]; 3],
+            sigma_mm: 0.01,
+            sigma_deg: 0.005,
+            max_iterations: 100,
+            outlier_sigma: 5.0,
+            min_singular: 1e-6,
+        }
+    }
+}
+
+/// Parses a parameter set: `all` (the default), `geometry` (no offsets), `offsets`, or a
+/// comma list of keys (`L`, `h`, `eta1_deg`, `eta2_deg`, `alpha1_deg`, `alpha2_deg`,
+/// `beta2_deg`, `l_offset`, `phi_offset_deg`), each for every limb or one limb as `key[i]`
+/// (`i` in 1..=3).
+///
+/// ```
+/// let s = tlpm_core::calib::parse_params("h,l_offset[2]").unwrap();
+/// assert!(s[0][1] && s[2][1] && s[1][7] && !s[0][7] && !s[0][0]);
+/// assert!(tlpm_core::calib::parse_params("bogus").is_err());
+/// ```
+pub fn parse_params(spec: &str) -> Result<ParamSet, String> {
+    let mut set = [[false; LIMB_PARAMS]; 3];
+    for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        match item {
+            "all" => set = [[true; LIMB_PARAMS]; 3],
+            "geometry" => set.iter_mut().for_each(|l| l[..7].iter_mut().for_each(|b| *b = true)),
+            "offsets" => set.iter_mut().for_each(|l| l[7..].iter_mut().for_each(|b| *b = true)),
+            _ => {
+                let (key, limb) = match item.split_once('[') {
+                    Some((k, rest)) => {
+                        let i: usize = rest
+                            .strip_suffix(']')
+                            .and_then(|s| s.parse().ok())
+                            .filter(|i| (1..=3).contains(i))
+                            .ok_or_else(|| format!("`{item}`: the limb index must be 1, 2 or 3, as in `L[2]`"))?;
+                        (k, Some(i - 1))
+                    }
+                    None => (item, None),
+                };
+                let k = PARAM_KEYS.iter().position(|&p| p == key).ok_or_else(|| {
+                    format!("unknown parameter `{key}` (known: all, geometry, offsets, {})", PARAM_KEYS.join(", "))
+                })?;
+                match limb {
+                    Some(i) => set[i][k] = true,
+                    None => set.iter_mut().for_each(|l| l[k] = true),
+                }
+            }
+        }
+    }
+    if set.iter().flatten().all(|b| !b) {
+        return Err(format!("`{spec}` selects no parameter"));
+    }
+    Ok(set)
+}
+
+/// The report name of limb `i`'s parameter `k`: `L[1]`, `phi_offset_deg[3]`.
+pub fn param_name(i: usize, k: usize) -> String {
+    format!("{}[{}]", PARAM_KEYS[k], i + 1)
+}
+
+/// What happened to one parameter.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ParamStatus {
+    /// Identified from the data.
+    Estimated,
+    /// Chosen, but the data cannot determine it: held at its nominal value.
+    Held,
+    /// Not chosen (`--params`): kept at its nominal value.
+    Fixed,
+}
+
+/// One parameter's outcome, in report units (mm, degrees).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParamReport {
+    /// `key[limb]`.
+    pub name: String,
+    /// Nominal value.
+    pub nominal: f64,
+    /// Identified value (the nominal one unless estimated).
+    pub value: f64,
+    /// Standard deviation (NaN unless estimated).
+    pub std: f64,
+    /// Estimated, held or fixed.
+    pub status: ParamStatus,
+}
+
+/// RMS of the residuals of each kind.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rms {
+    /// Prismatic (mm).
+    pub l_mm: f64,
+    /// Rotary (degrees).
+    pub phi_deg: f64,
+}
+
+/// One measurement's residuals (predicted reading − reading; mm and degrees).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RowResidual {
+    /// The measurement's row.
+    pub row: usize,
+    /// With the nominal geometry.
+    pub before: [f64; 6],
+    /// With the identified geometry.
+    pub after: [f64; 6],
+    /// Used in the final fit (false: an outlier).
+    pub used: bool,
+}
+
+/// The result of [`calibrate`].
+#[derive(Clone, Debug)]
+pub struct Calibration {
+    /// The nominal geometry with the identified values.
+    pub geometry: Geometry,
+    /// Every parameter of every limb (27), limb by limb.
+    pub params: Vec<ParamReport>,
+    /// RMS over the rows used, with the nominal geometry.
+    pub rms_before: Rms,
+    /// RMS over the rows used, with the identified geometry.
+    pub rms_after: Rms,
+    /// Levenberg–Marquardt iterations of the final fit (the most of the three limbs).
+    pub iterations: usize,
+    /// Singular values of the column-scaled Jacobian of the estimated parameters at the
+    /// solution, largest first.
+    pub singular_values: Vec<f64>,
+    /// Largest over smallest of them.
+    pub condition: f64,
+    /// Chosen parameters the data cannot determine (held at nominal).
+    pub unidentifiable: Vec<String>,
+    /// The directions that made them so, as combinations (`0.71 h[1] - 0.70 l_offset[1]`).
+    pub combinations: Vec<String>,
+    /// Rows left out as outliers.
+    pub outliers: Vec<usize>,
+    /// Rows in the final fit.
+    pub rows_used: usize,
+    /// Rows refused before fitting, with the reason.
+    pub rows_rejected: Vec<(usize, String)>,
+    /// The a-posteriori standard deviation of unit weight (1 when `--sigma-*` are right).
+    pub sigma_ratio: f64,
+    /// Every usable row's residuals before and after.
+    pub residuals: Vec<RowResidual>,
+}
+
+/// Why calibration gave no geometry.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CalError {
+    /// Fewer usable rows than parameters to identify.
+    TooFewRows {
+        /// Rows left after rejection.
+        usable: usize,
+        /// Parameters chosen.
+        params: usize,
+        /// The rows refused, with reasons.
+        rejected: Vec<(usize, String)>,
+    },
+    /// The fit did not converge, or converged to parameters that are not a geometry.
+    Diverged(String),
+}
+
+impl fmt::Display for CalError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            CalError::TooFewRows { usable, params, rejected } => write!(
+                f,
+                "{usable} usable measurement rows for {params} parameters ({} rejected): at least {params} are needed",
+                rejected.len()
+            ),
+            CalError::Diverged(why) => write!(f, "calibration diverged: {why}"),
+        }
+    }
+}
+
+impl std::error::Error for CalError {}
+
+/// A usable measurement, quaternion normalised.
+#[derive(Clone, Copy)]
+struct Row {
+    row: usize,
+    l: [f64; 3],
+    phi: [f64; 3],
+    pose: [f64; 7],
+}
+
+/// How far beyond the stroke (mm) a prismatic reading may lie, with the nominal offsets,
+/// before its row is refused: the offsets being identified move the limits by about as much.
+pub const READING_MARGIN_MM: f64 = 10.0;
+/// The same for a rotary reading (degrees).
+pub const READING_MARGIN_DEG: f64 = 10.0;
+
+/// Refuses rows that cannot be used, with the reason.
+fn screen(g: &Geometry, meas: &[Measurement]) -> (Vec<Row>, Vec<(usize, String)>) {
+    let gp = g.params();
+    let (mut rows, mut rejected) = (Vec::with_capacity(meas.len()), Vec::new());
+    for m in meas {
+        let why = (|| {
+            if !m.readings.iter().chain(&m.pose).all(|x| x.is_finite()) {
+                return Err("a value is not a finite number".to_string());
+            }
+            let qn = m.pose[3..].iter().map(|x| x * x).sum::<f64>().sqrt();
+            if (qn - 1.0).abs() > QUAT_NORM_TOL {
+                return Err(format!("the quaternion's norm is {qn}, not 1"));
+            }
+            let mut pose = m.pose;
+            pose[3..].iter_mut().for_each(|x| *x /= qn);
+            for i in 0..3 {
+                let l = m.readings[i] + gp.l_offset[i];
+                if l < gp.l_min - READING_MARGIN_MM || l > gp.l_max + READING_MARGIN_MM {
+                    return Err(format!(
+                        "reading l{} = {} mm is outside the stroke [{}, {}] by more than {READING_MARGIN_MM} mm",
+                        i + 1,
+                        m.readings[i],
+                        gp.l_min,
+                        gp.l_max
+                    ));
+                }
+                let ph = crate::math::wrap_angle(m.readings[3 + i] + gp.phi_offset[i]);
+                let margin = READING_MARGIN_DEG.to_radians();
+                if ph < gp.phi_min - margin || ph > gp.phi_max + margin {
+                    return Err(format!(
+                        "reading phi{} = {} rad is outside the rotary range by more than {READING_MARGIN_DEG}°",
+                        i + 1,
+                        m.readings[3 + i]
+                    ));
+                }
+            }
+            let ik = g.ik_array(&pose);
+            let bad = Status(Status::INVALID_INPUT.0 | Status::UNREACHABLE.0);
+            if ik.status.intersects(bad) {
+                return Err(format!("the pose is not reachable with the nominal geometry ({})", ik.status));
+            }
+            for i in 0..3 {
+                let l = ik.inputs.l[i] + gp.l_offset[i];
+                if l < gp.l_min - READING_MARGIN_MM || l > gp.l_max + READING_MARGIN_MM {
+                    return Err(format!(
+                        "the pose is not reachable with the nominal geometry (limb {} would be {l:.3} mm long, \
+                         beyond the stroke by more than {READING_MARGIN_MM} mm)",
+                        i + 1
+                    ));
+                }
+            }
+            let sing = Status(Status::U_JOINT_SINGULAR.0 | Status::INVERSE_SINGULAR.0 | Status::POSITION_SINGULAR.0);
+            if ik.status.intersects(sing) {
+                return Err(format!("the pose is singular ({})", ik.status));
+            }
+            let r = m.readings;
+            Ok(Row { row: m.row, l: [r[0], r[1], r[2]], phi: [r[3], r[4], r[5]], pose })
+        })();
+        match why {
+            Ok(r) => rows.push(r),
+            Err(e) => rejected.push((m.row, e)),
+        }
+    }
+    (rows, rejected)
+}
+
+/// One limb's least-squares problem over a set of rows.
+struct LimbFit<'a> {
+    rows: &'a [Row],
+    limb: usize,
+    sigma: f64,
+    /// `1/σ` of each kind (mm⁻¹, rad⁻¹).
+    w_l: f64,
+    w_phi: f64,
+    /// Row weights (robust pass), or all 1.
+    weights: Option<&'a [f64]>,
+}
+
+impl<'a> LimbFit<'a> {
+    fn new(rows: &'a [Row], limb: usize, sigma: f64, w: (f64, f64), weights: Option<&'a [f64]>) -> LimbFit<'a> {
+        LimbFit { rows, limb, sigma, w_l: w.0, w_phi: w.1, weights }
+    }
+
+    fn row_weight(&self, k: usize) -> f64 {
+        self.weights.map_or(1.0, |w| w[k].sqrt())
+    }
+
+    /// The unweighted residuals `(l mm, φ rad)` of every row.
+    fn raw(&self, x: &[f64; LIMB_PARAMS]) -> Vec<[f64; 2]> {
+        self.rows
+            .par_iter()
+            .map(|r| {
+                let (l, phi) = limb_readings(x, &r.pose, self.sigma);
+                [l - r.l[self.limb], crate::math::wrap_angle(phi - r.phi[self.limb])]
+            })
+            .collect()
+    }
+
+    /// Weighted sum of squares (∞ when a row is unreachable).
+    fn cost(&self, x: &[f64; LIMB_PARAMS]) -> f64 {
+        let s: f64 = self
+            .raw(x)
+            .iter()
+            .enumerate()
+            .map(|(k, r)| self.row_weight(k).powi(2) * ((r[0] * self.w_l).powi(2) + (r[1] * self.w_phi).powi(2)))
+            .sum();
+        if s.is_finite() { s } else { f64::INFINITY }
+    }
+
+    /// Weighted residuals and the Jacobian's `free` columns (`2n × free`, rows `l, φ` per
+    /// measurement).
+    fn linearise(&self, x: &[f64; LIMB_PARAMS], free: &[usize]) -> (Vec<f64>, Mat<f64>) {
+        let rows: Vec<_> = self
+            .rows
+            .par_iter()
+            .map(|r| {
+                let (l, phi) = limb_readings_grad(x, &r.pose, self.sigma);
+                (l.v - r.l[self.limb], crate::math::wrap_angle(phi.v - r.phi[self.limb]), l.d, phi.d)
+            })
+            .collect();
+        let n = rows.len();
+        let mut res = vec![0.0; 2 * n];
+        let mut jac = Mat::zeros(2 * n, free.len());
+        for (k, (rl, rp, dl, dp)) in rows.iter().enumerate() {
+            let w = self.row_weight(k);
+            res[2 * k] = w * self.w_l * rl;
+            res[2 * k + 1] = w * self.w_phi * rp;
+            for (c, &j) in free.iter().enumerate() {
+                jac[(2 * k, c)] = w * self.w_l * dl[j];
+                jac[(2 * k + 1, c)] = w * self.w_phi * dp[j];
+            }
+        }
+        (res, jac)
+    }
+}
+
+/// Result of one Levenberg–Marquardt fit.
+struct LmOut {
+    x: [f64; LIMB_PARAMS],
+    iterations: usize,
+    converged: bool,
+}
+
+fn col_norms(j: &Mat<f64>) -> Vec<f64> {
+    (0..j.ncols()).map(|c| (0..j.nrows()).map(|r| j[(r, c)] * j[(r, c)]).sum::<f64>().sqrt()).collect()
+}
+
+/// Levenberg–Marquardt on the `free` parameters of `fit` from `x0`, with column scaling
+/// (Moré's: the largest column norm seen) and each step the least-squares solution of
+/// `[J D⁻¹; √λ I] δ = [-r; 0]` by a faer QR.
+fn levenberg_marquardt(fit: &LimbFit, x0: [f64; LIMB_PARAMS], free: &[usize], max_iter: usize) -> LmOut {
+    let mut x = x0;
+    if free.is_empty() {
+        return LmOut { x, iterations: 0, converged: true };
+    }
+    let p = free.len();
+    let (mut r, mut jac) = fit.linearise(&x, free);
+    let mut cost: f64 = r.iter().map(|v| v * v).sum();
+    let mut scale: Vec<f64> = col_norms(&jac).iter().map(|&n| if n > 0.0 { n } else { 1.0 }).collect();
+    let mut lambda: f64 = 1e-3;
+    for it in 1..=max_iter {
+        loop {
+            let m = r.len();
+            let a = Mat::from_fn(m + p, p, |i, c| {
+                if i < m {
+                    jac[(i, c)] / scale[c]
+                } else if i - m == c {
+                    lambda.sqrt()
+                } else {
+                    0.0
+                }
+            });
+            let b = Mat::from_fn(m + p, 1, |i, _| if i < m { -r[i] } else { 0.0 });
+            let step = a.qr().solve_lstsq(&b);
+            let mut xn = x;
+            let mut step_norm: f64 = 0.0;
+            for (c, &j) in free.iter().enumerate() {
+                let ds = step[(c, 0)];
+                step_norm = step_norm.max(ds.abs());
+                xn[j] += ds / scale[c];
+            }
+            let cn = fit.cost(&xn);
+            if cn < cost {
+                let decrease = cost - cn;
+                x = xn;
+                (r, jac) = fit.linearise(&x, free);
+                cost = r.iter().map(|v| v * v).sum();
+                for (s, n) in scale.iter_mut().zip(col_norms(&jac)) {
+                    *s = s.max(n);
+                }
+                lambda = (lambda / 3.0).max(1e-12);
+                if decrease <= 1e-12 * cost.max(1e-300) || step_norm <= 1e-12 {
+                    return LmOut { x, iterations: it, converged: true };
+                }
+                break;
+            }
+            lambda *= 5.0;
+            if lambda > 1e12 || step_norm <= 1e-14 {
+                // No step lowers the cost: a minimum (to the working precision).
+                return LmOut { x, iterations: it, converged: true };
+            }
+        }
+    }
+    LmOut { x, iterations: max_iter, converged: false }
+}
+
+/// Singular values and right singular vectors of the column-scaled Jacobian (columns of unit
+/// norm; a zero column stays zero).
+fn scaled_svd(jac: &Mat<f64>) -> (Vec<f64>, Mat<f64>) {
+    let norms = col_norms(jac);
+    let js = Mat::from_fn(jac.nrows(), jac.ncols(), |i, c| if norms[c] > 0.0 { jac[(i, c)] / norms[c] } else { 0.0 });
+    match js.thin_svd() {
+        Ok(svd) => {
+            let s: Vec<f64> = (0..jac.ncols()).map(|k| svd.S().column_vector()[k]).collect();
+            (s, svd.V().to_owned())
+        }
+        Err(_) => (vec![0.0; jac.ncols()], Mat::identity(jac.ncols(), jac.ncols())),
+    }
+}
+
+/// Holds, one at a time, the parameter that dominates the weakest direction while that
+/// direction is below `min_singular` of the largest singular value. Returns the held
+/// parameters (indices into the limb's nine) and the directions, as text.
+fn hold_unidentifiable(
+    fit: &LimbFit,
+    x: &[f64; LIMB_PARAMS],
+    free: &mut Vec<usize>,
+    min_singular: f64,
+) -> (Vec<usize>, Vec<String>) {
+    let (mut held, mut combos) = (Vec::new(), Vec::new());
+    while !free.is_empty() {
+        let (_, jac) = fit.linearise(x, free);
+        let (s, v) = scaled_svd(&jac);
+        let smax = s.iter().cloned().fold(0.0, f64::max);
+        let (kmin, smin) =
+            s.iter().cloned().enumerate().fold((0, f64::INFINITY), |a, (k, x)| if x < a.1 { (k, x) } else { a });
+        if smax > 0.0 && smin >= min_singular * smax {
+            break;
+        }
+        let comp: Vec<f64> = (0..free.len()).map(|c| v[(c, kmin)]).collect();
+        let big =
+            comp.iter().cloned().enumerate().fold((0, 0.0), |a, (c, x)| if x.abs() > a.1 { (c, x.abs()) } else { a }).0;
+        let sign = if comp[big] < 0.0 { -1.0 } else { 1.0 };
+        let mut terms: Vec<(f64, usize)> =
+            comp.iter().enumerate().filter(|(_, x)| x.abs() >= 0.1).map(|(c, &x)| (sign * x, free[c])).collect();
+        terms.sort_by(|a, b| b.0.abs().total_cmp(&a.0.abs()));
+        let text: Vec<String> = terms
+            .iter()
+            .enumerate()
+            .map(|(n, (w, j))| {
+                let name = param_name(fit.limb, *j);
+                match (n, *w < 0.0) {
+                    (0, _) => format!("{:.2} {name}", w),
+                    (_, true) => format!("- {:.2} {name}", -w),
+                    _ => format!("+ {:.2} {name}", w),
+                }
+            })
+            .collect();
+        combos.push(format!("{} (scaled singular value {:.1e} of {:.1e})", text.join(" "), smin, smax));
+        held.push(free.remove(big));
+    }
+    (held, combos)
+}
+
+/// Robust scale of a sample: 1.4826 × the median absolute value.
+fn robust_scale(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.iter_mut().for_each(|x| *x = x.abs());
+    let mid = v.len() / 2;
+    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
+    1.4826 * *m
+}
+
+/// Every limb's raw residuals `[l1, l2, l3, φ1, φ2, φ3]` (mm, rad) of each row.
+fn all_residuals(rows: &[Row], xs: &[[f64; LIMB_PARAMS]; 3], modes: [f64; 3]) -> Vec<[f64; 6]> {
+    let mut out = vec![[0.0; 6]; rows.len()];
+    for i in 0..3 {
+        let fit = LimbFit { rows, limb: i, sigma: modes[i], w_l: 1.0, w_phi: 1.0, weights: None };
+        for (o, r) in out.iter_mut().zip(fit.raw(&xs[i])) {
+            o[i] = r[0];
+            o[3 + i] = r[1];
+        }
+    }
+    out
+}
+
+fn rms(res: &[[f64; 6]], used: &[bool]) -> Rms {
+    let (mut sl, mut sp, mut n) = (0.0, 0.0, 0usize);
+    for (r, _) in res.iter().zip(used).filter(|(_, u)| **u) {
+        sl += r[..3].iter().map(|x| x * x).sum::<f64>();
+        sp += r[3..].iter().map(|x| x * x).sum::<f64>();
+        n += 3;
+    }
+    let n = n.max(1) as f64;
+    Rms { l_mm: (sl / n).sqrt(), phi_deg: (sp / n).sqrt().to_degrees() }
+}
+
+/// Identifies the chosen parameters of `nominal` from `meas` (module docs).
+pub fn calibrate(nominal: &Geometry, meas: &[Measurement], opts: &CalOptions) -> Result<Calibration, CalError> {
+    let (rows, rejected) = screen(nominal, meas);
+    let n_free: usize = opts.free.iter().flatten().filter(|b| **b).count();
+    if rows.len() < n_free.max(1) {
+        return Err(CalError::TooFewRows { usable: rows.len(), params: n_free, rejected });
+    }
+    let modes = nominal.params().modes.map(|m| m as f64);
+    let x_nom: [[f64; LIMB_PARAMS]; 3] = std::array::from_fn(|i| limb_params(nominal, i));
+    let (w_l, w_phi) = (1.0 / opts.sigma_mm, 1.0 / opts.sigma_deg.to_radians());
+    let wts = (w_l, w_phi);
+
+    // Identifiability at the nominal geometry, limb by limb.
+    let mut free: [Vec<usize>; 3] = std::array::from_fn(|i| (0..LIMB_PARAMS).filter(|&k| opts.free[i][k]).collect());
+    let mut held: [Vec<usize>; 3] = Default::default();
+    let mut combinations = Vec::new();
+    for i in 0..3 {
+        let (h, c) = hold_unidentifiable(
+            &LimbFit::new(&rows, i, modes[i], wts, None),
+            &x_nom[i],
+            &mut free[i],
+            opts.min_singular,
+        );
+        held[i] = h;
+        combinations.extend(c);
+    }
+
+    // Robust first pass: Cauchy-reweighted fits on every row, the first weights from the
+    // nominal geometry's residuals (so that a gross outlier cannot lead the first fit away).
+    let mut xs = x_nom;
+    let mut weights = vec![1.0; rows.len()];
+    let reweigh = |weights: &mut Vec<f64>, xs: &[[f64; LIMB_PARAMS]; 3]| {
+        let res = all_residuals(&rows, xs, modes);
+        let scales = kind_scales(&res, opts);
+        for (w, r) in weights.iter_mut().zip(&res) {
+            let e = normalised(r, &scales) / 2.385;
+            *w = if e.is_finite() { 1.0 / (1.0 + e * e) } else { 0.0 };
+        }
+    };
+    reweigh(&mut weights, &xs);
+    for _ in 0..3 {
+        for i in 0..3 {
+            let fit = LimbFit::new(&rows, i, modes[i], wts, Some(&weights));
+            xs[i] = levenberg_marquardt(&fit, xs[i], &free[i], opts.max_iterations).x;
+        }
+        reweigh(&mut weights, &xs);
+    }
+    let res = all_residuals(&rows, &xs, modes);
+    let scales = kind_scales(&res, opts);
+    let used: Vec<bool> = res.iter().map(|r| normalised(r, &scales) <= opts.outlier_sigma).collect();
+    let outliers: Vec<usize> = rows.iter().zip(&used).filter(|(_, u)| !**u).map(|(r, _)| r.row).collect();
+    let inliers: Vec<Row> = rows.iter().zip(&used).filter(|(_, u)| **u).map(|(r, _)| *r).collect();
+    if inliers.len() < n_free.max(1) {
+        return Err(CalError::TooFewRows { usable: inliers.len(), params: n_free, rejected });
+    }
+
+    // Final unweighted fit on the inliers, from the nominal geometry; directions that the
+    // solution shows to be undetermined are held too, and the limb fitted again.
+    let mut iterations = 0;
+    for i in 0..3 {
+        let fit = LimbFit::new(&inliers, i, modes[i], wts, None);
+        let mut x = levenberg_marquardt(&fit, x_nom[i], &free[i], opts.max_iterations);
+        let (h, c) = hold_unidentifiable(&fit, &x.x, &mut free[i], opts.min_singular);
+        if !h.is_empty() {
+            held[i].extend(h);
+            combinations.extend(c);
+            x = levenberg_marquardt(&fit, x_nom[i], &free[i], opts.max_iterations);
+        }
+        if !x.converged {
+            return Err(CalError::Diverged(format!(
+                "limb {} did not converge in {} iterations (see --max-iterations)",
+                i + 1,
+                opts.max_iterations
+            )));
+        }
+        iterations = iterations.max(x.iterations);
+        xs[i] = x.x;
+    }
+    let mut gp = nominal.params().clone();
+    for (i, x) in xs.iter().enumerate() {
+        gp = with_limb_params(&gp, i, x);
+    }
+    let geometry =
+        Geometry::new(gp).map_err(|e| CalError::Diverged(format!("the fitted values are no geometry: {e}")))?;
+
+    // Covariance per limb, the sandwich (JᵀJ)⁻¹ (Σ_k J_kᵀ r̃_k r̃_kᵀ J_k) (JᵀJ)⁻¹ over the rows
+    // k (each row's two residuals together, r̃_k = (I - H_kk)⁻¹ r_k): it holds when the noise
+    // differs from pose to pose and between the two readings of a row, as pose-measurement
+    // noise does. (JᵀJ)⁻¹ from the SVD of the column-scaled Jacobian.
+    let m_total = 6 * inliers.len();
+    let p_total: usize = free.iter().map(Vec::len).sum();
+    let fits: Vec<_> = (0..3).map(|i| LimbFit::new(&inliers, i, modes[i], wts, None)).collect();
+    let ss: f64 = (0..3).map(|i| fits[i].cost(&xs[i])).sum();
+    let var = if m_total > p_total { ss / (m_total - p_total) as f64 } else { f64::NAN };
+    let mut singular_values: Vec<f64> = Vec::new();
+    let mut std = [[f64::NAN; LIMB_PARAMS]; 3];
+    for i in 0..3 {
+        let p = free[i].len();
+        if p == 0 {
+            continue;
+        }
+        let (r, jac) = fits[i].linearise(&xs[i], &free[i]);
+        let norms = col_norms(&jac);
+        let (s, v) = scaled_svd(&jac);
+        singular_values.extend(&s);
+        // A = V S⁻² Vᵀ in scaled coordinates.
+        let a = Mat::from_fn(p, p, |x, y| (0..p).map(|k| v[(x, k)] * v[(y, k)] / (s[k] * s[k])).sum::<f64>());
+        let mut meat = Mat::<f64>::zeros(p, p);
+        for k in 0..inliers.len() {
+            // The row's two scaled Jacobian rows, its 2 × 2 leverage H = J_k A J_kᵀ and the
+            // residuals inflated by (I - H)⁻¹ (the jackknife-like "HC3" correction).
+            let jr = |t: usize, c: usize| jac[(2 * k + t, c)] / norms[c];
+            let ja = |t: usize, y: usize| (0..p).map(|x| jr(t, x) * a[(x, y)]).sum::<f64>();
+            let h = |t: usize, u: usize| (0..p).map(|y| ja(t, y) * jr(u, y)).sum::<f64>();
+            let (h00, h01, h10, h11) = (1.0 - h(0, 0), -h(0, 1), -h(1, 0), 1.0 - h(1, 1));
+            let det = h00 * h11 - h01 * h10;
+            let (r0, r1) = (r[2 * k], r[2 * k + 1]);
+            let (e0, e1) = ((h11 * r0 - h01 * r1) / det, (-h10 * r0 + h00 * r1) / det);
+            let g: Vec<f64> = (0..p).map(|c| jr(0, c) * e0 + jr(1, c) * e1).collect();
+            for x in 0..p {
+                for y in 0..p {
+                    meat[(x, y)] += g[x] * g[y];
+                }
+            }
+        }
+        let cov = &a * &meat * &a;
+        for (c, &j) in free[i].iter().enumerate() {
+            std[i][j] = cov[(c, c)].sqrt() / norms[c];
+        }
+    }
+    singular_values.sort_by(|a, b| b.total_cmp(a));
+    let condition = match (singular_values.first(), singular_values.last()) {
+        (Some(a), Some(b)) => a / b,
+        _ => f64::NAN,
+    };
+
+    let mut params = Vec::with_capacity(3 * LIMB_PARAMS);
+    let mut unidentifiable = Vec::new();
+    for i in 0..3 {
+        for k in 0..LIMB_PARAMS {
+            let unit = |x: f64| if is_angle(k) { x.to_degrees() } else { x };
+            let status = if free[i].contains(&k) {
+                ParamStatus::Estimated
+            } else if held[i].contains(&k) {
+                unidentifiable.push(param_name(i, k));
+                ParamStatus::Held
+            } else {
+                ParamStatus::Fixed
+            };
+            params.push(ParamReport {
+                name: param_name(i, k),
+                nominal: unit(x_nom[i][k]),
+                value: unit(xs[i][k]),
+                std: unit(std[i][k]),
+                status,
+            });
+        }
+    }
+
+    let before = all_residuals(&rows, &x_nom, modes);
+    let after = all_residuals(&rows, &xs, modes);
+    let deg = |r: &[f64; 6]| std::array::from_fn(|k| if k < 3 { r[k] } else { r[k].to_degrees() });
+    let residuals = rows
+        .iter()
+        .zip(&before)
+        .zip(&after)
+        .zip(&used)
+        .map(|(((r, b), a), u)| RowResidual { row: r.row, before: deg(b), after: deg(a), used: *u })
+        .collect();
+    Ok(Calibration {
+        geometry,
+        params,
+        rms_before: rms(&before, &used),
+        rms_after: rms(&after, &used),
+        iterations,
+        singular_values,
+        condition,
+        unidentifiable,
+        combinations,
+        outliers,
+        rows_used: inliers.len(),
+        rows_rejected: rejected,
+        sigma_ratio: var.sqrt(),
+        residuals,
+    })
+}
+
+/// Robust scales (1.4826 × MAD) of each limb's prismatic and rotary residuals, floored at a
+/// thousandth of the stated noise so that exact data does not make every row an outlier.
+fn kind_scales(res: &[[f64; 6]], opts: &CalOptions) -> [f64; 6] {
+    std::array::from_fn(|k| {
+        let mut v: Vec<f64> = res.iter().map(|r| r[k]).collect();
+        let floor = if k < 3 { opts.sigma_mm } else { opts.sigma_deg.to_radians() };
+        robust_scale(&mut v).max(1e-3 * floor)
+    })
+}
+
+/// A row's largest residual in robust standard deviations of its limb and kind.
+fn normalised(r: &[f64; 6], scales: &[f64; 6]) -> f64 {
+    let e = (0..6).fold(0.0f64, |a, k| a.max(r[k].abs() / scales[k]));
+    if e.is_finite() { e } else { f64::INFINITY }
+}
