@@ -7,6 +7,7 @@ pub mod analysis;
 mod args;
 pub mod batch;
 pub mod bench;
+pub mod calibrate;
 pub mod demo;
 mod draw;
 pub mod soak;
@@ -233,6 +234,10 @@ enum Command {
         #[arg(long, default_value_t = 10_000)]
         max_designs: usize,
     },
+    /// Identifies the robot's per-limb geometry and encoder offsets from measured poses and
+    /// joint readings (Levenberg–Marquardt, faer least squares), or with `--plan N` chooses
+    /// where to measure. In process. See docs/calibration.md.
+    Calibrate(calibrate::CalibrateArgs),
     /// Checks ik, fk, jacobian and check against a directory of reference vectors (such as
     /// `tests/vectors/default`), in process or through a server whose geometry is the
     /// vectors'. Exit 1 when an op does not match.
@@ -383,6 +388,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
             }
             analysis::cmd_sweep(&load_geometry(geometry.as_deref())?, &vary, &sample, output.as_ref(), max_designs)
         }
+        Command::Calibrate(a) => calibrate::run(&a),
         Command::Verify { dir, conn, ops, print_geometry } => {
             if let Some(bad) = ops.iter().find(|o| !verify::OPS.iter().any(|(name, _)| name == o)) {
                 return Err(CliError::Input(format!("--ops: `{bad}` is not one of ik, fk, jacobian, check")));
