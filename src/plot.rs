@@ -128,6 +128,9 @@ pub fn workspace_png(
         (0..grid.len()).filter(|&c| cells.class[c] & class::USABLE != 0).map(|c| 1.0 / cells.kappa_jdir[c]).collect();
     let dmin = usable_kj.iter().cloned().fold(f64::INFINITY, f64::min);
     let dmax = usable_kj.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    if dmin.is_finite() {
+        draw_colour_bar(&legend, (430, 8), "usable cells in the slices: dexterity 1/κ(J_dir)", dmin, dmax)?;
+    }
     let step = grid.step();
     for (s, panel) in panels.iter().enumerate().take(slices) {
         let z = zr0 + (s as f64 + 0.5) * (zr1 - zr0) / slices as f64;
@@ -136,11 +139,20 @@ pub fn workspace_png(
         let mut c = ChartBuilder::on(panel)
             .caption(format!("z = {zc:.0} mm"), (FONT, 14))
             .margin(6)
-            .x_label_area_size(22)
-            .y_label_area_size(36)
+            .x_label_area_size(34)
+            .y_label_area_size(48)
             .build_cartesian_2d(b[0][0]..b[0][1], b[1][0]..b[1][1])
             .map_err(err)?;
-        c.configure_mesh().disable_mesh().x_labels(4).y_labels(4).label_style((FONT, 10)).draw().map_err(err)?;
+        c.configure_mesh()
+            .disable_mesh()
+            .x_labels(4)
+            .y_labels(4)
+            .x_desc("x (mm)")
+            .y_desc("y (mm)")
+            .label_style((FONT, 10))
+            .axis_desc_style((FONT, 11))
+            .draw()
+            .map_err(err)?;
         let mut rects = Vec::new();
         for iy in 0..ny {
             for ix in 0..nx {
@@ -161,6 +173,30 @@ pub fn workspace_png(
         c.draw_series(rects).map_err(err)?;
     }
     root.present().map_err(err)?;
+    Ok(())
+}
+
+/// A horizontal viridis colour bar at `at` (pixels in `area`) from `lo` to `hi`, with its
+/// title above and the end values and midpoint below.
+fn draw_colour_bar(
+    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+    at: (i32, i32),
+    title: &str,
+    lo: f64,
+    hi: f64,
+) -> Result<(), PlotError> {
+    let (x0, y0) = at;
+    let (w, h) = (300, 18);
+    area.draw(&Text::new(title, (x0, y0), (FONT, 14).into_font())).map_err(err)?;
+    for k in 0..w {
+        let c = viridis(k as f64 / (w - 1) as f64);
+        area.draw(&Rectangle::new([(x0 + k, y0 + 22), (x0 + k + 1, y0 + 22 + h)], c.filled())).map_err(err)?;
+    }
+    area.draw(&Rectangle::new([(x0, y0 + 22), (x0 + w, y0 + 22 + h)], BLACK.stroke_width(1))).map_err(err)?;
+    for (k, v) in [(0, lo), (w / 2, 0.5 * (lo + hi)), (w, hi)] {
+        let label = format!("{v:.3}");
+        area.draw(&Text::new(label, (x0 + k - 12, y0 + 26 + h), (FONT, 12).into_font())).map_err(err)?;
+    }
     Ok(())
 }
 
@@ -189,6 +225,11 @@ fn scale_of(index: MapIndex, vals: &[f64], kappa_max: f64) -> (Box<dyn Fn(f64) -
         MapIndex::KappaJdir | MapIndex::KappaOrient => {
             let hi = kappa_max.max(1.0 + 1e-9);
             (Box::new(move |v: f64| v.max(1.0).ln() / hi.ln()), 1.0, hi)
+        }
+        // Error amplification grows without bound towards singularities: a log scale.
+        MapIndex::AccuracyPosition | MapIndex::AccuracyOrientation if lo > 0.0 && lo < hi => {
+            let (a, b) = (lo.ln(), hi.ln());
+            (Box::new(move |v: f64| (v.ln() - a) / (b - a)), lo, hi)
         }
         _ => {
             let (lo, hi) = if lo < hi { (lo, hi) } else { (lo - 1.0, lo + 1.0) };
@@ -236,8 +277,13 @@ pub fn map_png(
         .draw()
         .map_err(err)?;
     let vals = map.values_of(index);
-    let reach_vals: Vec<f64> = (0..vals.len()).filter(|&k| map.reachable[k]).map(|k| vals[k]).collect();
+    // The colour range: the reachable cells, or for the accuracy indices (unbounded towards
+    // singularities) the usable ones, the rest clamped to its ends.
+    let accuracy = matches!(index, MapIndex::AccuracyPosition | MapIndex::AccuracyOrientation);
+    let in_range = |k: usize| if accuracy && map.usable.iter().any(|&u| u) { map.usable[k] } else { map.reachable[k] };
+    let reach_vals: Vec<f64> = (0..vals.len()).filter(|&k| in_range(k)).map(|k| vals[k]).collect();
     let (norm, lo, hi) = scale_of(index, &reach_vals, kappa_max);
+    let norm = move |v: f64| norm(v).clamp(0.0, 1.0);
     let n = map.n;
     let (dx, dy) = ((b[0][1] - b[0][0]) / n as f64, (b[1][1] - b[1][0]) / n as f64);
     let mut rects = Vec::with_capacity(n * n);
@@ -290,6 +336,8 @@ pub fn map_png(
     let unit = match index {
         MapIndex::KappaJdir | MapIndex::KappaOrient => "κ (log)",
         MapIndex::Dexterity => "1/κ",
+        MapIndex::AccuracyPosition => "mm per unit (log)",
+        MapIndex::AccuracyOrientation => "deg per unit (log)",
         MapIndex::MarginDistance | MapIndex::MarginDz | MapIndex::MarginDs | MapIndex::MarginDzs => "mm",
         _ => "deg",
     };
@@ -323,15 +371,19 @@ pub fn draw_png(path: &Path, size: (u32, u32), g: &Geometry, panels: &[Panel], t
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
     let root = root.titled(title, (FONT, 20)).map_err(err)?;
+    // One panel: oblique, top and platform views; several: each with its platform close-up
+    // beside it (the orientation, which is what tells assembly modes apart).
     let views: Vec<(usize, f64, f64, &str)> = if panels.len() == 1 {
-        vec![(0, 0.7, 0.3, "oblique view"), (0, 0.0, 1.5, "top view")]
+        vec![(0, 0.7, 0.3, "oblique view"), (0, 0.0, 1.5, "top view"), (0, 0.7, 0.3, "platform close-up")]
     } else {
         (0..panels.len()).map(|k| (k, 0.7, 0.3, "")).collect()
     };
+    let zoom_beside = panels.len() > 1;
     // The layout whose panels are largest (3-D boxes want square panels).
+    let aspect = if zoom_beside { 2.0 } else { 1.0 };
     let side = |c: usize| {
         let r = views.len().div_ceil(c);
-        (size.0 as f64 / c as f64).min((size.1 as f64 - 30.0) / r as f64)
+        (size.0 as f64 / c as f64 / aspect).min((size.1 as f64 - 30.0) / r as f64)
     };
     let cols = (1..=views.len()).max_by(|&a, &b| side(a).total_cmp(&side(b))).unwrap_or(1);
     let rows = views.len().div_ceil(cols);
@@ -346,7 +398,20 @@ pub fn draw_png(path: &Path, size: (u32, u32), g: &Geometry, panels: &[Panel], t
     for (area, &(k, yaw, pitch, what)) in areas.iter().zip(&views) {
         let panel = &panels[k];
         let caption = if what.is_empty() { panel.label.clone() } else { format!("{}: {what}", panel.label) };
-        let mut chart = ChartBuilder::on(area)
+        let (area, zoom) = if zoom_beside {
+            let w = area.dim_in_pixel().0;
+            let (a, z) = area.split_horizontally(w / 2);
+            (a, Some(z))
+        } else {
+            (area.clone(), (what == "platform close-up").then(|| area.clone()))
+        };
+        if let Some(z) = &zoom {
+            draw_platform_view(z, g, &panel.pose, if zoom_beside { "platform" } else { &caption })?;
+            if !zoom_beside {
+                continue;
+            }
+        }
+        let mut chart = ChartBuilder::on(&area)
             .caption(caption, (FONT, 14))
             .margin(6)
             .build_cartesian_3d(-xy..xy, zlo..zhi, -xy..xy)
@@ -361,6 +426,63 @@ pub fn draw_png(path: &Path, size: (u32, u32), g: &Geometry, panels: &[Panel], t
         draw_robot(&mut chart, g, &panel.pose)?;
     }
     root.present().map_err(err)?;
+    Ok(())
+}
+
+/// A platform-centred close-up: the R1 axes and bodies, the links, the R2 axes, the platform
+/// triangle and the platform frame (x' orange, y' cyan, z' black, labelled), the limbs' last
+/// 60 mm.
+fn draw_platform_view(
+    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+    g: &Geometry,
+    pose: &Pose,
+    caption: &str,
+) -> Result<(), PlotError> {
+    let gp = g.params();
+    let p = pose.position;
+    let s = gp.r1.max(gp.r2) * 1.15;
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, (FONT, 12))
+        .margin(6)
+        .build_cartesian_3d(p.x - s..p.x + s, p.z - s..p.z + s, p.y - s..p.y + s)
+        .map_err(err)?;
+    chart.with_projection(|mut pr| {
+        pr.yaw = 0.7;
+        pr.pitch = 0.3;
+        pr.scale = 0.9;
+        pr.into_matrix()
+    });
+    chart.configure_axes().x_labels(2).y_labels(2).z_labels(2).label_style((FONT, 8)).draw().map_err(err)?;
+    let to = |v: nalgebra::Vector3<f64>| (v.x, v.z, v.y);
+    let limb_colours = [RGBColor(31, 119, 180), RGBColor(44, 160, 44), RGBColor(214, 39, 40)];
+    if let Some(limbs) = g.limb_axes(pose) {
+        let mut platform = vec![];
+        for (i, l) in limbs.iter().enumerate() {
+            let c = limb_colours[i];
+            let (r1, r2) = (p + gp.r1 * l.w, p + gp.r2 * l.v);
+            chart.draw_series(LineSeries::new([to(p - 60.0 * l.u), to(p)], c.stroke_width(4))).map_err(err)?;
+            chart.draw_series(LineSeries::new([to(p), to(r1)], c.mix(0.6).stroke_width(2))).map_err(err)?;
+            chart.draw_series(LineSeries::new([to(r1), to(r2)], c.stroke_width(4))).map_err(err)?;
+            chart.draw_series(LineSeries::new([to(p), to(r2)], BLACK.mix(0.5).stroke_width(1))).map_err(err)?;
+            chart.draw_series([Circle::new(to(r1), 3, c.filled()), Circle::new(to(r2), 3, c.filled())]).map_err(err)?;
+            platform.push(to(r2));
+        }
+        for k in 0..3 {
+            let seg = [platform[k], platform[(k + 1) % 3]];
+            chart.draw_series(LineSeries::new(seg, RGBColor(120, 60, 160).stroke_width(3))).map_err(err)?;
+        }
+    }
+    let axes = [
+        (nalgebra::Vector3::x(), RGBColor(255, 127, 14), "x'"),
+        (nalgebra::Vector3::y(), RGBColor(23, 190, 207), "y'"),
+        (nalgebra::Vector3::z(), BLACK, "z'"),
+    ];
+    for (e, colour, name) in axes {
+        let tip = p + 0.8 * s * (pose.orientation * e);
+        chart.draw_series(LineSeries::new([to(p), to(tip)], colour.stroke_width(3))).map_err(err)?;
+        chart.draw_series([Text::new(name, to(tip), (FONT, 12).into_font().color(&colour))]).map_err(err)?;
+    }
+    chart.draw_series([Circle::new(to(p), 4, BLACK.filled())]).map_err(err)?;
     Ok(())
 }
 

@@ -105,6 +105,13 @@ fn the_default_workspace_agrees_with_monte_carlo_and_its_picture_and_csv_are_rig
     assert_eq!(lines.next().unwrap(), "x,y,z,usable,kappa_jdir,kappa_orient,fails");
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len() as u64, v["reachable_cells"].as_u64().unwrap());
+    for kind in ["position", "orientation"] {
+        let (mean, worst) = (
+            v[&format!("accuracy_{kind}_mean")].as_f64().unwrap(),
+            v[&format!("accuracy_{kind}_worst")].as_f64().unwrap(),
+        );
+        assert!(mean > 0.1 && mean <= worst && worst.is_finite(), "accuracy {kind}: mean {mean}, worst {worst}");
+    }
     let usable = rows.iter().filter(|r| r.split(',').nth(3) == Some("true")).count();
     assert_eq!(usable as u64, v["usable_cells"].as_u64().unwrap());
     // A usable row checked with the per-pose API.
@@ -159,6 +166,18 @@ fn map_indices_equal_the_per_pose_path_and_the_gci_an_independent_mean() {
             let j = g.jacobian(&pose);
             let got: f64 = r[col("kappa-orient")].parse().unwrap();
             assert!(got == j.cond_orient || (got.is_nan() && j.cond_orient.is_nan()), "{got} vs {}", j.cond_orient);
+            // Accuracy indices against an SVD of J's rows (inputs in mm and degrees).
+            if let (Some(jm), true) = (j.j, r[col("reachable")] == "true") {
+                let d = std::f64::consts::PI / 180.0;
+                let rows = |r0: usize, k: f64| {
+                    nalgebra::SMatrix::<f64, 3, 6>::from_fn(|a, b| jm[(r0 + a, b)] * k * if b >= 3 { d } else { 1.0 })
+                };
+                for (name, m) in [("accuracy-position", rows(0, 1.0)), ("accuracy-orientation", rows(3, 1.0 / d))] {
+                    let want = m.svd(false, false).singular_values.max();
+                    let got: f64 = r[col(name)].parse().unwrap();
+                    assert!((got - want).abs() <= 1e-9 * want, "{name}: {got} vs {want}");
+                }
+            }
         }
     }
     assert_eq!(count as u64, v["usable_cells"].as_u64().unwrap());

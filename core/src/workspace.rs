@@ -208,6 +208,11 @@ pub struct WorkspaceReport {
     pub gci: f64,
     /// Mean of `1/κ(orientation block)` over the usable cells and the orientation set.
     pub gci_orient: f64,
+    /// Position accuracy index ([`accuracy_indices`], mm per unit input error, the worst of
+    /// the orientation set at each cell): `[mean, worst]` over the usable cells.
+    pub accuracy_position: [f64; 2],
+    /// Orientation accuracy index (deg per unit input error): `[mean, worst]`.
+    pub accuracy_orientation: [f64; 2],
     /// Grid cells evaluated.
     pub points: usize,
     /// Reachable cells.
@@ -304,6 +309,8 @@ pub fn sample_with<E: Evaluator>(
         usable_bounds_mm: empty_bounds(),
         gci: f64::NAN,
         gci_orient: f64::NAN,
+        accuracy_position: [f64::NAN; 2],
+        accuracy_orientation: [f64::NAN; 2],
         points: total,
         reachable_points: 0,
         usable_points: 0,
@@ -319,6 +326,7 @@ pub fn sample_with<E: Evaluator>(
     let (mut pos, mut poses, mut out_ik, mut out_jac, mut out_chk) = (vec![], vec![], vec![], vec![], vec![]);
     let (mut reach_pos, mut reach_idx) = (vec![], vec![]);
     let (mut inv_kj_sum, mut inv_ko_sum) = (0.0, 0.0);
+    let (mut acc_p, mut acc_o) = ([0.0, f64::NEG_INFINITY], [0.0, f64::NEG_INFINITY]);
     let mut z0 = 0;
     while z0 < nz {
         let z1 = (z0 + slices_per_chunk).min(nz);
@@ -357,6 +365,7 @@ pub fn sample_with<E: Evaluator>(
         let mut kj = vec![f64::NAN; m];
         let mut ko_max = vec![f64::NEG_INFINITY; m];
         let mut ko_inv_sum = vec![0.0; m];
+        let mut acc = vec![[f64::NEG_INFINITY; 2]; m];
         if m > 0 {
             out_jac.resize(Kernel::Jacobian.output_len(m), 0.0);
             out_chk.resize(Kernel::Check.output_len(m), 0.0);
@@ -386,6 +395,9 @@ pub fn sample_with<E: Evaluator>(
                     kj[r] = k_j;
                     ko_max[r] = if k_o.is_nan() || ko_max[r].is_nan() { f64::NAN } else { ko_max[r].max(k_o) };
                     ko_inv_sum[r] += 1.0 / k_o;
+                    let jr: [f64; 36] = std::array::from_fn(|k| out_jac[k * m + r]);
+                    let (ap, ao) = accuracy_indices(&jr);
+                    acc[r] = [acc[r][0].max(ap), acc[r][1].max(ao)];
                 }
             }
         }
@@ -408,6 +420,8 @@ pub fn sample_with<E: Evaluator>(
                 rep.usable_points += 1;
                 inv_kj_sum += 1.0 / kj[r];
                 inv_ko_sum += ko_inv_sum[r] / orientations.len() as f64;
+                acc_p = [acc_p[0] + acc[r][0], acc_p[1].max(acc[r][0])];
+                acc_o = [acc_o[0] + acc[r][1], acc_o[1].max(acc[r][1])];
                 grow(&mut rep.usable_bounds_mm, p);
             }
             if let Some(cells) = rep.cells.as_mut() {
@@ -425,6 +439,9 @@ pub fn sample_with<E: Evaluator>(
     if rep.usable_points > 0 {
         rep.gci = inv_kj_sum / rep.usable_points as f64;
         rep.gci_orient = inv_ko_sum / rep.usable_points as f64;
+        let n = rep.usable_points as f64;
+        rep.accuracy_position = [acc_p[0] / n, acc_p[1]];
+        rep.accuracy_orientation = [acc_o[0] / n, acc_o[1]];
     }
     finish_bounds(&mut rep.reachable_bounds_mm, rep.reachable_points);
     finish_bounds(&mut rep.usable_bounds_mm, rep.usable_points);
@@ -436,6 +453,10 @@ pub fn sample_with<E: Evaluator>(
 pub enum MapIndex {
     /// `κ(J_dir)`.
     KappaJdir,
+    /// Position accuracy: mm of platform motion per unit input error ([`accuracy_indices`]).
+    AccuracyPosition,
+    /// Orientation accuracy: degrees of platform rotation per unit input error.
+    AccuracyOrientation,
     /// `κ(orientation block)`.
     KappaOrient,
     /// Dexterity `1/κ(J_dir)` (its mean over the usable workspace is the GCI).
@@ -456,8 +477,10 @@ pub enum MapIndex {
 
 impl MapIndex {
     /// Every index, in the order of [`MapIndex::name`].
-    pub const ALL: [MapIndex; 9] = [
+    pub const ALL: [MapIndex; 11] = [
         MapIndex::KappaJdir,
+        MapIndex::AccuracyPosition,
+        MapIndex::AccuracyOrientation,
         MapIndex::KappaOrient,
         MapIndex::Dexterity,
         MapIndex::MarginTheta1,
@@ -472,6 +495,8 @@ impl MapIndex {
     pub fn name(self) -> &'static str {
         match self {
             MapIndex::KappaJdir => "kappa-jdir",
+            MapIndex::AccuracyPosition => "accuracy-position",
+            MapIndex::AccuracyOrientation => "accuracy-orientation",
             MapIndex::KappaOrient => "kappa-orient",
             MapIndex::Dexterity => "dexterity",
             MapIndex::MarginTheta1 => "margin-theta1",
@@ -492,6 +517,8 @@ impl MapIndex {
     pub fn label(self) -> &'static str {
         match self {
             MapIndex::KappaJdir => "condition number of J_dir",
+            MapIndex::AccuracyPosition => "position error per unit input error (mm per mm or deg)",
+            MapIndex::AccuracyOrientation => "orientation error per unit input error (deg per mm or deg)",
             MapIndex::KappaOrient => "condition number of the orientation block",
             MapIndex::Dexterity => "dexterity 1/κ(J_dir)",
             MapIndex::MarginTheta1 => "R1 angle margin (deg)",
@@ -541,7 +568,7 @@ pub struct PlaneMap {
     /// Per cell: usable at this orientation.
     pub usable: Vec<bool>,
     /// Per cell, the values of [`MapIndex::ALL`] (NaN where not computable).
-    pub values: [Vec<f64>; 9],
+    pub values: [Vec<f64>; 11],
     /// Per cell, `det D` (orientation direct singularity where it changes sign).
     pub det_d: Vec<f64>,
     /// Per cell, `det B` (inverse singularity where it changes sign).
@@ -599,6 +626,26 @@ impl PlaneMap {
         }
         (orient, inverse)
     }
+}
+
+/// Accuracy indices of a forward Jacobian `J` (row-major 6 × 6 at `j[0..36]`, input rates
+/// `l̇` mm, `φ̇` rad → twist `ṗ` mm, `ω` rad): `(position, orientation)`, the largest singular
+/// value of `J`'s position rows and of its orientation rows, with the inputs in mm and
+/// degrees and the rotation in degrees: how far the platform moves (mm, deg) per unit input
+/// error (1 mm or 1°, in the worst combination). NaN where `J` is not finite.
+pub fn accuracy_indices(j: &[f64]) -> (f64, f64) {
+    let d = std::f64::consts::PI / 180.0;
+    let block = |rows: usize, row_scale: f64| {
+        let m = nalgebra::SMatrix::<f64, 3, 6>::from_fn(|r, c| {
+            j[(rows + r) * 6 + c] * row_scale * if c >= 3 { d } else { 1.0 }
+        });
+        if !m.iter().all(|x| x.is_finite()) {
+            return f64::NAN;
+        }
+        let mmt = m * m.transpose();
+        mmt.symmetric_eigenvalues().iter().cloned().fold(0.0f64, f64::max).sqrt()
+    };
+    (block(0, 1.0), block(3, 1.0 / d))
 }
 
 fn interval_margin(x: f64, lo: f64, hi: f64) -> f64 {
@@ -680,8 +727,12 @@ pub fn map_plane<E: Evaluator>(
             let (dz, ds, dzs) = (least(6..9), least(9..12), least(12..15));
             let dist = dz.min(ds).min(dzs);
             let nan_if = |v: f64| if v.is_finite() { v } else { f64::NAN };
+            let jr: [f64; 36] = std::array::from_fn(|k| col(&out_jac, k));
+            let (ap, ao) = accuracy_indices(&jr);
             let vals = [
                 kj,
+                ap,
+                ao,
                 ko,
                 1.0 / kj,
                 nan_if(th1.to_degrees()),

@@ -169,6 +169,10 @@ pub fn report_json(rep: &WorkspaceReport, params: &WorkspaceParams) -> Value {
         "bounds_mm": bounds_json(&rep.reachable_bounds_mm),
         "usable_bounds_mm": bounds_json(&rep.usable_bounds_mm),
         "gci_orient": Value::from(rep.gci_orient),
+        "accuracy_position_mean": Value::from(rep.accuracy_position[0]),
+        "accuracy_position_worst": Value::from(rep.accuracy_position[1]),
+        "accuracy_orientation_mean": Value::from(rep.accuracy_orientation[0]),
+        "accuracy_orientation_worst": Value::from(rep.accuracy_orientation[1]),
         "resolution": params.resolution,
         "cells": rep.points,
         "reachable_cells": rep.reachable_points,
@@ -276,6 +280,12 @@ pub fn cmd_workspace<E: Evaluator<Error = CliError>>(
     }
     writeln!(so, "GCI (mean 1/κ(J_dir) over the usable cells): {:.4}", rep.gci)?;
     writeln!(so, "orientation GCI (mean 1/κ(orientation block)): {:.4}", rep.gci_orient)?;
+    writeln!(
+        so,
+        "accuracy over the usable cells, per unit input error (1 mm or 1°): position mean {:.4} mm, worst {:.4} mm; \
+         orientation mean {:.4}°, worst {:.4}°",
+        rep.accuracy_position[0], rep.accuracy_position[1], rep.accuracy_orientation[0], rep.accuracy_orientation[1]
+    )?;
     if let Some(p) = out {
         writeln!(so, "wrote {} ({}×{})", p.display(), size.0, size.1)?;
     }

@@ -172,7 +172,8 @@ enum Command {
         /// Cells per in-plane axis.
         #[arg(long, default_value_t = 200)]
         resolution: usize,
-        /// kappa-jdir, kappa-orient, dexterity, margin-theta1, margin-theta2, margin-distance,
+        /// kappa-jdir, accuracy-position, accuracy-orientation, kappa-orient, dexterity,
+        /// margin-theta1, margin-theta2, margin-distance,
         /// margin-dz, margin-ds, margin-dzs.
         #[arg(long, default_value = "dexterity", value_parser = analysis::parse_index)]
         index: tlpm_core::workspace::MapIndex,
