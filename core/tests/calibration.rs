@@ -2,16 +2,9 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 use tlpm_core::calib::plan::random_usable_poses;
-use tlpm_core::calib::{CalError, CalOptions, Measurement, ParamStatus, calibrate, parse_params};
+use tlpm_core::calib::{CalError, CalOptions, Measurement, ParamStatus, calibrate, parse_params, simulate};
 use tlpm_core::sample::SplitMix;
 use tlpm_core::{Geometry, GeometryParams, Pose};
-
-/// A standard normal draw (Box–Muller).
-fn normal(rng: &mut SplitMix) -> f64 {
-    let u1 = rng.uniform(f64::MIN_POSITIVE, 1.0);
-    let u2 = rng.uniform(0.0, 1.0);
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
 
 /// The nominal geometry perturbed limb by limb (≈ 1 mm, 0.2°, encoder zeros ≈ 0.5 mm, 0.3°).
 fn truth(seed: u64) -> Geometry {
@@ -33,25 +26,11 @@ fn truth(seed: u64) -> Geometry {
     Geometry::new(p).unwrap()
 }
 
-/// Measurements of `poses` on the true robot: exact readings, poses measured with noise
-/// (`pos_mm` per axis, `rot_deg` about each axis).
+/// Measurements of `poses` on the true robot (all must be reachable cleanly).
 fn measure(g: &Geometry, poses: &[Pose], pos_mm: f64, rot_deg: f64, seed: u64) -> Vec<Measurement> {
-    let mut rng = SplitMix(seed);
-    poses
-        .iter()
-        .enumerate()
-        .map(|(row, p)| {
-            let ik = g.ik(p);
-            assert!(ik.status.is_ok());
-            let dp = Vector3::new(normal(&mut rng), normal(&mut rng), normal(&mut rng)) * pos_mm;
-            let dr = Vector3::new(normal(&mut rng), normal(&mut rng), normal(&mut rng)) * rot_deg.to_radians();
-            let noisy = Pose::new(p.position + dp, UnitQuaternion::from_scaled_axis(dr) * p.orientation);
-            let mut readings = [0.0; 6];
-            readings[..3].copy_from_slice(&ik.inputs.l);
-            readings[3..].copy_from_slice(&ik.inputs.phi);
-            Measurement { row: row + 1, readings, pose: noisy.to_array() }
-        })
-        .collect()
+    let m = simulate(g, poses, pos_mm, rot_deg, seed);
+    assert_eq!(m.len(), poses.len());
+    m
 }
 
 fn rms_readings(g: &Geometry, truth: &Geometry, poses: &[Pose]) -> (f64, f64) {

@@ -109,16 +109,20 @@ def test_check_matches_the_reference_vectors(make_server, vset):
             assert bool(r.angle_ok[i]) == k["angle_ok"] and bool(r.distance_ok[i]) == k["distance_ok"], i
 
 
-def test_info_states_the_servers_geometry(make_server):
-    vec = vectors("alt", "ik.json")
+@pytest.mark.parametrize("vset", ["alt", "perlimb"])
+def test_info_states_the_servers_geometry(make_server, vset):
+    vec = vectors(vset, "ik.json")
     srv = make_server(vec["geometry"])
     with tlpm.Client(srv.service) as c:
         info = c.info()
         g = info["geometry"]
         for key, want in vec["geometry"].items():
+            # A scalar in the vector file is every limb's value; INFO lists all three.
             assert np.allclose(g[key], want, rtol=1e-12, atol=1e-12), key
-        assert info["max_batch"] == tlpm.MAX_BATCH and info["protocol_version"] == 2
+        assert info["max_batch"] == tlpm.MAX_BATCH and info["protocol_version"] == 3
         assert info["fingerprint"] != 0
+        if vset == "perlimb":
+            assert g["L"] == [300.0, 310.0, 295.0] and g["l_offset"] == [1.5, -2.0, 0.5]
 
 
 def test_tracking_fk_returns_the_pose_from_a_nearby_hint(server):

@@ -400,7 +400,6 @@ fn plan(a: &CalibrateArgs, g: &Geometry, n: usize) -> Result<(), CliError> {
 
 /// `--simulate`: the measurements a robot of geometry `truth` would give at `poses`.
 fn simulate(a: &CalibrateArgs, truth: &Path, poses: &Path) -> Result<(), CliError> {
-    use nalgebra::{UnitQuaternion, Vector3};
     for (name, v) in [("--noise-mm", a.noise_mm), ("--noise-deg", a.noise_deg)] {
         if !(v.is_finite() && v >= 0.0) {
             return Err(CliError::Input(format!("{name} must be a number ≥ 0, found {v}")));
@@ -413,33 +412,25 @@ fn simulate(a: &CalibrateArgs, truth: &Path, poses: &Path) -> Result<(), CliErro
     )?;
     let mut soa = Vec::new();
     let n = rdr.read_chunk(usize::MAX, &mut soa)?;
-    let mut rng = tlpm_core::sample::SplitMix(a.seed);
-    let mut normal = || {
-        let u1 = rng.uniform(f64::MIN_POSITIVE, 1.0);
-        let u2 = rng.uniform(0.0, 1.0);
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    };
-    let mut text = COLUMNS.join(",") + "\n";
-    let mut skipped = 0;
+    let mut list = Vec::with_capacity(n);
     for r in 0..n {
         let x: [f64; 7] = std::array::from_fn(|k| soa[k * n + r]);
-        let ik = g.ik_array(&x);
-        if !ik.status.is_ok() {
-            skipped += 1;
-            continue;
-        }
-        let pose =
-            tlpm_core::Pose::from_array(x).ok_or_else(|| CliError::Input(format!("pose row {}: not a pose", r + 1)))?;
-        let dp = Vector3::new(normal(), normal(), normal()) * a.noise_mm;
-        let dr = Vector3::new(normal(), normal(), normal()) * a.noise_deg.to_radians();
-        let noisy = tlpm_core::Pose::new(pose.position + dp, UnitQuaternion::from_scaled_axis(dr) * pose.orientation);
+        list.push(
+            tlpm_core::Pose::from_array(x)
+                .ok_or_else(|| CliError::Input(format!("{} row {}: not a pose", poses.display(), r + 1)))?,
+        );
+    }
+    let meas = tlpm_core::calib::simulate(&g, &list, a.noise_mm, a.noise_deg, a.seed);
+    let skipped = n - meas.len();
+    let mut text = COLUMNS.join(",") + "\n";
+    for m in &meas {
         let mut first = true;
-        for v in ik.inputs.l.iter().chain(&ik.inputs.phi).copied().chain(noisy.to_array()) {
+        for v in m.readings.iter().chain(&m.pose) {
             if !first {
                 text.push(',');
             }
             first = false;
-            push_f64(&mut text, v);
+            push_f64(&mut text, *v);
         }
         text.push('\n');
     }
@@ -451,7 +442,7 @@ fn simulate(a: &CalibrateArgs, truth: &Path, poses: &Path) -> Result<(), CliErro
     }
     eprintln!(
         "simulated {} measurements of {} ({skipped} poses skipped: not reachable cleanly by that robot); pose noise {} mm, {} deg",
-        n - skipped,
+        meas.len(),
         truth.display(),
         a.noise_mm,
         a.noise_deg

@@ -31,7 +31,7 @@ use crate::pose::QUAT_NORM_TOL;
 use crate::status::Status;
 use faer::Mat;
 use faer::linalg::solvers::SolveLstsq;
-use model::{LIMB_PARAMS, PARAM_KEYS, is_angle, limb_params, limb_readings, limb_readings_grad, with_limb_params};
+use model::{LIMB_PARAMS, LimbModel, PARAM_KEYS, is_angle, limb_model_grad, limb_params, with_limb_params};
 use rayon::prelude::*;
 use std::fmt;
 
@@ -45,6 +45,36 @@ pub struct Measurement {
     pub readings: [f64; 6],
     /// `x, y, z, qw, qx, qy, qz`.
     pub pose: [f64; 7],
+}
+
+/// The measurements a robot of geometry `truth` gives at `poses`: its exact readings (IK),
+/// and the poses as a tracker would measure them, with normal noise of `noise_mm` per axis
+/// on the position and `noise_deg` about each axis on the orientation. Poses the robot does
+/// not reach cleanly (any IK flag) are skipped. Rows are numbered from 1 in pose order.
+///
+/// ```
+/// use tlpm_core::{Geometry, Pose, calib::simulate};
+/// let m = simulate(&Geometry::default(), &[Pose::home()], 0.0, 0.0, 1);
+/// assert_eq!(m[0].readings, [0.0; 6]);
+/// ```
+pub fn simulate(truth: &Geometry, poses: &[crate::Pose], noise_mm: f64, noise_deg: f64, seed: u64) -> Vec<Measurement> {
+    use nalgebra::{UnitQuaternion, Vector3};
+    let mut rng = crate::sample::SplitMix(seed);
+    let mut out = Vec::with_capacity(poses.len());
+    for (k, p) in poses.iter().enumerate() {
+        let ik = truth.ik(p);
+        if !ik.status.is_ok() {
+            continue;
+        }
+        let dp = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * noise_mm;
+        let dr = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * noise_deg.to_radians();
+        let noisy = crate::Pose::new(p.position + dp, UnitQuaternion::from_scaled_axis(dr) * p.orientation);
+        let mut readings = [0.0; 6];
+        readings[..3].copy_from_slice(&ik.inputs.l);
+        readings[3..].copy_from_slice(&ik.inputs.phi);
+        out.push(Measurement { row: k + 1, readings, pose: noisy.to_array() });
+    }
+    out
 }
 
 /// Which parameters to identify: `free[i][k]` for limb `i` and parameter `k` of
@@ -191,7 +221,8 @@ pub struct Calibration {
     pub rms_before: Rms,
     /// RMS over the rows used, with the identified geometry.
     pub rms_after: Rms,
-    /// Levenberg–Marquardt iterations of the final fit (the most of the three limbs).
+    /// Levenberg–Marquardt iterations of all passes (robust and final), the most of the three
+    /// limbs.
     pub iterations: usize,
     /// Singular values of the column-scaled Jacobian of the estimated parameters at the
     /// solution, largest first.
@@ -349,10 +380,11 @@ impl<'a> LimbFit<'a> {
 
     /// The unweighted residuals `(l mm, φ rad)` of every row.
     fn raw(&self, x: &[f64; LIMB_PARAMS]) -> Vec<[f64; 2]> {
+        let model = LimbModel::new(x, self.sigma);
         self.rows
             .par_iter()
             .map(|r| {
-                let (l, phi) = limb_readings(x, &r.pose, self.sigma);
+                let (l, phi) = model.readings(&r.pose);
                 [l - r.l[self.limb], crate::math::wrap_angle(phi - r.phi[self.limb])]
             })
             .collect()
@@ -372,11 +404,12 @@ impl<'a> LimbFit<'a> {
     /// Weighted residuals and the Jacobian's `free` columns (`2n × free`, rows `l, φ` per
     /// measurement).
     fn linearise(&self, x: &[f64; LIMB_PARAMS], free: &[usize]) -> (Vec<f64>, Mat<f64>) {
+        let model = limb_model_grad(x, self.sigma);
         let rows: Vec<_> = self
             .rows
             .par_iter()
             .map(|r| {
-                let (l, phi) = limb_readings_grad(x, &r.pose, self.sigma);
+                let (l, phi) = model.readings(&r.pose);
                 (l.v - r.l[self.limb], crate::math::wrap_angle(phi.v - r.phi[self.limb]), l.d, phi.d)
             })
             .collect();
@@ -451,7 +484,9 @@ fn levenberg_marquardt(fit: &LimbFit, x0: [f64; LIMB_PARAMS], free: &[usize], ma
                     *s = s.max(n);
                 }
                 lambda = (lambda / 3.0).max(1e-12);
-                if decrease <= 1e-12 * cost.max(1e-300) || step_norm <= 1e-12 {
+                // Converged once the step is a millionth of a standard deviation (the scaled
+                // parameters' unit) or the cost has stopped falling.
+                if decrease <= 1e-10 * cost.max(1e-300) || step_norm <= 1e-6 {
                     return LmOut { x, iterations: it, converged: true };
                 }
                 break;
@@ -590,24 +625,40 @@ pub fn calibrate(nominal: &Geometry, meas: &[Measurement], opts: &CalOptions) ->
     // nominal geometry's residuals (so that a gross outlier cannot lead the first fit away).
     let mut xs = x_nom;
     let mut weights = vec![1.0; rows.len()];
+    // The rotary readings' sensitivities to pose error barely change with the parameters:
+    // once, at the nominal geometry.
+    let sens = phi_sensitivity(&rows, &x_nom, modes);
     let reweigh = |weights: &mut Vec<f64>, xs: &[[f64; LIMB_PARAMS]; 3]| {
         let res = all_residuals(&rows, xs, modes);
-        let z = normalised_residuals(&rows, &res, xs, modes, opts);
+        let z = normalised_residuals(&res, &sens, opts);
         for (w, e) in weights.iter_mut().zip(z) {
             let e = e / 2.385;
             *w = if e.is_finite() { 1.0 / (1.0 + e * e) } else { 0.0 };
         }
     };
     reweigh(&mut weights, &xs);
+    let mut iterations = [0usize; 3];
+    let diverged = |i: usize| {
+        CalError::Diverged(format!(
+            "limb {} did not converge in {} iterations (see --max-iterations)",
+            i + 1,
+            opts.max_iterations
+        ))
+    };
     for _ in 0..3 {
         for i in 0..3 {
             let fit = LimbFit::new(&rows, i, modes[i], wts, Some(&weights));
-            xs[i] = levenberg_marquardt(&fit, xs[i], &free[i], opts.max_iterations).x;
+            let x = levenberg_marquardt(&fit, xs[i], &free[i], opts.max_iterations);
+            if !x.converged {
+                return Err(diverged(i));
+            }
+            iterations[i] += x.iterations;
+            xs[i] = x.x;
         }
         reweigh(&mut weights, &xs);
     }
     let res = all_residuals(&rows, &xs, modes);
-    let z = normalised_residuals(&rows, &res, &xs, modes, opts);
+    let z = normalised_residuals(&res, &sens, opts);
     let used: Vec<bool> = z.iter().map(|&e| e <= opts.outlier_sigma).collect();
     let outliers: Vec<usize> = rows.iter().zip(&used).filter(|(_, u)| !**u).map(|(r, _)| r.row).collect();
     let inliers: Vec<Row> = rows.iter().zip(&used).filter(|(_, u)| **u).map(|(r, _)| *r).collect();
@@ -615,12 +666,11 @@ pub fn calibrate(nominal: &Geometry, meas: &[Measurement], opts: &CalOptions) ->
         return Err(CalError::TooFewRows { usable: inliers.len(), params: n_free, rejected });
     }
 
-    // Final unweighted fit on the inliers, from the nominal geometry; directions that the
+    // Final unweighted fit on the inliers, from the robust solution; directions that the
     // solution shows to be undetermined are held too, and the limb fitted again.
-    let mut iterations = 0;
     for i in 0..3 {
         let fit = LimbFit::new(&inliers, i, modes[i], wts, None);
-        let mut x = levenberg_marquardt(&fit, x_nom[i], &free[i], opts.max_iterations);
+        let mut x = levenberg_marquardt(&fit, xs[i], &free[i], opts.max_iterations);
         let (h, c) = hold_unidentifiable(&fit, &x.x, &mut free[i], opts.min_singular);
         if !h.is_empty() {
             held[i].extend(h);
@@ -628,15 +678,12 @@ pub fn calibrate(nominal: &Geometry, meas: &[Measurement], opts: &CalOptions) ->
             x = levenberg_marquardt(&fit, x_nom[i], &free[i], opts.max_iterations);
         }
         if !x.converged {
-            return Err(CalError::Diverged(format!(
-                "limb {} did not converge in {} iterations (see --max-iterations)",
-                i + 1,
-                opts.max_iterations
-            )));
+            return Err(diverged(i));
         }
-        iterations = iterations.max(x.iterations);
+        iterations[i] += x.iterations;
         xs[i] = x.x;
     }
+    let iterations = iterations.into_iter().max().unwrap_or(0);
     let mut gp = nominal.params().clone();
     for (i, x) in xs.iter().enumerate() {
         gp = with_limb_params(&gp, i, x);
@@ -750,6 +797,7 @@ pub fn calibrate(nominal: &Geometry, meas: &[Measurement], opts: &CalOptions) ->
 /// measurement error moves each rotary reading (central differences in the pose).
 fn phi_sensitivity(rows: &[Row], xs: &[[f64; LIMB_PARAMS]; 3], modes: [f64; 3]) -> Vec<[[f64; 2]; 3]> {
     use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+    let models: [LimbModel<f64>; 3] = std::array::from_fn(|i| LimbModel::new(&xs[i], modes[i]));
     rows.par_iter()
         .map(|r| {
             let q = UnitQuaternion::new_unchecked(Quaternion::new(r.pose[3], r.pose[4], r.pose[5], r.pose[6]));
@@ -769,8 +817,8 @@ fn phi_sensitivity(rows: &[Row], xs: &[[f64; LIMB_PARAMS]; 3], modes: [f64; 3]) 
                 let mut g = [0.0; 2];
                 for k in 0..6 {
                     let h = if k < 3 { 1e-3 } else { 1e-6 };
-                    let a = limb_readings(&xs[i], &shifted(k, h), modes[i]).1;
-                    let b = limb_readings(&xs[i], &shifted(k, -h), modes[i]).1;
+                    let a = models[i].readings(&shifted(k, h)).1;
+                    let b = models[i].readings(&shifted(k, -h)).1;
                     g[k / 3] += ((a - b) / (2.0 * h)).powi(2);
                 }
                 g
@@ -798,14 +846,7 @@ const HALF_NORMAL_MEDIAN: f64 = 0.674_489_750_196_081_7;
 /// with the orientation noise `τ` of each limb chosen so that the normalised residuals have
 /// the median of a standard normal. Scales are floored at a thousandth of the stated noise
 /// (exact data).
-fn normalised_residuals(
-    rows: &[Row],
-    res: &[[f64; 6]],
-    xs: &[[f64; LIMB_PARAMS]; 3],
-    modes: [f64; 3],
-    opts: &CalOptions,
-) -> Vec<f64> {
-    let sens = phi_sensitivity(rows, xs, modes);
+fn normalised_residuals(res: &[[f64; 6]], sens: &[[[f64; 2]; 3]], opts: &CalOptions) -> Vec<f64> {
     let floor_l = 1e-3 * opts.sigma_mm;
     let floor_p = 1e-3 * opts.sigma_deg.to_radians();
     let sl: [f64; 3] = std::array::from_fn(|i| {

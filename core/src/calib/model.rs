@@ -41,45 +41,91 @@ pub fn with_limb_params(g: &crate::GeometryParams, i: usize, x: &[f64; LIMB_PARA
     p
 }
 
-/// `ψ` of the limb at position `p`, rotation `r` (row-major), and `ρ = |p - q|`; NaN `ψ` when
-/// the orientation is out of the limb's reach.
-#[inline(always)]
-fn limb_psi<S: Scalar>(k: &[S; LIMB_PARAMS], p: [f64; 3], r: &[[f64; 3]; 3], sigma: f64) -> (S, S, S) {
-    let (l, h, eta1, eta2, a1, a2, b2) = (k[0], k[1], k[2], k[3], k[4], k[5], k[6]);
-    let (ce, se) = (eta1.cos(), eta1.sin());
-    let q = [l * ce, l * se, -h];
-    let a = [-se, ce, S::c(0.0)];
-    let sb = b2.sin();
-    let vp = [sb * eta2.cos(), sb * eta2.sin(), b2.cos()];
-    let v: [S; 3] = std::array::from_fn(|row| vp[0].scale(r[row][0]) + vp[1].scale(r[row][1]) + vp[2].scale(r[row][2]));
-    let d = [S::c(p[0]) - q[0], S::c(p[1]) - q[1], S::c(p[2]) - q[2]];
-    let rho = dot(d, d).sqrt();
-    let u = d.map(|x| x / rho);
-    let c = cross(a, u);
-    let cn = dot(c, c).sqrt();
-    let e1 = c.map(|x| x / cn);
-    let e2 = cross(u, e1);
-    let s1 = a1.sin();
-    let aa = s1 * dot(e1, v);
-    let bb = s1 * dot(e2, v);
-    let cc = a2.cos() - a1.cos() * dot(u, v);
-    let r2 = aa * aa + bb * bb;
-    let s2 = r2 - cc * cc;
-    let s = if s2.v() >= 0.0 { s2.sqrt() } else { S::c(f64::NAN) };
-    let psi = (bb * cc + aa * s.scale(sigma)).atan2(aa * cc - bb * s.scale(sigma));
-    (psi, rho, dot(q, q).sqrt())
+/// One limb's model at one parameter vector: everything that does not depend on the pose
+/// computed once (base point, axes, the trigonometry of the parameters, `ψ_home`), so that each
+/// measurement costs only its pose's part.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LimbModel<S: Scalar> {
+    q: [S; 3],
+    a: [S; 3],
+    vp: [S; 3],
+    s1: S,
+    c1: S,
+    c2: S,
+    /// `|q| + l_offset`: `l = ρ - l_zero`.
+    l_zero: S,
+    /// `ψ_home + φ_offset`: `φ = ψ - psi_zero`.
+    psi_zero: S,
+    sigma: f64,
 }
 
-/// The readings `(l, φ unwrapped)` limb `i` would show at pose `[x, y, z, qw, qx, qy, qz]`
-/// (unit quaternion) with parameters `k` and working mode `sigma`:
-/// `l = ρ - |q| - l_offset`, `φ = ψ - ψ_home - φ_offset` (wrap the value to compare).
-#[inline(always)]
+impl<S: Scalar> LimbModel<S> {
+    /// The model at parameters `k` ([`PARAM_KEYS`] order, mm and rad) and working mode `sigma`.
+    pub(crate) fn new(k: &[S; LIMB_PARAMS], sigma: f64) -> Self {
+        let (l, h, eta1, eta2, a1, a2, b2) = (k[0], k[1], k[2], k[3], k[4], k[5], k[6]);
+        let (ce, se) = (eta1.cos(), eta1.sin());
+        let q = [l * ce, l * se, -h];
+        let sb = b2.sin();
+        let mut m = LimbModel {
+            q,
+            a: [-se, ce, S::c(0.0)],
+            vp: [sb * eta2.cos(), sb * eta2.sin(), b2.cos()],
+            s1: a1.sin(),
+            c1: a1.cos(),
+            c2: a2.cos(),
+            l_zero: dot(q, q).sqrt() + k[7],
+            psi_zero: S::c(0.0),
+            sigma,
+        };
+        let eye = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        m.psi_zero = m.psi([0.0; 3], &eye).0 + k[8];
+        m
+    }
+
+    /// `(ψ, ρ)` at position `p` and rotation `r` (row-major); NaN `ψ` out of the limb's reach.
+    #[inline(always)]
+    fn psi(&self, p: [f64; 3], r: &[[f64; 3]; 3]) -> (S, S) {
+        let vp = self.vp;
+        let v: [S; 3] =
+            std::array::from_fn(|row| vp[0].scale(r[row][0]) + vp[1].scale(r[row][1]) + vp[2].scale(r[row][2]));
+        let q = self.q;
+        let d = [S::c(p[0]) - q[0], S::c(p[1]) - q[1], S::c(p[2]) - q[2]];
+        let rho = dot(d, d).sqrt();
+        let u = d.map(|x| x / rho);
+        let c = cross(self.a, u);
+        let cn = dot(c, c).sqrt();
+        let e1 = c.map(|x| x / cn);
+        let e2 = cross(u, e1);
+        let aa = self.s1 * dot(e1, v);
+        let bb = self.s1 * dot(e2, v);
+        let cc = self.c2 - self.c1 * dot(u, v);
+        let r2 = aa * aa + bb * bb;
+        let s2 = r2 - cc * cc;
+        let s = if s2.v() >= 0.0 { s2.sqrt() } else { S::c(f64::NAN) };
+        let psi = (bb * cc + aa * s.scale(self.sigma)).atan2(aa * cc - bb * s.scale(self.sigma));
+        (psi, rho)
+    }
+
+    /// The readings `(l, φ unwrapped)` the limb would show at pose `[x, y, z, qw, qx, qy, qz]`
+    /// (unit quaternion): `l = ρ - |q| - l_offset`, `φ = ψ - ψ_home - φ_offset` (wrap the
+    /// value to compare).
+    #[inline(always)]
+    pub(crate) fn readings(&self, pose: &[f64; 7]) -> (S, S) {
+        let (psi, rho) = self.psi([pose[0], pose[1], pose[2]], &rotation(pose));
+        (rho - self.l_zero, psi - self.psi_zero)
+    }
+}
+
+/// The readings of [`LimbModel::readings`] for one pose (the model built for it alone).
+#[cfg(test)]
 pub(crate) fn limb_readings<S: Scalar>(k: &[S; LIMB_PARAMS], pose: &[f64; 7], sigma: f64) -> (S, S) {
-    let r = rotation(pose);
-    let (psi, rho, l0) = limb_psi(k, [pose[0], pose[1], pose[2]], &r, sigma);
-    let eye = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    let (psi_home, _, _) = limb_psi(k, [0.0; 3], &eye, sigma);
-    (rho - l0 - k[7], psi - psi_home - k[8])
+    LimbModel::new(k, sigma).readings(pose)
+}
+
+/// The model with the gradient with respect to the nine parameters.
+pub(crate) fn limb_model_grad(x: &[f64; LIMB_PARAMS], sigma: f64) -> LimbModel<Dual<LIMB_PARAMS>> {
+    let k: [Dual<LIMB_PARAMS>; LIMB_PARAMS] = std::array::from_fn(|j| Dual::var(x[j], j));
+    LimbModel::new(&k, sigma)
 }
 
 /// The readings of [`limb_readings`] and their gradients with respect to the nine parameters.
@@ -88,8 +134,7 @@ pub(crate) fn limb_readings_grad(
     pose: &[f64; 7],
     sigma: f64,
 ) -> (Dual<LIMB_PARAMS>, Dual<LIMB_PARAMS>) {
-    let k: [Dual<LIMB_PARAMS>; LIMB_PARAMS] = std::array::from_fn(|j| Dual::var(x[j], j));
-    limb_readings(&k, pose, sigma)
+    limb_model_grad(x, sigma).readings(pose)
 }
 
 /// Row-major rotation of a unit quaternion (scalar first).
@@ -148,7 +193,8 @@ mod tests {
         }
         assert!(n > 200, "{n}");
         let home = limb_readings(&limb_params(&g, 1), &Pose::home().to_array(), 1.0);
-        assert!((home.0 + 2.0).abs() < 1e-12 && (home.1 + 3f64.to_radians()).abs() < 1e-12);
+        // Home readings are minus the offsets (limb 2: l_offset -2 mm, phi_offset -3°).
+        assert!((home.0 - 2.0).abs() < 1e-12 && (home.1 - 3f64.to_radians()).abs() < 1e-12, "{home:?}");
     }
 
     #[test]
