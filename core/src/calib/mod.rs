@@ -4,7 +4,7 @@
 //! Inverse calibration: for each measurement, the IK of the measured pose with the current
 //! parameters minus the readings, scaled by the noise of each kind. Levenberg–Marquardt on
 //! column-scaled parameters, each step a faer QR least-squares solve of the damped system; the
-//! Jacobian is exact, by forward-mode dual numbers ([`dual`]) through the model ([`model`]).
+//! Jacobian is exact, by forward-mode dual numbers (the private `dual` module) through the model ([`model`]).
 //! The readings of limb `i` depend only on limb `i`'s nine parameters, so the `6N × 27`
 //! Jacobian is block diagonal and each limb is solved as its own `2N × 9` problem (the
 //! blocks' singular values together are the whole Jacobian's).

@@ -1,6 +1,6 @@
 //! One limb's joint readings at a measured pose as a function of that limb's nine parameters
-//! (model.md §3, §4 and the per-limb values and offsets of §2), written over [`Scalar`] so that
-//! the same code gives the value (`f64`) and the exact gradient ([`Dual`]).
+//! (model.md §3, §4 and the per-limb values and offsets of §2), written over a number type so that
+//! the same code gives the value (`f64`) and the exact gradient (a dual number).
 //!
 //! The readings of limb `i` depend on limb `i`'s parameters only, so the stacked `6N × 27`
 //! residual Jacobian is block diagonal: three `2N × 9` blocks, one per limb.
