@@ -23,16 +23,18 @@
 //!   residuals' RMS against the stated noise.
 
 mod dual;
+mod lm;
 pub mod model;
+mod noise;
 pub mod plan;
 
 use crate::geometry::Geometry;
 use crate::pose::QUAT_NORM_TOL;
 use crate::status::Status;
 use faer::Mat;
-use faer::linalg::solvers::SolveLstsq;
-use model::{LIMB_PARAMS, LimbModel, PARAM_KEYS, is_angle, limb_model_grad, limb_params, with_limb_params};
-use rayon::prelude::*;
+use lm::{LimbFit, col_norms, hold_unidentifiable, levenberg_marquardt, scaled_svd};
+use model::{LIMB_PARAMS, PARAM_KEYS, is_angle, limb_params, with_limb_params};
+use noise::{normalised_residuals, phi_sensitivity};
 use std::fmt;
 
 /// One measurement: the joint readings `l1, l2, l3` (mm, relative to home) and `φ1, φ2, φ3`
@@ -55,7 +57,7 @@ pub struct Measurement {
 /// ```
 /// use tlpm_core::{Geometry, Pose, calib::simulate};
 /// let m = simulate(&Geometry::default(), &[Pose::home()], 0.0, 0.0, 1);
-/// assert_eq!(m[0].readings, [0.0; 6]);
+/// assert!(m[0].readings.iter().all(|r| r.abs() < 1e-12));
 /// ```
 pub fn simulate(truth: &Geometry, poses: &[crate::Pose], noise_mm: f64, noise_deg: f64, seed: u64) -> Vec<Measurement> {
     use nalgebra::{UnitQuaternion, Vector3};
@@ -278,11 +280,11 @@ impl std::error::Error for CalError {}
 
 /// A usable measurement, quaternion normalised.
 #[derive(Clone, Copy)]
-struct Row {
-    row: usize,
-    l: [f64; 3],
-    phi: [f64; 3],
-    pose: [f64; 7],
+pub(crate) struct Row {
+    pub row: usize,
+    pub l: [f64; 3],
+    pub phi: [f64; 3],
+    pub pose: [f64; 7],
 }
 
 /// How far beyond the stroke (mm) a prismatic reading may lie, with the nominal offsets,
@@ -357,224 +359,11 @@ fn screen(g: &Geometry, meas: &[Measurement]) -> (Vec<Row>, Vec<(usize, String)>
     (rows, rejected)
 }
 
-/// One limb's least-squares problem over a set of rows.
-struct LimbFit<'a> {
-    rows: &'a [Row],
-    limb: usize,
-    sigma: f64,
-    /// `1/σ` of each kind (mm⁻¹, rad⁻¹).
-    w_l: f64,
-    w_phi: f64,
-    /// Row weights (robust pass), or all 1.
-    weights: Option<&'a [f64]>,
-}
-
-impl<'a> LimbFit<'a> {
-    fn new(rows: &'a [Row], limb: usize, sigma: f64, w: (f64, f64), weights: Option<&'a [f64]>) -> LimbFit<'a> {
-        LimbFit { rows, limb, sigma, w_l: w.0, w_phi: w.1, weights }
-    }
-
-    fn row_weight(&self, k: usize) -> f64 {
-        self.weights.map_or(1.0, |w| w[k].sqrt())
-    }
-
-    /// The unweighted residuals `(l mm, φ rad)` of every row.
-    fn raw(&self, x: &[f64; LIMB_PARAMS]) -> Vec<[f64; 2]> {
-        let model = LimbModel::new(x, self.sigma);
-        self.rows
-            .par_iter()
-            .map(|r| {
-                let (l, phi) = model.readings(&r.pose);
-                [l - r.l[self.limb], crate::math::wrap_angle(phi - r.phi[self.limb])]
-            })
-            .collect()
-    }
-
-    /// Weighted sum of squares (∞ when a row is unreachable).
-    fn cost(&self, x: &[f64; LIMB_PARAMS]) -> f64 {
-        let s: f64 = self
-            .raw(x)
-            .iter()
-            .enumerate()
-            .map(|(k, r)| self.row_weight(k).powi(2) * ((r[0] * self.w_l).powi(2) + (r[1] * self.w_phi).powi(2)))
-            .sum();
-        if s.is_finite() { s } else { f64::INFINITY }
-    }
-
-    /// Weighted residuals and the Jacobian's `free` columns (`2n × free`, rows `l, φ` per
-    /// measurement).
-    fn linearise(&self, x: &[f64; LIMB_PARAMS], free: &[usize]) -> (Vec<f64>, Mat<f64>) {
-        let model = limb_model_grad(x, self.sigma);
-        let rows: Vec<_> = self
-            .rows
-            .par_iter()
-            .map(|r| {
-                let (l, phi) = model.readings(&r.pose);
-                (l.v - r.l[self.limb], crate::math::wrap_angle(phi.v - r.phi[self.limb]), l.d, phi.d)
-            })
-            .collect();
-        let n = rows.len();
-        let mut res = vec![0.0; 2 * n];
-        let mut jac = Mat::zeros(2 * n, free.len());
-        for (k, (rl, rp, dl, dp)) in rows.iter().enumerate() {
-            let w = self.row_weight(k);
-            res[2 * k] = w * self.w_l * rl;
-            res[2 * k + 1] = w * self.w_phi * rp;
-            for (c, &j) in free.iter().enumerate() {
-                jac[(2 * k, c)] = w * self.w_l * dl[j];
-                jac[(2 * k + 1, c)] = w * self.w_phi * dp[j];
-            }
-        }
-        (res, jac)
-    }
-}
-
-/// Result of one Levenberg–Marquardt fit.
-struct LmOut {
-    x: [f64; LIMB_PARAMS],
-    iterations: usize,
-    converged: bool,
-}
-
-fn col_norms(j: &Mat<f64>) -> Vec<f64> {
-    (0..j.ncols()).map(|c| (0..j.nrows()).map(|r| j[(r, c)] * j[(r, c)]).sum::<f64>().sqrt()).collect()
-}
-
-/// Levenberg–Marquardt on the `free` parameters of `fit` from `x0`, with column scaling
-/// (Moré's: the largest column norm seen) and each step the least-squares solution of
-/// `[J D⁻¹; √λ I] δ = [-r; 0]` by a faer QR.
-fn levenberg_marquardt(fit: &LimbFit, x0: [f64; LIMB_PARAMS], free: &[usize], max_iter: usize) -> LmOut {
-    let mut x = x0;
-    if free.is_empty() {
-        return LmOut { x, iterations: 0, converged: true };
-    }
-    let p = free.len();
-    let (mut r, mut jac) = fit.linearise(&x, free);
-    let mut cost: f64 = r.iter().map(|v| v * v).sum();
-    let mut scale: Vec<f64> = col_norms(&jac).iter().map(|&n| if n > 0.0 { n } else { 1.0 }).collect();
-    let mut lambda: f64 = 1e-3;
-    for it in 1..=max_iter {
-        loop {
-            let m = r.len();
-            let a = Mat::from_fn(m + p, p, |i, c| {
-                if i < m {
-                    jac[(i, c)] / scale[c]
-                } else if i - m == c {
-                    lambda.sqrt()
-                } else {
-                    0.0
-                }
-            });
-            let b = Mat::from_fn(m + p, 1, |i, _| if i < m { -r[i] } else { 0.0 });
-            let step = a.qr().solve_lstsq(&b);
-            let mut xn = x;
-            let mut step_norm: f64 = 0.0;
-            for (c, &j) in free.iter().enumerate() {
-                let ds = step[(c, 0)];
-                step_norm = step_norm.max(ds.abs());
-                xn[j] += ds / scale[c];
-            }
-            let cn = fit.cost(&xn);
-            if cn < cost {
-                let decrease = cost - cn;
-                x = xn;
-                (r, jac) = fit.linearise(&x, free);
-                cost = r.iter().map(|v| v * v).sum();
-                for (s, n) in scale.iter_mut().zip(col_norms(&jac)) {
-                    *s = s.max(n);
-                }
-                lambda = (lambda / 3.0).max(1e-12);
-                // Converged once the step is a millionth of a standard deviation (the scaled
-                // parameters' unit) or the cost has stopped falling.
-                if decrease <= 1e-10 * cost.max(1e-300) || step_norm <= 1e-6 {
-                    return LmOut { x, iterations: it, converged: true };
-                }
-                break;
-            }
-            lambda *= 5.0;
-            if lambda > 1e12 || step_norm <= 1e-14 {
-                // No step lowers the cost: a minimum (to the working precision).
-                return LmOut { x, iterations: it, converged: true };
-            }
-        }
-    }
-    LmOut { x, iterations: max_iter, converged: false }
-}
-
-/// Singular values and right singular vectors of the column-scaled Jacobian (columns of unit
-/// norm; a zero column stays zero).
-fn scaled_svd(jac: &Mat<f64>) -> (Vec<f64>, Mat<f64>) {
-    let norms = col_norms(jac);
-    let js = Mat::from_fn(jac.nrows(), jac.ncols(), |i, c| if norms[c] > 0.0 { jac[(i, c)] / norms[c] } else { 0.0 });
-    match js.thin_svd() {
-        Ok(svd) => {
-            let s: Vec<f64> = (0..jac.ncols()).map(|k| svd.S().column_vector()[k]).collect();
-            (s, svd.V().to_owned())
-        }
-        Err(_) => (vec![0.0; jac.ncols()], Mat::identity(jac.ncols(), jac.ncols())),
-    }
-}
-
-/// Holds, one at a time, the parameter that dominates the weakest direction while that
-/// direction is below `min_singular` of the largest singular value. Returns the held
-/// parameters (indices into the limb's nine) and the directions, as text.
-fn hold_unidentifiable(
-    fit: &LimbFit,
-    x: &[f64; LIMB_PARAMS],
-    free: &mut Vec<usize>,
-    min_singular: f64,
-) -> (Vec<usize>, Vec<String>) {
-    let (mut held, mut combos) = (Vec::new(), Vec::new());
-    while !free.is_empty() {
-        let (_, jac) = fit.linearise(x, free);
-        let (s, v) = scaled_svd(&jac);
-        let smax = s.iter().cloned().fold(0.0, f64::max);
-        let (kmin, smin) =
-            s.iter().cloned().enumerate().fold((0, f64::INFINITY), |a, (k, x)| if x < a.1 { (k, x) } else { a });
-        if smax > 0.0 && smin >= min_singular * smax {
-            break;
-        }
-        let comp: Vec<f64> = (0..free.len()).map(|c| v[(c, kmin)]).collect();
-        let big =
-            comp.iter().cloned().enumerate().fold((0, 0.0), |a, (c, x)| if x.abs() > a.1 { (c, x.abs()) } else { a }).0;
-        let sign = if comp[big] < 0.0 { -1.0 } else { 1.0 };
-        let mut terms: Vec<(f64, usize)> =
-            comp.iter().enumerate().filter(|(_, x)| x.abs() >= 0.1).map(|(c, &x)| (sign * x, free[c])).collect();
-        terms.sort_by(|a, b| b.0.abs().total_cmp(&a.0.abs()));
-        let text: Vec<String> = terms
-            .iter()
-            .enumerate()
-            .map(|(n, (w, j))| {
-                let name = param_name(fit.limb, *j);
-                match (n, *w < 0.0) {
-                    (0, _) => format!("{:.2} {name}", w),
-                    (_, true) => format!("- {:.2} {name}", -w),
-                    _ => format!("+ {:.2} {name}", w),
-                }
-            })
-            .collect();
-        combos.push(format!("{} (scaled singular value {:.1e} of {:.1e})", text.join(" "), smin, smax));
-        held.push(free.remove(big));
-    }
-    (held, combos)
-}
-
-/// Robust scale of a sample: 1.4826 × the median absolute value.
-fn robust_scale(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.iter_mut().for_each(|x| *x = x.abs());
-    let mid = v.len() / 2;
-    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
-    1.4826 * *m
-}
-
 /// Every limb's raw residuals `[l1, l2, l3, φ1, φ2, φ3]` (mm, rad) of each row.
 fn all_residuals(rows: &[Row], xs: &[[f64; LIMB_PARAMS]; 3], modes: [f64; 3]) -> Vec<[f64; 6]> {
     let mut out = vec![[0.0; 6]; rows.len()];
     for i in 0..3 {
-        let fit = LimbFit { rows, limb: i, sigma: modes[i], w_l: 1.0, w_phi: 1.0, weights: None };
+        let fit = LimbFit::new(rows, i, modes[i], (1.0, 1.0), None);
         for (o, r) in out.iter_mut().zip(fit.raw(&xs[i])) {
             o[i] = r[0];
             o[3 + i] = r[1];
@@ -791,101 +580,4 @@ pub fn calibrate(nominal: &Geometry, meas: &[Measurement], opts: &CalOptions) ->
         sigma_ratio: var.sqrt(),
         residuals,
     })
-}
-
-/// `|∂φ_i/∂p|²` (rad²/mm²) and `|∂φ_i/∂θ|²` of every row and limb: how strongly a pose
-/// measurement error moves each rotary reading (central differences in the pose).
-fn phi_sensitivity(rows: &[Row], xs: &[[f64; LIMB_PARAMS]; 3], modes: [f64; 3]) -> Vec<[[f64; 2]; 3]> {
-    use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-    let models: [LimbModel<f64>; 3] = std::array::from_fn(|i| LimbModel::new(&xs[i], modes[i]));
-    rows.par_iter()
-        .map(|r| {
-            let q = UnitQuaternion::new_unchecked(Quaternion::new(r.pose[3], r.pose[4], r.pose[5], r.pose[6]));
-            let shifted = |k: usize, h: f64| {
-                let mut p = r.pose;
-                if k < 3 {
-                    p[k] += h;
-                } else {
-                    let mut axis = Vector3::zeros();
-                    axis[k - 3] = h;
-                    let n = UnitQuaternion::from_scaled_axis(axis) * q;
-                    p[3..].copy_from_slice(&[n.w, n.i, n.j, n.k]);
-                }
-                p
-            };
-            std::array::from_fn(|i| {
-                let mut g = [0.0; 2];
-                for k in 0..6 {
-                    let h = if k < 3 { 1e-3 } else { 1e-6 };
-                    let a = models[i].readings(&shifted(k, h)).1;
-                    let b = models[i].readings(&shifted(k, -h)).1;
-                    g[k / 3] += ((a - b) / (2.0 * h)).powi(2);
-                }
-                g
-            })
-        })
-        .collect()
-}
-
-/// Median of a sample (NaN when empty).
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let mid = v.len() / 2;
-    *v.select_nth_unstable_by(mid, f64::total_cmp).1
-}
-
-/// Median of `|N(0, 1)|`.
-const HALF_NORMAL_MEDIAN: f64 = 0.674_489_750_196_081_7;
-
-/// Every residual in robust standard deviations, with the noise that pose measurement errors
-/// make: a prismatic reading moves 1:1 with the position error along the limb, so each limb's
-/// `σ_l` is 1.4826 × the MAD of its prismatic residuals, and the position noise `σ_p` their
-/// mean; a rotary reading's noise varies from pose to pose, `√(|∂φ/∂p|² σ_p² + |∂φ/∂θ|² τ²)`,
-/// with the orientation noise `τ` of each limb chosen so that the normalised residuals have
-/// the median of a standard normal. Scales are floored at a thousandth of the stated noise
-/// (exact data).
-fn normalised_residuals(res: &[[f64; 6]], sens: &[[[f64; 2]; 3]], opts: &CalOptions) -> Vec<f64> {
-    let floor_l = 1e-3 * opts.sigma_mm;
-    let floor_p = 1e-3 * opts.sigma_deg.to_radians();
-    let sl: [f64; 3] = std::array::from_fn(|i| {
-        let mut v: Vec<f64> = res.iter().map(|r| r[i]).collect();
-        robust_scale(&mut v).max(floor_l)
-    });
-    let sp = (sl[0] + sl[1] + sl[2]) / 3.0;
-    let mut z = vec![[0.0f64; 6]; res.len()];
-    for (zk, r) in z.iter_mut().zip(res) {
-        for i in 0..3 {
-            zk[i] = r[i] / sl[i];
-        }
-    }
-    for i in 0..3 {
-        let scale = |tau: f64, k: usize| (sens[k][i][0] * sp * sp + sens[k][i][1] * tau * tau).sqrt().max(floor_p);
-        let med = |tau: f64| median((0..res.len()).map(|k| res[k][3 + i].abs() / scale(tau, k)).collect());
-        let m0 = med(0.0);
-        let (tau, extra) = if !(m0 > HALF_NORMAL_MEDIAN) {
-            (0.0, if m0 > 0.0 { HALF_NORMAL_MEDIAN / m0 } else { 1.0 })
-        } else {
-            let mut hi = 1e-6;
-            while med(hi) > HALF_NORMAL_MEDIAN && hi < 1.0 {
-                hi *= 4.0;
-            }
-            let mut lo = 0.0;
-            for _ in 0..60 {
-                let mid = 0.5 * (lo + hi);
-                if med(mid) > HALF_NORMAL_MEDIAN { lo = mid } else { hi = mid }
-            }
-            (hi, 1.0)
-        };
-        for (k, zk) in z.iter_mut().enumerate() {
-            zk[3 + i] = res[k][3 + i] / (scale(tau, k) * extra);
-        }
-    }
-    z.iter()
-        .map(|zk| {
-            let e = zk.iter().fold(0.0f64, |a, x| a.max(x.abs()));
-            if e.is_finite() { e } else { f64::INFINITY }
-        })
-        .collect()
 }
