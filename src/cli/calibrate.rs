@@ -34,7 +34,8 @@ pub struct CalibrateArgs {
     /// beta2_deg, l_offset, phi_offset_deg; `KEY[i]` for limb i only).
     #[arg(long, value_name = "SET", default_value = "all")]
     params: String,
-    /// Write the identified geometry (a complete geometry file) here.
+    /// Write the identified geometry (a complete geometry file) here; with --plan the poses,
+    /// with --simulate the measurements (default then: standard output).
     #[arg(long, value_name = "CAL.toml")]
     output: Option<PathBuf>,
     /// Print the result as JSON instead of a table.
