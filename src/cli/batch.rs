@@ -59,7 +59,8 @@ fn open_file(p: &Path) -> Result<Box<dyn Read>, CliError> {
     Ok(Box::new(f))
 }
 
-fn open_output(path: &Option<PathBuf>) -> Result<Box<dyn Write>, CliError> {
+/// The output of a command: the file `path`, or standard output.
+pub(crate) fn open_output(path: &Option<PathBuf>) -> Result<Box<dyn Write>, CliError> {
     match path {
         None => Ok(Box::new(std::io::stdout().lock())),
         Some(p) => {

@@ -3,13 +3,16 @@
 //! measure (`--plan N`). In process: calibration is a computation over a file, not a service
 //! call. See `docs/calibration.md`.
 
-use crate::csvio::push_f64;
+use crate::csvio::CsvOut;
 use crate::error::CliError;
 use serde_json::{Map, Value, json};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use tlpm_core::Geometry;
 use tlpm_core::calib::{CalError, CalOptions, Calibration, Measurement, ParamStatus, calibrate, parse_params};
+
+/// The columns of a pose file (`--plan`'s output, `--simulate`'s `--poses`).
+const POSE_COLUMNS: [&str; 7] = ["x", "y", "z", "qw", "qx", "qy", "qz"];
 
 /// The input columns, in the order a measurement holds them.
 pub const COLUMNS: [&str; 13] = ["l1", "l2", "l3", "phi1", "phi2", "phi3", "x", "y", "z", "qw", "qx", "qy", "qz"];
@@ -330,21 +333,17 @@ fn print_table(so: &mut impl Write, c: &Calibration, a: &CalibrateArgs) -> std::
 }
 
 fn write_residuals(path: &Path, c: &Calibration) -> Result<(), CliError> {
-    let mut text = String::from("row,used,");
     let names = ["l1_mm", "l2_mm", "l3_mm", "phi1_deg", "phi2_deg", "phi3_deg"];
     let cols: Vec<String> =
         ["before", "after"].iter().flat_map(|w| names.iter().map(move |n| format!("{w}_{n}"))).collect();
-    text.push_str(&cols.join(","));
-    text.push('\n');
+    let header: Vec<&str> = ["row", "used"].into_iter().chain(cols.iter().map(String::as_str)).collect();
+    let mut w = CsvOut::new(super::batch::open_output(&Some(path.to_path_buf()))?, &header)?;
     for r in &c.residuals {
-        text.push_str(&format!("{},{}", r.row, if r.used { "true" } else { "outlier" }));
-        for x in r.before.iter().chain(&r.after) {
-            text.push(',');
-            push_f64(&mut text, *x);
-        }
-        text.push('\n');
+        let values: Vec<f64> = r.before.iter().chain(&r.after).copied().collect();
+        w.row_prefixed(&[&r.row.to_string(), if r.used { "true" } else { "outlier" }], &values, &[])?;
     }
-    std::fs::write(path, text).map_err(|e| CliError::Input(format!("cannot write {}: {e}", path.display())))
+    w.finish()?;
+    Ok(())
 }
 
 fn plan(a: &CalibrateArgs, g: &Geometry, n: usize) -> Result<(), CliError> {
@@ -363,24 +362,11 @@ fn plan(a: &CalibrateArgs, g: &Geometry, n: usize) -> Result<(), CliError> {
             p.poses.len()
         )));
     }
-    let mut text = String::from("x,y,z,qw,qx,qy,qz\n");
+    let mut w = CsvOut::new(super::batch::open_output(&a.output)?, &POSE_COLUMNS)?;
     for pose in &p.poses {
-        let mut first = true;
-        for x in pose {
-            if !first {
-                text.push(',');
-            }
-            first = false;
-            push_f64(&mut text, *x);
-        }
-        text.push('\n');
+        w.row(pose, &[])?;
     }
-    match &a.output {
-        Some(out) => {
-            std::fs::write(out, &text).map_err(|e| CliError::Input(format!("cannot write {}: {e}", out.display())))?
-        }
-        None => print!("{text}"),
-    }
+    w.finish()?;
     let summary = format!(
         "plan: {n} poses from {} usable candidates; observability index det(JᵀJ)^(1/27)/N {:.4e}, the first {n} random candidates {:.4e} ({:.2}×)",
         p.candidates,
@@ -409,7 +395,7 @@ fn simulate(a: &CalibrateArgs, truth: &Path, poses: &Path) -> Result<(), CliErro
     let g = crate::backend::load_geometry(Some(truth))?;
     let mut rdr = crate::csvio::ColumnReader::new(
         std::fs::File::open(poses).map_err(|e| CliError::Input(format!("cannot read {}: {e}", poses.display())))?,
-        &["x", "y", "z", "qw", "qx", "qy", "qz"],
+        &POSE_COLUMNS,
     )?;
     let mut soa = Vec::new();
     let n = rdr.read_chunk(usize::MAX, &mut soa)?;
@@ -423,24 +409,12 @@ fn simulate(a: &CalibrateArgs, truth: &Path, poses: &Path) -> Result<(), CliErro
     }
     let meas = tlpm_core::calib::simulate(&g, &list, a.noise_mm, a.noise_deg, a.seed);
     let skipped = n - meas.len();
-    let mut text = COLUMNS.join(",") + "\n";
+    let mut w = CsvOut::new(super::batch::open_output(&a.output)?, &COLUMNS)?;
     for m in &meas {
-        let mut first = true;
-        for v in m.readings.iter().chain(&m.pose) {
-            if !first {
-                text.push(',');
-            }
-            first = false;
-            push_f64(&mut text, *v);
-        }
-        text.push('\n');
+        let row: Vec<f64> = m.readings.iter().chain(&m.pose).copied().collect();
+        w.row(&row, &[])?;
     }
-    match &a.output {
-        Some(out) => {
-            std::fs::write(out, &text).map_err(|e| CliError::Input(format!("cannot write {}: {e}", out.display())))?
-        }
-        None => print!("{text}"),
-    }
+    w.finish()?;
     eprintln!(
         "simulated {} measurements of {} ({skipped} poses skipped: not reachable cleanly by that robot); pose noise {} mm, {} deg",
         meas.len(),
