@@ -125,7 +125,8 @@ impl<R: Read> ColumnReader<R> {
     }
 }
 
-fn parse_f64(s: &str) -> Option<f64> {
+/// One CSV field as f64: a number, or `nan`, `inf`, `-inf` (and their `+`/`infinity` forms).
+pub(crate) fn parse_f64(s: &str) -> Option<f64> {
     match s.to_ascii_lowercase().as_str() {
         "nan" | "+nan" | "-nan" => Some(f64::NAN),
         "inf" | "+inf" | "infinity" | "+infinity" => Some(f64::INFINITY),

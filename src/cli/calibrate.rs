@@ -200,7 +200,7 @@ pub fn read_measurements(path: &Path) -> Result<(Vec<Measurement>, Vec<Rejected>
         let mut v = [0.0; 13];
         let mut why = None;
         for (c, &i) in index.iter().enumerate() {
-            match rec.get(i).map(parse_number) {
+            match rec.get(i).map(crate::csvio::parse_f64) {
                 Some(Some(x)) => v[c] = x,
                 Some(None) => {
                     why = Some(format!("`{}` is not a number (column `{}`)", &rec[i], COLUMNS[c]));
@@ -222,15 +222,6 @@ pub fn read_measurements(path: &Path) -> Result<(Vec<Measurement>, Vec<Rejected>
         }
     }
     Ok((meas, bad))
-}
-
-fn parse_number(s: &str) -> Option<f64> {
-    match s.to_ascii_lowercase().as_str() {
-        "nan" => Some(f64::NAN),
-        "inf" | "+inf" => Some(f64::INFINITY),
-        "-inf" => Some(f64::NEG_INFINITY),
-        t => t.parse().ok(),
-    }
 }
 
 fn num(x: f64) -> Value {

@@ -6,15 +6,9 @@ use super::model::{LIMB_PARAMS, LimbModel};
 use super::{CalOptions, Row};
 use rayon::prelude::*;
 
-/// Robust scale of a sample: 1.4826 × the median absolute value.
-fn robust_scale(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.iter_mut().for_each(|x| *x = x.abs());
-    let mid = v.len() / 2;
-    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
-    1.4826 * *m
+/// Robust scale of a sample: 1.4826 × the median absolute value (NaN when empty).
+fn robust_scale(v: &[f64]) -> f64 {
+    1.4826 * median(v.iter().map(|x| x.abs()).collect())
 }
 
 /// `|∂φ_i/∂p|²` (rad²/mm²) and `|∂φ_i/∂θ|²` of every row and limb: how strongly a pose
@@ -74,8 +68,8 @@ pub(super) fn normalised_residuals(res: &[[f64; 6]], sens: &[[[f64; 2]; 3]], opt
     let floor_l = 1e-3 * opts.sigma_mm;
     let floor_p = 1e-3 * opts.sigma_deg.to_radians();
     let sl: [f64; 3] = std::array::from_fn(|i| {
-        let mut v: Vec<f64> = res.iter().map(|r| r[i]).collect();
-        robust_scale(&mut v).max(floor_l)
+        let v: Vec<f64> = res.iter().map(|r| r[i]).collect();
+        robust_scale(&v).max(floor_l)
     });
     let sp = (sl[0] + sl[1] + sl[2]) / 3.0;
     let mut z = vec![[0.0f64; 6]; res.len()];
