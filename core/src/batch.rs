@@ -26,7 +26,7 @@ use crate::fk::{TrackParams, position_raw, track_raw};
 use crate::geometry::Geometry;
 use crate::interference::check_lanes;
 use crate::jacobian::jacobian_lanes;
-use crate::lanes::{Lane, LaneBits, Real};
+use crate::lanes::{Lane, LaneBits, LaneMask, Real};
 use crate::status::Status;
 use faer::{MatMut, MatRef};
 use pulp::{Arch, Simd, WithSimd};
@@ -363,8 +363,8 @@ pub fn fk_all(
 }
 
 /// The rows of [`fk_all`] inside a SIMD dispatch: per register of inputs and branch, the
-/// positions, axes and resultants one by one, the resultants' roots (Aberth–Ehrlich, the
-/// costliest step) for the whole register at once, then candidates and polish one by one.
+/// whole pipeline in lanes (`orient::branch_lanes`), then per input the slots compacted, or
+/// the fallback where a lane asks for it.
 struct FkAllRows<'a> {
     g: &'a Geometry,
     a: [&'a [f64]; INPUT_COLS],
@@ -372,6 +372,15 @@ struct FkAllRows<'a> {
     slot_status: &'a mut [u32],
     status: &'a mut [u32],
     total: usize,
+}
+
+/// Lane masks as 0/1 per lane.
+#[inline(always)]
+fn mask_flags<S: Simd>(m: LaneMask<S>) -> [bool; 16] {
+    let s = m.0;
+    let mut tmp = [0.0f64; 16];
+    s.partial_store_f64s(&mut tmp[..Lane::<S>::WIDTH], s.select_f64s(m.1, s.splat_f64s(1.0), s.splat_f64s(0.0)));
+    tmp.map(|v| v != 0.0)
 }
 
 impl WithSimd for &mut FkAllRows<'_> {
@@ -384,60 +393,57 @@ impl WithSimd for &mut FkAllRows<'_> {
         let mut r0 = 0;
         while r0 < n {
             let m = w.min(n - r0);
+            // Idle lanes of a ragged tail repeat the first row (discarded).
             let xs: [[f64; 6]; 16] =
-                std::array::from_fn(|l| std::array::from_fn(|k| if l < m { self.a[k][r0 + l] } else { 0.0 }));
+                std::array::from_fn(|l| std::array::from_fn(|k| self.a[k][r0 + if l < m { l } else { 0 }]));
+            let inp: [Lane<S>; 6] = std::array::from_fn(|k| {
+                let col: [f64; 16] = std::array::from_fn(|l| xs[l][k]);
+                Lane::load(simd, &col[..w])
+            });
             let mut counts = [0usize; 16];
             for (half, up) in [(0usize, true), (1, false)] {
-                let mut bufs = [[([0.0; 7], Status::OK); 8]; 16];
-                let setups: [Option<crate::fk::BranchSetup>; 16] =
-                    std::array::from_fn(|l| if l < m { crate::fk::branch_setup(self.g, &xs[l], up) } else { None });
-                // The register's polynomials of full degree go through the lanes together; the
-                // others (rare), and a full one alone (a register of idle lanes costs more), go
-                // one by one. Idle lanes carry T^8 - 1.
-                let mut full: [bool; 16] =
-                    std::array::from_fn(|l| setups[l].as_ref().is_some_and(|b| b.orient.deg == 8));
-                let in_lanes = full.iter().filter(|&&f| f).count() >= 2;
-                if !in_lanes {
-                    full = [false; 16];
+                let t = inp[0].true_mask();
+                let b = crate::orient::branch_lanes(self.g, &inp, if up { t } else { !t });
+                let mut outs = [crate::orient::BranchOut {
+                    p: [0.0; 3],
+                    q: [[0.0; 4]; 8],
+                    ok: [false; 8],
+                    st: [0; 8],
+                    fallback: false,
+                }; 16];
+                let mut tmp = [0.0f64; 16];
+                let mut bits = [0u32; 16];
+                for k in 0..3 {
+                    b.p[k].store(&mut tmp[..w]);
+                    for l in 0..m {
+                        outs[l].p[k] = tmp[l];
+                    }
                 }
-                let mut coef = [[0.0f64; 16]; 9];
-                let mut radius = [1.0f64; 16];
-                for l in 0..w {
-                    if full[l] {
-                        let o = &setups[l].as_ref().expect("full").orient;
-                        for j in 0..9 {
-                            coef[j][l] = o.p[j];
+                for slot in 0..8 {
+                    let ok = mask_flags(b.ok[slot]);
+                    if !ok[..m].iter().any(|&o| o) {
+                        continue;
+                    }
+                    for k in 0..4 {
+                        b.q[slot][k].store(&mut tmp[..w]);
+                        for l in 0..m {
+                            outs[l].q[slot][k] = tmp[l];
                         }
-                        radius[l] = crate::fk::start_radius(&o.p, 8);
-                    } else {
-                        coef[0][l] = -1.0;
-                        coef[8][l] = 1.0;
+                    }
+                    b.st[slot].store(&mut bits[..w]);
+                    for l in 0..m {
+                        outs[l].ok[slot] = ok[l];
+                        outs[l].st[slot] = bits[l];
                     }
                 }
-                let (mut re_l, mut im_l) = ([Lane::load(simd, &radius[..w]); 8], [Lane::load(simd, &radius[..w]); 8]);
-                if in_lanes {
-                    let p: [Lane<S>; 9] = std::array::from_fn(|j| Lane::load(simd, &coef[j][..w]));
-                    crate::fk::aberth(&p, 8, Lane::load(simd, &radius[..w]), &mut re_l, &mut im_l);
-                }
-                let mut re = [[0.0f64; 16]; 8];
-                let mut im = [[0.0f64; 16]; 8];
-                for k in 0..8 {
-                    re_l[k].store(&mut re[k][..w]);
-                    im_l[k].store(&mut im[k][..w]);
-                }
+                let fb = mask_flags(b.fallback);
+                let mut buf = [([0.0; 7], Status::OK); 8];
                 for l in 0..m {
-                    let mut c = 0;
-                    if let Some(b) = &setups[l] {
-                        let (zr, zi) = if full[l] {
-                            (std::array::from_fn(|k| re[k][l]), std::array::from_fn(|k| im[k][l]))
-                        } else {
-                            crate::fk::scalar_roots(&b.orient)
-                        };
-                        c = crate::fk::branch_finish(self.g, &xs[l], b, &zr, &zi, &mut bufs[l]);
-                    }
+                    outs[l].fallback = fb[l];
+                    let c = crate::orient::emit(self.g, &xs[l], up, &outs[l], &mut buf);
                     for slot in 0..8 {
                         let row = FK_SLOTS * (r0 + l) + 8 * half + slot;
-                        let (pose, st) = if slot < c { bufs[l][slot] } else { ([f64::NAN; 7], Status::NO_ASSEMBLY) };
+                        let (pose, st) = if slot < c { buf[slot] } else { ([f64::NAN; 7], Status::NO_ASSEMBLY) };
                         for k in 0..7 {
                             self.out[k][row] = pose[k];
                         }

@@ -4,8 +4,8 @@
 //! # Layout
 //! - position FK: closed form, two mirror branches ([`Geometry::fk_position`]);
 //! - all orientations: the spherical-mechanism resultant of degree 8 in `T = tan(t/2)`,
-//!   roots by Aberth–Ehrlich iteration, each root polished by Newton and de-duplicated
-//!   ([`Geometry::fk_all`]);
+//!   roots by Aberth–Ehrlich iteration, each real root polished by Newton on SO(3) and
+//!   de-duplicated, in SIMD lanes (the `orient` module; [`Geometry::fk_all`]);
 //! - tracking: Newton on the closures from a hint, fixed iteration count, branch-free
 //!   ([`Geometry::fk_track`]).
 
@@ -14,6 +14,7 @@ use crate::ik::{SINGULAR_EPS, pose_matrix};
 use crate::lanes::Real;
 use crate::limb::{Derived, limb_frame, r1_axis};
 use crate::math::{self, V, V3, cross, dot};
+pub use crate::orient::FK_ACCEPT_RESIDUAL;
 use crate::pose::{Inputs, Pose};
 use crate::status::Status;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -168,7 +169,7 @@ pub(crate) fn r1_axes<T: Real>(d: &Derived, p: V<T>, phi: [T; 3]) -> ([V<T>; 3],
 
 /// Closure residuals `(R v_i')·w_i - cos α2` and the rows `(v_i × w_i)ᵀ` of `D`.
 #[inline(always)]
-fn closures<T: Real>(d: &Derived, r: &[V<T>; 3], w: &[V<T>; 3]) -> ([T; 3], [V<T>; 3]) {
+pub(crate) fn closures<T: Real>(d: &Derived, r: &[V<T>; 3], w: &[V<T>; 3]) -> ([T; 3], [V<T>; 3]) {
     let kc = |v: f64| w[0][0].k(v);
     let z = kc(0.0);
     let mut f = [z; 3];
@@ -201,7 +202,7 @@ pub(crate) fn solve3<T: Real>(m: &[V<T>; 3], b: V<T>) -> (V<T>, T) {
 
 /// `q ← normalize(q + ½ (0, δ) ⊗ q)`: a first-order retraction of `R ← exp([δ]×) R`.
 #[inline(always)]
-fn quat_step<T: Real>(q: [T; 4], dl: V<T>) -> [T; 4] {
+pub(crate) fn quat_step<T: Real>(q: [T; 4], dl: V<T>) -> [T; 4] {
     let kc = |v: f64| q[0].k(v);
     let h = math::scale(kc(0.5), dl);
     let qv = [q[1], q[2], q[3]];
@@ -306,459 +307,9 @@ pub(crate) fn track_raw(g: &Geometry, inp: &[f64; 6], hint: &[f64; 7], tp: &Trac
     TrackRaw { pose, status: Status(st) }
 }
 
-// ---------------------------------------------------------------------------------------
-// All orientation solutions of the spherical sub-problem.
-
-/// Polynomial coefficients, lowest degree first.
-type Poly<const N: usize> = [f64; N];
-
-fn poly_mul<const A: usize, const B: usize, const C: usize>(a: &Poly<A>, b: &Poly<B>) -> Poly<C> {
-    let mut c = [0.0; C];
-    for (i, x) in a.iter().enumerate() {
-        for (j, y) in b.iter().enumerate() {
-            c[i + j] += x * y;
-        }
-    }
-    c
-}
-
-fn poly_sub<const N: usize>(a: &Poly<N>, b: &Poly<N>) -> Poly<N> {
-    let mut c = *a;
-    for (x, y) in c.iter_mut().zip(b) {
-        *x -= y;
-    }
-    c
-}
-
-/// The T-quadratic of `c_c cos t + c_s sin t + c_1` times `(1 + T²)`.
-fn half_angle_quadratic(c: [f64; 3]) -> Poly<3> {
-    [c[0] + c[2], 2.0 * c[1], c[2] - c[0]]
-}
-
-/// The radius of the Aberth start circle for `p` (normalised, degree `deg`): the circle of the
-/// roots' geometric mean `|p0/pn|^(1/n)` (Cauchy's bound when `p0 = 0`), which puts the starts
-/// among the roots rather than far outside them.
-pub(crate) fn start_radius(p: &[f64; 9], deg: usize) -> f64 {
-    let lead = p[deg];
-    let mut bound = 0.0f64;
-    for &c in &p[..deg] {
-        bound = bound.max((c / lead).abs());
-    }
-    let gm = (p[0] / lead).abs().powf(1.0 / deg as f64);
-    if gm > 0.0 && gm.is_finite() { gm } else { 1.0 + bound }.clamp(1e-3, 1e8)
-}
-
-/// All complex roots `(re, im)` of the polynomial `p` (lowest degree first, degree `deg` ≥ 1,
-/// leading coefficient nonzero) by Aberth–Ehrlich iteration from the circle of `radius`,
-/// generic over the lane type: one register of polynomials (all of degree `deg`) at once,
-/// lane by lane the same operations as on one `f64` (each lane's roots freeze on their own,
-/// so a batch gives the per-pose roots bit for bit).
-///
-/// Each root freezes once its step is below 1e-12 of its size (the SO(3) Newton polish that
-/// follows supplies the last digits); the iteration ends when every root of every lane has
-/// frozen, after at most 100 sweeps.
-#[inline(always)]
-pub(crate) fn aberth<T: Real>(p: &[T; 9], deg: usize, radius: T, re: &mut [T; 8], im: &mut [T; 8]) {
-    let one = radius.k(1.0);
-    let zero = radius.k(0.0);
-    // Start on a circle, rotated off the axes (a generic start avoids symmetric stalls).
-    for k in 0..deg {
-        let ang = std::f64::consts::TAU * (k as f64 + 0.25) / deg as f64 + 0.4;
-        re[k] = radius * radius.k(ang.cos());
-        im[k] = radius * radius.k(ang.sin());
-    }
-    let mut done = [!one.true_mask(); 8];
-    for _ in 0..100 {
-        let mut all_done = one.true_mask();
-        for k in 0..deg {
-            let active = !done[k];
-            if !T::any(active) {
-                continue;
-            }
-            let (zr, zi) = (re[k], im[k]);
-            // p(z) and p'(z) by Horner.
-            let (mut vr, mut vi, mut dr, mut di) = (p[deg], zero, zero, zero);
-            for j in (0..deg).rev() {
-                let (ndr, ndi) = (dr * zr - di * zi + vr, dr * zi + di * zr + vi);
-                dr = ndr;
-                di = ndi;
-                let (nvr, nvi) = (vr * zr - vi * zi + p[j], vr * zi + vi * zr);
-                vr = nvr;
-                vi = nvi;
-            }
-            let vzero = (vr * vr + vi * vi).le(zero);
-            // The repulsion of the other roots, S = Σ 1/(z - z_j), two terms per division:
-            // 1/a = b/(ab) and 1/b = a/(ab) for the squared distances a, b.
-            let (mut sr, mut si) = (zero, zero);
-            let mut others = [0usize; 7];
-            let mut n_others = 0;
-            for j in 0..deg {
-                if j != k {
-                    others[n_others] = j;
-                    n_others += 1;
-                }
-            }
-            let mut m = 0;
-            while m < n_others {
-                let j = others[m];
-                let (er, ei) = (zr - re[j], zi - im[j]);
-                let a = er * er + ei * ei;
-                if m + 1 < n_others {
-                    let j2 = others[m + 1];
-                    let (fr, fi) = (zr - re[j2], zi - im[j2]);
-                    let b = fr * fr + fi * fi;
-                    let inv = one / (a * b);
-                    let (ia, ib) = (b * inv, a * inv);
-                    sr = sr + er * ia + fr * ib;
-                    si = si - ei * ia - fi * ib;
-                    m += 2;
-                } else {
-                    let ia = one / a;
-                    sr = sr + er * ia;
-                    si = si - ei * ia;
-                    m += 1;
-                }
-            }
-            // The Aberth step p / (p' - p·S): one division.
-            let (qr, qi) = (dr - (vr * sr - vi * si), di - (vr * si + vi * sr));
-            let inv = one / (qr * qr + qi * qi);
-            let (tr, ti) = ((vr * qr + vi * qi) * inv, (vi * qr - vr * qi) * inv);
-            let finite = tr.is_finite() & ti.is_finite();
-            let update = active & !vzero & finite;
-            re[k] = T::select(update, zr - tr, zr);
-            im[k] = T::select(update, zi - ti, zi);
-            let small = (tr * tr + ti * ti).lt(radius.k(1e-24) * (one + zr * zr + zi * zi));
-            done[k] = done[k] | (active & (vzero | !finite | small));
-            all_done = all_done & done[k];
-        }
-        if !T::any(!all_done) {
-            break;
-        }
-    }
-}
-
-/// Rotation matrix (row-major) about the unit axis `k` by angle `t` (Rodrigues).
-fn axis_angle(k: V3, c: f64, s: f64) -> [V3; 3] {
-    let t = 1.0 - c;
-    [
-        [c + t * k[0] * k[0], t * k[0] * k[1] - s * k[2], t * k[0] * k[2] + s * k[1]],
-        [t * k[0] * k[1] + s * k[2], c + t * k[1] * k[1], t * k[1] * k[2] - s * k[0]],
-        [t * k[0] * k[2] - s * k[1], t * k[1] * k[2] + s * k[0], c + t * k[2] * k[2]],
-    ]
-}
-
-fn mat_mul(a: &[V3; 3], b: &[V3; 3]) -> [V3; 3] {
-    let mut c = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            c[i][j] = a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j];
-        }
-    }
-    c
-}
-
-/// Newton polish of `R` on the three closures with the exact exponential update.
-/// Returns the polished rotation and its residual.
-fn polish(d: &Derived, w: &[V3; 3], mut r: [V3; 3]) -> ([V3; 3], f64) {
-    for _ in 0..30 {
-        let (f, rows) = closures(d, &r, w);
-        let res = f[0].abs().max(f[1].abs()).max(f[2].abs());
-        if res < 1e-15 {
-            // Converged: `res` is the residual of the `r` returned (no second evaluation).
-            return (r, res);
-        }
-        let (dl, det) = solve3(&rows, [-f[0], -f[1], -f[2]]);
-        if !det.is_finite() || det.abs() < 1e-14 {
-            return (r, res);
-        }
-        let len = math::norm(dl);
-        if !len.is_finite() {
-            return (r, res);
-        }
-        let len_c = len.min(0.5);
-        if len > 0.0 {
-            let k = math::scale(1.0 / len, dl);
-            r = mat_mul(&axis_angle(k, len_c.cos(), len_c.sin()), &r);
-        }
-        if len < 1e-16 {
-            break;
-        }
-    }
-    let (f, _) = closures(d, &r, w);
-    (r, f[0].abs().max(f[1].abs()).max(f[2].abs()))
-}
-
-/// Closure residual below which a polished candidate is accepted as a solution.
-pub const FK_ACCEPT_RESIDUAL: f64 = 1e-11;
-
-/// The spherical sub-problem of one input and branch reduced to one polynomial: the frame
-/// (`R_b`, the cone point `n1`), the bilinear forms of constraints 2 and 3, and their
-/// degree-8 resultant in `T = tan(t/2)`, normalised.
-pub(crate) struct OrientSetup {
-    rb: [V3; 3],
-    n1: V3,
-    m: [[[f64; 3]; 3]; 2],
-    /// The resultant (lowest degree first), scaled to a largest coefficient of 1.
-    pub(crate) p: [f64; 9],
-    /// Its degree once vanishing leading terms are dropped; 0 when it has no roots to find.
-    pub(crate) deg: usize,
-}
-
-/// Sets up the spherical sub-problem for the R1 axes `w` (model.md §5).
-pub(crate) fn orient_setup(d: &Derived, w: &[V3; 3]) -> OrientSetup {
-    // The cone of limb 1 has half-angle α2_1; constraints 2 and 3 close with α2_2, α2_3.
-    let (c_a2, s_a2) = (d.c_a2[0], (1.0 - d.c_a2[0] * d.c_a2[0]).max(0.0).sqrt());
-    let w1 = w[0];
-    // Orthonormal basis (k1, k2) of the plane normal to w1.
-    let helper = if w1[0].abs() < 0.6 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
-    let k1 = {
-        let c = cross(w1, helper);
-        math::scale(1.0 / math::norm(c), c)
-    };
-    let k2 = cross(w1, k1);
-    // A generic point n1 on the cone of half-angle α2 about w1 (keeps t = π off special poses).
-    let tau: f64 = 0.917_307_942_216_105;
-    let n1 = math::add(math::scale(c_a2, w1), math::scale(s_a2, math::lin2(tau.cos(), k1, tau.sin(), k2)));
-    // R_b: a rotation with R_b v1' = n1.
-    let v1 = d.vp[0];
-    let axis = cross(v1, n1);
-    let an = math::norm(axis);
-    let cb = dot(v1, n1);
-    let rb = if an > 1e-12 {
-        axis_angle(math::scale(1.0 / an, axis), cb, an)
-    } else if cb > 0.0 {
-        [[1., 0., 0.], [0., 1., 0.], [0., 0., 1.]]
-    } else {
-        let h = if v1[0].abs() < 0.6 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
-        let c = cross(v1, h);
-        axis_angle(math::scale(1.0 / math::norm(c), c), -1.0, 0.0)
-    };
-    // Bilinear forms of constraints 2, 3 in (cos t, sin t, 1) × (cos s, sin s, 1).
-    let mut m = [[[0.0; 3]; 3]; 2];
-    for (idx, i) in [1usize, 2].into_iter().enumerate() {
-        let mi = math::mat_vec(&rb, d.vp[i]);
-        let m0 = math::scale(dot(n1, mi), n1);
-        let mc = math::sub(mi, m0);
-        let ms = cross(n1, mi);
-        let y0 = math::scale(dot(w1, w[i]), w1);
-        let yc = math::sub(w[i], y0);
-        let ys = math::scale(-1.0, cross(w1, w[i]));
-        let ys_ = [yc, ys, y0];
-        let ms_ = [mc, ms, m0];
-        for j in 0..3 {
-            for k in 0..3 {
-                m[idx][j][k] = dot(ys_[j], ms_[k]);
-            }
-        }
-        m[idx][2][2] -= d.c_a2[i];
-    }
-    // Coefficients of U², U, 1 as T-quadratics.
-    let coef = |mm: &[[f64; 3]; 3]| {
-        let col = |f: &dyn Fn(usize) -> f64| half_angle_quadratic([f(0), f(1), f(2)]);
-        (col(&|j| mm[j][2] - mm[j][0]), col(&|j| 2.0 * mm[j][1]), col(&|j| mm[j][0] + mm[j][2]))
-    };
-    let (a2, a1, a0) = coef(&m[0]);
-    let (b2, b1, b0) = coef(&m[1]);
-    let x: Poly<5> = poly_sub(&poly_mul(&a2, &b0), &poly_mul(&a0, &b2));
-    let y: Poly<5> = poly_sub(&poly_mul(&a2, &b1), &poly_mul(&a1, &b2));
-    let z: Poly<5> = poly_sub(&poly_mul(&a1, &b0), &poly_mul(&a0, &b1));
-    let res: Poly<9> = poly_sub(&poly_mul(&x, &x), &poly_mul(&y, &z));
-    let scale_c = res.iter().fold(0.0f64, |a, c| a.max(c.abs()));
-    let mut p = [0.0; 9];
-    let mut deg = 0;
-    if scale_c > 0.0 && scale_c.is_finite() {
-        p = res.map(|c| c / scale_c);
-        deg = 8;
-        while deg > 0 && p[deg].abs() < 1e-13 {
-            deg -= 1;
-        }
-    }
-    OrientSetup { rb, n1, m, p, deg }
-}
-
-/// The orientations from the resultant's complex roots `(re, im)` (the first `setup.deg`):
-/// each real(ish) root, and `t = π` (`T = ∞`, for leading terms that vanish), gives the angle
-/// about `w1`; the second angle follows from constraints 2 and 3; each candidate is polished
-/// by Newton on SO(3) and kept if it closes. Returns how many were written to `out`.
-pub(crate) fn orient_finish(
-    d: &Derived,
-    w: &[V3; 3],
-    setup: &OrientSetup,
-    re: &[f64; 8],
-    im: &[f64; 8],
-    out: &mut [[f64; 4]; 8],
-) -> usize {
-    let OrientSetup { rb, n1, m, .. } = *setup;
-    let w1 = w[0];
-    let mut ts: [(f64, f64); 9] = [(0.0, 0.0); 9];
-    let mut nt = 0;
-    for k in 0..setup.deg {
-        let (zr, zi) = (re[k], im[k]);
-        if zi.abs() <= 1e-4 * (1.0 + (zr * zr + zi * zi).sqrt()) {
-            let t = zr;
-            let den = 1.0 + t * t;
-            ts[nt] = ((1.0 - t * t) / den, 2.0 * t / den);
-            nt += 1;
-        }
-    }
-    if setup.deg < 8 {
-        ts[nt] = (-1.0, 0.0);
-        nt += 1;
-    }
-    let mut count = 0usize;
-    let mut push = |r: [V3; 3], out: &mut [[f64; 4]; 8]| {
-        let (r, resid) = polish(d, w, r);
-        if resid > FK_ACCEPT_RESIDUAL {
-            return;
-        }
-        let q = math::mat_to_quat(&r);
-        if !q.iter().all(|x| x.is_finite()) {
-            return;
-        }
-        for o in out.iter().take(count) {
-            let dm = (0..4).map(|k| (o[k] - q[k]).abs()).fold(0.0, f64::max);
-            let dp = (0..4).map(|k| (o[k] + q[k]).abs()).fold(0.0, f64::max);
-            if dm.min(dp) < 1e-7 {
-                return;
-            }
-        }
-        if count < 8 {
-            out[count] = q;
-            count += 1;
-        }
-    };
-    for &(ct, st) in ts.iter().take(nt) {
-        let f = [ct, st, 1.0];
-        let lin = |mm: &[[f64; 3]; 3]| {
-            let mut o = [0.0; 3];
-            for (k, ok) in o.iter_mut().enumerate() {
-                *ok = f[0] * mm[0][k] + f[1] * mm[1][k] + f[2] * mm[2][k];
-            }
-            o
-        };
-        let [p2, q2, r2] = lin(&m[0]);
-        let [p3, q3, r3] = lin(&m[1]);
-        let det = p2 * q3 - q2 * p3;
-        let mut ss: [(f64, f64); 4] = [(0.0, 0.0); 4];
-        let mut ns = 0;
-        let norm_prod = (p2.abs() + q2.abs()) * (p3.abs() + q3.abs());
-        if det.abs() > 1e-6 * norm_prod && norm_prod > 0.0 {
-            let c = (-r2 * q3 + q2 * r3) / det;
-            let s = (-p2 * r3 + r2 * p3) / det;
-            let n = (c * c + s * s).sqrt();
-            ss[ns] = (c / n, s / n);
-            ns += 1;
-        }
-        // Also the two roots of each single equation when the pair is ill-conditioned.
-        if ns == 0 {
-            for (p, q, r) in [(p2, q2, r2), (p3, q3, r3)] {
-                let n = (p * p + q * q).sqrt();
-                if n > 0.0 {
-                    let base = q.atan2(p);
-                    let g = (-r / n).clamp(-1.0, 1.0).acos();
-                    for sgn in [1.0, -1.0] {
-                        let a = base + sgn * g;
-                        ss[ns] = (a.cos(), a.sin());
-                        ns += 1;
-                    }
-                }
-            }
-        }
-        for &(cs, sn) in ss.iter().take(ns) {
-            let r = mat_mul(&axis_angle(w1, ct, st), &mat_mul(&axis_angle(n1, cs, sn), &rb));
-            push(r, out);
-        }
-    }
-    count
-}
-
 /// Converts a quaternion array `(w, x, y, z)` and a position to a [`Pose`].
 fn to_pose(p: V3, q: [f64; 4]) -> Pose {
     Pose::new(Vector3::new(p[0], p[1], p[2]), UnitQuaternion::new_unchecked(Quaternion::new(q[0], q[1], q[2], q[3])))
-}
-
-/// `u_i × w_i` per limb at the position `p`: the part of the inverse-singularity test that
-/// every orientation of a branch shares.
-fn limb_normals(d: &Derived, p: V3, w: &[V3; 3]) -> [V3; 3] {
-    std::array::from_fn(|i| {
-        let (_, u, _, _, _) = limb_frame(d, i, p);
-        cross(u, w[i])
-    })
-}
-
-/// Solution flags of an FK orientation: det D and the b_i (`uw`: [`limb_normals`]).
-fn orientation_flags(d: &Derived, q: [f64; 4], w: &[V3; 3], uw: &[V3; 3]) -> Status {
-    let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
-    let (_, rows) = closures(d, &r, w);
-    let mut st = Status::OK;
-    st.set_if(math::det3(rows[0], rows[1], rows[2]).abs() < SINGULAR_EPS, Status::ORIENTATION_SINGULAR);
-    for i in 0..3 {
-        let v = math::mat_vec(&r, d.vp[i]);
-        st.set_if(dot(v, uw[i]).abs() < SINGULAR_EPS, Status::INVERSE_SINGULAR);
-    }
-    st
-}
-
-/// One input's branch up to the polynomial: its position, the R1 axes and the resultant.
-pub(crate) struct BranchSetup {
-    p: V3,
-    st: Status,
-    w: [V3; 3],
-    pub(crate) orient: OrientSetup,
-}
-
-/// The setup of one branch, `None` when it has no assembly (no position, or a degenerate R1
-/// axis).
-pub(crate) fn branch_setup(g: &Geometry, inp: &[f64; 6], up: bool) -> Option<BranchSetup> {
-    let d = g.derived();
-    let (p, st) = position_raw(d, [inp[0], inp[1], inp[2]], up);
-    if st.intersects(Status::NO_ASSEMBLY) {
-        return None;
-    }
-    let (w, min_ua) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
-    if !(min_ua >= SINGULAR_EPS) {
-        return None;
-    }
-    Some(BranchSetup { p, st, w, orient: orient_setup(d, &w) })
-}
-
-/// The assembly modes of a set-up branch from its resultant's roots `(re, im)`, written into
-/// `out` as `(pose array, status)`; returns how many.
-pub(crate) fn branch_finish(
-    g: &Geometry,
-    inp: &[f64; 6],
-    b: &BranchSetup,
-    re: &[f64; 8],
-    im: &[f64; 8],
-    out: &mut [([f64; 7], Status); 8],
-) -> usize {
-    let d = g.derived();
-    let mut qs = [[0.0; 4]; 8];
-    let n = orient_finish(d, &b.w, &b.orient, re, im, &mut qs);
-    let base = b.st | input_limit_flags(g, inp);
-    let p = b.p;
-    let uw = limb_normals(d, p, &b.w);
-    for k in 0..n {
-        let q = qs[k];
-        out[k] = ([p[0], p[1], p[2], q[0], q[1], q[2], q[3]], base | orientation_flags(d, q, &b.w, &uw));
-    }
-    n
-}
-
-/// The resultant's roots `(re, im)` for one polynomial alone (none when `deg` is 0).
-pub(crate) fn scalar_roots(o: &OrientSetup) -> ([f64; 8], [f64; 8]) {
-    let (mut re, mut im) = ([0.0; 8], [0.0; 8]);
-    if o.deg > 0 {
-        aberth::<f64>(&o.p, o.deg, start_radius(&o.p, o.deg), &mut re, &mut im);
-    }
-    (re, im)
-}
-
-/// One branch's assembly modes written into `out` as `(pose array, status)`.
-pub(crate) fn fk_branch(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64; 7], Status); 8]) -> usize {
-    let Some(b) = branch_setup(g, inp, up) else { return 0 };
-    let (re, im) = scalar_roots(&b.orient);
-    branch_finish(g, inp, &b, &re, &im, out)
 }
 
 impl Geometry {
@@ -793,7 +344,7 @@ impl Geometry {
         let mut modes = Vec::with_capacity(16);
         let mut buf = [([0.0; 7], Status::OK); 8];
         for (up, branch) in [(true, Branch::Up), (false, Branch::Down)] {
-            let n = fk_branch(self, &inp, up, &mut buf);
+            let n = crate::orient::fk_branch(self, &inp, up, &mut buf);
             for (x, st) in buf.iter().take(n) {
                 let pose = to_pose([x[0], x[1], x[2]], [x[3], x[4], x[5], x[6]]);
                 modes.push(AssemblyMode { branch, pose, status: *st });

@@ -45,6 +45,7 @@ mod lanes;
 mod limb;
 mod math;
 pub mod ops;
+mod orient;
 mod params;
 pub mod pose;
 pub mod sample;

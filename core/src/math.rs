@@ -54,12 +54,6 @@ pub fn scale<T: Real>(k: T, a: V<T>) -> V<T> {
     [k * a[0], k * a[1], k * a[2]]
 }
 
-/// `ka a + kb b`.
-#[inline(always)]
-pub fn lin2<T: Real>(ka: T, a: V<T>, kb: T, b: V<T>) -> V<T> {
-    [ka * a[0] + kb * b[0], ka * a[1] + kb * b[1], ka * a[2] + kb * b[2]]
-}
-
 /// Euclidean norm.
 #[inline(always)]
 pub fn norm<T: Real>(a: V<T>) -> T {

@@ -1,0 +1,626 @@
+//! All orientations of one position branch (model.md §5): the spherical sub-problem's
+//! degree-8 resultant in `T = tan(t/2)`, its roots, and from each real root a polished
+//! orientation. Below [`crate::fk`], which owns positions, tracking and the API.
+//!
+//! # Two paths, one answer per input
+//! - **Lanes** ([`branch_lanes`]): the whole pipeline — R1 axes, resultant, Aberth–Ehrlich
+//!   roots, candidate orientations as quaternions, SO(3) Newton polish, de-duplication and
+//!   solution flags — generic over [`Real`], so the batch kernel runs it on a register of
+//!   inputs and the per-pose API on one `f64`, with identical bits. Every loop has a fixed
+//!   budget and freezes lane by lane, so a lane's result never depends on its neighbours.
+//! - **Fallback** ([`fk_branch_scalar`]): the rare inputs the lanes do not take — a
+//!   resultant whose leading terms vanish (a root at `t = π`, degree < 8) or a real root
+//!   where constraints 2 and 3 are too close to parallel to give the second angle — are
+//!   solved one by one with every special case handled. Both paths decide this from the
+//!   input alone, so the batch and the per-pose API pick the same one.
+
+use crate::fk::{closures, input_limit_bits, position_lanes, quat_step, r1_axes, solve3};
+use crate::geometry::Geometry;
+use crate::ik::SINGULAR_EPS;
+use crate::lanes::Real;
+use crate::limb::{Derived, limb_frame};
+use crate::math::{self, V, V3, cross, dot};
+use crate::status::Status;
+
+/// Closure residual below which a polished candidate is accepted as a solution.
+pub const FK_ACCEPT_RESIDUAL: f64 = 1e-11;
+
+/// Most SO(3) Newton steps that polish one candidate (each lane stops at a residual of
+/// 1e-15, a step below 1e-16 rad or a singular system; almost all need none or one).
+const POLISH_STEPS: usize = 12;
+
+/// Most Aberth–Ehrlich sweeps.
+const ABERTH_SWEEPS: usize = 100;
+
+/// `|Im T| ≤ REAL_ROOT · (1 + |T|)`: a root counts as real and becomes a candidate (the
+/// polish then decides; generous, so that near-double roots are never lost).
+const REAL_ROOT: f64 = 1e-4;
+
+/// Two solutions closer than this (quaternion components, either sign) are one.
+const SAME_SOLUTION: f64 = 1e-7;
+
+/// `c = a · b` for polynomials, lowest degree first.
+#[inline(always)]
+fn poly_mul<T: Real, const A: usize, const B: usize, const C: usize>(a: &[T; A], b: &[T; B]) -> [T; C] {
+    let mut c = [a[0].k(0.0); C];
+    for (i, x) in a.iter().enumerate() {
+        for (j, y) in b.iter().enumerate() {
+            c[i + j] = c[i + j] + *x * *y;
+        }
+    }
+    c
+}
+
+#[inline(always)]
+fn poly_sub<T: Real, const N: usize>(a: &[T; N], b: &[T; N]) -> [T; N] {
+    std::array::from_fn(|i| a[i] - b[i])
+}
+
+/// The T-quadratic of `c_c cos t + c_s sin t + c_1` times `(1 + T²)`.
+#[inline(always)]
+fn half_angle_quadratic<T: Real>(c: [T; 3]) -> [T; 3] {
+    [c[0] + c[2], c[1] + c[1], c[2] - c[0]]
+}
+
+/// Hamilton product `a ⊗ b` of quaternions `(w, x, y, z)`.
+#[inline(always)]
+fn quat_mul<T: Real>(a: [T; 4], b: [T; 4]) -> [T; 4] {
+    [
+        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
+    ]
+}
+
+/// The spherical sub-problem of one branch reduced to one polynomial, per lane: the frame
+/// (`R_b` as a quaternion, the cone point `n1`), the bilinear forms of constraints 2 and 3,
+/// and their resultant in `T = tan(t/2)`, scaled to a largest coefficient of 1.
+pub(crate) struct OrientSetup<T: Real> {
+    qb: [T; 4],
+    n1: V<T>,
+    m: [[[T; 3]; 3]; 2],
+    /// The resultant (lowest degree first).
+    p: [T; 9],
+    /// Lanes whose resultant has its full degree 8 (`|p_8| ≥ 1e-13` after scaling).
+    full: T::Mask,
+}
+
+/// Sets up the spherical sub-problem for the R1 axes `w` (model.md §5).
+#[inline(always)]
+pub(crate) fn orient_setup<T: Real>(d: &Derived, w: &[V<T>; 3]) -> OrientSetup<T> {
+    let w1 = w[0];
+    let x = w1[0];
+    let c = |v: f64| x.k(v);
+    let (zero, one) = (c(0.0), c(1.0));
+    // The cone of limb 1 has half-angle α2_1; constraints 2 and 3 close with α2_2, α2_3.
+    let (c_a2, s_a2) = (d.c_a2[0], (1.0 - d.c_a2[0] * d.c_a2[0]).max(0.0).sqrt());
+    // Orthonormal basis (k1, k2) of the plane normal to w1: k1 ∝ w1 × e_x, or w1 × e_y when
+    // w1 is near e_x.
+    let use_x = x.abs().lt(c(0.6));
+    let kx = T::select(use_x, zero, -w1[2]);
+    let ky = T::select(use_x, w1[2], zero);
+    let kz = T::select(use_x, -w1[1], w1[0]);
+    let inv = one / (kx * kx + ky * ky + kz * kz).sqrt();
+    let k1 = [kx * inv, ky * inv, kz * inv];
+    let k2 = cross(w1, k1);
+    // A generic point n1 on the cone of half-angle α2 about w1 (keeps t = π off special poses).
+    let tau: f64 = 0.917_307_942_216_105;
+    let (ct, st) = (c(s_a2 * tau.cos()), c(s_a2 * tau.sin()));
+    let n1: V<T> = std::array::from_fn(|i| c(c_a2) * w1[i] + ct * k1[i] + st * k2[i]);
+    // R_b: the shortest rotation with R_b v1' = n1, as the quaternion (1 + v1·n1, v1 × n1)
+    // / √(2 (1 + v1·n1)); half a turn about a fixed normal of v1 when they are opposite.
+    let v1 = math::splat3(x, d.vp[0]);
+    let cb = dot(v1, n1);
+    let axis = cross(v1, n1);
+    let opposite = (one + cb).le(c(1e-12));
+    let kb = one / ((one + cb) * c(2.0)).sqrt();
+    let perp = {
+        let v = d.vp[0];
+        let h = if v[0].abs() < 0.6 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+        let cc = math::cross(v, h);
+        let n = math::norm(cc);
+        [cc[0] / n, cc[1] / n, cc[2] / n]
+    };
+    let qb = [
+        T::select(opposite, zero, (one + cb) * kb),
+        T::select(opposite, c(perp[0]), axis[0] * kb),
+        T::select(opposite, c(perp[1]), axis[1] * kb),
+        T::select(opposite, c(perp[2]), axis[2] * kb),
+    ];
+    let rb = math::quat_to_mat(qb[0], qb[1], qb[2], qb[3]);
+    // Bilinear forms of constraints 2, 3 in (cos t, sin t, 1) × (cos s, sin s, 1).
+    let mut m = [[[zero; 3]; 3]; 2];
+    for (idx, i) in [1usize, 2].into_iter().enumerate() {
+        let mi = math::mat_vec(&rb, math::splat3(x, d.vp[i]));
+        let m0 = math::scale(dot(n1, mi), n1);
+        let mc = math::sub(mi, m0);
+        let ms = cross(n1, mi);
+        let y0 = math::scale(dot(w1, w[i]), w1);
+        let yc = math::sub(w[i], y0);
+        let ys = cross(w[i], w1);
+        let ys_ = [yc, ys, y0];
+        let ms_ = [mc, ms, m0];
+        for j in 0..3 {
+            for k in 0..3 {
+                m[idx][j][k] = dot(ys_[j], ms_[k]);
+            }
+        }
+        m[idx][2][2] = m[idx][2][2] - c(d.c_a2[i]);
+    }
+    // Coefficients of U², U, 1 as T-quadratics.
+    let coef = |mm: &[[T; 3]; 3]| {
+        let col = |f: &dyn Fn(usize) -> T| half_angle_quadratic([f(0), f(1), f(2)]);
+        (col(&|j| mm[j][2] - mm[j][0]), col(&|j| mm[j][1] + mm[j][1]), col(&|j| mm[j][0] + mm[j][2]))
+    };
+    let (a2, a1, a0) = coef(&m[0]);
+    let (b2, b1, b0) = coef(&m[1]);
+    let xp: [T; 5] = poly_sub(&poly_mul(&a2, &b0), &poly_mul(&a0, &b2));
+    let yp: [T; 5] = poly_sub(&poly_mul(&a2, &b1), &poly_mul(&a1, &b2));
+    let zp: [T; 5] = poly_sub(&poly_mul(&a1, &b0), &poly_mul(&a0, &b1));
+    let res: [T; 9] = poly_sub(&poly_mul(&xp, &xp), &poly_mul(&yp, &zp));
+    let scale = res.iter().fold(zero, |a, r| a.max(r.abs()));
+    let ok = scale.gt(zero) & scale.is_finite();
+    let inv = one / scale;
+    let p = res.map(|r| T::select(ok, r * inv, zero));
+    let full = ok & p[8].abs().ge(c(1e-13));
+    OrientSetup { qb, n1, m, p, full }
+}
+
+/// The radius of the Aberth start circle for a degree-8 `p`: the circle of the roots'
+/// geometric mean `|p0/p8|^(1/8)` (Cauchy's bound when `p0 = 0`), which puts the starts among
+/// the roots rather than far outside them.
+#[inline(always)]
+fn start_radius<T: Real>(p: &[T; 9]) -> T {
+    let c = |v: f64| p[0].k(v);
+    let inv = c(1.0) / p[8].abs();
+    let bound = p[..8].iter().fold(c(0.0), |a, x| a.max(x.abs())) * inv;
+    let gm = (p[0].abs() * inv).sqrt().sqrt().sqrt();
+    let gm_ok = gm.gt(c(0.0)) & gm.is_finite();
+    T::select(gm_ok, gm, c(1.0) + bound).max(c(1e-3)).min(c(1e8))
+}
+
+/// All complex roots `(re, im)` of the polynomial `p` (lowest degree first, degree `deg` ≥ 1,
+/// leading coefficient nonzero) by Aberth–Ehrlich iteration from the circle of `radius`,
+/// generic over the lane type: lane by lane the same operations as on one `f64` (each lane's
+/// roots freeze on their own, so a batch gives the per-pose roots bit for bit).
+///
+/// Each root freezes once its step is below 1e-12 of its size (the SO(3) Newton polish that
+/// follows supplies the last digits); the iteration ends when every root of every lane has
+/// frozen, after at most [`ABERTH_SWEEPS`] sweeps.
+#[inline(always)]
+pub(crate) fn aberth<T: Real>(p: &[T; 9], deg: usize, radius: T, re: &mut [T; 8], im: &mut [T; 8]) {
+    let one = radius.k(1.0);
+    let zero = radius.k(0.0);
+    // Start on a circle, rotated off the axes (a generic start avoids symmetric stalls).
+    for k in 0..deg {
+        let ang = std::f64::consts::TAU * (k as f64 + 0.25) / deg as f64 + 0.4;
+        re[k] = radius * radius.k(ang.cos());
+        im[k] = radius * radius.k(ang.sin());
+    }
+    let mut done = [!one.true_mask(); 8];
+    for _ in 0..ABERTH_SWEEPS {
+        let mut all_done = one.true_mask();
+        for k in 0..deg {
+            let active = !done[k];
+            if !T::any(active) {
+                continue;
+            }
+            let (zr, zi) = (re[k], im[k]);
+            // p(z) and p'(z) by Horner.
+            let (mut vr, mut vi, mut dr, mut di) = (p[deg], zero, zero, zero);
+            for j in (0..deg).rev() {
+                let (ndr, ndi) = (dr * zr - di * zi + vr, dr * zi + di * zr + vi);
+                dr = ndr;
+                di = ndi;
+                let (nvr, nvi) = (vr * zr - vi * zi + p[j], vr * zi + vi * zr);
+                vr = nvr;
+                vi = nvi;
+            }
+            let vzero = (vr * vr + vi * vi).le(zero);
+            // The repulsion of the other roots, S = Σ 1/(z - z_j), two terms per division:
+            // 1/a = b/(ab) and 1/b = a/(ab) for the squared distances a, b.
+            let (mut sr, mut si) = (zero, zero);
+            let mut others = [0usize; 7];
+            let mut n_others = 0;
+            for j in 0..deg {
+                if j != k {
+                    others[n_others] = j;
+                    n_others += 1;
+                }
+            }
+            let mut m = 0;
+            while m < n_others {
+                let j = others[m];
+                let (er, ei) = (zr - re[j], zi - im[j]);
+                let a = er * er + ei * ei;
+                if m + 1 < n_others {
+                    let j2 = others[m + 1];
+                    let (fr, fi) = (zr - re[j2], zi - im[j2]);
+                    let b = fr * fr + fi * fi;
+                    let inv = one / (a * b);
+                    let (ia, ib) = (b * inv, a * inv);
+                    sr = sr + er * ia + fr * ib;
+                    si = si - ei * ia - fi * ib;
+                    m += 2;
+                } else {
+                    let ia = one / a;
+                    sr = sr + er * ia;
+                    si = si - ei * ia;
+                    m += 1;
+                }
+            }
+            // The Aberth step p / (p' - p·S): one division.
+            let (qr, qi) = (dr - (vr * sr - vi * si), di - (vr * si + vi * sr));
+            let inv = one / (qr * qr + qi * qi);
+            let (tr, ti) = ((vr * qr + vi * qi) * inv, (vi * qr - vr * qi) * inv);
+            let finite = tr.is_finite() & ti.is_finite();
+            let update = active & !vzero & finite;
+            re[k] = T::select(update, zr - tr, zr);
+            im[k] = T::select(update, zi - ti, zi);
+            let small = (tr * tr + ti * ti).lt(radius.k(1e-24) * (one + zr * zr + zi * zi));
+            done[k] = done[k] | (active & (vzero | !finite | small));
+            all_done = all_done & done[k];
+        }
+        if !T::any(!all_done) {
+            break;
+        }
+    }
+}
+
+/// One branch's solutions per lane, slot by slot in root order (not yet compacted).
+pub(crate) struct BranchLanes<T: Real> {
+    /// The branch's position.
+    pub p: V<T>,
+    /// Per root slot: the orientation `(w, x, y, z)`, `w ≥ 0`.
+    pub q: [[T; 4]; 8],
+    /// Per root slot: whether it holds a solution (closes, and is no repeat of an earlier slot).
+    pub ok: [T::Mask; 8],
+    /// Per root slot: the solution's flags.
+    pub st: [T::Bits; 8],
+    /// Lanes that must be solved by [`fk_branch_scalar`] instead.
+    pub fallback: T::Mask,
+}
+
+/// One position branch of all-solution FK per lane (`up` selects it): see the module docs.
+#[inline(always)]
+pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> BranchLanes<T> {
+    let d = g.derived();
+    let x = inp[0];
+    let c = |v: f64| x.k(v);
+    let (zero, one, nan) = (c(0.0), c(1.0), c(f64::NAN));
+    let never = !x.true_mask();
+    let (p, st_pos) = position_lanes(d, [inp[0], inp[1], inp[2]], up);
+    let (w, min_ua) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
+    let live = !p[0].is_nan() & min_ua.ge(c(SINGULAR_EPS));
+    let mut out = BranchLanes {
+        p,
+        q: [[nan; 4]; 8],
+        ok: [never; 8],
+        st: [x.zero_bits(); 8],
+        fallback: never,
+    };
+    if !T::any(live) {
+        return out;
+    }
+    let o = orient_setup(d, &w);
+    out.fallback = live & !o.full;
+    let solve = live & o.full;
+    if !T::any(solve) {
+        return out;
+    }
+    // Lanes that are not solved here carry T^8 - 1 (cheap, well-separated roots).
+    let poly: [T; 9] = std::array::from_fn(|j| {
+        let idle = c(match j {
+            0 => -1.0,
+            8 => 1.0,
+            _ => 0.0,
+        });
+        T::select(solve, o.p[j], idle)
+    });
+    let (mut re, mut im) = ([zero; 8], [zero; 8]);
+    aberth(&poly, 8, start_radius(&poly), &mut re, &mut im);
+
+    let base = st_pos | input_limit_bits(g, inp);
+    let uw: [V<T>; 3] = std::array::from_fn(|i| {
+        let (_, u, _, _, _) = limb_frame(d, i, p);
+        cross(u, w[i])
+    });
+    let w1 = w[0];
+    let n1 = o.n1;
+    let lin = |mm: &[[T; 3]; 3], ct: T, st: T| -> [T; 3] {
+        std::array::from_fn(|k| ct * mm[0][k] + st * mm[1][k] + mm[2][k])
+    };
+    for k in 0..8 {
+        let (zr, zi) = (re[k], im[k]);
+        let real = solve & zi.abs().le(c(REAL_ROOT) * (one + (zr * zr + zi * zi).sqrt()));
+        if !T::any(real) {
+            continue;
+        }
+        // The angle t about w1 from T = tan(t/2).
+        let t = T::select(real, zr, zero);
+        let den = one + t * t;
+        let inv = one / den;
+        let (ct, st) = ((one - t * t) * inv, (t + t) * inv);
+        // The angle s about n1 from constraints 2 and 3, linear in (cos s, sin s).
+        let [p2, q2, r2] = lin(&o.m[0], ct, st);
+        let [p3, q3, r3] = lin(&o.m[1], ct, st);
+        let det = p2 * q3 - q2 * p3;
+        let norm_prod = (p2.abs() + q2.abs()) * (p3.abs() + q3.abs());
+        let pair_ok = det.abs().gt(c(1e-6) * norm_prod) & norm_prod.gt(zero);
+        out.fallback = out.fallback | (real & !pair_ok);
+        let (a, b) = (q2 * r3 - r2 * q3, r2 * p3 - p2 * r3);
+        let kn = T::select(det.lt(zero), -one, one) / (a * a + b * b).sqrt();
+        let (cs, sn) = (a * kn, b * kn);
+        // R = R(w1, t) R(n1, s) R_b as quaternions: (1, T w1) / √(1 + T²) and the half angle
+        // of s from (1 + cos s, sin s), or (sin s, 1 - cos s) when cos s < 0.
+        let ht = one / den.sqrt();
+        let qt = [ht, t * ht * w1[0], t * ht * w1[1], t * ht * w1[2]];
+        let pos = cs.ge(zero);
+        let (h0, h1) = (T::select(pos, one + cs, sn), T::select(pos, sn, one - cs));
+        let hs = one / (h0 * h0 + h1 * h1).sqrt();
+        let (h0, h1) = (h0 * hs, h1 * hs);
+        let qs = [h0, h1 * n1[0], h1 * n1[1], h1 * n1[2]];
+        let mut q = quat_mul(quat_mul(qt, qs), o.qb);
+        // SO(3) Newton on the three closures.
+        let mut active = real & pair_ok;
+        for _ in 0..POLISH_STEPS {
+            if !T::any(active) {
+                break;
+            }
+            let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
+            let (f, rows) = closures(d, &r, &w);
+            let res = f[0].abs().max(f[1].abs()).max(f[2].abs());
+            active = active & res.ge(c(1e-15));
+            let (dl, det) = solve3(&rows, [-f[0], -f[1], -f[2]]);
+            let len = math::norm(dl);
+            active = active & det.abs().ge(c(1e-14)) & len.is_finite();
+            let damp = T::select(len.gt(c(0.5)), c(0.5) / len, one);
+            let qn = quat_step(q, math::scale(damp, dl));
+            for i in 0..4 {
+                q[i] = T::select(active, qn[i], q[i]);
+            }
+            active = active & len.ge(c(1e-16));
+        }
+        let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
+        let (f, rows) = closures(d, &r, &w);
+        let res = f[0].abs().max(f[1].abs()).max(f[2].abs());
+        let sign = T::select(q[0].lt(zero), -one, one);
+        let q = q.map(|v| v * sign);
+        let mut ok = real & pair_ok & res.le(c(FK_ACCEPT_RESIDUAL));
+        for j in 0..k {
+            let prev = out.q[j];
+            let dm = (0..4).fold(zero, |a, i| a.max((q[i] - prev[i]).abs()));
+            let dp = (0..4).fold(zero, |a, i| a.max((q[i] + prev[i]).abs()));
+            ok = ok & !(out.ok[j] & dm.min(dp).lt(c(SAME_SOLUTION)));
+        }
+        let mut st = base | T::bits_if(math::det3(rows[0], rows[1], rows[2]).abs().lt(c(SINGULAR_EPS)), Status::ORIENTATION_SINGULAR.0);
+        for i in 0..3 {
+            let v = math::mat_vec(&r, math::splat3(x, d.vp[i]));
+            st = st | T::bits_if(dot(v, uw[i]).abs().lt(c(SINGULAR_EPS)), Status::INVERSE_SINGULAR.0);
+        }
+        out.q[k] = q;
+        out.ok[k] = ok;
+        out.st[k] = st;
+    }
+    out
+}
+
+// ---------------------------------------------------------------------------------------
+// The fallback: one input and branch with every special case.
+
+/// Rotation matrix (row-major) about the unit axis `k` by angle `t` (Rodrigues).
+fn axis_angle(k: V3, c: f64, s: f64) -> [V3; 3] {
+    let t = 1.0 - c;
+    [
+        [c + t * k[0] * k[0], t * k[0] * k[1] - s * k[2], t * k[0] * k[2] + s * k[1]],
+        [t * k[0] * k[1] + s * k[2], c + t * k[1] * k[1], t * k[1] * k[2] - s * k[0]],
+        [t * k[0] * k[2] - s * k[1], t * k[1] * k[2] + s * k[0], c + t * k[2] * k[2]],
+    ]
+}
+
+fn mat_mul(a: &[V3; 3], b: &[V3; 3]) -> [V3; 3] {
+    let mut c = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            c[i][j] = a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j];
+        }
+    }
+    c
+}
+
+/// Newton polish of `R` on the three closures with the exact exponential update.
+/// Returns the polished rotation and its residual.
+fn polish(d: &Derived, w: &[V3; 3], mut r: [V3; 3]) -> ([V3; 3], f64) {
+    for _ in 0..30 {
+        let (f, rows) = closures(d, &r, w);
+        let res = f[0].abs().max(f[1].abs()).max(f[2].abs());
+        if res < 1e-15 {
+            return (r, res);
+        }
+        let (dl, det) = solve3(&rows, [-f[0], -f[1], -f[2]]);
+        if !det.is_finite() || det.abs() < 1e-14 {
+            return (r, res);
+        }
+        let len = math::norm(dl);
+        if !len.is_finite() {
+            return (r, res);
+        }
+        let len_c = len.min(0.5);
+        if len > 0.0 {
+            let k = math::scale(1.0 / len, dl);
+            r = mat_mul(&axis_angle(k, len_c.cos(), len_c.sin()), &r);
+        }
+        if len < 1e-16 {
+            break;
+        }
+    }
+    let (f, _) = closures(d, &r, w);
+    (r, f[0].abs().max(f[1].abs()).max(f[2].abs()))
+}
+
+/// The orientations of one set-up branch from the complex roots `(re, im)` of its resultant
+/// of degree `deg`: each real(ish) root, and `t = π` (`T = ∞`) when leading terms vanish,
+/// gives the angle about `w1`; the second angle follows from constraints 2 and 3, or, where
+/// they are near parallel, from each alone (two candidates each); every candidate is polished
+/// and kept if it closes. Returns how many were written to `out`.
+fn orient_finish(d: &Derived, w: &[V3; 3], o: &OrientSetup<f64>, deg: usize, re: &[f64; 8], im: &[f64; 8], out: &mut [[f64; 4]; 8]) -> usize {
+    let rb = math::quat_to_mat(o.qb[0], o.qb[1], o.qb[2], o.qb[3]);
+    let (n1, m) = (o.n1, o.m);
+    let w1 = w[0];
+    let mut ts: [(f64, f64); 9] = [(0.0, 0.0); 9];
+    let mut nt = 0;
+    for k in 0..deg {
+        let (zr, zi) = (re[k], im[k]);
+        if zi.abs() <= REAL_ROOT * (1.0 + (zr * zr + zi * zi).sqrt()) {
+            let den = 1.0 + zr * zr;
+            ts[nt] = ((1.0 - zr * zr) / den, 2.0 * zr / den);
+            nt += 1;
+        }
+    }
+    if deg < 8 {
+        ts[nt] = (-1.0, 0.0);
+        nt += 1;
+    }
+    let mut count = 0usize;
+    let mut push = |r: [V3; 3], out: &mut [[f64; 4]; 8]| {
+        let (r, resid) = polish(d, w, r);
+        if resid > FK_ACCEPT_RESIDUAL {
+            return;
+        }
+        let q = math::mat_to_quat(&r);
+        if !q.iter().all(|x| x.is_finite()) {
+            return;
+        }
+        for o in out.iter().take(count) {
+            let dm = (0..4).map(|k| (o[k] - q[k]).abs()).fold(0.0, f64::max);
+            let dp = (0..4).map(|k| (o[k] + q[k]).abs()).fold(0.0, f64::max);
+            if dm.min(dp) < SAME_SOLUTION {
+                return;
+            }
+        }
+        if count < 8 {
+            out[count] = q;
+            count += 1;
+        }
+    };
+    for &(ct, st) in ts.iter().take(nt) {
+        let f = [ct, st, 1.0];
+        let lin = |mm: &[[f64; 3]; 3]| -> [f64; 3] { std::array::from_fn(|k| f[0] * mm[0][k] + f[1] * mm[1][k] + f[2] * mm[2][k]) };
+        let [p2, q2, r2] = lin(&m[0]);
+        let [p3, q3, r3] = lin(&m[1]);
+        let det = p2 * q3 - q2 * p3;
+        let mut ss: [(f64, f64); 4] = [(0.0, 0.0); 4];
+        let mut ns = 0;
+        let norm_prod = (p2.abs() + q2.abs()) * (p3.abs() + q3.abs());
+        if det.abs() > 1e-6 * norm_prod && norm_prod > 0.0 {
+            let c = (-r2 * q3 + q2 * r3) / det;
+            let s = (-p2 * r3 + r2 * p3) / det;
+            let n = (c * c + s * s).sqrt();
+            ss[ns] = (c / n, s / n);
+            ns += 1;
+        }
+        // The two roots of each single equation when the pair is ill-conditioned.
+        if ns == 0 {
+            for (p, q, r) in [(p2, q2, r2), (p3, q3, r3)] {
+                let n = (p * p + q * q).sqrt();
+                if n > 0.0 {
+                    let base = q.atan2(p);
+                    let g = (-r / n).clamp(-1.0, 1.0).acos();
+                    for sgn in [1.0, -1.0] {
+                        let a = base + sgn * g;
+                        ss[ns] = (a.cos(), a.sin());
+                        ns += 1;
+                    }
+                }
+            }
+        }
+        for &(cs, sn) in ss.iter().take(ns) {
+            let r = mat_mul(&axis_angle(w1, ct, st), &mat_mul(&axis_angle(n1, cs, sn), &rb));
+            push(r, out);
+        }
+    }
+    count
+}
+
+/// One branch's assembly modes for one input, every special case handled, written into `out`
+/// as `(pose array, status)`; returns how many.
+pub(crate) fn fk_branch_scalar(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64; 7], Status); 8]) -> usize {
+    let d = g.derived();
+    let (p, st) = position_lanes::<f64>(d, [inp[0], inp[1], inp[2]], up);
+    let st = Status(st);
+    if st.intersects(Status::NO_ASSEMBLY) {
+        return 0;
+    }
+    let (w, min_ua) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
+    if !(min_ua >= SINGULAR_EPS) {
+        return 0;
+    }
+    let o = orient_setup(d, &w);
+    let mut deg = if o.p.iter().all(|&c| c == 0.0) { 0 } else { 8 };
+    while deg > 0 && o.p[deg].abs() < 1e-13 {
+        deg -= 1;
+    }
+    let (mut re, mut im) = ([0.0; 8], [0.0; 8]);
+    if deg > 0 {
+        let lead = o.p[deg];
+        let bound = o.p[..deg].iter().fold(0.0f64, |a, c| a.max((c / lead).abs()));
+        let gm = (o.p[0] / lead).abs().powf(1.0 / deg as f64);
+        let radius = if gm > 0.0 && gm.is_finite() { gm } else { 1.0 + bound }.clamp(1e-3, 1e8);
+        aberth::<f64>(&o.p, deg, radius, &mut re, &mut im);
+    }
+    let mut qs = [[0.0; 4]; 8];
+    let n = orient_finish(d, &w, &o, deg, &re, &im, &mut qs);
+    let base = st | Status(input_limit_bits::<f64>(g, inp));
+    let uw: [V3; 3] = std::array::from_fn(|i| {
+        let (_, u, _, _, _) = limb_frame(d, i, p);
+        cross(u, w[i])
+    });
+    for k in 0..n {
+        let q = qs[k];
+        let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
+        let (_, rows) = closures(d, &r, &w);
+        let mut s = base;
+        s.set_if(math::det3(rows[0], rows[1], rows[2]).abs() < SINGULAR_EPS, Status::ORIENTATION_SINGULAR);
+        for i in 0..3 {
+            let v = math::mat_vec(&r, d.vp[i]);
+            s.set_if(dot(v, uw[i]).abs() < SINGULAR_EPS, Status::INVERSE_SINGULAR);
+        }
+        out[k] = ([p[0], p[1], p[2], q[0], q[1], q[2], q[3]], s);
+    }
+    n
+}
+
+/// One lane's branch result, taken out of the registers.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct BranchOut {
+    pub p: V3,
+    pub q: [[f64; 4]; 8],
+    pub ok: [bool; 8],
+    pub st: [u32; 8],
+    pub fallback: bool,
+}
+
+/// One branch of one input's assembly modes from its lane's result (`b`), or from the
+/// fallback when the lane asks for it, written into `out`; returns how many.
+pub(crate) fn emit(g: &Geometry, inp: &[f64; 6], up: bool, b: &BranchOut, out: &mut [([f64; 7], Status); 8]) -> usize {
+    if b.fallback {
+        return fk_branch_scalar(g, inp, up, out);
+    }
+    let mut n = 0;
+    for k in 0..8 {
+        if b.ok[k] {
+            let q = b.q[k];
+            out[n] = ([b.p[0], b.p[1], b.p[2], q[0], q[1], q[2], q[3]], Status(b.st[k]));
+            n += 1;
+        }
+    }
+    n
+}
+
+/// One branch's assembly modes for one input through the lane pipeline (`T = f64`).
+pub(crate) fn fk_branch(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64; 7], Status); 8]) -> usize {
+    let b = branch_lanes::<f64>(g, inp, up);
+    let b = BranchOut { p: b.p, q: b.q, ok: b.ok, st: b.st, fallback: b.fallback };
+    emit(g, inp, up, &b, out)
+}
