@@ -6,8 +6,11 @@
 //! instruction set and picked at run time by [`pulp::Arch::dispatch`], without `unsafe`.
 //! Constants are made from a value of the lane type ([`Real::k`]) because a token cannot be
 //! conjured out of nothing. IEEE `+ - * /` and `sqrt` are correctly rounded per lane,
-//! `floor`/`ceil` exact, and no multiply-add is fused, so a kernel on `Lane<S>` gives bit for
-//! bit the results of the same kernel on `f64`, lane by lane.
+//! `floor`/`ceil` exact, and a multiply-add is fused only where a kernel writes
+//! [`Real::mul_add`], which is fused on every lane type (the hardware's FMA, or a correctly
+//! rounded emulation where there is none), so a kernel on `Lane<S>` gives bit for bit the
+//! results of the same kernel on `f64`, lane by lane. (A kernel that uses `mul_add` runs its
+//! per-pose `f64` path inside a dispatch too, so that the FMA is an instruction, not a call.)
 
 use pulp::Simd;
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
@@ -26,6 +29,8 @@ pub trait Real:
     fn true_mask(self) -> Self::Mask;
     /// No flag in any lane.
     fn zero_bits(self) -> Self::Bits;
+    /// `self * a + b` with one rounding.
+    fn mul_add(self, a: Self, b: Self) -> Self;
     /// Square root.
     fn sqrt(self) -> Self;
     /// Absolute value.
@@ -74,6 +79,10 @@ impl Real for f64 {
     #[inline(always)]
     fn zero_bits(self) -> u32 {
         0
+    }
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        f64::mul_add(self, a, b)
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
@@ -284,6 +293,10 @@ impl<S: Simd> Real for Lane<S> {
     #[inline(always)]
     fn zero_bits(self) -> Self::Bits {
         LaneBits(self.0, self.0.splat_f64s(0.0))
+    }
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        Lane(self.0, self.0.mul_add_f64s(self.1, a.1, b.1))
     }
     #[inline(always)]
     fn sqrt(self) -> Self {

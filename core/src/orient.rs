@@ -29,6 +29,9 @@ pub const FK_ACCEPT_RESIDUAL: f64 = 1e-11;
 /// 1e-15, a step below 1e-16 rad or a singular system; almost all need none or one).
 const POLISH_STEPS: usize = 12;
 
+/// A polish step (rad) below which the candidate is done (the next would be ~its square).
+const POLISH_DONE: f64 = 1e-9;
+
 /// Most Aberth–Ehrlich sweeps.
 const ABERTH_SWEEPS: usize = 100;
 
@@ -60,6 +63,18 @@ fn poly_sub<T: Real, const N: usize>(a: &[T; N], b: &[T; N]) -> [T; N] {
 #[inline(always)]
 fn half_angle_quadratic<T: Real>(c: [T; 3]) -> [T; 3] {
     [c[0] + c[2], c[1] + c[1], c[2] - c[0]]
+}
+
+/// A constraint's bilinear form `mm` as a quadratic in `U = tan(s/2)` whose coefficients
+/// (of `U²`, `U`, `1`) are T-quadratics.
+#[inline(always)]
+fn u_coefficients<T: Real>(mm: &[[T; 3]; 3]) -> ([T; 3], [T; 3], [T; 3]) {
+    let col = |k: [T; 3]| half_angle_quadratic(k);
+    (
+        col(std::array::from_fn(|j| mm[j][2] - mm[j][0])),
+        col(std::array::from_fn(|j| mm[j][1] + mm[j][1])),
+        col(std::array::from_fn(|j| mm[j][0] + mm[j][2])),
+    )
 }
 
 /// Hamilton product `a ⊗ b` of quaternions `(w, x, y, z)`.
@@ -149,12 +164,8 @@ pub(crate) fn orient_setup<T: Real>(d: &Derived, w: &[V<T>; 3]) -> OrientSetup<T
         m[idx][2][2] = m[idx][2][2] - c(d.c_a2[i]);
     }
     // Coefficients of U², U, 1 as T-quadratics.
-    let coef = |mm: &[[T; 3]; 3]| {
-        let col = |f: &dyn Fn(usize) -> T| half_angle_quadratic([f(0), f(1), f(2)]);
-        (col(&|j| mm[j][2] - mm[j][0]), col(&|j| mm[j][1] + mm[j][1]), col(&|j| mm[j][0] + mm[j][2]))
-    };
-    let (a2, a1, a0) = coef(&m[0]);
-    let (b2, b1, b0) = coef(&m[1]);
+    let (a2, a1, a0) = u_coefficients(&m[0]);
+    let (b2, b1, b0) = u_coefficients(&m[1]);
     let xp: [T; 5] = poly_sub(&poly_mul(&a2, &b0), &poly_mul(&a0, &b2));
     let yp: [T; 5] = poly_sub(&poly_mul(&a2, &b1), &poly_mul(&a1, &b2));
     let zp: [T; 5] = poly_sub(&poly_mul(&a1, &b0), &poly_mul(&a0, &b1));
@@ -268,6 +279,93 @@ pub(crate) fn aberth<T: Real>(p: &[T; 9], deg: usize, radius: T, re: &mut [T; 8]
     }
 }
 
+/// One Aberth–Ehrlich update of root `K` of a degree-8 `p` (see [`aberth8`]); a root whose
+/// step is below `1e-12` of its size, or that hits a zero or a non-finite step, freezes.
+#[inline(always)]
+fn aberth_root<T: Real, const K: usize>(p: &[T; 9], re: &mut [T; 8], im: &mut [T; 8], done: &mut [T::Mask; 8]) {
+    let active = !done[K];
+    if !T::any(active) {
+        return;
+    }
+    let one = p[0].k(1.0);
+    let zero = p[0].k(0.0);
+    let (zr, zi) = (re[K], im[K]);
+    // p(z) and p'(z) by Horner, with fused multiply-adds.
+    let (mut vr, mut vi, mut dr, mut di) = (p[8], zero, zero, zero);
+    for j in (0..8).rev() {
+        let ndr = dr.mul_add(zr, (-di).mul_add(zi, vr));
+        let ndi = dr.mul_add(zi, di.mul_add(zr, vi));
+        dr = ndr;
+        di = ndi;
+        let nvr = vr.mul_add(zr, (-vi).mul_add(zi, p[j]));
+        let nvi = vr.mul_add(zi, vi * zr);
+        vr = nvr;
+        vi = nvi;
+    }
+    let vzero = vr.mul_add(vr, vi * vi).le(zero);
+    // The repulsion of the other seven roots, S = Σ 1/(z - z_j) = Σ conj(e_j)/|e_j|², with
+    // one division per group of four and of three: 1/a = bcd/(abcd), ….
+    let e: [[T; 2]; 7] = std::array::from_fn(|m| {
+        let j = m + usize::from(m >= K);
+        [zr - re[j], zi - im[j]]
+    });
+    let a: [T; 7] = std::array::from_fn(|m| e[m][0].mul_add(e[m][0], e[m][1] * e[m][1]));
+    let (ab, cd) = (a[0] * a[1], a[2] * a[3]);
+    let inv4 = one / (ab * cd);
+    let (cdi, abi) = (cd * inv4, ab * inv4);
+    let ef = a[4] * a[5];
+    let inv3 = one / (ef * a[6]);
+    let gi = a[6] * inv3;
+    let ia = [a[1] * cdi, a[0] * cdi, a[3] * abi, a[2] * abi, a[5] * gi, a[4] * gi, ef * inv3];
+    let (mut sr, mut si) = (zero, zero);
+    for m in 0..7 {
+        sr = e[m][0].mul_add(ia[m], sr);
+        si = e[m][1].mul_add(ia[m], si);
+    }
+    let si = -si;
+    // The Aberth step p / (p' - p·S): one division.
+    let qr = dr - vr.mul_add(sr, -(vi * si));
+    let qi = di - vr.mul_add(si, vi * sr);
+    let inv = one / qr.mul_add(qr, qi * qi);
+    let tr = vr.mul_add(qr, vi * qi) * inv;
+    let ti = vi.mul_add(qr, -(vr * qi)) * inv;
+    let finite = tr.is_finite() & ti.is_finite();
+    let update = active & !vzero & finite;
+    re[K] = T::select(update, zr - tr, zr);
+    im[K] = T::select(update, zi - ti, zi);
+    let small = tr.mul_add(tr, ti * ti).lt(p[0].k(1e-24) * (one + zr.mul_add(zr, zi * zi)));
+    done[K] = done[K] | (active & (vzero | !finite | small));
+}
+
+/// All eight complex roots `(re, im)` of the degree-8 polynomials `p` (lowest degree first,
+/// leading coefficient nonzero) by Aberth–Ehrlich iteration (Gauss–Seidel order) from the
+/// circle of `radius`, lane by lane the same operations as on one `f64`: each lane's roots
+/// freeze on their own, so a batch gives the per-pose roots bit for bit. The sweeps end
+/// when every root of every lane has frozen, after at most [`ABERTH_SWEEPS`].
+#[inline(always)]
+fn aberth8<T: Real>(p: &[T; 9], radius: T, re: &mut [T; 8], im: &mut [T; 8]) {
+    for k in 0..8 {
+        let ang = std::f64::consts::TAU * (k as f64 + 0.25) / 8.0 + 0.4;
+        re[k] = radius * radius.k(ang.cos());
+        im[k] = radius * radius.k(ang.sin());
+    }
+    let mut done = [!radius.true_mask(); 8];
+    for _ in 0..ABERTH_SWEEPS {
+        aberth_root::<T, 0>(p, re, im, &mut done);
+        aberth_root::<T, 1>(p, re, im, &mut done);
+        aberth_root::<T, 2>(p, re, im, &mut done);
+        aberth_root::<T, 3>(p, re, im, &mut done);
+        aberth_root::<T, 4>(p, re, im, &mut done);
+        aberth_root::<T, 5>(p, re, im, &mut done);
+        aberth_root::<T, 6>(p, re, im, &mut done);
+        aberth_root::<T, 7>(p, re, im, &mut done);
+        let all = done.iter().fold(radius.true_mask(), |a, d| a & *d);
+        if !T::any(!all) {
+            break;
+        }
+    }
+}
+
 /// One branch's solutions per lane, slot by slot in root order (not yet compacted).
 pub(crate) struct BranchLanes<T: Real> {
     /// The branch's position.
@@ -293,13 +391,7 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
     let (p, st_pos) = position_lanes(d, [inp[0], inp[1], inp[2]], up);
     let (w, min_ua) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
     let live = !p[0].is_nan() & min_ua.ge(c(SINGULAR_EPS));
-    let mut out = BranchLanes {
-        p,
-        q: [[nan; 4]; 8],
-        ok: [never; 8],
-        st: [x.zero_bits(); 8],
-        fallback: never,
-    };
+    let mut out = BranchLanes { p, q: [[nan; 4]; 8], ok: [never; 8], st: [x.zero_bits(); 8], fallback: never };
     if !T::any(live) {
         return out;
     }
@@ -319,7 +411,7 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         T::select(solve, o.p[j], idle)
     });
     let (mut re, mut im) = ([zero; 8], [zero; 8]);
-    aberth(&poly, 8, start_radius(&poly), &mut re, &mut im);
+    aberth8(&poly, start_radius(&poly), &mut re, &mut im);
 
     let base = st_pos | input_limit_bits(g, inp);
     let uw: [V<T>; 3] = std::array::from_fn(|i| {
@@ -380,7 +472,8 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
             for i in 0..4 {
                 q[i] = T::select(active, qn[i], q[i]);
             }
-            active = active & len.ge(c(1e-16));
+            // After a step below 1e-9 rad the error is ~its square: the lane is done.
+            active = active & len.ge(c(POLISH_DONE));
         }
         let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
         let (f, rows) = closures(d, &r, &w);
@@ -394,7 +487,11 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
             let dp = (0..4).fold(zero, |a, i| a.max((q[i] + prev[i]).abs()));
             ok = ok & !(out.ok[j] & dm.min(dp).lt(c(SAME_SOLUTION)));
         }
-        let mut st = base | T::bits_if(math::det3(rows[0], rows[1], rows[2]).abs().lt(c(SINGULAR_EPS)), Status::ORIENTATION_SINGULAR.0);
+        let mut st = base
+            | T::bits_if(
+                math::det3(rows[0], rows[1], rows[2]).abs().lt(c(SINGULAR_EPS)),
+                Status::ORIENTATION_SINGULAR.0,
+            );
         for i in 0..3 {
             let v = math::mat_vec(&r, math::splat3(x, d.vp[i]));
             st = st | T::bits_if(dot(v, uw[i]).abs().lt(c(SINGULAR_EPS)), Status::INVERSE_SINGULAR.0);
@@ -464,7 +561,15 @@ fn polish(d: &Derived, w: &[V3; 3], mut r: [V3; 3]) -> ([V3; 3], f64) {
 /// gives the angle about `w1`; the second angle follows from constraints 2 and 3, or, where
 /// they are near parallel, from each alone (two candidates each); every candidate is polished
 /// and kept if it closes. Returns how many were written to `out`.
-fn orient_finish(d: &Derived, w: &[V3; 3], o: &OrientSetup<f64>, deg: usize, re: &[f64; 8], im: &[f64; 8], out: &mut [[f64; 4]; 8]) -> usize {
+fn orient_finish(
+    d: &Derived,
+    w: &[V3; 3],
+    o: &OrientSetup<f64>,
+    deg: usize,
+    re: &[f64; 8],
+    im: &[f64; 8],
+    out: &mut [[f64; 4]; 8],
+) -> usize {
     let rb = math::quat_to_mat(o.qb[0], o.qb[1], o.qb[2], o.qb[3]);
     let (n1, m) = (o.n1, o.m);
     let w1 = w[0];
@@ -506,7 +611,9 @@ fn orient_finish(d: &Derived, w: &[V3; 3], o: &OrientSetup<f64>, deg: usize, re:
     };
     for &(ct, st) in ts.iter().take(nt) {
         let f = [ct, st, 1.0];
-        let lin = |mm: &[[f64; 3]; 3]| -> [f64; 3] { std::array::from_fn(|k| f[0] * mm[0][k] + f[1] * mm[1][k] + f[2] * mm[2][k]) };
+        let lin = |mm: &[[f64; 3]; 3]| -> [f64; 3] {
+            std::array::from_fn(|k| f[0] * mm[0][k] + f[1] * mm[1][k] + f[2] * mm[2][k])
+        };
         let [p2, q2, r2] = lin(&m[0]);
         let [p3, q3, r3] = lin(&m[1]);
         let det = p2 * q3 - q2 * p3;
@@ -618,9 +725,23 @@ pub(crate) fn emit(g: &Geometry, inp: &[f64; 6], up: bool, b: &BranchOut, out: &
     n
 }
 
-/// One branch's assembly modes for one input through the lane pipeline (`T = f64`).
+/// One branch's assembly modes for one input through the lane pipeline (`T = f64`), inside
+/// a dispatch like the batch, so that its fused multiply-adds are instructions.
 pub(crate) fn fk_branch(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64; 7], Status); 8]) -> usize {
-    let b = branch_lanes::<f64>(g, inp, up);
-    let b = BranchOut { p: b.p, q: b.q, ok: b.ok, st: b.st, fallback: b.fallback };
-    emit(g, inp, up, &b, out)
+    struct One<'a> {
+        g: &'a Geometry,
+        inp: &'a [f64; 6],
+        up: bool,
+        out: &'a mut [([f64; 7], Status); 8],
+    }
+    impl pulp::WithSimd for One<'_> {
+        type Output = usize;
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _: S) -> usize {
+            let b = branch_lanes::<f64>(self.g, self.inp, self.up);
+            let b = BranchOut { p: b.p, q: b.q, ok: b.ok, st: b.st, fallback: b.fallback };
+            emit(self.g, self.inp, self.up, &b, self.out)
+        }
+    }
+    pulp::Arch::new().dispatch(One { g, inp, up, out })
 }
