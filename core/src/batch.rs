@@ -404,50 +404,58 @@ impl WithSimd for &mut FkAllRows<'_> {
             for (half, up) in [(0usize, true), (1, false)] {
                 let t = inp[0].true_mask();
                 let b = crate::orient::branch_lanes(self.g, &inp, if up { t } else { !t });
-                let mut outs = [crate::orient::BranchOut {
-                    p: [0.0; 3],
-                    q: [[0.0; 4]; 8],
-                    ok: [false; 8],
-                    st: [0; 8],
-                    fallback: false,
-                }; 16];
-                let mut tmp = [0.0f64; 16];
-                let mut bits = [0u32; 16];
+                // The register's slots taken out of the lanes, then written row by row.
+                let mut px = [[0.0f64; 16]; 3];
                 for k in 0..3 {
-                    b.p[k].store(&mut tmp[..w]);
-                    for l in 0..m {
-                        outs[l].p[k] = tmp[l];
-                    }
+                    b.p[k].store(&mut px[k][..w]);
                 }
+                let mut qx = [[[0.0f64; 16]; 4]; 8];
+                let mut okx = [[false; 16]; 8];
+                let mut stx = [[0u32; 16]; 8];
                 for slot in 0..8 {
-                    let ok = mask_flags(b.ok[slot]);
-                    if !ok[..m].iter().any(|&o| o) {
-                        continue;
-                    }
-                    for k in 0..4 {
-                        b.q[slot][k].store(&mut tmp[..w]);
-                        for l in 0..m {
-                            outs[l].q[slot][k] = tmp[l];
+                    okx[slot] = mask_flags(b.ok[slot]);
+                    if okx[slot][..m].iter().any(|&o| o) {
+                        for k in 0..4 {
+                            b.q[slot][k].store(&mut qx[slot][k][..w]);
                         }
-                    }
-                    b.st[slot].store(&mut bits[..w]);
-                    for l in 0..m {
-                        outs[l].ok[slot] = ok[l];
-                        outs[l].st[slot] = bits[l];
+                        b.st[slot].store(&mut stx[slot][..w]);
                     }
                 }
                 let fb = mask_flags(b.fallback);
                 let mut buf = [([0.0; 7], Status::OK); 8];
                 for l in 0..m {
-                    outs[l].fallback = fb[l];
-                    let c = crate::orient::emit(self.g, &xs[l], up, &outs[l], &mut buf);
-                    for slot in 0..8 {
-                        let row = FK_SLOTS * (r0 + l) + 8 * half + slot;
-                        let (pose, st) = if slot < c { buf[slot] } else { ([f64::NAN; 7], Status::NO_ASSEMBLY) };
-                        for k in 0..7 {
-                            self.out[k][row] = pose[k];
+                    let row0 = FK_SLOTS * (r0 + l) + 8 * half;
+                    let c = if fb[l] {
+                        let c = crate::orient::fk_branch_scalar(self.g, &xs[l], up, &mut buf);
+                        for (slot, (pose, st)) in buf.iter().take(c).enumerate() {
+                            for k in 0..7 {
+                                self.out[k][row0 + slot] = pose[k];
+                            }
+                            self.slot_status[row0 + slot] = st.0;
                         }
-                        self.slot_status[row] = st.0;
+                        c
+                    } else {
+                        let mut c = 0;
+                        for slot in 0..8 {
+                            if okx[slot][l] {
+                                let row = row0 + c;
+                                for k in 0..3 {
+                                    self.out[k][row] = px[k][l];
+                                }
+                                for k in 0..4 {
+                                    self.out[3 + k][row] = qx[slot][k][l];
+                                }
+                                self.slot_status[row] = stx[slot][l];
+                                c += 1;
+                            }
+                        }
+                        c
+                    };
+                    for slot in c..8 {
+                        for k in 0..7 {
+                            self.out[k][row0 + slot] = f64::NAN;
+                        }
+                        self.slot_status[row0 + slot] = Status::NO_ASSEMBLY.0;
                     }
                     counts[l] += c;
                 }

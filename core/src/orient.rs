@@ -32,6 +32,10 @@ const POLISH_STEPS: usize = 12;
 /// A polish step (rad) below which the candidate is done (the next would be ~its square).
 const POLISH_DONE: f64 = 1e-9;
 
+/// An Aberth step below this fraction of its root's size freezes the root: convergence is
+/// cubic, so the step taken leaves an error ~its cube, and the polish supplies the rest.
+const ABERTH_DONE: f64 = 1e-6;
+
 /// Most Aberth–Ehrlich sweeps.
 const ABERTH_SWEEPS: usize = 100;
 
@@ -48,7 +52,7 @@ fn poly_mul<T: Real, const A: usize, const B: usize, const C: usize>(a: &[T; A],
     let mut c = [a[0].k(0.0); C];
     for (i, x) in a.iter().enumerate() {
         for (j, y) in b.iter().enumerate() {
-            c[i + j] = c[i + j] + *x * *y;
+            c[i + j] = x.mul_add(*y, c[i + j]);
         }
     }
     c
@@ -196,9 +200,9 @@ fn start_radius<T: Real>(p: &[T; 9]) -> T {
 /// generic over the lane type: lane by lane the same operations as on one `f64` (each lane's
 /// roots freeze on their own, so a batch gives the per-pose roots bit for bit).
 ///
-/// Each root freezes once its step is below 1e-12 of its size (the SO(3) Newton polish that
-/// follows supplies the last digits); the iteration ends when every root of every lane has
-/// frozen, after at most [`ABERTH_SWEEPS`] sweeps.
+/// Each root freezes once its step is below 1e-12 of its size (this general-degree version
+/// serves the fallback); the iteration ends when every root of every lane has frozen, after
+/// at most [`ABERTH_SWEEPS`] sweeps.
 #[inline(always)]
 pub(crate) fn aberth<T: Real>(p: &[T; 9], deg: usize, radius: T, re: &mut [T; 8], im: &mut [T; 8]) {
     let one = radius.k(1.0);
@@ -280,7 +284,7 @@ pub(crate) fn aberth<T: Real>(p: &[T; 9], deg: usize, radius: T, re: &mut [T; 8]
 }
 
 /// One Aberth–Ehrlich update of root `K` of a degree-8 `p` (see [`aberth8`]); a root whose
-/// step is below `1e-12` of its size, or that hits a zero or a non-finite step, freezes.
+/// step is below [`ABERTH_DONE`] of its size, or that hits a zero or a non-finite step, freezes.
 #[inline(always)]
 fn aberth_root<T: Real, const K: usize>(p: &[T; 9], re: &mut [T; 8], im: &mut [T; 8], done: &mut [T::Mask; 8]) {
     let active = !done[K];
@@ -290,9 +294,9 @@ fn aberth_root<T: Real, const K: usize>(p: &[T; 9], re: &mut [T; 8], im: &mut [T
     let one = p[0].k(1.0);
     let zero = p[0].k(0.0);
     let (zr, zi) = (re[K], im[K]);
-    // p(z) and p'(z) by Horner, with fused multiply-adds.
-    let (mut vr, mut vi, mut dr, mut di) = (p[8], zero, zero, zero);
-    for j in (0..8).rev() {
+    // p(z) and p'(z) by Horner, with fused multiply-adds (the first step written out).
+    let (mut vr, mut vi, mut dr, mut di) = (p[8].mul_add(zr, p[7]), p[8] * zi, p[8], zero);
+    for j in (0..7).rev() {
         let ndr = dr.mul_add(zr, (-di).mul_add(zi, vr));
         let ndi = dr.mul_add(zi, di.mul_add(zr, vi));
         dr = ndr;
@@ -333,7 +337,7 @@ fn aberth_root<T: Real, const K: usize>(p: &[T; 9], re: &mut [T; 8], im: &mut [T
     let update = active & !vzero & finite;
     re[K] = T::select(update, zr - tr, zr);
     im[K] = T::select(update, zi - ti, zi);
-    let small = tr.mul_add(tr, ti * ti).lt(p[0].k(1e-24) * (one + zr.mul_add(zr, zi * zi)));
+    let small = tr.mul_add(tr, ti * ti).lt(p[0].k(ABERTH_DONE * ABERTH_DONE) * (one + zr.mul_add(zr, zi * zi)));
     done[K] = done[K] | (active & (vzero | !finite | small));
 }
 
@@ -421,7 +425,7 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
     let w1 = w[0];
     let n1 = o.n1;
     let lin = |mm: &[[T; 3]; 3], ct: T, st: T| -> [T; 3] {
-        std::array::from_fn(|k| ct * mm[0][k] + st * mm[1][k] + mm[2][k])
+        std::array::from_fn(|k| ct.mul_add(mm[0][k], st.mul_add(mm[1][k], mm[2][k])))
     };
     for k in 0..8 {
         let (zr, zi) = (re[k], im[k]);
