@@ -402,6 +402,21 @@ impl WithSimd for &mut FkAllRows<'_> {
             });
             let mut counts = [0usize; 16];
             for (half, up) in [(0usize, true), (1, false)] {
+                if m == 1 {
+                    // A lone row costs less on f64 than as a register of copies (same bits).
+                    let mut buf = [([0.0; 7], Status::OK); 8];
+                    let c = crate::orient::fk_branch_f64(self.g, &xs[0], up, &mut buf);
+                    let row0 = FK_SLOTS * r0 + 8 * half;
+                    for slot in 0..8 {
+                        let (pose, st) = if slot < c { buf[slot] } else { ([f64::NAN; 7], Status::NO_ASSEMBLY) };
+                        for k in 0..7 {
+                            self.out[k][row0 + slot] = pose[k];
+                        }
+                        self.slot_status[row0 + slot] = st.0;
+                    }
+                    counts[0] += c;
+                    continue;
+                }
                 let t = inp[0].true_mask();
                 let b = crate::orient::branch_lanes(self.g, &inp, if up { t } else { !t });
                 // The register's slots taken out of the lanes, then written row by row.

@@ -729,6 +729,15 @@ pub(crate) fn emit(g: &Geometry, inp: &[f64; 6], up: bool, b: &BranchOut, out: &
     n
 }
 
+/// One branch's assembly modes for one input through the lane pipeline on `f64` (call it
+/// inside a dispatch: see [`fk_branch`]).
+#[inline(always)]
+pub(crate) fn fk_branch_f64(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64; 7], Status); 8]) -> usize {
+    let b = branch_lanes::<f64>(g, inp, up);
+    let b = BranchOut { p: b.p, q: b.q, ok: b.ok, st: b.st, fallback: b.fallback };
+    emit(g, inp, up, &b, out)
+}
+
 /// One branch's assembly modes for one input through the lane pipeline (`T = f64`), inside
 /// a dispatch like the batch, so that its fused multiply-adds are instructions.
 pub(crate) fn fk_branch(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64; 7], Status); 8]) -> usize {
@@ -742,10 +751,47 @@ pub(crate) fn fk_branch(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64
         type Output = usize;
         #[inline(always)]
         fn with_simd<S: pulp::Simd>(self, _: S) -> usize {
-            let b = branch_lanes::<f64>(self.g, self.inp, self.up);
-            let b = BranchOut { p: b.p, q: b.q, ok: b.ok, st: b.st, fallback: b.fallback };
-            emit(self.g, self.inp, self.up, &b, self.out)
+            fk_branch_f64(self.g, self.inp, self.up, self.out)
         }
     }
     pulp::Arch::new().dispatch(One { g, inp, up, out })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_fallback_finds_the_modes_of_the_lane_pipeline() {
+        // The fallback serves inputs the lanes hand over (rare: no test input reaches it by
+        // chance), so it is checked here against the lanes on ordinary inputs, both branches.
+        let g = Geometry::default();
+        let poses = crate::sample::sample_poses(60, 9, 150.0, 1.0);
+        let mut rng = crate::sample::SplitMix(5);
+        let mut compared = 0;
+        for (i, pose) in poses.iter().enumerate() {
+            let mut x = g.ik(pose).inputs.to_array();
+            if i % 2 == 1 {
+                for v in &mut x[3..] {
+                    *v = rng.uniform(-3.0, 3.0);
+                }
+            }
+            for up in [true, false] {
+                let (mut a, mut b) = ([([0.0; 7], Status::OK); 8], [([0.0; 7], Status::OK); 8]);
+                let na = fk_branch(&g, &x, up, &mut a);
+                let nb = fk_branch_scalar(&g, &x, up, &mut b);
+                assert_eq!(na, nb, "input {i} up {up}: {x:?}");
+                for (pa, sa) in a.iter().take(na) {
+                    let same = b.iter().take(nb).any(|(pb, sb)| {
+                        let dp = (0..3).all(|k| (pa[k] - pb[k]).abs() < 1e-9);
+                        let dq = (3..7).all(|k| (pa[k] - pb[k]).abs() < 1e-9);
+                        dp && dq && sa == sb
+                    });
+                    assert!(same, "input {i} up {up}: lane mode {pa:?} not found by the fallback");
+                }
+                compared += na;
+            }
+        }
+        assert!(compared > 300, "{compared}");
+    }
 }

@@ -385,3 +385,51 @@ fn a_restricted_rotary_range_is_flagged_alike_by_ik_jacobian_and_check() {
     }
     assert!(flagged > 10 && flagged < 290, "{flagged}");
 }
+
+#[test]
+fn fk_all_batches_of_every_tail_length_equal_the_per_pose_path() {
+    // 1 to 17 rows: a lone row goes the f64 way, a ragged register repeats its first row in
+    // the idle lanes; both must give the per-pose bits, slot by slot.
+    let g = Geometry::default();
+    let poses = tlpm_core::sample::sample_poses(17, 31, 150.0, 0.8);
+    let all: Vec<[f64; 6]> = poses.iter().map(|p| g.ik(p).inputs.to_array()).collect();
+    for n in 1..=17 {
+        let mut cols = vec![0.0; 6 * n];
+        for (r, x) in all.iter().take(n).enumerate() {
+            for k in 0..6 {
+                cols[k * n + r] = x[k];
+            }
+        }
+        let slots = batch::FK_SLOTS * n;
+        let (mut out, mut slot_st, mut st) = (vec![0.0; 7 * slots], vec![0u32; slots], vec![0u32; n]);
+        batch::fk_all(
+            &g,
+            MatRef::from_column_major_slice(&cols, n, 6),
+            MatMut::from_column_major_slice_mut(&mut out, slots, 7),
+            &mut slot_st,
+            &mut st,
+        )
+        .unwrap();
+        for (r, x) in all.iter().take(n).enumerate() {
+            let one = g.fk_all(&Inputs::from_array(*x));
+            assert_eq!(st[r], one.status.0, "n {n} row {r}");
+            for (half, branch) in [(0, tlpm_core::Branch::Up), (1, tlpm_core::Branch::Down)] {
+                let mine: Vec<_> = one.modes.iter().filter(|m| m.branch == branch).collect();
+                for slot in 0..8 {
+                    let row = batch::FK_SLOTS * r + 8 * half + slot;
+                    match mine.get(slot) {
+                        Some(m) => {
+                            let a = m.pose.to_array();
+                            for k in 0..7 {
+                                assert_eq!(out[k * slots + row].to_bits(), a[k].to_bits(), "n {n} row {r} slot {slot}");
+                            }
+                            assert_eq!(slot_st[row], m.status.0);
+                        }
+                        None => assert_eq!(Status(slot_st[row]), Status::NO_ASSEMBLY, "n {n} row {r} slot {slot}"),
+                    }
+                }
+            }
+            assert!(one.modes.len() >= 2, "n {n} row {r}: {} modes", one.modes.len());
+        }
+    }
+}
