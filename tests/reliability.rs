@@ -26,6 +26,25 @@ fn spawn_soak(service: &str, seconds: &str, clients: &str, seed: u64) -> std::pr
         .unwrap()
 }
 
+/// Waits for a child at most `limit`, then kills it and fails with what it printed: a hung
+/// client must fail the test with a reason, not stall the suite.
+fn output_within(mut child: std::process::Child, limit: Duration, what: &str) -> std::process::Output {
+    let deadline = Instant::now() + limit;
+    while child.try_wait().unwrap().is_none() {
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let o = child.wait_with_output().unwrap();
+            panic!(
+                "{what} still running after {limit:?}, killed: {} {}",
+                String::from_utf8_lossy(&o.stdout),
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
 #[test]
 fn a_rogue_storm_leaves_well_behaved_clients_correct() {
     let service = unique("storm");
@@ -43,7 +62,8 @@ fn a_rogue_storm_leaves_well_behaved_clients_correct() {
     loop {
         let soaks: Vec<_> = (0..2).map(|k| spawn_soak(&service, "1", "2", waves * 2 + k)).collect();
         for s in soaks {
-            let o = s.wait_with_output().unwrap();
+            // A 1-second soak; 60 s allows for a loaded machine, not for a hang.
+            let o = output_within(s, Duration::from_secs(60), "a 1 s soak client");
             let out = String::from_utf8_lossy(&o.stdout);
             assert!(o.status.success(), "soak failed: {out} {}", String::from_utf8_lossy(&o.stderr));
             assert!(out.contains("lost 0, mismatched 0"), "{out}");
@@ -53,7 +73,7 @@ fn a_rogue_storm_leaves_well_behaved_clients_correct() {
             break;
         }
     }
-    let o = rogue.wait_with_output().unwrap();
+    let o = output_within(rogue, Duration::from_secs(150), "the rogue (120 s deadline of its own)");
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{out} {}", String::from_utf8_lossy(&o.stderr));
     let rounds: u64 = out.split_whitespace().nth(1).unwrap().parse().unwrap();

@@ -14,10 +14,12 @@ use crate::ik::{SINGULAR_EPS, pose_matrix};
 use crate::lanes::Real;
 use crate::limb::{Derived, limb_frame, r1_axis};
 use crate::math::{self, V, V3, cross, dot};
-pub use crate::orient::FK_ACCEPT_RESIDUAL;
 use crate::pose::{Inputs, Pose};
 use crate::status::Status;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+
+/// Closure residual below which a polished candidate is accepted as a solution.
+pub const FK_ACCEPT_RESIDUAL: f64 = 1e-11;
 
 /// Position branch of an assembly mode.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -308,7 +310,7 @@ pub(crate) fn track_raw(g: &Geometry, inp: &[f64; 6], hint: &[f64; 7], tp: &Trac
 }
 
 /// Converts a quaternion array `(w, x, y, z)` and a position to a [`Pose`].
-fn to_pose(p: V3, q: [f64; 4]) -> Pose {
+pub(crate) fn to_pose(p: V3, q: [f64; 4]) -> Pose {
     Pose::new(Vector3::new(p[0], p[1], p[2]), UnitQuaternion::new_unchecked(Quaternion::new(q[0], q[1], q[2], q[3])))
 }
 
@@ -327,37 +329,6 @@ impl Geometry {
     pub fn fk_position(&self, l: [f64; 3], branch: Branch) -> Option<Vector3<f64>> {
         let (p, st) = position_raw(self.derived(), l, branch == Branch::Up);
         (!st.intersects(Status::NO_ASSEMBLY)).then(|| Vector3::new(p[0], p[1], p[2]))
-    }
-
-    /// Every real assembly mode of the inputs: both position branches, all (≤ 8 each)
-    /// orientations (model.md §5).
-    ///
-    /// ```
-    /// use tlpm_core::{Geometry, Pose};
-    /// let g = Geometry::default();
-    /// let sol = g.fk_all(&g.ik(&Pose::home()).inputs);
-    /// assert_eq!(sol.modes.len(), 16);
-    /// assert!(sol.modes.iter().any(|m| m.pose.orientation.angle() < 1e-9));
-    /// ```
-    pub fn fk_all(&self, inputs: &Inputs) -> FkSolutions {
-        let inp = inputs.to_array();
-        let mut modes = Vec::with_capacity(16);
-        let mut buf = [([0.0; 7], Status::OK); 8];
-        for (up, branch) in [(true, Branch::Up), (false, Branch::Down)] {
-            let n = crate::orient::fk_branch(self, &inp, up, &mut buf);
-            for (x, st) in buf.iter().take(n) {
-                let pose = to_pose([x[0], x[1], x[2]], [x[3], x[4], x[5], x[6]]);
-                modes.push(AssemblyMode { branch, pose, status: *st });
-            }
-        }
-        let mut status = input_limit_flags(self, &inp);
-        if !inp.iter().all(|x| x.is_finite()) {
-            status |= Status::INVALID_INPUT;
-        }
-        if modes.is_empty() {
-            status |= Status::NO_ASSEMBLY;
-        }
-        FkSolutions { modes, status }
     }
 
     /// Tracking FK: the assembly mode that Newton on the closures reaches from `hint`

@@ -13,17 +13,21 @@
 //!   where constraints 2 and 3 are too close to parallel to give the second angle — are
 //!   solved one by one with every special case handled. Both paths decide this from the
 //!   input alone, so the batch and the per-pose API pick the same one.
+//!
+//! The per-pose API of this part, [`Geometry::fk_all`], is here too; [`crate::fk`] holds its
+//! types, positions and tracking.
 
-use crate::fk::{closures, input_limit_bits, position_lanes, quat_step, r1_axes, solve3};
+use crate::fk::{
+    AssemblyMode, Branch, FK_ACCEPT_RESIDUAL, FkSolutions, closures, input_limit_bits, input_limit_flags,
+    position_lanes, quat_step, r1_axes, solve3, to_pose,
+};
 use crate::geometry::Geometry;
 use crate::ik::SINGULAR_EPS;
 use crate::lanes::Real;
 use crate::limb::{Derived, limb_frame};
 use crate::math::{self, V, V3, cross, dot};
+use crate::pose::Inputs;
 use crate::status::Status;
-
-/// Closure residual below which a polished candidate is accepted as a solution.
-pub const FK_ACCEPT_RESIDUAL: f64 = 1e-11;
 
 /// Most SO(3) Newton steps that polish one candidate (each lane stops at a residual of
 /// 1e-15, a step below 1e-16 rad or a singular system; almost all need none or one).
@@ -505,6 +509,39 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         out.st[k] = st;
     }
     out
+}
+
+impl Geometry {
+    /// Every real assembly mode of the inputs: both position branches, all (≤ 8 each)
+    /// orientations (model.md §5).
+    ///
+    /// ```
+    /// use tlpm_core::{Geometry, Pose};
+    /// let g = Geometry::default();
+    /// let sol = g.fk_all(&g.ik(&Pose::home()).inputs);
+    /// assert_eq!(sol.modes.len(), 16);
+    /// assert!(sol.modes.iter().any(|m| m.pose.orientation.angle() < 1e-9));
+    /// ```
+    pub fn fk_all(&self, inputs: &Inputs) -> FkSolutions {
+        let inp = inputs.to_array();
+        let mut modes = Vec::with_capacity(16);
+        let mut buf = [([0.0; 7], Status::OK); 8];
+        for (up, branch) in [(true, Branch::Up), (false, Branch::Down)] {
+            let n = fk_branch(self, &inp, up, &mut buf);
+            for (x, st) in buf.iter().take(n) {
+                let pose = to_pose([x[0], x[1], x[2]], [x[3], x[4], x[5], x[6]]);
+                modes.push(AssemblyMode { branch, pose, status: *st });
+            }
+        }
+        let mut status = input_limit_flags(self, &inp);
+        if !inp.iter().all(|x| x.is_finite()) {
+            status |= Status::INVALID_INPUT;
+        }
+        if modes.is_empty() {
+            status |= Status::NO_ASSEMBLY;
+        }
+        FkSolutions { modes, status }
+    }
 }
 
 // ---------------------------------------------------------------------------------------
