@@ -43,6 +43,10 @@ const ABERTH_DONE: f64 = 1e-6;
 /// Most Aberth–Ehrlich sweeps.
 const ABERTH_SWEEPS: usize = 100;
 
+/// The radius of the Aberth start circle in `z` (real roots lie on the unit circle; a start on
+/// it would keep every iterate there, by the polynomial's symmetry `z ↔ 1/z̄`).
+const START_RADIUS: f64 = 1.05;
+
 /// `|Im T| ≤ REAL_ROOT · (1 + |T|)`: a root counts as real and becomes a candidate (the
 /// polish then decides; generous, so that near-double roots are never lost).
 const REAL_ROOT: f64 = 1e-4;
@@ -64,7 +68,11 @@ fn poly_mul<T: Real, const A: usize, const B: usize, const C: usize>(a: &[T; A],
 
 #[inline(always)]
 fn poly_sub<T: Real, const N: usize>(a: &[T; N], b: &[T; N]) -> [T; N] {
-    std::array::from_fn(|i| a[i] - b[i])
+    let mut c = *a;
+    for i in 0..N {
+        c[i] = a[i] - b[i];
+    }
+    c
 }
 
 /// The T-quadratic of `c_c cos t + c_s sin t + c_1` times `(1 + T²)`.
@@ -73,15 +81,31 @@ fn half_angle_quadratic<T: Real>(c: [T; 3]) -> [T; 3] {
     [c[0] + c[2], c[1] + c[1], c[2] - c[0]]
 }
 
+/// `(cos(a/2), sin(a/2))` up to a common sign from `(cos a, sin a)`: `(1 + cos a, sin a)`
+/// normalised, or `(sin a, 1 - cos a)` when `cos a < 0` (no cancellation either way).
+#[inline(always)]
+fn half_angle<T: Real>(c: T, s: T) -> (T, T) {
+    half_angle_of(c, s, c.k(1.0))
+}
+
+/// [`half_angle`] of the angle of the vector `(x, y)` of length `r`, without normalising it.
+#[inline(always)]
+fn half_angle_of<T: Real>(x: T, y: T, r: T) -> (T, T) {
+    let pos = x.ge(x.k(0.0));
+    let (h0, h1) = (T::select(pos, r + x, y), T::select(pos, y, r - x));
+    let k = x.k(1.0) / h0.mul_add(h0, h1 * h1).sqrt();
+    (h0 * k, h1 * k)
+}
+
 /// A constraint's bilinear form `mm` as a quadratic in `U = tan(s/2)` whose coefficients
 /// (of `U²`, `U`, `1`) are T-quadratics.
 #[inline(always)]
 fn u_coefficients<T: Real>(mm: &[[T; 3]; 3]) -> ([T; 3], [T; 3], [T; 3]) {
     let col = |k: [T; 3]| half_angle_quadratic(k);
     (
-        col(std::array::from_fn(|j| mm[j][2] - mm[j][0])),
-        col(std::array::from_fn(|j| mm[j][1] + mm[j][1])),
-        col(std::array::from_fn(|j| mm[j][0] + mm[j][2])),
+        col([mm[0][2] - mm[0][0], mm[1][2] - mm[1][0], mm[2][2] - mm[2][0]]),
+        col([mm[0][1] + mm[0][1], mm[1][1] + mm[1][1], mm[2][1] + mm[2][1]]),
+        col([mm[0][0] + mm[0][2], mm[1][0] + mm[1][2], mm[2][0] + mm[2][2]]),
     )
 }
 
@@ -105,8 +129,8 @@ pub(crate) struct OrientSetup<T: Real> {
     m: [[[T; 3]; 3]; 2],
     /// The resultant (lowest degree first).
     p: [T; 9],
-    /// Lanes whose resultant has its full degree 8 (`|p_8| ≥ 1e-13` after scaling).
-    full: T::Mask,
+    /// Lanes whose resultant is finite and not identically zero.
+    ok: T::Mask,
 }
 
 /// Sets up the spherical sub-problem for the R1 axes `w` (model.md §5).
@@ -130,7 +154,10 @@ pub(crate) fn orient_setup<T: Real>(d: &Derived, w: &[V<T>; 3]) -> OrientSetup<T
     // A generic point n1 on the cone of half-angle α2 about w1 (keeps t = π off special poses).
     let tau: f64 = 0.917_307_942_216_105;
     let (ct, st) = (c(s_a2 * tau.cos()), c(s_a2 * tau.sin()));
-    let n1: V<T> = std::array::from_fn(|i| c(c_a2) * w1[i] + ct * k1[i] + st * k2[i]);
+    let mut n1 = w1;
+    for i in 0..3 {
+        n1[i] = c(c_a2) * w1[i] + ct * k1[i] + st * k2[i];
+    }
     // R_b: the shortest rotation with R_b v1' = n1, as the quaternion (1 + v1·n1, v1 × n1)
     // / √(2 (1 + v1·n1)); half a turn about a fixed normal of v1 when they are opposite.
     let v1 = math::splat3(x, d.vp[0]);
@@ -178,25 +205,17 @@ pub(crate) fn orient_setup<T: Real>(d: &Derived, w: &[V<T>; 3]) -> OrientSetup<T
     let yp: [T; 5] = poly_sub(&poly_mul(&a2, &b1), &poly_mul(&a1, &b2));
     let zp: [T; 5] = poly_sub(&poly_mul(&a1, &b0), &poly_mul(&a0, &b1));
     let res: [T; 9] = poly_sub(&poly_mul(&xp, &xp), &poly_mul(&yp, &zp));
-    let scale = res.iter().fold(zero, |a, r| a.max(r.abs()));
+    let mut scale = zero;
+    for r in &res {
+        scale = scale.max(r.abs());
+    }
     let ok = scale.gt(zero) & scale.is_finite();
     let inv = one / scale;
-    let p = res.map(|r| T::select(ok, r * inv, zero));
-    let full = ok & p[8].abs().ge(c(1e-13));
-    OrientSetup { qb, n1, m, p, full }
-}
-
-/// The radius of the Aberth start circle for a degree-8 `p`: the circle of the roots'
-/// geometric mean `|p0/p8|^(1/8)` (Cauchy's bound when `p0 = 0`), which puts the starts among
-/// the roots rather than far outside them.
-#[inline(always)]
-fn start_radius<T: Real>(p: &[T; 9]) -> T {
-    let c = |v: f64| p[0].k(v);
-    let inv = c(1.0) / p[8].abs();
-    let bound = p[..8].iter().fold(c(0.0), |a, x| a.max(x.abs())) * inv;
-    let gm = (p[0].abs() * inv).sqrt().sqrt().sqrt();
-    let gm_ok = gm.gt(c(0.0)) & gm.is_finite();
-    T::select(gm_ok, gm, c(1.0) + bound).max(c(1e-3)).min(c(1e8))
+    let mut p = [zero; 9];
+    for j in 0..9 {
+        p[j] = T::select(ok, res[j] * inv, zero);
+    }
+    OrientSetup { qb, n1, m, p, ok }
 }
 
 /// All complex roots `(re, im)` of the polynomial `p` (lowest degree first, degree `deg` ≥ 1,
@@ -287,37 +306,102 @@ pub(crate) fn aberth<T: Real>(p: &[T; 9], deg: usize, radius: T, re: &mut [T; 8]
     }
 }
 
-/// One Aberth–Ehrlich update of root `K` of a degree-8 `p` (see [`aberth8`]); a root whose
-/// step is below [`ABERTH_DONE`] of its size, or that hits a zero or a non-finite step, freezes.
+/// `CAYLEY[j][k]`: the coefficient of `z^k` in `(1 - z)^j (1 + z)^(8-j)`. With
+/// `T = i (1 - z)/(1 + z)`, `(1 + z)^8 p(T) = Σ_j p_j i^j (1 - z)^j (1 + z)^(8-j)`: a real
+/// root `T = tan(t/2)` becomes `z = e^{it}` on the unit circle.
+const CAYLEY: [[f64; 9]; 9] = {
+    const fn binom(n: i64, k: i64) -> i64 {
+        if k < 0 || k > n {
+            return 0;
+        }
+        let mut r = 1;
+        let mut i = 0;
+        while i < k {
+            r = r * (n - i) / (i + 1);
+            i += 1;
+        }
+        r
+    }
+    let mut m = [[0.0; 9]; 9];
+    let mut j = 0;
+    while j < 9 {
+        let mut k = 0;
+        while k < 9 {
+            let mut sum = 0i64;
+            let mut a = 0;
+            while a <= k {
+                let sign = if a % 2 == 0 { 1 } else { -1 };
+                sum += sign * binom(j, a) * binom(8 - j, k - a);
+                a += 1;
+            }
+            m[j as usize][k as usize] = sum as f64;
+            k += 1;
+        }
+        j += 1;
+    }
+    m
+};
+
+/// The resultant in `z = e^{it}` (see [`CAYLEY`]): real and imaginary coefficients.
 #[inline(always)]
-fn aberth_root<T: Real, const K: usize>(p: &[T; 9], re: &mut [T; 8], im: &mut [T; 8], done: &mut [T::Mask; 8]) {
+fn to_circle<T: Real>(p: &[T; 9]) -> ([T; 9], [T; 9]) {
+    let zero = p[0].k(0.0);
+    let (mut qr, mut qi) = ([zero; 9], [zero; 9]);
+    for j in 0..9 {
+        // i^j = 1, i, -1, -i, …
+        let pj = if j % 4 >= 2 { -p[j] } else { p[j] };
+        let q = if j % 2 == 0 { &mut qr } else { &mut qi };
+        for k in 0..9 {
+            if CAYLEY[j][k] != 0.0 {
+                q[k] = pj.mul_add(p[0].k(CAYLEY[j][k]), q[k]);
+            }
+        }
+    }
+    (qr, qi)
+}
+
+/// One Aberth–Ehrlich update of root `K` of the complex degree-8 polynomial `(pr, pi)` (see
+/// [`aberth8`]): the new root (the caller stores it); a root whose step is below
+/// [`ABERTH_DONE`] of its size, or that hits a zero or a non-finite step, freezes.
+#[inline(always)]
+fn aberth_root<T: Real, const K: usize>(
+    pr: &[T; 9],
+    pi: &[T; 9],
+    re: &[T; 8],
+    im: &[T; 8],
+    done: &mut [T::Mask; 8],
+) -> (T, T) {
     let active = !done[K];
     if !T::any(active) {
-        return;
+        return (re[K], im[K]);
     }
-    let one = p[0].k(1.0);
-    let zero = p[0].k(0.0);
+    let one = pr[0].k(1.0);
+    let zero = pr[0].k(0.0);
     let (zr, zi) = (re[K], im[K]);
     // p(z) and p'(z) by Horner, with fused multiply-adds (the first step written out).
-    let (mut vr, mut vi, mut dr, mut di) = (p[8].mul_add(zr, p[7]), p[8] * zi, p[8], zero);
+    let mut vr = pr[8].mul_add(zr, (-pi[8]).mul_add(zi, pr[7]));
+    let mut vi = pr[8].mul_add(zi, pi[8].mul_add(zr, pi[7]));
+    let (mut dr, mut di) = (pr[8], pi[8]);
     for j in (0..7).rev() {
         let ndr = dr.mul_add(zr, (-di).mul_add(zi, vr));
         let ndi = dr.mul_add(zi, di.mul_add(zr, vi));
         dr = ndr;
         di = ndi;
-        let nvr = vr.mul_add(zr, (-vi).mul_add(zi, p[j]));
-        let nvi = vr.mul_add(zi, vi * zr);
+        let nvr = vr.mul_add(zr, (-vi).mul_add(zi, pr[j]));
+        let nvi = vr.mul_add(zi, vi.mul_add(zr, pi[j]));
         vr = nvr;
         vi = nvi;
     }
     let vzero = vr.mul_add(vr, vi * vi).le(zero);
     // The repulsion of the other seven roots, S = Σ 1/(z - z_j) = Σ conj(e_j)/|e_j|², with
     // one division per group of four and of three: 1/a = bcd/(abcd), ….
-    let e: [[T; 2]; 7] = std::array::from_fn(|m| {
+    let mut e = [[zero; 2]; 7];
+    let mut a = [zero; 7];
+    for m in 0..7 {
         let j = m + usize::from(m >= K);
-        [zr - re[j], zi - im[j]]
-    });
-    let a: [T; 7] = std::array::from_fn(|m| e[m][0].mul_add(e[m][0], e[m][1] * e[m][1]));
+        e[m] = [zr - re[j], zi - im[j]];
+        a[m] = e[m][0].mul_add(e[m][0], e[m][1] * e[m][1]);
+    }
     let (ab, cd) = (a[0] * a[1], a[2] * a[3]);
     let inv4 = one / (ab * cd);
     let (cdi, abi) = (cd * inv4, ab * inv4);
@@ -339,35 +423,53 @@ fn aberth_root<T: Real, const K: usize>(p: &[T; 9], re: &mut [T; 8], im: &mut [T
     let ti = vi.mul_add(qr, -(vr * qi)) * inv;
     let finite = tr.is_finite() & ti.is_finite();
     let update = active & !vzero & finite;
-    re[K] = T::select(update, zr - tr, zr);
-    im[K] = T::select(update, zi - ti, zi);
-    let small = tr.mul_add(tr, ti * ti).lt(p[0].k(ABERTH_DONE * ABERTH_DONE) * (one + zr.mul_add(zr, zi * zi)));
+    let small = tr.mul_add(tr, ti * ti).lt(pr[0].k(ABERTH_DONE * ABERTH_DONE) * (one + zr.mul_add(zr, zi * zi)));
     done[K] = done[K] | (active & (vzero | !finite | small));
+    (T::select(update, zr - tr, zr), T::select(update, zi - ti, zi))
 }
 
-/// All eight complex roots `(re, im)` of the degree-8 polynomials `p` (lowest degree first,
-/// leading coefficient nonzero) by Aberth–Ehrlich iteration (Gauss–Seidel order) from the
-/// circle of `radius`, lane by lane the same operations as on one `f64`: each lane's roots
-/// freeze on their own, so a batch gives the per-pose roots bit for bit. The sweeps end
-/// when every root of every lane has frozen, after at most [`ABERTH_SWEEPS`].
+/// All eight complex roots `(re, im)` of the degree-8 polynomials `(pr, pi)` (complex
+/// coefficients, lowest degree first, leading coefficient nonzero) by Aberth–Ehrlich iteration
+/// (in two half-sweeps, even roots then odd) from the circle of radius [`START_RADIUS`], lane by lane the same
+/// operations as on one `f64`: each lane's roots freeze on their own, so a batch gives the
+/// per-pose roots bit for bit. The sweeps end when every root of every lane has frozen, after
+/// at most [`ABERTH_SWEEPS`].
 #[inline(always)]
-fn aberth8<T: Real>(p: &[T; 9], radius: T, re: &mut [T; 8], im: &mut [T; 8]) {
+fn aberth8<T: Real>(pr: &[T; 9], pi: &[T; 9], re: &mut [T; 8], im: &mut [T; 8]) {
     for k in 0..8 {
         let ang = std::f64::consts::TAU * (k as f64 + 0.25) / 8.0 + 0.4;
-        re[k] = radius * radius.k(ang.cos());
-        im[k] = radius * radius.k(ang.sin());
+        re[k] = pr[0].k(START_RADIUS * ang.cos());
+        im[k] = pr[0].k(START_RADIUS * ang.sin());
     }
-    let mut done = [!radius.true_mask(); 8];
+    let mut done = [!pr[0].true_mask(); 8];
     for _ in 0..ABERTH_SWEEPS {
-        aberth_root::<T, 0>(p, re, im, &mut done);
-        aberth_root::<T, 1>(p, re, im, &mut done);
-        aberth_root::<T, 2>(p, re, im, &mut done);
-        aberth_root::<T, 3>(p, re, im, &mut done);
-        aberth_root::<T, 4>(p, re, im, &mut done);
-        aberth_root::<T, 5>(p, re, im, &mut done);
-        aberth_root::<T, 6>(p, re, im, &mut done);
-        aberth_root::<T, 7>(p, re, im, &mut done);
-        let all = done.iter().fold(radius.true_mask(), |a, d| a & *d);
+        // Two half-sweeps, even roots then odd roots: the four updates of a half-sweep are
+        // independent (more work in flight than one root after another), and each uses the
+        // other half's newest values.
+        let even = [
+            aberth_root::<T, 0>(pr, pi, re, im, &mut done),
+            aberth_root::<T, 2>(pr, pi, re, im, &mut done),
+            aberth_root::<T, 4>(pr, pi, re, im, &mut done),
+            aberth_root::<T, 6>(pr, pi, re, im, &mut done),
+        ];
+        for (i, (r, m)) in even.into_iter().enumerate() {
+            re[2 * i] = r;
+            im[2 * i] = m;
+        }
+        let odd = [
+            aberth_root::<T, 1>(pr, pi, re, im, &mut done),
+            aberth_root::<T, 3>(pr, pi, re, im, &mut done),
+            aberth_root::<T, 5>(pr, pi, re, im, &mut done),
+            aberth_root::<T, 7>(pr, pi, re, im, &mut done),
+        ];
+        for (i, (r, m)) in odd.into_iter().enumerate() {
+            re[2 * i + 1] = r;
+            im[2 * i + 1] = m;
+        }
+        let mut all = done[0];
+        for d in &done[1..] {
+            all = all & *d;
+        }
         if !T::any(!all) {
             break;
         }
@@ -404,44 +506,56 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         return out;
     }
     let o = orient_setup(d, &w);
-    out.fallback = live & !o.full;
-    let solve = live & o.full;
+    // The resultant on the unit circle: a real root T is z = e^{it}, and t = π (T = ∞) is
+    // z = -1, an ordinary root. Lanes whose z-polynomial loses its leading term (roots at
+    // T = ±i, never seen) or whose resultant vanishes go to the fallback.
+    let (qr, qi) = to_circle(&o.p);
+    let mut big = zero;
+    for k in 0..9 {
+        big = big.max(qr[k].abs()).max(qi[k].abs());
+    }
+    let lead_ok = qr[8].abs().max(qi[8].abs()).ge(c(1e-13) * big);
+    let solve = live & o.ok & lead_ok;
+    out.fallback = live & !solve;
     if !T::any(solve) {
         return out;
     }
-    // Lanes that are not solved here carry T^8 - 1 (cheap, well-separated roots).
-    let poly: [T; 9] = std::array::from_fn(|j| {
+    // Lanes that are not solved here carry z^8 - 1 (cheap, well-separated roots).
+    let (mut pr, mut pi) = ([zero; 9], [zero; 9]);
+    for j in 0..9 {
         let idle = c(match j {
             0 => -1.0,
             8 => 1.0,
             _ => 0.0,
         });
-        T::select(solve, o.p[j], idle)
-    });
+        pr[j] = T::select(solve, qr[j], idle);
+        pi[j] = T::select(solve, qi[j], zero);
+    }
     let (mut re, mut im) = ([zero; 8], [zero; 8]);
-    aberth8(&poly, start_radius(&poly), &mut re, &mut im);
+    aberth8(&pr, &pi, &mut re, &mut im);
 
     let base = st_pos | input_limit_bits(g, inp);
-    let uw: [V<T>; 3] = std::array::from_fn(|i| {
+    let mut uw = [[zero; 3]; 3];
+    for i in 0..3 {
         let (_, u, _, _, _) = limb_frame(d, i, p);
-        cross(u, w[i])
-    });
+        uw[i] = cross(u, w[i]);
+    }
     let w1 = w[0];
     let n1 = o.n1;
     let lin = |mm: &[[T; 3]; 3], ct: T, st: T| -> [T; 3] {
-        std::array::from_fn(|k| ct.mul_add(mm[0][k], st.mul_add(mm[1][k], mm[2][k])))
+        let f = |k: usize| ct.mul_add(mm[0][k], st.mul_add(mm[1][k], mm[2][k]));
+        [f(0), f(1), f(2)]
     };
     for k in 0..8 {
         let (zr, zi) = (re[k], im[k]);
-        let real = solve & zi.abs().le(c(REAL_ROOT) * (one + (zr * zr + zi * zi).sqrt()));
+        // z = e^{i(t + iε)}: a root is a candidate when |ε| = |ln|z|| ≲ REAL_ROOT.
+        let r2 = zr.mul_add(zr, zi * zi);
+        let real = solve & (r2 - one).abs().le(c(2.0 * REAL_ROOT));
         if !T::any(real) {
             continue;
         }
-        // The angle t about w1 from T = tan(t/2).
-        let t = T::select(real, zr, zero);
-        let den = one + t * t;
-        let inv = one / den;
-        let (ct, st) = ((one - t * t) * inv, (t + t) * inv);
+        let kr = one / T::select(real, r2, one).sqrt();
+        let (ct, st) = (T::select(real, zr * kr, one), T::select(real, zi * kr, zero));
         // The angle s about n1 from constraints 2 and 3, linear in (cos s, sin s).
         let [p2, q2, r2] = lin(&o.m[0], ct, st);
         let [p3, q3, r3] = lin(&o.m[1], ct, st);
@@ -449,17 +563,14 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         let norm_prod = (p2.abs() + q2.abs()) * (p3.abs() + q3.abs());
         let pair_ok = det.abs().gt(c(1e-6) * norm_prod) & norm_prod.gt(zero);
         out.fallback = out.fallback | (real & !pair_ok);
-        let (a, b) = (q2 * r3 - r2 * q3, r2 * p3 - p2 * r3);
-        let kn = T::select(det.lt(zero), -one, one) / (a * a + b * b).sqrt();
-        let (cs, sn) = (a * kn, b * kn);
-        // R = R(w1, t) R(n1, s) R_b as quaternions: (1, T w1) / √(1 + T²) and the half angle
-        // of s from (1 + cos s, sin s), or (sin s, 1 - cos s) when cos s < 0.
-        let ht = one / den.sqrt();
-        let qt = [ht, t * ht * w1[0], t * ht * w1[1], t * ht * w1[2]];
-        let pos = cs.ge(zero);
-        let (h0, h1) = (T::select(pos, one + cs, sn), T::select(pos, sn, one - cs));
-        let hs = one / (h0 * h0 + h1 * h1).sqrt();
-        let (h0, h1) = (h0 * hs, h1 * hs);
+        // (cos s, sin s) = sign(det) (a, b) / |(a, b)|, kept unnormalised for the half angle.
+        let sgn = T::select(det.lt(zero), -one, one);
+        let (a, b) = (sgn * (q2 * r3 - r2 * q3), sgn * (r2 * p3 - p2 * r3));
+        let rho = a.mul_add(a, b * b).sqrt();
+        // R = R(w1, t) R(n1, s) R_b as quaternions.
+        let (g0, g1) = half_angle(ct, st);
+        let qt = [g0, g1 * w1[0], g1 * w1[1], g1 * w1[2]];
+        let (h0, h1) = half_angle_of(a, b, rho);
         let qs = [h0, h1 * n1[0], h1 * n1[1], h1 * n1[2]];
         let mut q = quat_mul(quat_mul(qt, qs), o.qb);
         // SO(3) Newton on the three closures.
@@ -475,8 +586,9 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
             let (dl, det) = solve3(&rows, [-f[0], -f[1], -f[2]]);
             let len = math::norm(dl);
             active = active & det.abs().ge(c(1e-14)) & len.is_finite();
-            let damp = T::select(len.gt(c(0.5)), c(0.5) / len, one);
-            let qn = quat_step(q, math::scale(damp, dl));
+            // Steps are clamped to 0.5 rad per axis (far candidates stay in their basin).
+            let lim = c(0.5);
+            let qn = quat_step(q, [dl[0].max(-lim).min(lim), dl[1].max(-lim).min(lim), dl[2].max(-lim).min(lim)]);
             for i in 0..4 {
                 q[i] = T::select(active, qn[i], q[i]);
             }
@@ -487,12 +599,15 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         let (f, rows) = closures(d, &r, &w);
         let res = f[0].abs().max(f[1].abs()).max(f[2].abs());
         let sign = T::select(q[0].lt(zero), -one, one);
-        let q = q.map(|v| v * sign);
+        let q = [q[0] * sign, q[1] * sign, q[2] * sign, q[3] * sign];
         let mut ok = real & pair_ok & res.le(c(FK_ACCEPT_RESIDUAL));
         for j in 0..k {
             let prev = out.q[j];
-            let dm = (0..4).fold(zero, |a, i| a.max((q[i] - prev[i]).abs()));
-            let dp = (0..4).fold(zero, |a, i| a.max((q[i] + prev[i]).abs()));
+            let (mut dm, mut dp) = (zero, zero);
+            for i in 0..4 {
+                dm = dm.max((q[i] - prev[i]).abs());
+                dp = dp.max((q[i] + prev[i]).abs());
+            }
             ok = ok & !(out.ok[j] & dm.min(dp).lt(c(SAME_SOLUTION)));
         }
         let mut st = base
