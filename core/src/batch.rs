@@ -466,12 +466,10 @@ impl WithSimd for &mut FkAllRows<'_> {
                         }
                         c
                     };
-                    for slot in c..8 {
-                        for k in 0..7 {
-                            self.out[k][row0 + slot] = f64::NAN;
-                        }
-                        self.slot_status[row0 + slot] = Status::NO_ASSEMBLY.0;
+                    for k in 0..7 {
+                        self.out[k][row0 + c..row0 + 8].fill(f64::NAN);
                     }
+                    self.slot_status[row0 + c..row0 + 8].fill(Status::NO_ASSEMBLY.0);
                     counts[l] += c;
                 }
             }

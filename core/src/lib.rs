@@ -48,6 +48,7 @@ pub mod ops;
 mod orient;
 mod params;
 pub mod pose;
+mod resultant;
 pub mod sample;
 pub mod status;
 pub mod workspace;
