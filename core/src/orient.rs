@@ -24,7 +24,7 @@ use crate::fk::{
 use crate::geometry::Geometry;
 use crate::ik::SINGULAR_EPS;
 use crate::lanes::Real;
-use crate::limb::{Derived, limb_frame};
+use crate::limb::{Derived, limb_frame, r1_axis};
 use crate::math::{self, V, V3, cross, dot};
 use crate::pose::Inputs;
 use crate::resultant::{OrientSetup, aberth, aberth8, orient_setup, to_circle};
@@ -44,14 +44,9 @@ const REAL_ROOT: f64 = 1e-4;
 /// Two solutions closer than this (quaternion components, either sign) are one.
 const SAME_SOLUTION: f64 = 1e-7;
 
-/// `(cos(a/2), sin(a/2))` up to a common sign from `(cos a, sin a)`: `(1 + cos a, sin a)`
-/// normalised, or `(sin a, 1 - cos a)` when `cos a < 0` (no cancellation either way).
-#[inline(always)]
-fn half_angle<T: Real>(c: T, s: T) -> (T, T) {
-    half_angle_of(c, s, c.k(1.0))
-}
-
-/// [`half_angle`] of the angle of the vector `(x, y)` of length `r`, without normalising it.
+/// `(cos(a/2), sin(a/2))`, up to a common sign, of the angle `a` of the vector `(x, y)` of
+/// length `r`: `(r + x, y)` normalised, or `(y, r - x)` when `x < 0` (no cancellation either
+/// way).
 #[inline(always)]
 fn half_angle_of<T: Real>(x: T, y: T, r: T) -> (T, T) {
     let pos = x.ge(x.k(0.0));
@@ -94,7 +89,17 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
     let (zero, one, nan) = (c(0.0), c(1.0), c(f64::NAN));
     let never = !x.true_mask();
     let (p, st_pos) = position_lanes(d, [inp[0], inp[1], inp[2]], up);
-    let (w, min_ua) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
+    // The R1 axes w_i (as fk::r1_axes) and u_i × w_i, from one limb frame each.
+    let mut w = [[zero; 3]; 3];
+    let mut uw = [[zero; 3]; 3];
+    let mut min_ua = c(f64::INFINITY);
+    for i in 0..3 {
+        let (_, u, e1, e2, cn) = limb_frame(d, i, p);
+        let (sn, cs) = math::sincos(inp[3 + i] + c(d.psi_zero[i]));
+        w[i] = r1_axis(d, i, u, e1, e2, cs, sn);
+        uw[i] = cross(u, w[i]);
+        min_ua = min_ua.min(cn);
+    }
     let live = !p[0].is_nan() & min_ua.ge(c(SINGULAR_EPS));
     let mut out = BranchLanes { p, q: [[nan; 4]; 8], ok: [never; 8], st: [x.zero_bits(); 8], fallback: never };
     if !T::any(live) {
@@ -130,15 +135,10 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
     aberth8(&pr, &pi, &mut re, &mut im);
 
     let base = st_pos | input_limit_bits(g, inp);
-    let mut uw = [[zero; 3]; 3];
-    for i in 0..3 {
-        let (_, u, _, _, _) = limb_frame(d, i, p);
-        uw[i] = cross(u, w[i]);
-    }
     let w1 = w[0];
     let n1 = o.n1;
-    let lin = |mm: &[[T; 3]; 3], ct: T, st: T| -> [T; 3] {
-        let f = |k: usize| ct.mul_add(mm[0][k], st.mul_add(mm[1][k], mm[2][k]));
+    let lin = |mm: &[[T; 3]; 3], x: T, y: T, r: T| -> [T; 3] {
+        let f = |k: usize| x.mul_add(mm[0][k], y.mul_add(mm[1][k], r * mm[2][k]));
         [f(0), f(1), f(2)]
     };
     for k in 0..8 {
@@ -149,11 +149,13 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         if !T::any(real) {
             continue;
         }
-        let kr = one / T::select(real, r2, one).sqrt();
-        let (ct, st) = (T::select(real, zr * kr, one), T::select(real, zi * kr, zero));
+        // (cos t, sin t) = (x, y)/r, kept unnormalised: the constraints are homogeneous in
+        // (x, y, r).
+        let (x, y) = (T::select(real, zr, one), T::select(real, zi, zero));
+        let r = T::select(real, r2, one).sqrt();
         // The angle s about n1 from constraints 2 and 3, linear in (cos s, sin s).
-        let [p2, q2, r2] = lin(&o.m[0], ct, st);
-        let [p3, q3, r3] = lin(&o.m[1], ct, st);
+        let [p2, q2, r2] = lin(&o.m[0], x, y, r);
+        let [p3, q3, r3] = lin(&o.m[1], x, y, r);
         let det = p2 * q3 - q2 * p3;
         let norm_prod = (p2.abs() + q2.abs()) * (p3.abs() + q3.abs());
         let pair_ok = det.abs().gt(c(1e-6) * norm_prod) & norm_prod.gt(zero);
@@ -163,7 +165,7 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         let (a, b) = (sgn * (q2 * r3 - r2 * q3), sgn * (r2 * p3 - p2 * r3));
         let rho = a.mul_add(a, b * b).sqrt();
         // R = R(w1, t) R(n1, s) R_b as quaternions.
-        let (g0, g1) = half_angle(ct, st);
+        let (g0, g1) = half_angle_of(x, y, r);
         let qt = [g0, g1 * w1[0], g1 * w1[1], g1 * w1[2]];
         let (h0, h1) = half_angle_of(a, b, rho);
         let qs = [h0, h1 * n1[0], h1 * n1[1], h1 * n1[2]];
