@@ -1,17 +1,18 @@
-//! All orientations of one position branch (model.md §5): the spherical sub-problem's
-//! degree-8 resultant in `T = tan(t/2)`, its roots, and from each real root a polished
-//! orientation. Below [`crate::fk`], which owns positions, tracking and the API.
+//! All orientations of one position branch (model.md §5): from the roots of the spherical
+//! sub-problem's polynomial ([`crate::resultant`]), each real one turned into a polished
+//! orientation. Below [`crate::fk`], which owns positions and tracking.
 //!
 //! # Two paths, one answer per input
-//! - **Lanes** ([`branch_lanes`]): the whole pipeline — R1 axes, resultant, Aberth–Ehrlich
-//!   roots, candidate orientations as quaternions, SO(3) Newton polish, de-duplication and
+//! - **Lanes** ([`branch_lanes`]): the whole pipeline — R1 axes, resultant in `z = e^{it}`,
+//!   Aberth–Ehrlich roots, candidate orientations as quaternions, SO(3) Newton polish, de-duplication and
 //!   solution flags — generic over [`Real`], so the batch kernel runs it on a register of
 //!   inputs and the per-pose API on one `f64`, with identical bits. Every loop has a fixed
 //!   budget and freezes lane by lane, so a lane's result never depends on its neighbours.
 //! - **Fallback** ([`fk_branch_scalar`]): the rare inputs the lanes do not take — a
-//!   resultant whose leading terms vanish (a root at `t = π`, degree < 8) or a real root
-//!   where constraints 2 and 3 are too close to parallel to give the second angle — are
-//!   solved one by one with every special case handled. Both paths decide this from the
+//!   resultant that vanishes or whose `z` form loses its leading term, or a real root where
+//!   constraints 2 and 3 are too close to parallel to give the second angle — are solved one
+//!   by one in `T = tan(t/2)`, with every special case handled (`t = π` when the degree
+//!   drops). Both paths decide this from the
 //!   input alone, so the batch and the per-pose API pick the same one.
 //!
 //! The per-pose API of this part, [`Geometry::fk_all`], is here too; [`crate::fk`] holds its
@@ -31,14 +32,16 @@ use crate::resultant::{OrientSetup, aberth, aberth8, orient_setup, to_circle};
 use crate::status::Status;
 
 /// Most SO(3) Newton steps that polish one candidate (each lane stops at a residual of
-/// 1e-15, a step below 1e-16 rad or a singular system; almost all need none or one).
+/// 1e-15, after a step below [`POLISH_DONE`] or at a singular system; almost all need one).
 const POLISH_STEPS: usize = 12;
 
 /// A polish step (rad) below which the candidate is done (the next would be ~its square).
 const POLISH_DONE: f64 = 1e-9;
 
-/// `|Im T| ≤ REAL_ROOT · (1 + |T|)`: a root counts as real and becomes a candidate (the
-/// polish then decides; generous, so that near-double roots are never lost).
+/// A root counts as real and becomes a candidate when the imaginary part of its complex angle
+/// is below about this: `| |z|² - 1 | ≤ 2 REAL_ROOT` in the lanes, `|Im T| ≤ REAL_ROOT (1 + |T|)`
+/// in the fallback (the polish then decides; generous, so that near-double roots are never
+/// lost).
 const REAL_ROOT: f64 = 1e-4;
 
 /// Two solutions closer than this (quaternion components, either sign) are one.
