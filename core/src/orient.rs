@@ -140,8 +140,8 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
     let base = st_pos | input_limit_bits(g, inp);
     let w1 = w[0];
     let n1 = o.n1;
-    let lin = |mm: &[[T; 3]; 3], x: T, y: T, r: T| -> [T; 3] {
-        let f = |k: usize| x.mul_add(mm[0][k], y.mul_add(mm[1][k], r * mm[2][k]));
+    let lin = |mm: &[[T; 3]; 3], cx: T, cy: T, cn: T| -> [T; 3] {
+        let f = |k: usize| cx.mul_add(mm[0][k], cy.mul_add(mm[1][k], cn * mm[2][k]));
         [f(0), f(1), f(2)]
     };
     for k in 0..8 {
@@ -152,13 +152,13 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         if !T::any(real) {
             continue;
         }
-        // (cos t, sin t) = (x, y)/r, kept unnormalised: the constraints are homogeneous in
-        // (x, y, r).
-        let (x, y) = (T::select(real, zr, one), T::select(real, zi, zero));
-        let r = T::select(real, r2, one).sqrt();
+        // (cos t, sin t) = (zx, zy)/zn, kept unnormalised: the constraints are homogeneous in
+        // (zx, zy, zn).
+        let (zx, zy) = (T::select(real, zr, one), T::select(real, zi, zero));
+        let zn = T::select(real, r2, one).sqrt();
         // The angle s about n1 from constraints 2 and 3, linear in (cos s, sin s).
-        let [p2, q2, r2] = lin(&o.m[0], x, y, r);
-        let [p3, q3, r3] = lin(&o.m[1], x, y, r);
+        let [p2, q2, r2] = lin(&o.m[0], zx, zy, zn);
+        let [p3, q3, r3] = lin(&o.m[1], zx, zy, zn);
         let det = p2 * q3 - q2 * p3;
         let norm_prod = (p2.abs() + q2.abs()) * (p3.abs() + q3.abs());
         let pair_ok = det.abs().gt(c(1e-6) * norm_prod) & norm_prod.gt(zero);
@@ -168,7 +168,7 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         let (a, b) = (sgn * (q2 * r3 - r2 * q3), sgn * (r2 * p3 - p2 * r3));
         let rho = a.mul_add(a, b * b).sqrt();
         // R = R(w1, t) R(n1, s) R_b as quaternions.
-        let (g0, g1) = half_angle_of(x, y, r);
+        let (g0, g1) = half_angle_of(zx, zy, zn);
         let qt = [g0, g1 * w1[0], g1 * w1[1], g1 * w1[2]];
         let (h0, h1) = half_angle_of(a, b, rho);
         let qs = [h0, h1 * n1[0], h1 * n1[1], h1 * n1[2]];
