@@ -383,26 +383,8 @@ pub(crate) fn aberth8<T: Real>(pr: &[T; 9], pi: &[T; 9], re: &mut [T; 8], im: &m
         // Two half-sweeps, even roots then odd roots: the four updates of a half-sweep are
         // independent (more work in flight than one root after another), and each uses the
         // other half's newest values.
-        let even = [
-            aberth_root::<T, 0>(pr, pi, re, im, &mut done),
-            aberth_root::<T, 2>(pr, pi, re, im, &mut done),
-            aberth_root::<T, 4>(pr, pi, re, im, &mut done),
-            aberth_root::<T, 6>(pr, pi, re, im, &mut done),
-        ];
-        for (i, (r, m)) in even.into_iter().enumerate() {
-            re[2 * i] = r;
-            im[2 * i] = m;
-        }
-        let odd = [
-            aberth_root::<T, 1>(pr, pi, re, im, &mut done),
-            aberth_root::<T, 3>(pr, pi, re, im, &mut done),
-            aberth_root::<T, 5>(pr, pi, re, im, &mut done),
-            aberth_root::<T, 7>(pr, pi, re, im, &mut done),
-        ];
-        for (i, (r, m)) in odd.into_iter().enumerate() {
-            re[2 * i + 1] = r;
-            im[2 * i + 1] = m;
-        }
+        half_sweep::<T, 0, 2, 4, 6>(pr, pi, re, im, &mut done);
+        half_sweep::<T, 1, 3, 5, 7>(pr, pi, re, im, &mut done);
         let mut all = done[0];
         for d in &done[1..] {
             all = all & *d;
@@ -410,6 +392,27 @@ pub(crate) fn aberth8<T: Real>(pr: &[T; 9], pi: &[T; 9], re: &mut [T; 8], im: &m
         if !T::any(!all) {
             break;
         }
+    }
+}
+
+/// Updates roots `A, B, C, D` from the same old values (see [`aberth_root`]), then stores them.
+#[inline(always)]
+fn half_sweep<T: Real, const A: usize, const B: usize, const C: usize, const D: usize>(
+    pr: &[T; 9],
+    pi: &[T; 9],
+    re: &mut [T; 8],
+    im: &mut [T; 8],
+    done: &mut [T::Mask; 8],
+) {
+    let new = [
+        aberth_root::<T, A>(pr, pi, re, im, done),
+        aberth_root::<T, B>(pr, pi, re, im, done),
+        aberth_root::<T, C>(pr, pi, re, im, done),
+        aberth_root::<T, D>(pr, pi, re, im, done),
+    ];
+    for (k, (r, m)) in [A, B, C, D].into_iter().zip(new) {
+        re[k] = r;
+        im[k] = m;
     }
 }
 

@@ -339,29 +339,7 @@ fn batch_results_equal_the_per_pose_path_bit_for_bit() {
         let mut modes = 0;
         for r in 0..n {
             let inp = Inputs::from_array(std::array::from_fn(|k| fk_in[k * n + r]));
-            let one = g.fk_all(&inp);
-            assert_eq!(st[r], one.status.0, "fk_all row {r}");
-            for (half, branch) in [(0, tlpm_core::Branch::Up), (1, tlpm_core::Branch::Down)] {
-                let mine: Vec<_> = one.modes.iter().filter(|m| m.branch == branch).collect();
-                for slot in 0..8 {
-                    let row = batch::FK_SLOTS * r + 8 * half + slot;
-                    match mine.get(slot) {
-                        Some(m) => {
-                            let a = m.pose.to_array();
-                            for k in 0..7 {
-                                assert_eq!(
-                                    out[k * slots + row].to_bits(),
-                                    a[k].to_bits(),
-                                    "fk_all row {r} slot {slot}"
-                                );
-                            }
-                            assert_eq!(slot_st[row], m.status.0, "fk_all row {r} slot {slot}");
-                        }
-                        None => assert_eq!(Status(slot_st[row]), Status::NO_ASSEMBLY, "fk_all row {r} slot {slot}"),
-                    }
-                }
-            }
-            modes += one.modes.len();
+            modes += assert_fk_all_row(&g.fk_all(&inp), r, &out, slots, &slot_st, &st, "fk_all");
         }
         assert_eq!(total, modes);
         assert!(modes > 4 * n, "{modes} modes for {n} inputs");
@@ -384,6 +362,37 @@ fn a_restricted_rotary_range_is_flagged_alike_by_ik_jacobian_and_check() {
         flagged += want as usize;
     }
     assert!(flagged > 10 && flagged < 290, "{flagged}");
+}
+
+/// Asserts that batch FK-all's output for input row `r` (`out` column-major with `slots` rows,
+/// `slot_st`, `st`) equals the per-pose `one`, slot by slot and bit for bit; returns its modes.
+fn assert_fk_all_row(
+    one: &tlpm_core::FkSolutions,
+    r: usize,
+    out: &[f64],
+    slots: usize,
+    slot_st: &[u32],
+    st: &[u32],
+    what: &str,
+) -> usize {
+    assert_eq!(st[r], one.status.0, "{what} row {r}");
+    for (half, branch) in [(0, tlpm_core::Branch::Up), (1, tlpm_core::Branch::Down)] {
+        let mine: Vec<_> = one.modes.iter().filter(|m| m.branch == branch).collect();
+        for slot in 0..8 {
+            let row = batch::FK_SLOTS * r + 8 * half + slot;
+            match mine.get(slot) {
+                Some(m) => {
+                    let a = m.pose.to_array();
+                    for k in 0..7 {
+                        assert_eq!(out[k * slots + row].to_bits(), a[k].to_bits(), "{what} row {r} slot {slot}");
+                    }
+                    assert_eq!(slot_st[row], m.status.0, "{what} row {r} slot {slot}");
+                }
+                None => assert_eq!(Status(slot_st[row]), Status::NO_ASSEMBLY, "{what} row {r} slot {slot}"),
+            }
+        }
+    }
+    one.modes.len()
 }
 
 #[test]
@@ -411,25 +420,9 @@ fn fk_all_batches_of_every_tail_length_equal_the_per_pose_path() {
         )
         .unwrap();
         for (r, x) in all.iter().take(n).enumerate() {
-            let one = g.fk_all(&Inputs::from_array(*x));
-            assert_eq!(st[r], one.status.0, "n {n} row {r}");
-            for (half, branch) in [(0, tlpm_core::Branch::Up), (1, tlpm_core::Branch::Down)] {
-                let mine: Vec<_> = one.modes.iter().filter(|m| m.branch == branch).collect();
-                for slot in 0..8 {
-                    let row = batch::FK_SLOTS * r + 8 * half + slot;
-                    match mine.get(slot) {
-                        Some(m) => {
-                            let a = m.pose.to_array();
-                            for k in 0..7 {
-                                assert_eq!(out[k * slots + row].to_bits(), a[k].to_bits(), "n {n} row {r} slot {slot}");
-                            }
-                            assert_eq!(slot_st[row], m.status.0);
-                        }
-                        None => assert_eq!(Status(slot_st[row]), Status::NO_ASSEMBLY, "n {n} row {r} slot {slot}"),
-                    }
-                }
-            }
-            assert!(one.modes.len() >= 2, "n {n} row {r}: {} modes", one.modes.len());
+            let modes =
+                assert_fk_all_row(&g.fk_all(&Inputs::from_array(*x)), r, &out, slots, &slot_st, &st, &format!("n {n}"));
+            assert!(modes >= 2, "n {n} row {r}: {modes} modes");
         }
     }
 }
