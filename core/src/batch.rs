@@ -383,6 +383,30 @@ fn mask_flags<S: Simd>(m: LaneMask<S>) -> [bool; 16] {
     tmp.map(|v| v != 0.0)
 }
 
+impl FkAllRows<'_> {
+    /// Writes `modes` into the eight slots of one branch from row `row0`, and marks the slots
+    /// after them unused (NaN, `no_assembly`).
+    #[inline(always)]
+    fn write_slots(&mut self, row0: usize, modes: &[([f64; 7], Status)]) {
+        for (slot, (pose, st)) in modes.iter().enumerate() {
+            for k in 0..7 {
+                self.out[k][row0 + slot] = pose[k];
+            }
+            self.slot_status[row0 + slot] = st.0;
+        }
+        self.fill_unused(row0, modes.len());
+    }
+
+    /// Marks the slots `c..8` of one branch from row `row0` unused (NaN, `no_assembly`).
+    #[inline(always)]
+    fn fill_unused(&mut self, row0: usize, c: usize) {
+        for k in 0..7 {
+            self.out[k][row0 + c..row0 + 8].fill(f64::NAN);
+        }
+        self.slot_status[row0 + c..row0 + 8].fill(Status::NO_ASSEMBLY.0);
+    }
+}
+
 impl WithSimd for &mut FkAllRows<'_> {
     type Output = ();
 
@@ -406,14 +430,7 @@ impl WithSimd for &mut FkAllRows<'_> {
                     // A lone row costs less on f64 than as a register of copies (same bits).
                     let mut buf = [([0.0; 7], Status::OK); 8];
                     let c = crate::orient::fk_branch_f64(self.g, &xs[0], up, &mut buf);
-                    let row0 = FK_SLOTS * r0 + 8 * half;
-                    for slot in 0..8 {
-                        let (pose, st) = if slot < c { buf[slot] } else { ([f64::NAN; 7], Status::NO_ASSEMBLY) };
-                        for k in 0..7 {
-                            self.out[k][row0 + slot] = pose[k];
-                        }
-                        self.slot_status[row0 + slot] = st.0;
-                    }
+                    self.write_slots(FK_SLOTS * r0 + 8 * half, &buf[..c]);
                     counts[0] += c;
                     continue;
                 }
@@ -440,36 +457,28 @@ impl WithSimd for &mut FkAllRows<'_> {
                 let mut buf = [([0.0; 7], Status::OK); 8];
                 for l in 0..m {
                     let row0 = FK_SLOTS * (r0 + l) + 8 * half;
-                    let c = if fb[l] {
+                    if fb[l] {
                         let c = crate::orient::fk_branch_scalar(self.g, &xs[l], up, &mut buf);
-                        for (slot, (pose, st)) in buf.iter().take(c).enumerate() {
-                            for k in 0..7 {
-                                self.out[k][row0 + slot] = pose[k];
-                            }
-                            self.slot_status[row0 + slot] = st.0;
-                        }
-                        c
-                    } else {
-                        let mut c = 0;
-                        for slot in 0..8 {
-                            if okx[slot][l] {
-                                let row = row0 + c;
-                                for k in 0..3 {
-                                    self.out[k][row] = px[k][l];
-                                }
-                                for k in 0..4 {
-                                    self.out[3 + k][row] = qx[slot][k][l];
-                                }
-                                self.slot_status[row] = stx[slot][l];
-                                c += 1;
-                            }
-                        }
-                        c
-                    };
-                    for k in 0..7 {
-                        self.out[k][row0 + c..row0 + 8].fill(f64::NAN);
+                        self.write_slots(row0, &buf[..c]);
+                        counts[l] += c;
+                        continue;
                     }
-                    self.slot_status[row0 + c..row0 + 8].fill(Status::NO_ASSEMBLY.0);
+                    // The lane's solutions compacted, straight from the registers' slots.
+                    let mut c = 0;
+                    for slot in 0..8 {
+                        if okx[slot][l] {
+                            let row = row0 + c;
+                            for k in 0..3 {
+                                self.out[k][row] = px[k][l];
+                            }
+                            for k in 0..4 {
+                                self.out[3 + k][row] = qx[slot][k][l];
+                            }
+                            self.slot_status[row] = stx[slot][l];
+                            c += 1;
+                        }
+                    }
+                    self.fill_unused(row0, c);
                     counts[l] += c;
                 }
             }

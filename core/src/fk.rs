@@ -152,21 +152,24 @@ pub(crate) fn input_limit_flags(g: &Geometry, inp: &[f64; 6]) -> Status {
 }
 
 /// R1 axes `w_i` at position `p` for the rotary readings `φ` (absolute
-/// `ψ = φ + φ_offset + ψ_home`), and
-/// the smallest `|a_i × u_i|`.
+/// `ψ = φ + φ_offset + ψ_home`), the smallest `|a_i × u_i|`, and `u_i × w_i` (the part of the
+/// inverse-singularity test that every orientation at `p` shares; unused results cost nothing
+/// once inlined).
 #[inline(always)]
-pub(crate) fn r1_axes<T: Real>(d: &Derived, p: V<T>, phi: [T; 3]) -> ([V<T>; 3], T) {
+pub(crate) fn r1_axes<T: Real>(d: &Derived, p: V<T>, phi: [T; 3]) -> ([V<T>; 3], T, [V<T>; 3]) {
     let kc = |v: f64| p[0].k(v);
     let z = kc(0.0);
     let mut w = [[z; 3]; 3];
+    let mut uw = [[z; 3]; 3];
     let mut min_ua = kc(f64::INFINITY);
     for i in 0..3 {
         let (_, u, e1, e2, cn) = limb_frame(d, i, p);
         let (s, c) = math::sincos(phi[i] + kc(d.psi_zero[i]));
         w[i] = r1_axis(d, i, u, e1, e2, c, s);
+        uw[i] = cross(u, w[i]);
         min_ua = min_ua.min(cn);
     }
-    (w, min_ua)
+    (w, min_ua, uw)
 }
 
 /// Closure residuals `(R v_i')·w_i - cos α2` and the rows `(v_i × w_i)ᵀ` of `D`.
@@ -237,7 +240,7 @@ pub(crate) fn track_lanes<T: Real>(g: &Geometry, inp: &[T; 6], hint: &[T; 7], tp
     let up = d.above_base([hint[0], hint[1], hint[2]]);
     let (p, mut st) = position_lanes(d, [inp[0], inp[1], inp[2]], up);
     st = st | input_limit_bits(g, inp);
-    let (w, min_ua) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
+    let (w, min_ua, _) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
     st = st | T::bits_if(!min_ua.ge(c(SINGULAR_EPS)), Status::U_JOINT_SINGULAR.0);
     let hn = c(1.0) / (hint[3] * hint[3] + hint[4] * hint[4] + hint[5] * hint[5] + hint[6] * hint[6]).sqrt();
     let q0 = [hint[3] * hn, hint[4] * hn, hint[5] * hn, hint[6] * hn];
@@ -360,7 +363,7 @@ impl Geometry {
         let d = self.derived();
         let a = pose.to_array();
         let p = [a[0], a[1], a[2]];
-        let (w, _) = r1_axes(d, p, inputs.phi);
+        let (w, _, _) = r1_axes(d, p, inputs.phi);
         let r = math::quat_to_mat(a[3], a[4], a[5], a[6]);
         closures(d, &r, &w).0
     }

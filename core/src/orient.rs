@@ -25,8 +25,8 @@ use crate::fk::{
 use crate::geometry::Geometry;
 use crate::ik::SINGULAR_EPS;
 use crate::lanes::Real;
-use crate::limb::{Derived, limb_frame, r1_axis};
-use crate::math::{self, V, V3, cross, dot};
+use crate::limb::Derived;
+use crate::math::{self, V, V3, dot};
 use crate::pose::Inputs;
 use crate::resultant::{OrientSetup, aberth, aberth8, orient_setup, to_circle};
 use crate::status::Status;
@@ -69,6 +69,19 @@ fn quat_mul<T: Real>(a: [T; 4], b: [T; 4]) -> [T; 4] {
     ]
 }
 
+/// The flags of an orientation `r` (with the rows of `D` there, and `u_i × w_i` from
+/// [`r1_axes`]): `orientation_singular` (det D) and `inverse_singular` (the `b_i`).
+#[inline(always)]
+fn solution_bits<T: Real>(d: &Derived, r: &[V<T>; 3], rows: &[V<T>; 3], uw: &[V<T>; 3]) -> T::Bits {
+    let eps = r[0][0].k(SINGULAR_EPS);
+    let mut st = T::bits_if(math::det3(rows[0], rows[1], rows[2]).abs().lt(eps), Status::ORIENTATION_SINGULAR.0);
+    for i in 0..3 {
+        let v = math::mat_vec(r, math::splat3(r[0][0], d.vp[i]));
+        st = st | T::bits_if(dot(v, uw[i]).abs().lt(eps), Status::INVERSE_SINGULAR.0);
+    }
+    st
+}
+
 /// One branch's solutions per lane, slot by slot in root order (not yet compacted).
 pub(crate) struct BranchLanes<T: Real> {
     /// The branch's position.
@@ -92,17 +105,7 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
     let (zero, one, nan) = (c(0.0), c(1.0), c(f64::NAN));
     let never = !x.true_mask();
     let (p, st_pos) = position_lanes(d, [inp[0], inp[1], inp[2]], up);
-    // The R1 axes w_i (as fk::r1_axes) and u_i × w_i, from one limb frame each.
-    let mut w = [[zero; 3]; 3];
-    let mut uw = [[zero; 3]; 3];
-    let mut min_ua = c(f64::INFINITY);
-    for i in 0..3 {
-        let (_, u, e1, e2, cn) = limb_frame(d, i, p);
-        let (sn, cs) = math::sincos(inp[3 + i] + c(d.psi_zero[i]));
-        w[i] = r1_axis(d, i, u, e1, e2, cs, sn);
-        uw[i] = cross(u, w[i]);
-        min_ua = min_ua.min(cn);
-    }
+    let (w, min_ua, uw) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
     let live = !p[0].is_nan() & min_ua.ge(c(SINGULAR_EPS));
     let mut out = BranchLanes { p, q: [[nan; 4]; 8], ok: [never; 8], st: [x.zero_bits(); 8], fallback: never };
     if !T::any(live) {
@@ -210,18 +213,9 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
             }
             ok = ok & !(out.ok[j] & dm.min(dp).lt(c(SAME_SOLUTION)));
         }
-        let mut st = base
-            | T::bits_if(
-                math::det3(rows[0], rows[1], rows[2]).abs().lt(c(SINGULAR_EPS)),
-                Status::ORIENTATION_SINGULAR.0,
-            );
-        for i in 0..3 {
-            let v = math::mat_vec(&r, math::splat3(x, d.vp[i]));
-            st = st | T::bits_if(dot(v, uw[i]).abs().lt(c(SINGULAR_EPS)), Status::INVERSE_SINGULAR.0);
-        }
         out.q[k] = q;
         out.ok[k] = ok;
-        out.st[k] = st;
+        out.st[k] = base | solution_bits(d, &r, &rows, &uw);
     }
     out
 }
@@ -415,7 +409,7 @@ pub(crate) fn fk_branch_scalar(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut
     if st.intersects(Status::NO_ASSEMBLY) {
         return 0;
     }
-    let (w, min_ua) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
+    let (w, min_ua, uw) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
     if !(min_ua >= SINGULAR_EPS) {
         return 0;
     }
@@ -435,21 +429,11 @@ pub(crate) fn fk_branch_scalar(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut
     let mut qs = [[0.0; 4]; 8];
     let n = orient_finish(d, &w, &o, deg, &re, &im, &mut qs);
     let base = st | Status(input_limit_bits::<f64>(g, inp));
-    let uw: [V3; 3] = std::array::from_fn(|i| {
-        let (_, u, _, _, _) = limb_frame(d, i, p);
-        cross(u, w[i])
-    });
     for k in 0..n {
         let q = qs[k];
         let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
         let (_, rows) = closures(d, &r, &w);
-        let mut s = base;
-        s.set_if(math::det3(rows[0], rows[1], rows[2]).abs() < SINGULAR_EPS, Status::ORIENTATION_SINGULAR);
-        for i in 0..3 {
-            let v = math::mat_vec(&r, d.vp[i]);
-            s.set_if(dot(v, uw[i]).abs() < SINGULAR_EPS, Status::INVERSE_SINGULAR);
-        }
-        out[k] = ([p[0], p[1], p[2], q[0], q[1], q[2], q[3]], s);
+        out[k] = ([p[0], p[1], p[2], q[0], q[1], q[2], q[3]], base | Status(solution_bits(d, &r, &rows, &uw)));
     }
     n
 }
