@@ -579,7 +579,7 @@ struct JacobianKernel<'a>(&'a Geometry);
 impl JacobianKernel<'_> {
     #[inline(always)]
     fn pack<T: Real>(&self, x: &[T; 7]) -> ([T; JACOBIAN_COLS], T::Bits) {
-        let r = jacobian_lanes(self.0, x, self.0.derived().sigma);
+        let r = jacobian_lanes::<T, false>(self.0, x, self.0.derived().sigma);
         let mut o = [r.det_jdir; JACOBIAN_COLS];
         o[..36].copy_from_slice(&r.j);
         o[37] = r.det_d;

@@ -347,7 +347,10 @@ impl Geometry {
     /// assert!(pose.unwrap().position.norm() < 1e-9);
     /// ```
     pub fn fk_track(&self, inputs: &Inputs, hint: &Pose, params: &TrackParams) -> (Option<Pose>, Status) {
-        let raw = track_raw(self, &inputs.to_array(), &hint.to_array(), params);
+        let raw = crate::lanes::fused(
+            #[inline(always)]
+            || track_raw(self, &inputs.to_array(), &hint.to_array(), params),
+        );
         let x = raw.pose;
         let ok = x.iter().all(|v| v.is_finite());
         (ok.then(|| to_pose([x[0], x[1], x[2]], [x[3], x[4], x[5], x[6]])), raw.status)
@@ -363,9 +366,14 @@ impl Geometry {
         let d = self.derived();
         let a = pose.to_array();
         let p = [a[0], a[1], a[2]];
-        let (w, _, _) = r1_axes(d, p, inputs.phi);
-        let r = math::quat_to_mat(a[3], a[4], a[5], a[6]);
-        closures(d, &r, &w).0
+        crate::lanes::fused(
+            #[inline(always)]
+            || {
+                let (w, _, _) = r1_axes(d, p, inputs.phi);
+                let r = math::quat_to_mat(a[3], a[4], a[5], a[6]);
+                closures(d, &r, &w).0
+            },
+        )
     }
 
     /// `|p - q_i| - l_i0 - l_offset_i - l_i` for each limb: zero when the pose's position matches the

@@ -1,7 +1,7 @@
 //! Inverse kinematics (model.md §3–§4): pose → six inputs.
 
 use crate::geometry::Geometry;
-use crate::lanes::Real;
+use crate::lanes::{Real, fused};
 use crate::limb::{Derived, LimbIk, limb_ik_mode, sigma_of};
 use crate::math::{self, V, V3, atan2, cross, dot};
 use crate::pose::{Inputs, Pose, QUAT_NORM_TOL};
@@ -91,13 +91,13 @@ pub(crate) fn limb_ik_lean<T: Real>(
     let v = math::mat_vec(r, math::splat3(p[0], d.vp[i]));
     let ak = c(d.s_a1[i]) * rho * dot(cd, v);
     let bk = c(d.s_a1[i]) * dot(cross(dv, cd), v);
-    let ck = (c(d.c_a2[i]) * rho - c(d.c_a1[i]) * dot(dv, v)) * cn;
-    let r2 = ak * ak + bk * bk;
-    let s2 = r2 - ck * ck;
+    let ck = c(d.c_a2[i]).mul_add(rho, -(c(d.c_a1[i]) * dot(dv, v))) * cn;
+    let r2 = ak.mul_add(ak, bk * bk);
+    let s2 = ck.mul_add(-ck, r2);
     let reachable = s2.ge(c(0.0)) & r2.gt(c(0.0));
     let sk = s2.max(c(0.0)).sqrt();
-    let sg = c(sigma);
-    let psi = atan2(bk * ck + sg * ak * sk, ak * ck - sg * bk * sk);
+    let (sa, sb) = (c(sigma) * ak, c(sigma) * bk);
+    let psi = atan2(bk.mul_add(ck, sa * sk), ak.mul_add(ck, -(sb * sk)));
     let ua_ok = cn.ge(c(SINGULAR_EPS) * rho);
     // |b| = S / K in unscaled units: regular when S_K ≥ eps K.
     let inv_ok = sk.ge(c(SINGULAR_EPS) * rho * cn);
@@ -109,31 +109,42 @@ pub(crate) fn limb_ik_lean<T: Real>(
 /// run it on eight poses at once and the per-pose API on one, with identical results.
 #[inline(always)]
 pub(crate) fn ik_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> ([T; 3], [T; 3], T::Bits) {
-    let d = g.derived();
-    let gp = g.params();
-    let c = |v: f64| x[0].k(v);
     let (r, valid) = pose_matrix(x);
     let p = [x[0], x[1], x[2]];
-    let nan = c(f64::NAN);
-    let mut l = [nan; 3];
-    let mut phi = [nan; 3];
-    // Per-flag masks over the three limbs, turned into status bits once at the end.
-    let f = !x[0].true_mask();
-    let (mut stroke_bad, mut range_bad, mut unreach, mut ua_bad, mut inv_bad, mut rho_bad) = (f, f, f, f, f, f);
-    for i in 0..3 {
-        let (rho, psi, reachable, ua_ok, inv_ok) = limb_ik_lean(d, i, p, &r, sigma[i]);
+    // One limb: its two readings and its six flag masks (stroke, range, unreachable, U joint,
+    // inverse, position). Called with constant indices so that the three limbs are unrolled.
+    #[inline(always)]
+    fn limb<T: Real>(
+        g: &Geometry,
+        p: V<T>,
+        r: &[V<T>; 3],
+        valid: T::Mask,
+        sigma: f64,
+        i: usize,
+    ) -> (T, T, [T::Mask; 6]) {
+        let (d, gp) = (g.derived(), g.params());
+        let c = |v: f64| p[0].k(v);
+        let nan = c(f64::NAN);
+        let (rho, psi, reachable, ua_ok, inv_ok) = limb_ik_lean(d, i, p, r, sigma);
         let li = rho - c(d.l0[i]);
         // ψ ∈ [-π, π] and ψ_home ∈ (-π, π]: their difference wraps with two selects.
         let ph = math::wrap_angle_small(psi - c(d.psi_home[i]));
-        stroke_bad = stroke_bad | !(li.ge(c(gp.l_min)) & li.le(c(gp.l_max)));
-        range_bad = range_bad | (reachable & !(ph.ge(c(gp.phi_min)) & ph.le(c(gp.phi_max))));
-        unreach = unreach | !reachable;
-        ua_bad = ua_bad | !ua_ok;
-        inv_bad = inv_bad | (reachable & !inv_ok);
-        rho_bad = rho_bad | !rho.gt(c(0.0));
-        l[i] = T::select(valid, d.l_reading(i, li), nan);
-        phi[i] = T::select(valid & reachable, d.phi_reading(i, ph), nan);
+        let flags = [
+            !(li.ge(c(gp.l_min)) & li.le(c(gp.l_max))),
+            reachable & !(ph.ge(c(gp.phi_min)) & ph.le(c(gp.phi_max))),
+            !reachable,
+            !ua_ok,
+            reachable & !inv_ok,
+            !rho.gt(c(0.0)),
+        ];
+        (T::select(valid, d.l_reading(i, li), nan), T::select(valid & reachable, d.phi_reading(i, ph), nan), flags)
     }
+    let (l0, phi0, f0) = limb(g, p, &r, valid, sigma[0], 0);
+    let (l1, phi1, f1) = limb(g, p, &r, valid, sigma[1], 1);
+    let (l2, phi2, f2) = limb(g, p, &r, valid, sigma[2], 2);
+    let (l, phi) = ([l0, l1, l2], [phi0, phi1, phi2]);
+    let any = |k: usize| f0[k] | f1[k] | f2[k];
+    let (stroke_bad, range_bad, unreach, ua_bad, inv_bad, rho_bad) = (any(0), any(1), any(2), any(3), any(4), any(5));
     let st = T::bits_if(stroke_bad, Status::OUT_OF_STROKE.0)
         | T::bits_if(range_bad, Status::ANGLE_OUT_OF_RANGE.0)
         | T::bits_if(unreach, Status::UNREACHABLE.0)
@@ -180,14 +191,20 @@ impl Geometry {
     /// Inverse kinematics with other working modes `σ_i ∈ {+1, -1}` (φ still measured from
     /// the configured modes' home angles).
     pub fn ik_with_modes(&self, pose: &Pose, modes: [i8; 3]) -> IkSolution {
-        let raw = ik_raw(self, &pose.to_array(), sigma_of(modes));
+        let raw = fused(
+            #[inline(always)]
+            || ik_raw(self, &pose.to_array(), sigma_of(modes)),
+        );
         IkSolution { inputs: Inputs { l: raw.l, phi: raw.phi }, status: raw.status }
     }
 
     /// Inverse kinematics of a raw `[x, y, z, qw, qx, qy, qz]` array (validated here: NaN,
     /// infinities and non-unit quaternions give `invalid_input`).
     pub fn ik_array(&self, pose: &[f64; 7]) -> IkSolution {
-        let raw = ik_raw(self, pose, self.derived().sigma);
+        let raw = fused(
+            #[inline(always)]
+            || ik_raw(self, pose, self.derived().sigma),
+        );
         IkSolution { inputs: Inputs { l: raw.l, phi: raw.phi }, status: raw.status }
     }
 }

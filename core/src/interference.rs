@@ -104,6 +104,9 @@ impl Geometry {
     /// [`Geometry::check`] of a raw `[x, y, z, qw, qx, qy, qz]` array (validated here); the
     /// batch kernel's exact per-pose counterpart.
     pub fn check_array(&self, pose: &[f64; 7]) -> Interference {
-        check_raw(self, pose, self.derived().sigma)
+        crate::lanes::fused(
+            #[inline(always)]
+            || check_raw(self, pose, self.derived().sigma),
+        )
     }
 }

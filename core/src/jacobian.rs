@@ -22,7 +22,7 @@ pub(crate) fn grad_w_dot_v<T: Real>(d: &Derived, i: usize, k: &LimbIk<T>) -> V<T
     let g1 = e1_vjp(u, e1, ua, inv_rho, inv_cn, v);
     let g2 = math::sub(e1_vjp(u, e1, ua, inv_rho, inv_cn, cross(v, u)), u_vjp(u, inv_rho, cross(v, e1)));
     let (a, b, c1) = (c(d.s_a1[i]) * k.cos_psi, c(d.s_a1[i]) * k.sin_psi, c(d.c_a1[i]));
-    [c1 * gu[0] + a * g1[0] + b * g2[0], c1 * gu[1] + a * g1[1] + b * g2[1], c1 * gu[2] + a * g1[2] + b * g2[2]]
+    std::array::from_fn(|k| dot([c1, a, b], [gu[k], g1[k], g2[k]]))
 }
 
 /// `(∂u/∂p)ᵀ y = (y - (u·y) u) / ρ`.
@@ -49,25 +49,23 @@ fn inverse_from_cofactors<T: Real>(cof: &[V<T>; 3], det: T) -> [V<T>; 3] {
     ]
 }
 
-/// Largest eigenvalue of a symmetric 3×3 matrix (closed form, branch-free).
+/// Largest eigenvalue of a symmetric 3×3 matrix (the trigonometric closed form,
+/// branch-free): `q + 2p cos φ` with `φ = acos(det(S - qI) / 2p³) / 3`.
 #[inline(always)]
 fn sym3_max_eig<T: Real>(s: [V<T>; 3]) -> T {
     let k = |v: f64| s[0][0].k(v);
-    let p1 = s[0][1] * s[0][1] + s[0][2] * s[0][2] + s[1][2] * s[1][2];
+    let (s01, s02, s12) = (s[0][1], s[0][2], s[1][2]);
+    let p1 = s01.mul_add(s01, s02.mul_add(s02, s12 * s12));
     let q = (s[0][0] + s[1][1] + s[2][2]) * k(1.0 / 3.0);
     let (a, b, c) = (s[0][0] - q, s[1][1] - q, s[2][2] - q);
-    let p2 = a * a + b * b + c * c + k(2.0) * p1;
+    let p2 = k(2.0).mul_add(p1, a.mul_add(a, b.mul_add(b, c * c)));
     let p = (p2 * k(1.0 / 6.0)).sqrt();
     let pos = p.gt(k(0.0));
-    let ip = T::select(pos, k(1.0) / p, k(0.0));
-    let m = [
-        [a * ip, s[0][1] * ip, s[0][2] * ip],
-        [s[0][1] * ip, b * ip, s[1][2] * ip],
-        [s[0][2] * ip, s[1][2] * ip, c * ip],
-    ];
-    let r = (k(0.5) * math::det3(m[0], m[1], m[2])).max(k(-1.0)).min(k(1.0));
+    // det(S - qI) / 2p³, with 2p³ = p p2 / 3: one division, no scaled copy of S.
+    let det = math::det3([a, s01, s02], [s01, b, s12], [s02, s12, c]);
+    let r = (k(3.0) * det / T::select(pos, p * p2, k(1.0))).max(k(-1.0)).min(k(1.0));
     let (_, cphi) = math::sincos(math::acos(r) * k(1.0 / 3.0));
-    T::select(pos, q + k(2.0) * p * cphi, q)
+    T::select(pos, (k(2.0) * p).mul_add(cphi, q), q)
 }
 
 /// Largest singular value of the matrix with rows `m`.
@@ -82,7 +80,11 @@ fn sigma_max<T: Real>(m: &[V<T>; 3]) -> T {
 }
 
 /// 2-norm condition number `σ_max/σ_min = σ_max(M) σ_max(adj M) / |det M|` of the 3×3
-/// matrix with rows `m` (accurate even when M is nearly singular; ∞ when singular).
+/// matrix with rows `m`: both factors are largest singular values, which the closed form
+/// gets to a relative error of about √ε at worst (where their two largest singular values
+/// nearly coincide), so the result stays accurate near a singularity: within 1e-8 plus the
+/// `ε σ1/σ3` that rounding M itself costs, tested. Near a double singularity (σ2 ≪ σ1) the
+/// determinant's own rounding grows the error to about `ε σ1²/(σ2 σ3)`. ∞ when singular.
 #[inline(always)]
 pub(crate) fn cond3<T: Real>(m: &[V<T>; 3]) -> T {
     let cof = [cross(m[1], m[2]), cross(m[2], m[0]), cross(m[0], m[1])];
@@ -110,9 +112,10 @@ pub(crate) struct JacobianRaw<T: Real> {
 }
 
 /// The Jacobian kernel (branch-free, lane-generic): A, B, J, J⁻¹, determinants, condition
-/// numbers.
+/// numbers. `A` and `J⁻¹` are filled only when `FULL` (the batch, which returns neither,
+/// leaves them zero and saves their 72 registers of stores).
 #[inline(always)]
-pub(crate) fn jacobian_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> JacobianRaw<T> {
+pub(crate) fn jacobian_lanes<T: Real, const FULL: bool>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> JacobianRaw<T> {
     let d = g.derived();
     let c = |v: f64| x[0].k(v);
     let zero = c(0.0);
@@ -139,7 +142,7 @@ pub(crate) fn jacobian_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3])
     let mut gj = [[zero; 3]; 3];
     for rr in 0..3 {
         for cc in 0..3 {
-            gj[rr][cc] = gm[rr][0] * jinv3[0][cc] + gm[rr][1] * jinv3[1][cc] + gm[rr][2] * jinv3[2][cc];
+            gj[rr][cc] = dot(gm[rr], [jinv3[0][cc], jinv3[1][cc], jinv3[2][cc]]);
         }
     }
     let ib = [c(1.0) / b[0], c(1.0) / b[1], c(1.0) / b[2]];
@@ -149,14 +152,16 @@ pub(crate) fn jacobian_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3])
     for rr in 0..3 {
         for cc in 0..3 {
             j[rr * 6 + cc] = jinv3[rr][cc];
-            j[(3 + rr) * 6 + cc] = -(dinv[rr][0] * gj[0][cc] + dinv[rr][1] * gj[1][cc] + dinv[rr][2] * gj[2][cc]);
+            j[(3 + rr) * 6 + cc] = -dot(dinv[rr], [gj[0][cc], gj[1][cc], gj[2][cc]]);
             j[(3 + rr) * 6 + 3 + cc] = dinv[rr][cc] * b[cc];
-            a[rr * 6 + cc] = jdir[rr][cc];
-            a[(3 + rr) * 6 + cc] = gm[rr][cc];
-            a[(3 + rr) * 6 + 3 + cc] = dm[rr][cc];
-            j_inv[rr * 6 + cc] = jdir[rr][cc];
-            j_inv[(3 + rr) * 6 + cc] = gm[rr][cc] * ib[rr];
-            j_inv[(3 + rr) * 6 + 3 + cc] = dm[rr][cc] * ib[rr];
+            if FULL {
+                a[rr * 6 + cc] = jdir[rr][cc];
+                a[(3 + rr) * 6 + cc] = gm[rr][cc];
+                a[(3 + rr) * 6 + 3 + cc] = dm[rr][cc];
+                j_inv[rr * 6 + cc] = jdir[rr][cc];
+                j_inv[(3 + rr) * 6 + cc] = gm[rr][cc] * ib[rr];
+                j_inv[(3 + rr) * 6 + 3 + cc] = dm[rr][cc] * ib[rr];
+            }
         }
     }
     let cond_jdir = cond3(&jdir);
@@ -175,8 +180,10 @@ pub(crate) fn jacobian_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3])
     let nan = c(f64::NAN);
     for k in 0..36 {
         j[k] = T::select(a_ok, j[k], nan);
-        j_inv[k] = T::select(b_ok, j_inv[k], nan);
-        a[k] = T::select(valid, a[k], nan);
+        if FULL {
+            j_inv[k] = T::select(b_ok, j_inv[k], nan);
+            a[k] = T::select(valid, a[k], nan);
+        }
     }
     let one = c(1.0);
     let mut bd = [one, one, one, b[0], b[1], b[2]];
@@ -241,7 +248,10 @@ impl Geometry {
     /// infinities and non-unit quaternions give `invalid_input`); the batch kernel's exact
     /// per-pose counterpart.
     pub fn jacobian_array(&self, pose: &[f64; 7]) -> JacobianInfo {
-        let raw = jacobian_lanes::<f64>(self, pose, self.derived().sigma);
+        let raw = crate::lanes::fused(
+            #[inline(always)]
+            || jacobian_lanes::<f64, true>(self, pose, self.derived().sigma),
+        );
         let m = |x: &[f64; 36]| Matrix6::from_row_slice(x);
         let ok = |x: &[f64; 36]| x.iter().all(|v| v.is_finite()).then(|| m(x));
         JacobianInfo {
@@ -256,5 +266,47 @@ impl Geometry {
             cond_orient: raw.cond_orient,
             status: Status(raw.status),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sample::SplitMix;
+    use nalgebra::{Matrix3, Rotation3, Vector3};
+
+    fn rotation(rng: &mut SplitMix) -> Matrix3<f64> {
+        let axis = Vector3::new(rng.normal(), rng.normal(), rng.normal());
+        Rotation3::new(axis.normalize() * rng.uniform(0.0, 3.0)).into_inner()
+    }
+
+    #[test]
+    fn cond3_matches_the_singular_values_up_to_near_singular_matrices() {
+        // M = U diag(1, σ2, σ3) Vᵀ with σ2 ≥ 0.01 and σ3 from σ2 down to 1e-10 σ2,
+        // against the exact σ1/σ3 = 1/σ3 of the construction. The rounding of M itself moves
+        // σ3 by about ε σ1, a relative error of about ε/σ3 that no method can undo: hence the
+        // tolerance's second term. The closed form's acos loses half the digits where the two
+        // largest singular values of M (or of adj M) nearly coincide, hence its first term
+        // (the measured worst is 3e-9); nalgebra's SVD is measured alongside for the report.
+        let mut rng = SplitMix(11);
+        let (mut worst, mut worst_svd) = (0.0f64, 0.0f64);
+        for _ in 0..2000 {
+            let s2 = 10f64.powf(rng.uniform(-2.0, 0.0));
+            let s3 = s2 * 10f64.powf(rng.uniform(-10.0, 0.0));
+            let m = rotation(&mut rng) * Matrix3::from_diagonal(&Vector3::new(1.0, s2, s3)) * rotation(&mut rng);
+            let rows = [0, 1, 2].map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)]]);
+            let want = 1.0 / s3;
+            let tol = 1e-8 + 1e-15 * want;
+            let err = (cond3(&rows) - want).abs() / want;
+            let sv = m.singular_values();
+            let err_svd = (sv.max() / sv.min() - want).abs() / want;
+            worst = worst.max(err / tol);
+            worst_svd = worst_svd.max(err_svd / tol);
+        }
+        assert!(worst <= 1.0, "worst error {worst} × tolerance (SVD: {worst_svd})");
+        eprintln!("cond3: worst error {worst:.3} × tolerance (nalgebra SVD: {worst_svd:.3})");
+        // Exactly singular: infinite; the identity: 1.
+        assert!(cond3(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]]).is_infinite());
+        assert_eq!(cond3(&[[2.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 2.0]]), 1.0);
     }
 }

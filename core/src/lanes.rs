@@ -151,6 +151,22 @@ impl Real for f64 {
     }
 }
 
+/// Runs `f` inside a [`pulp::Arch::dispatch`], so that the [`f64::mul_add`]s it inlines are
+/// FMA instructions rather than calls into libm. The per-pose entry points run their `f64`
+/// kernel through it: same instructions, and so the same bits, as the batch.
+#[inline(always)]
+pub(crate) fn fused<R>(f: impl FnOnce() -> R) -> R {
+    struct Fused<F>(F);
+    impl<R, F: FnOnce() -> R> pulp::WithSimd for Fused<F> {
+        type Output = R;
+        #[inline(always)]
+        fn with_simd<S: Simd>(self, _: S) -> R {
+            (self.0)()
+        }
+    }
+    pulp::Arch::new().dispatch(Fused(f))
+}
+
 /// One SIMD register of `f64` lanes on the instruction set `S`.
 #[derive(Clone, Copy, Debug)]
 pub struct Lane<S: Simd>(pub S, pub S::f64s);
@@ -171,13 +187,23 @@ impl<S: Simd> Lane<S> {
     /// Loads `WIDTH` values from the front of `x`.
     #[inline(always)]
     pub fn load(simd: S, x: &[f64]) -> Self {
-        Lane(simd, simd.partial_load_f64s(x))
+        // A whole register is one plain load; pulp's partial load is a masked one behind a
+        // jump table, and a masked store cannot forward to a later load.
+        if x.len() >= Self::WIDTH {
+            Lane(simd, pulp::bytemuck::pod_read_unaligned(pulp::bytemuck::cast_slice(&x[..Self::WIDTH])))
+        } else {
+            Lane(simd, simd.partial_load_f64s(x))
+        }
     }
 
     /// Stores the lanes to the front of `x`.
     #[inline(always)]
     pub fn store(self, x: &mut [f64]) {
-        self.0.partial_store_f64s(x, self.1)
+        if x.len() >= Self::WIDTH {
+            pulp::bytemuck::cast_slice_mut(&mut x[..Self::WIDTH]).copy_from_slice(pulp::bytemuck::bytes_of(&self.1));
+        } else {
+            self.0.partial_store_f64s(x, self.1)
+        }
     }
 }
 
@@ -187,7 +213,7 @@ impl<S: Simd> LaneBits<S> {
     pub fn store(self, out: &mut [u32]) {
         let mut tmp = [0.0f64; 16];
         let w = Lane::<S>::WIDTH;
-        self.0.partial_store_f64s(&mut tmp[..w], self.1);
+        Lane(self.0, self.1).store(&mut tmp[..w]);
         for (o, t) in out.iter_mut().zip(&tmp[..w]) {
             *o = t.to_bits() as u32;
         }
@@ -200,7 +226,7 @@ impl<S: Simd> LaneBits<S> {
         for (t, b) in tmp.iter_mut().zip(bits) {
             *t = f64::from_bits(*b as u64);
         }
-        LaneBits(simd, simd.partial_load_f64s(&tmp[..Lane::<S>::WIDTH]))
+        LaneBits(simd, Lane::load(simd, &tmp[..Lane::<S>::WIDTH]).1)
     }
 }
 

@@ -154,15 +154,16 @@ pub(crate) fn limb_ik_mode<T: Real>(d: &Derived, i: usize, p: V<T>, r: &[V<T>; 3
     let a = c0(d.s_a1[i]) * dot(e1, v);
     let b = c0(d.s_a1[i]) * dot(e2, v);
     let c = c0(d.c_a2[i]) - c0(d.c_a1[i]) * dot(u, v);
-    let r2 = a * a + b * b;
-    let rr = r2.sqrt();
-    let reachable = c.abs().le(rr) & r2.gt(c0(0.0));
-    let s = (r2 - c * c).max(c0(0.0)).sqrt(); // r sin(acos(C/r))
+    let r2 = a.mul_add(a, b * b);
+    let s2 = c.mul_add(-c, r2);
+    // |C| ≤ r, without the square root of r².
+    let reachable = s2.ge(c0(0.0)) & r2.gt(c0(0.0));
+    let s = s2.max(c0(0.0)).sqrt(); // r sin(acos(C/r))
     let s = T::select(reachable, s, c0(f64::NAN));
     // cos(θ0 + σγ), sin(θ0 + σγ) with cos θ0 = A/r, sin θ0 = B/r, cos γ = C/r, sin γ = S/r.
     let sg = c0(sigma);
-    let yn = b * c + sg * a * s;
-    let xn = a * c - sg * b * s;
+    let yn = b.mul_add(c, sg * a * s);
+    let xn = a.mul_add(c, -(sg * b * s));
     let inv_r2 = c0(1.0) / r2;
     let cos_psi = xn * inv_r2;
     let sin_psi = yn * inv_r2;

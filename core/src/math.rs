@@ -27,13 +27,13 @@ pub type V<T> = [T; 3];
 /// Dot product.
 #[inline(always)]
 pub fn dot<T: Real>(a: V<T>, b: V<T>) -> T {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    a[2].mul_add(b[2], a[1].mul_add(b[1], a[0] * b[0]))
 }
 
 /// Cross product `a × b`.
 #[inline(always)]
 pub fn cross<T: Real>(a: V<T>, b: V<T>) -> V<T> {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [a[1].mul_add(b[2], -(a[2] * b[1])), a[2].mul_add(b[0], -(a[0] * b[2])), a[0].mul_add(b[1], -(a[1] * b[0]))]
 }
 
 /// `a + b`.
@@ -136,24 +136,39 @@ pub fn mat_to_quat(m: &[V3; 3]) -> [f64; 4] {
     [q[0] * sign, q[1] * sign, q[2] * sign, q[3] * sign]
 }
 
-// Cephes atan coefficients: atan(x) = x + x·z·P(z)/Q(z), z = x², for |x| ≤ 0.66.
-const ATAN_P: [f64; 5] =
-    [-0.8750608600031904, -16.15753718733365, -75.00855792314705, -122.8866684490136, -64.85021904942025];
-const ATAN_Q: [f64; 5] =
-    [24.85846490142306, 165.02700983169885, 432.8810604912903, 485.3903996359137, 194.5506571482614];
+// atan(t) = t + t z P(z), z = t², for |t| ≤ tan(π/8): P interpolates (atan(t)/t - 1)/z at 11
+// Chebyshev nodes of [0, tan²(π/8)] (relative error of atan below 1e-17 before rounding), so
+// atan costs 11 fused multiply-adds and no division.
+const ATAN_P: [f64; 11] = [
+    -0.01917688711906226,
+    0.03923165829558719,
+    -0.0508544973794026,
+    0.0585814891280221,
+    -0.06664511447381948,
+    0.07692183190826087,
+    -0.09090904578123903,
+    0.11111111015256361,
+    -0.14285714284666542,
+    0.1999999999999552,
+    -0.3333333333333333,
+];
+/// tan(π/8) = √2 - 1: the ratios above it are reduced by `atan(r) = π/4 + atan((r-1)/(r+1))`.
+const TAN_PI_8: f64 = 0.41421356237309503;
 
-/// `atan(t)` for `|t| ≤ 0.66`.
+/// `atan(t)` for `|t| ≤ tan(π/8)`.
 #[inline(always)]
 fn atan_core<T: Real>(t: T) -> T {
     let c = |v: f64| t.k(v);
     let z = t * t;
-    let p = (((c(ATAN_P[0]) * z + c(ATAN_P[1])) * z + c(ATAN_P[2])) * z + c(ATAN_P[3])) * z + c(ATAN_P[4]);
-    let q = ((((z + c(ATAN_Q[0])) * z + c(ATAN_Q[1])) * z + c(ATAN_Q[2])) * z + c(ATAN_Q[3])) * z + c(ATAN_Q[4]);
-    t + t * z * p / q
+    let mut p = c(ATAN_P[0]);
+    for &k in &ATAN_P[1..] {
+        p = p.mul_add(z, c(k));
+    }
+    (t * z).mul_add(p, t)
 }
 
 /// Four-quadrant arctangent, branch-free; `atan2(0, 0) = 0`, NaN in → NaN out.
-/// Agrees with `f64::atan2` to a few ulp.
+/// Agrees with `f64::atan2` to a few ulp. One division.
 #[inline(always)]
 pub fn atan2<T: Real>(y: T, x: T) -> T {
     let c = |v: f64| y.k(v);
@@ -162,8 +177,8 @@ pub fn atan2<T: Real>(y: T, x: T) -> T {
     let ay = y.abs();
     let mx = ax.max(ay);
     let mn = ax.min(ay);
-    // Reduce the ratio mn/mx ∈ [0, 1] to |t| ≤ 0.66: above 0.66 use atan(r) = π/4 + atan((r-1)/(r+1)).
-    let big = mn.gt(c(0.66) * mx);
+    // Reduce the ratio mn/mx ∈ [0, 1] to |t| ≤ tan(π/8).
+    let big = mn.gt(c(TAN_PI_8) * mx);
     let num = T::select(big, mn - mx, mn);
     let den = T::select(big, mn + mx, mx);
     let den = T::select(den.le(zero) & den.ge(zero), c(1.0), den);

@@ -477,20 +477,10 @@ pub(crate) fn fk_branch_f64(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [(
 /// One branch's assembly modes for one input through the lane pipeline (`T = f64`), inside
 /// a dispatch like the batch, so that its fused multiply-adds are instructions.
 pub(crate) fn fk_branch(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64; 7], Status); 8]) -> usize {
-    struct One<'a> {
-        g: &'a Geometry,
-        inp: &'a [f64; 6],
-        up: bool,
-        out: &'a mut [([f64; 7], Status); 8],
-    }
-    impl pulp::WithSimd for One<'_> {
-        type Output = usize;
+    crate::lanes::fused(
         #[inline(always)]
-        fn with_simd<S: pulp::Simd>(self, _: S) -> usize {
-            fk_branch_f64(self.g, self.inp, self.up, self.out)
-        }
-    }
-    pulp::Arch::new().dispatch(One { g, inp, up, out })
+        || fk_branch_f64(g, inp, up, out),
+    )
 }
 
 #[cfg(test)]
