@@ -1,13 +1,16 @@
 //! Branch-free scalar math shared by the per-pose path and the batch kernels.
 //!
 //! Every function here is written without data-dependent branches or library calls (only
-//! `+ - * /`, `sqrt`, `floor`, `ceil`, `abs`, `min`, `max` and selects), so that the batch
+//! `+ - * /`, `sqrt`, fused multiply-adds, `floor`, `ceil`, `abs`, `min`, `max` and selects), so that the batch
 //! kernels, compiled inside a [`pulp`] dispatch with AVX2/AVX-512 enabled, are vectorised by
 //! the compiler, while the per-pose API runs the *same* functions one pose at a time. That is
 //! what makes batch results bit-identical to per-pose results.
 //!
-//! The transcendental functions are Cephes-style range reductions plus rational / polynomial
-//! approximations with errors of a few ulp (tested against `std` below, ≤ 1e-15 absolute).
+//! The transcendental functions are range reductions plus polynomial approximations with
+//! errors of a few ulp (tested against `std` below, ≤ 1e-15 absolute): `sincos` with Cephes'
+//! coefficients, `atan2` with one division (the ratio) and an 11-term polynomial fitted here at
+//! Chebyshev nodes, where Cephes' rational form needs a second. `dot` and `cross` fuse their
+//! multiply-adds ([`Real::mul_add`], one rounding on every lane type).
 
 use crate::lanes::Real;
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI, TAU};

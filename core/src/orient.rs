@@ -38,14 +38,29 @@ const POLISH_STEPS: usize = 12;
 /// A polish step (rad) below which the candidate is done (the next would be ~its square).
 const POLISH_DONE: f64 = 1e-9;
 
+/// The smallest `|det|` of the closure rows (unit-length rows, so `|det| ≤ 1`) at which a step
+/// below [`POLISH_DONE`] is taken as convergence without evaluating the residual after it:
+/// the linear solve is then accurate to about 1e-10, so the step leaves a residual of order
+/// 1e-18.
+const POLISH_WELL_POSED: f64 = 1e-6;
+
 /// A root counts as real and becomes a candidate when the imaginary part of its complex angle
 /// is below about this: `| |z|² - 1 | ≤ 2 REAL_ROOT` in the lanes, `|Im T| ≤ REAL_ROOT (1 + |T|)`
 /// in the fallback (the polish then decides; generous, so that near-double roots are never
 /// lost).
 const REAL_ROOT: f64 = 1e-4;
 
-/// Two solutions closer than this (quaternion components, either sign) are one.
-const SAME_SOLUTION: f64 = 1e-7;
+/// Two solutions whose rotations differ by less than twice this angle (rad) are one.
+const SAME_SOLUTION: f64 = 2e-7;
+
+/// Whether the unit quaternions `a` and `b` (either sign) are one solution: `|a·b|` is the
+/// cosine of half the angle between their rotations, and `1 - cos x ≈ x²/2` (unit quaternions
+/// from the polish agree to a few 1e-16, well inside the threshold of 2e-14).
+#[inline(always)]
+fn same_rotation<T: Real>(a: &[T; 4], b: &[T; 4]) -> T::Mask {
+    let dot = a[3].mul_add(b[3], a[2].mul_add(b[2], a[1].mul_add(b[1], a[0] * b[0])));
+    (a[0].k(1.0) - dot.abs()).lt(a[0].k(0.5 * SAME_SOLUTION * SAME_SOLUTION))
+}
 
 /// `(cos(a/2), sin(a/2))`, up to a common sign, of the angle `a` of the vector `(x, y)` of
 /// length `r`: `(r + x, y)` normalised, or `(y, r - x)` when `x < 0` (no cancellation either
@@ -176,8 +191,13 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         let (h0, h1) = half_angle_of(a, b, rho);
         let qs = [h0, h1 * n1[0], h1 * n1[1], h1 * n1[2]];
         let mut q = quat_mul(quat_mul(qt, qs), o.qb);
-        // SO(3) Newton on the three closures.
-        let mut active = real & pair_ok;
+        // SO(3) Newton on the three closures. Each lane keeps the rotation, closure rows and
+        // residual of its last evaluation while it was polishing (not of later ones made for
+        // other lanes, so that a lane's result does not depend on its neighbours).
+        let cand = real & pair_ok;
+        let mut active = cand;
+        let mut conv = never;
+        let mut last = (math::quat_to_mat(one, zero, zero, zero), [[zero; 3]; 3], c(f64::INFINITY));
         for _ in 0..POLISH_STEPS {
             if !T::any(active) {
                 break;
@@ -185,33 +205,54 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
             let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
             let (f, rows) = closures(d, &r, &w);
             let res = f[0].abs().max(f[1].abs()).max(f[2].abs());
-            active = active & res.ge(c(1e-15));
+            for i in 0..3 {
+                for j in 0..3 {
+                    last.0[i][j] = T::select(active, r[i][j], last.0[i][j]);
+                    last.1[i][j] = T::select(active, rows[i][j], last.1[i][j]);
+                }
+            }
+            last.2 = T::select(active, res, last.2);
+            let exact = active & res.lt(c(1e-15));
+            conv = conv | exact;
+            active = active & !exact;
             let (dl, det) = solve3(&rows, [-f[0], -f[1], -f[2]]);
-            let len = math::norm(dl);
-            active = active & det.abs().ge(c(1e-14)) & len.is_finite();
+            // The step's squared length (no square root: only compared).
+            let len2 = dot(dl, dl);
+            active = active & det.abs().ge(c(1e-14)) & len2.is_finite();
             // Steps are clamped to 0.5 rad per axis (far candidates stay in their basin).
             let lim = c(0.5);
             let qn = quat_step(q, [dl[0].max(-lim).min(lim), dl[1].max(-lim).min(lim), dl[2].max(-lim).min(lim)]);
             for i in 0..4 {
                 q[i] = T::select(active, qn[i], q[i]);
             }
-            // After a step below 1e-9 rad the error is ~its square: the lane is done.
-            active = active & len.ge(c(POLISH_DONE));
+            // A step below 1e-9 rad on a well-posed system ends the polish: the residual
+            // after it is of the order of its square, far below FK_ACCEPT_RESIDUAL, so it
+            // needs no evaluation.
+            let small = active & len2.lt(c(POLISH_DONE * POLISH_DONE));
+            conv = conv | (small & det.abs().ge(c(POLISH_WELL_POSED)));
+            active = active & !small;
         }
-        let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
-        let (f, rows) = closures(d, &r, &w);
-        let res = f[0].abs().max(f[1].abs()).max(f[2].abs());
+        // Lanes that stopped otherwise (the step budget, a near-singular system) are judged
+        // by their residual at the rotation they return.
+        let judge = cand & !conv;
+        if T::any(judge) {
+            let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
+            let (f, rows) = closures(d, &r, &w);
+            let res = f[0].abs().max(f[1].abs()).max(f[2].abs());
+            for i in 0..3 {
+                for j in 0..3 {
+                    last.0[i][j] = T::select(judge, r[i][j], last.0[i][j]);
+                    last.1[i][j] = T::select(judge, rows[i][j], last.1[i][j]);
+                }
+            }
+            last.2 = T::select(judge, res, last.2);
+        }
+        let (r, rows, res) = last;
         let sign = T::select(q[0].lt(zero), -one, one);
         let q = [q[0] * sign, q[1] * sign, q[2] * sign, q[3] * sign];
-        let mut ok = real & pair_ok & res.le(c(FK_ACCEPT_RESIDUAL));
+        let mut ok = cand & (conv | res.le(c(FK_ACCEPT_RESIDUAL)));
         for j in 0..k {
-            let prev = out.q[j];
-            let (mut dm, mut dp) = (zero, zero);
-            for i in 0..4 {
-                dm = dm.max((q[i] - prev[i]).abs());
-                dp = dp.max((q[i] + prev[i]).abs());
-            }
-            ok = ok & !(out.ok[j] & dm.min(dp).lt(c(SAME_SOLUTION)));
+            ok = ok & !(out.ok[j] & same_rotation(&q, &out.q[j]));
         }
         out.q[k] = q;
         out.ok[k] = ok;
@@ -347,12 +388,8 @@ fn orient_finish(
         if !q.iter().all(|x| x.is_finite()) {
             return;
         }
-        for o in out.iter().take(count) {
-            let dm = (0..4).map(|k| (o[k] - q[k]).abs()).fold(0.0, f64::max);
-            let dp = (0..4).map(|k| (o[k] + q[k]).abs()).fold(0.0, f64::max);
-            if dm.min(dp) < SAME_SOLUTION {
-                return;
-            }
+        if out.iter().take(count).any(|o| same_rotation(o, &q)) {
+            return;
         }
         if count < 8 {
             out[count] = q;
@@ -486,6 +523,36 @@ pub(crate) fn fk_branch(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_mode_closes_within_the_acceptance_residual() {
+        // Most candidates are accepted on a last Newton step below POLISH_DONE, without an
+        // evaluation after it: the residual at the returned pose, computed here from scratch,
+        // must still be within FK_ACCEPT_RESIDUAL. Inputs of poses near home and, for every
+        // other one, wide random rotary inputs.
+        let g = Geometry::default();
+        let poses = crate::sample::sample_poses(2048, 21, 150.0, 0.6);
+        let mut rng = crate::sample::SplitMix(8);
+        let (mut modes, mut worst) = (0, 0.0f64);
+        for (i, pose) in poses.iter().enumerate() {
+            let mut x = g.ik(pose).inputs.to_array();
+            if i % 2 == 1 {
+                for v in &mut x[3..] {
+                    *v = rng.uniform(-3.0, 3.0);
+                }
+            }
+            let inp = Inputs::from_array(x);
+            for m in g.fk_all(&inp).modes {
+                let c = g.closure_residuals(&inp, &m.pose);
+                let r = c.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                assert!(r <= FK_ACCEPT_RESIDUAL, "input {i}: residual {r:e} of {:?}", m.pose.to_array());
+                worst = worst.max(r);
+                modes += 1;
+            }
+        }
+        assert!(modes > 10_000, "{modes} modes");
+        eprintln!("{modes} modes, worst closure residual {worst:e}");
+    }
 
     #[test]
     fn the_fallback_finds_the_modes_of_the_lane_pipeline() {
