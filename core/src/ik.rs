@@ -3,7 +3,7 @@
 use crate::geometry::Geometry;
 use crate::lanes::{Real, fused};
 use crate::limb::{Derived, LimbIk, limb_ik_mode, sigma_of};
-use crate::math::{self, V, V3, atan2, cross, dot};
+use crate::math::{self, V, V3, atan2, atan2_nonzero, cross, dot};
 use crate::pose::{Inputs, Pose, QUAT_NORM_TOL};
 use crate::status::Status;
 
@@ -60,7 +60,12 @@ pub(crate) struct IkRaw {
 pub(crate) fn pose_matrix<T: Real>(x: &[T; 7]) -> ([V<T>; 3], T::Mask) {
     let kc = |v: f64| x[0].k(v);
     let n2 = x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6];
-    let finite = x.iter().fold(x[0].true_mask(), |acc, v| acc & v.is_finite());
+    // Σ x_k·0 is 0 when every component is finite and NaN otherwise (∞·0 = NaN).
+    let mut zero_sum = x[0] * kc(0.0);
+    for v in &x[1..] {
+        zero_sum = v.mul_add(kc(0.0), zero_sum);
+    }
+    let finite = !zero_sum.is_nan();
     // |n - 1| ≤ tol  ⇔  (1 - tol)² ≤ n² ≤ (1 + tol)².
     let lo = kc((1.0 - QUAT_NORM_TOL) * (1.0 - QUAT_NORM_TOL));
     let hi = kc((1.0 + QUAT_NORM_TOL) * (1.0 + QUAT_NORM_TOL));
@@ -68,7 +73,7 @@ pub(crate) fn pose_matrix<T: Real>(x: &[T; 7]) -> ([V<T>; 3], T::Mask) {
     (math::quat_to_mat_scaled(x[3], x[4], x[5], x[6], kc(2.0) / n2), valid)
 }
 
-/// The lean IK of one limb: `(ρ_i, ψ_i, reachable, U joint regular, inverse regular)`.
+/// The lean IK of one limb: `(ρ_i, ψ_i, reachable, U joint singular, inverse singular)`.
 ///
 /// Every quantity of model.md §4 is scaled by `K = ρ |a × d|` (`d = p - q_i`), which removes
 /// all divisions: `A_K = sin α1 ρ (a×d)·v`, `B_K = sin α1 (d × (a×d))·v`,
@@ -97,11 +102,13 @@ pub(crate) fn limb_ik_lean<T: Real>(
     let reachable = s2.ge(c(0.0)) & r2.gt(c(0.0));
     let sk = s2.max(c(0.0)).sqrt();
     let (sa, sb) = (c(sigma) * ak, c(sigma) * bk);
-    let psi = atan2(bk.mul_add(ck, sa * sk), ak.mul_add(ck, -(sb * sk)));
-    let ua_ok = cn.ge(c(SINGULAR_EPS) * rho);
-    // |b| = S / K in unscaled units: regular when S_K ≥ eps K.
-    let inv_ok = sk.ge(c(SINGULAR_EPS) * rho * cn);
-    (rho, psi, reachable, ua_ok, inv_ok)
+    // Where reachable, (y, x) has length r² > 0 (both arguments are r² times sin ψ, cos ψ);
+    // elsewhere ψ is not used.
+    let psi = atan2_nonzero(bk.mul_add(ck, sa * sk), ak.mul_add(ck, -(sb * sk)));
+    let ua_bad = cn.lt(c(SINGULAR_EPS) * rho);
+    // |b| = S / K in unscaled units: singular when S_K < eps K.
+    let inv_bad = sk.lt(c(SINGULAR_EPS) * rho * cn);
+    (rho, psi, reachable, ua_bad, inv_bad)
 }
 
 /// IK of one pose `[x, y, z, qw, qx, qy, qz]` per lane with modes `sigma` (model.md §4):
@@ -125,17 +132,19 @@ pub(crate) fn ik_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> ([
         let (d, gp) = (g.derived(), g.params());
         let c = |v: f64| p[0].k(v);
         let nan = c(f64::NAN);
-        let (rho, psi, reachable, ua_ok, inv_ok) = limb_ik_lean(d, i, p, r, sigma);
+        let (rho, psi, reachable, ua_bad, inv_bad) = limb_ik_lean(d, i, p, r, sigma);
         let li = rho - c(d.l0[i]);
         // ψ ∈ [-π, π] and ψ_home ∈ (-π, π]: their difference wraps with two selects.
         let ph = math::wrap_angle_small(psi - c(d.psi_home[i]));
+        // (Written as the bad side of each test: a valid pose has finite ρ and ψ, and an
+        // invalid one gets only the invalid_input flag.)
         let flags = [
-            !(li.ge(c(gp.l_min)) & li.le(c(gp.l_max))),
-            reachable & !(ph.ge(c(gp.phi_min)) & ph.le(c(gp.phi_max))),
+            li.lt(c(gp.l_min)) | li.gt(c(gp.l_max)),
+            reachable & (ph.lt(c(gp.phi_min)) | ph.gt(c(gp.phi_max))),
             !reachable,
-            !ua_ok,
-            reachable & !inv_ok,
-            !rho.gt(c(0.0)),
+            ua_bad,
+            reachable & inv_bad,
+            rho.le(c(0.0)),
         ];
         (T::select(valid, d.l_reading(i, li), nan), T::select(valid & reachable, d.phi_reading(i, ph), nan), flags)
     }

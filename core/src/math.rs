@@ -175,6 +175,18 @@ fn atan_core<T: Real>(t: T) -> T {
 #[inline(always)]
 pub fn atan2<T: Real>(y: T, x: T) -> T {
     let c = |v: f64| y.k(v);
+    // (0, 0) → (0, 1); the selects of the core can hide a NaN in x or y, so it is put back.
+    let origin = x.abs().max(y.abs()).le(c(0.0));
+    let a = atan2_nonzero(y, T::select(origin, c(1.0), x));
+    T::select(x.is_nan() | y.is_nan(), c(f64::NAN), a)
+}
+
+/// [`atan2`] for finite `(x, y) ≠ (0, 0)`, without the checks for the other cases (NaN for
+/// `(0, 0)`; a NaN in may come out as a number). For kernels whose arguments are finite and
+/// nonzero wherever the angle is used.
+#[inline(always)]
+pub fn atan2_nonzero<T: Real>(y: T, x: T) -> T {
+    let c = |v: f64| y.k(v);
     let zero = c(0.0);
     let ax = x.abs();
     let ay = y.abs();
@@ -184,14 +196,11 @@ pub fn atan2<T: Real>(y: T, x: T) -> T {
     let big = mn.gt(c(TAN_PI_8) * mx);
     let num = T::select(big, mn - mx, mn);
     let den = T::select(big, mn + mx, mx);
-    let den = T::select(den.le(zero) & den.ge(zero), c(1.0), den);
     let t = num / den;
     let a = atan_core(t) + T::select(big, c(FRAC_PI_4), zero);
     let a = T::select(ay.gt(ax), c(FRAC_PI_2) - a, a);
     let a = T::select(x.lt(zero), c(PI) - a, a);
-    let a = T::select(y.lt(zero), -a, a);
-    // NaN propagation (the selects above can hide a NaN in x or y).
-    T::select(x.is_nan() | y.is_nan(), c(f64::NAN), a)
+    T::select(y.lt(zero), -a, a)
 }
 
 /// Arc cosine for `x ∈ [-1, 1]` (NaN outside), via `atan2(√((1-x)(1+x)), x)`.
