@@ -62,15 +62,13 @@ fn same_rotation<T: Real>(a: &[T; 4], b: &[T; 4]) -> T::Mask {
     (a[0].k(1.0) - dot.abs()).lt(a[0].k(0.5 * SAME_SOLUTION * SAME_SOLUTION))
 }
 
-/// `(cos(a/2), sin(a/2))`, up to a common sign, of the angle `a` of the vector `(x, y)` of
-/// length `r`: `(r + x, y)` normalised, or `(y, r - x)` when `x < 0` (no cancellation either
-/// way).
+/// `(cos(a/2), sin(a/2))`, up to a common positive factor, of the angle `a` of the vector
+/// `(x, y)` of length `r`: `(r + x, y)`, or `(y, r - x)` when `x < 0` (no cancellation either
+/// way). Unnormalised: the candidate's quaternion is normalised once, after the products.
 #[inline(always)]
 fn half_angle_of<T: Real>(x: T, y: T, r: T) -> (T, T) {
     let pos = x.ge(x.k(0.0));
-    let (h0, h1) = (T::select(pos, r + x, y), T::select(pos, y, r - x));
-    let k = x.k(1.0) / h0.mul_add(h0, h1 * h1).sqrt();
-    (h0 * k, h1 * k)
+    (T::select(pos, r + x, y), T::select(pos, y, r - x))
 }
 
 /// Hamilton product `a ⊗ b` of quaternions `(w, x, y, z)`.
@@ -190,7 +188,9 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         let qt = [g0, g1 * w1[0], g1 * w1[1], g1 * w1[2]];
         let (h0, h1) = half_angle_of(a, b, rho);
         let qs = [h0, h1 * n1[0], h1 * n1[1], h1 * n1[2]];
-        let mut q = quat_mul(quat_mul(qt, qs), o.qb);
+        let q = quat_mul(quat_mul(qt, qs), o.qb);
+        let kn = one / q[3].mul_add(q[3], q[2].mul_add(q[2], q[1].mul_add(q[1], q[0] * q[0]))).sqrt();
+        let mut q = [q[0] * kn, q[1] * kn, q[2] * kn, q[3] * kn];
         // SO(3) Newton on the three closures. Each lane keeps the rotation, closure rows and
         // residual of its last evaluation while it was polishing (not of later ones made for
         // other lanes, so that a lane's result does not depend on its neighbours).

@@ -299,7 +299,8 @@ pub(crate) fn to_circle<T: Real>(p: &[T; 9]) -> ([T; 9], [T; 9]) {
 
 /// One Aberth–Ehrlich update of root `K` of the complex degree-8 polynomial `(pr, pi)` (see
 /// [`aberth8`]): the new root (the caller stores it); a root whose step is below
-/// [`ABERTH_DONE`] of its size, or that hits a zero or a non-finite step, freezes.
+/// [`ABERTH_DONE`] of its size (a zero of `p` gives a zero step), or whose step is not
+/// finite, freezes.
 #[inline(always)]
 fn aberth_root<T: Real, const K: usize>(
     pr: &[T; 9],
@@ -329,7 +330,6 @@ fn aberth_root<T: Real, const K: usize>(
         vr = nvr;
         vi = nvi;
     }
-    let vzero = vr.mul_add(vr, vi * vi).le(zero);
     // The repulsion of the other seven roots, S = Σ 1/(z - z_j) = Σ conj(e_j)/|e_j|², with
     // one division per group of four and of three: 1/a = bcd/(abcd), ….
     let mut e = [[zero; 2]; 7];
@@ -358,10 +358,12 @@ fn aberth_root<T: Real, const K: usize>(
     let inv = one / qr.mul_add(qr, qi * qi);
     let tr = vr.mul_add(qr, vi * qi) * inv;
     let ti = vi.mul_add(qr, -(vr * qi)) * inv;
+    // (A root where p = 0 takes a zero step and freezes as small; where p' - pS = 0 too the
+    // step is not finite and it freezes unchanged.)
     let finite = tr.is_finite() & ti.is_finite();
-    let update = active & !vzero & finite;
+    let update = active & finite;
     let small = tr.mul_add(tr, ti * ti).lt(pr[0].k(ABERTH_DONE * ABERTH_DONE) * (one + zr.mul_add(zr, zi * zi)));
-    done[K] = done[K] | (active & (vzero | !finite | small));
+    done[K] = done[K] | (active & (!finite | small));
     (T::select(update, zr - tr, zr), T::select(update, zi - ti, zi))
 }
 
