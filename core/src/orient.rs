@@ -109,6 +109,38 @@ pub(crate) struct BranchLanes<T: Real> {
     pub fallback: T::Mask,
 }
 
+/// The closures of a candidate rotation: its matrix, the closure rows, values and residual.
+#[derive(Clone, Copy)]
+struct Closure<T: Real> {
+    r: [V<T>; 3],
+    rows: [V<T>; 3],
+    f: V<T>,
+    res: T,
+}
+
+/// [`Closure`] at the unit quaternion `q` for the R1 axes `w`.
+#[inline(always)]
+fn closure_at<T: Real>(d: &Derived, q: &[T; 4], w: &[V<T>; 3]) -> Closure<T> {
+    let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
+    let (f, rows) = closures(d, &r, w);
+    Closure { r, rows, f, res: f[0].abs().max(f[1].abs()).max(f[2].abs()) }
+}
+
+/// `new` in the lanes of `m`, else `old`.
+#[inline(always)]
+fn keep<T: Real>(m: T::Mask, new: &Closure<T>, old: &Closure<T>) -> Closure<T> {
+    let mut out = *old;
+    for i in 0..3 {
+        for j in 0..3 {
+            out.r[i][j] = T::select(m, new.r[i][j], old.r[i][j]);
+            out.rows[i][j] = T::select(m, new.rows[i][j], old.rows[i][j]);
+        }
+        out.f[i] = T::select(m, new.f[i], old.f[i]);
+    }
+    out.res = T::select(m, new.res, old.res);
+    out
+}
+
 /// One position branch of all-solution FK per lane (`up` selects it): see the module docs.
 #[inline(always)]
 pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> BranchLanes<T> {
@@ -197,25 +229,22 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         let cand = real & pair_ok;
         let mut active = cand;
         let mut conv = never;
-        let mut last = (math::quat_to_mat(one, zero, zero, zero), [[zero; 3]; 3], c(f64::INFINITY));
+        let mut last = Closure {
+            r: math::quat_to_mat(one, zero, zero, zero),
+            rows: [[zero; 3]; 3],
+            f: [zero; 3],
+            res: c(f64::INFINITY),
+        };
         for _ in 0..POLISH_STEPS {
             if !T::any(active) {
                 break;
             }
-            let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
-            let (f, rows) = closures(d, &r, &w);
-            let res = f[0].abs().max(f[1].abs()).max(f[2].abs());
-            for i in 0..3 {
-                for j in 0..3 {
-                    last.0[i][j] = T::select(active, r[i][j], last.0[i][j]);
-                    last.1[i][j] = T::select(active, rows[i][j], last.1[i][j]);
-                }
-            }
-            last.2 = T::select(active, res, last.2);
-            let exact = active & res.lt(c(1e-15));
+            let e = closure_at(d, &q, &w);
+            last = keep(active, &e, &last);
+            let exact = active & e.res.lt(c(1e-15));
             conv = conv | exact;
             active = active & !exact;
-            let (dl, det) = solve3(&rows, [-f[0], -f[1], -f[2]]);
+            let (dl, det) = solve3(&e.rows, [-e.f[0], -e.f[1], -e.f[2]]);
             // The step's squared length (no square root: only compared).
             let len2 = dot(dl, dl);
             active = active & det.abs().ge(c(1e-14)) & len2.is_finite();
@@ -236,18 +265,9 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         // by their residual at the rotation they return.
         let judge = cand & !conv;
         if T::any(judge) {
-            let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
-            let (f, rows) = closures(d, &r, &w);
-            let res = f[0].abs().max(f[1].abs()).max(f[2].abs());
-            for i in 0..3 {
-                for j in 0..3 {
-                    last.0[i][j] = T::select(judge, r[i][j], last.0[i][j]);
-                    last.1[i][j] = T::select(judge, rows[i][j], last.1[i][j]);
-                }
-            }
-            last.2 = T::select(judge, res, last.2);
+            last = keep(judge, &closure_at(d, &q, &w), &last);
         }
-        let (r, rows, res) = last;
+        let Closure { r, rows, res, .. } = last;
         let sign = T::select(q[0].lt(zero), -one, one);
         let q = [q[0] * sign, q[1] * sign, q[2] * sign, q[3] * sign];
         let mut ok = cand & (conv | res.le(c(FK_ACCEPT_RESIDUAL)));
