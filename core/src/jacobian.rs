@@ -22,7 +22,8 @@ pub(crate) fn grad_w_dot_v<T: Real>(d: &Derived, i: usize, k: &LimbIk<T>) -> V<T
     let g1 = e1_vjp(u, e1, ua, inv_rho, inv_cn, v);
     let g2 = math::sub(e1_vjp(u, e1, ua, inv_rho, inv_cn, cross(v, u)), u_vjp(u, inv_rho, cross(v, e1)));
     let (a, b, c1) = (c(d.s_a1[i]) * k.cos_psi, c(d.s_a1[i]) * k.sin_psi, c(d.c_a1[i]));
-    std::array::from_fn(|k| dot([c1, a, b], [gu[k], g1[k], g2[k]]))
+    let w = [c1, a, b];
+    [dot(w, [gu[0], g1[0], g2[0]]), dot(w, [gu[1], g1[1], g2[1]]), dot(w, [gu[2], g1[2], g2[2]])]
 }
 
 /// `(∂u/∂p)ᵀ y = (y - (u·y) u) / ρ`.
