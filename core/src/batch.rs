@@ -487,6 +487,9 @@ impl WithSimd for &mut FkAllRows<'_> {
                 let mut st = crate::fk::input_limit_flags(self.g, x);
                 st.set_if(!x.iter().all(|v| v.is_finite()), Status::INVALID_INPUT);
                 st.set_if(counts[l] == 0, Status::NO_ASSEMBLY);
+                // An unsure mode (a root that could not be certified) marks its input too.
+                let slots = &self.slot_status[FK_SLOTS * (r0 + l)..FK_SLOTS * (r0 + l + 1)];
+                st.set_if(slots.iter().any(|&s| s & Status::NOT_CONVERGED.0 != 0), Status::NOT_CONVERGED);
                 self.status[r0 + l] = st.0;
                 self.total += counts[l];
             }

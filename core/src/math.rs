@@ -105,7 +105,7 @@ pub fn mat_vec<T: Real>(m: &[V<T>; 3], v: V<T>) -> V<T> {
 }
 
 /// Unit quaternion `(w, x, y, z)` with `w ≥ 0` of a row-major rotation matrix (Shepperd's
-/// method, branch-free: the four candidate pivots are computed and the largest selected).
+/// method: the four candidate pivots are computed and the largest selected), normalised.
 #[inline(always)]
 pub fn mat_to_quat(m: &[V3; 3]) -> [f64; 4] {
     let tr = m[0][0] + m[1][1] + m[2][2];
@@ -132,9 +132,10 @@ pub fn mat_to_quat(m: &[V3; 3]) -> [f64; 4] {
     }
     if c3 > best {
         q = [s10, a02, a12, c3];
-        best = c3;
     }
-    let k = 0.5 / best.sqrt();
+    // Scaled to unit length from all four components, not from the pivot alone: a matrix a
+    // few ulps off orthogonal (a product of polish steps) still gives a unit quaternion.
+    let k = 1.0 / (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
     let sign = sel(q[0] < 0.0, -k, k);
     [q[0] * sign, q[1] * sign, q[2] * sign, q[3] * sign]
 }

@@ -28,7 +28,7 @@ use crate::lanes::Real;
 use crate::limb::Derived;
 use crate::math::{self, V, V3, dot};
 use crate::pose::Inputs;
-use crate::resultant::{OrientSetup, aberth, aberth8, orient_setup, to_circle};
+use crate::resultant::{OrientSetup, aberth, aberth8, inclusion_radii2, orient_setup, reaches_circle, to_circle};
 use crate::status::Status;
 
 /// Most SO(3) Newton steps that polish one candidate (each lane stops at a residual of
@@ -52,6 +52,16 @@ const REAL_ROOT: f64 = 1e-4;
 
 /// Two solutions whose rotations differ by less than twice this angle (rad) are one.
 const SAME_SOLUTION: f64 = 2e-7;
+
+/// Whether a test has made the polish refuse every candidate (on its own thread), so that
+/// the rule for roots that cannot be certified decides alone; never outside tests.
+#[cfg(not(test))]
+#[inline(always)]
+fn refusing() -> bool {
+    false
+}
+#[cfg(test)]
+use tests::refusing;
 
 /// Whether the unit quaternions `a` and `b` (either sign) are one solution: `|a·b|` is the
 /// cosine of half the angle between their rotations, and `1 - cos x ≈ x²/2` (unit quaternions
@@ -184,6 +194,9 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
     }
     let (mut re, mut im) = ([zero; 8], [zero; 8]);
     aberth8(&pr, &pi, &mut re, &mut im);
+    // Each root's inclusion disk: every root of the polynomial lies in one of them, so a
+    // real root lies in a disk that reaches the unit circle.
+    let rho2 = inclusion_radii2(&pr, &pi, 8, &re, &im);
 
     let base = st_pos | input_limit_bits(g, inp);
     let w1 = w[0];
@@ -192,11 +205,15 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         let f = |k: usize| cx.mul_add(mm[0][k], cy.mul_add(mm[1][k], cn * mm[2][k]));
         [f(0), f(1), f(2)]
     };
+    let mut unsure = [never; 8];
     for k in 0..8 {
         let (zr, zi) = (re[k], im[k]);
-        // z = e^{i(t + iε)}: a root is a candidate when |ε| = |ln|z|| ≲ REAL_ROOT.
+        // z = e^{i(t + iε)}: a root is a candidate when |ε| = |ln|z|| ≲ REAL_ROOT, or when
+        // its disk reaches the circle (it may be real; only a root Aberth left unconverged
+        // is outside the band and still reaches the circle).
         let r2 = zr.mul_add(zr, zi * zi);
-        let real = solve & (r2 - one).abs().le(c(2.0 * REAL_ROOT));
+        let maybe = solve & reaches_circle(zr, zi, rho2[k]);
+        let real = (solve & (r2 - one).abs().le(c(2.0 * REAL_ROOT))) | maybe;
         if !T::any(real) {
             continue;
         }
@@ -270,13 +287,33 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         let Closure { r, rows, res, .. } = last;
         let sign = T::select(q[0].lt(zero), -one, one);
         let q = [q[0] * sign, q[1] * sign, q[2] * sign, q[3] * sign];
-        let mut ok = cand & (conv | res.le(c(FK_ACCEPT_RESIDUAL)));
+        let accepted = if refusing() { never } else { cand & (conv | res.le(c(FK_ACCEPT_RESIDUAL))) };
+        let mut ok = accepted;
         for j in 0..k {
             ok = ok & !(out.ok[j] & same_rotation(&q, &out.q[j]));
         }
+        // A candidate that does not close but whose disk reaches the circle cannot be told
+        // from a real root: it is returned, flagged not_converged, not dropped.
+        unsure[k] = cand & !accepted & maybe;
         out.q[k] = q;
         out.ok[k] = ok;
-        out.st[k] = base | solution_bits(d, &r, &rows, &uw);
+        out.st[k] = base | solution_bits(d, &r, &rows, &uw) | T::bits_if(unsure[k], Status::NOT_CONVERGED.0);
+    }
+    // The unsure candidates after the certified ones: each is kept unless it repeats a
+    // certified solution or an earlier unsure one.
+    if (0..8).any(|k| T::any(unsure[k])) {
+        let certified = out.ok;
+        for k in 0..8 {
+            let mut keep = unsure[k];
+            for j in 0..8 {
+                keep = keep & !(certified[j] & same_rotation(&out.q[k], &out.q[j]));
+                if j < k {
+                    keep = keep & !(unsure[j] & same_rotation(&out.q[k], &out.q[j]));
+                }
+            }
+            unsure[k] = keep;
+            out.ok[k] = out.ok[k] | keep;
+        }
     }
     out
 }
@@ -310,6 +347,7 @@ impl Geometry {
         if modes.is_empty() {
             status |= Status::NO_ASSEMBLY;
         }
+        status.set_if(modes.iter().any(|m| m.status.contains(Status::NOT_CONVERGED)), Status::NOT_CONVERGED);
         FkSolutions { modes, status }
     }
 }
@@ -371,7 +409,9 @@ fn polish(d: &Derived, w: &[V3; 3], mut r: [V3; 3]) -> ([V3; 3], f64) {
 /// of degree `deg`: each real(ish) root, and `t = π` (`T = ∞`) when leading terms vanish,
 /// gives the angle about `w1`; the second angle follows from constraints 2 and 3, or, where
 /// they are near parallel, from each alone (two candidates each); every candidate is polished
-/// and kept if it closes. Returns how many were written to `out`.
+/// and kept if it closes. A root none of whose candidates closes, but whose inclusion disk
+/// reaches the real axis, gives its best candidate flagged unsure (`true` beside it in `out`),
+/// after the certified ones. Returns how many were written to `out`.
 fn orient_finish(
     d: &Derived,
     w: &[V3; 3],
@@ -379,44 +419,32 @@ fn orient_finish(
     deg: usize,
     re: &[f64; 8],
     im: &[f64; 8],
-    out: &mut [[f64; 4]; 8],
+    out: &mut [([f64; 4], bool); 8],
 ) -> usize {
     let rb = math::quat_to_mat(o.qb[0], o.qb[1], o.qb[2], o.qb[3]);
     let (n1, m) = (o.n1, o.m);
     let w1 = w[0];
-    let mut ts: [(f64, f64); 9] = [(0.0, 0.0); 9];
+    let rho2 = inclusion_radii2(&o.p, &[0.0; 9], deg, re, im);
+    // (cos t, sin t) per candidate angle, and whether its root may be real.
+    let mut ts: [(f64, f64, bool); 9] = [(0.0, 0.0, false); 9];
     let mut nt = 0;
     for k in 0..deg {
         let (zr, zi) = (re[k], im[k]);
-        if zi.abs() <= REAL_ROOT * (1.0 + (zr * zr + zi * zi).sqrt()) {
+        let maybe = !(zi * zi > rho2[k] * (1.0 + 1e-12));
+        if maybe || zi.abs() <= REAL_ROOT * (1.0 + (zr * zr + zi * zi).sqrt()) {
             let den = 1.0 + zr * zr;
-            ts[nt] = ((1.0 - zr * zr) / den, 2.0 * zr / den);
+            ts[nt] = ((1.0 - zr * zr) / den, 2.0 * zr / den, maybe);
             nt += 1;
         }
     }
     if deg < 8 {
-        ts[nt] = (-1.0, 0.0);
+        ts[nt] = (-1.0, 0.0, false);
         nt += 1;
     }
     let mut count = 0usize;
-    let mut push = |r: [V3; 3], out: &mut [[f64; 4]; 8]| {
-        let (r, resid) = polish(d, w, r);
-        if resid > FK_ACCEPT_RESIDUAL {
-            return;
-        }
-        let q = math::mat_to_quat(&r);
-        if !q.iter().all(|x| x.is_finite()) {
-            return;
-        }
-        if out.iter().take(count).any(|o| same_rotation(o, &q)) {
-            return;
-        }
-        if count < 8 {
-            out[count] = q;
-            count += 1;
-        }
-    };
-    for &(ct, st) in ts.iter().take(nt) {
+    let mut doubts = [([0.0; 4], f64::INFINITY); 8];
+    let mut n_doubts = 0;
+    for &(ct, st, maybe) in ts.iter().take(nt) {
         let f = [ct, st, 1.0];
         let lin = |mm: &[[f64; 3]; 3]| -> [f64; 3] {
             std::array::from_fn(|k| f[0] * mm[0][k] + f[1] * mm[1][k] + f[2] * mm[2][k])
@@ -449,9 +477,36 @@ fn orient_finish(
                 }
             }
         }
+        // The root's best failed candidate (smallest residual), in case none closes.
+        let (mut closed, mut best) = (false, ([0.0; 4], f64::INFINITY));
         for &(cs, sn) in ss.iter().take(ns) {
             let r = mat_mul(&axis_angle(w1, ct, st), &mat_mul(&axis_angle(n1, cs, sn), &rb));
-            push(r, out);
+            let (r, resid) = polish(d, w, r);
+            let q = math::mat_to_quat(&r);
+            if !q.iter().all(|x| x.is_finite()) {
+                continue;
+            }
+            if resid > FK_ACCEPT_RESIDUAL || refusing() {
+                if resid < best.1 {
+                    best = (q, resid);
+                }
+                continue;
+            }
+            closed = true;
+            if count < 8 && !out.iter().take(count).any(|o| same_rotation(&o.0, &q)) {
+                out[count] = (q, false);
+                count += 1;
+            }
+        }
+        if maybe && !closed && best.1.is_finite() && n_doubts < 8 {
+            doubts[n_doubts] = best;
+            n_doubts += 1;
+        }
+    }
+    for (q, _) in doubts.iter().take(n_doubts) {
+        if count < 8 && !out.iter().take(count).any(|o| same_rotation(&o.0, q)) {
+            out[count] = (*q, true);
+            count += 1;
         }
     }
     count
@@ -483,14 +538,16 @@ pub(crate) fn fk_branch_scalar(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut
         let radius = if gm > 0.0 && gm.is_finite() { gm } else { 1.0 + bound }.clamp(1e-3, 1e8);
         aberth::<f64>(&o.p, deg, radius, &mut re, &mut im);
     }
-    let mut qs = [[0.0; 4]; 8];
+    let mut qs = [([0.0; 4], false); 8];
     let n = orient_finish(d, &w, &o, deg, &re, &im, &mut qs);
     let base = st | Status(input_limit_bits::<f64>(g, inp));
     for k in 0..n {
-        let q = qs[k];
+        let (q, unsure) = qs[k];
         let r = math::quat_to_mat(q[0], q[1], q[2], q[3]);
         let (_, rows) = closures(d, &r, &w);
-        out[k] = ([p[0], p[1], p[2], q[0], q[1], q[2], q[3]], base | Status(solution_bits(d, &r, &rows, &uw)));
+        let mut st = base | Status(solution_bits(d, &r, &rows, &uw));
+        st.set_if(unsure, Status::NOT_CONVERGED);
+        out[k] = ([p[0], p[1], p[2], q[0], q[1], q[2], q[3]], st);
     }
     n
 }
@@ -543,6 +600,104 @@ pub(crate) fn fk_branch(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::cell::Cell;
+
+    thread_local! {
+        /// Set by a test on its own thread: the polish's acceptance refuses every candidate,
+        /// so that the rule for roots that cannot be certified is what decides.
+        static REFUSE: Cell<bool> = const { Cell::new(false) };
+    }
+
+    pub(super) fn refusing() -> bool {
+        REFUSE.with(Cell::get)
+    }
+
+    #[test]
+    fn roots_that_cannot_be_certified_are_returned_flagged_not_dropped() {
+        // With every polish refused, no candidate is certified, so each mode comes back only
+        // through the inclusion-disk rule: it must return exactly the certified modes of the
+        // normal run (none lost, no complex root let in), each flagged not_converged, in the
+        // lanes and in the fallback alike.
+        let g = Geometry::default();
+        let poses = crate::sample::sample_poses(400, 23, 150.0, 0.8);
+        let mut rng = crate::sample::SplitMix(3);
+        let (mut compared, mut inputs) = (0, Vec::new());
+        for (i, pose) in poses.iter().enumerate() {
+            let mut x = g.ik(pose).inputs.to_array();
+            if i % 2 == 1 {
+                for v in &mut x[3..] {
+                    *v = rng.uniform(-3.0, 3.0);
+                }
+            }
+            let inp = Inputs::from_array(x);
+            let sure = g.fk_all(&inp);
+            REFUSE.with(|r| r.set(true));
+            let doubt = g.fk_all(&inp);
+            let mut fallback = Vec::new();
+            for up in [true, false] {
+                let mut b = [([0.0; 7], Status::OK); 8];
+                let n = fk_branch_scalar(&g, &x, up, &mut b);
+                fallback.extend_from_slice(&b[..n]);
+            }
+            REFUSE.with(|r| r.set(false));
+            assert!(sure.modes.iter().all(|m| !m.status.contains(Status::NOT_CONVERGED)));
+            assert_eq!(doubt.modes.len(), sure.modes.len(), "input {i}: {x:?}");
+            assert_eq!(fallback.len(), sure.modes.len(), "input {i}: {x:?}");
+            for (a, b) in sure.modes.iter().zip(&doubt.modes) {
+                assert_eq!(a.pose.to_array(), b.pose.to_array(), "input {i}");
+                assert_eq!(b.status, a.status | Status::NOT_CONVERGED, "input {i}");
+            }
+            for (pose, st) in &fallback {
+                assert!(st.contains(Status::NOT_CONVERGED));
+                let q = [pose[3], pose[4], pose[5], pose[6]];
+                assert!(
+                    sure.modes.iter().any(|m| {
+                        let a = m.pose.to_array();
+                        same_rotation(&[a[3], a[4], a[5], a[6]], &q) && (0..3).all(|k| (a[k] - pose[k]).abs() < 1e-9)
+                    }),
+                    "input {i}: {pose:?} not among {:?}",
+                    sure.modes.iter().map(|m| m.pose.to_array()).collect::<Vec<_>>()
+                );
+            }
+            if !sure.modes.is_empty() {
+                assert!(doubt.status.contains(Status::NOT_CONVERGED));
+                assert!(!sure.status.contains(Status::NOT_CONVERGED));
+            }
+            compared += sure.modes.len();
+            inputs.push((x, doubt));
+        }
+        assert!(compared > 2000, "{compared}");
+        // The batch kernel under the same refusal: the same flagged slots, and the flag on
+        // every input that has a mode.
+        let n = inputs.len();
+        let mut cols = vec![0.0; 6 * n];
+        for (r, (x, _)) in inputs.iter().enumerate() {
+            for k in 0..6 {
+                cols[k * n + r] = x[k];
+            }
+        }
+        let slots = crate::batch::FK_SLOTS * n;
+        let (mut out, mut slot_st, mut st) = (vec![0.0; 7 * slots], vec![0u32; slots], vec![0u32; n]);
+        REFUSE.with(|r| r.set(true));
+        let total = crate::batch::fk_all(
+            &g,
+            faer::MatRef::from_column_major_slice(&cols, n, 6),
+            faer::MatMut::from_column_major_slice_mut(&mut out, slots, 7),
+            &mut slot_st,
+            &mut st,
+        )
+        .unwrap();
+        REFUSE.with(|r| r.set(false));
+        assert_eq!(total, compared);
+        for (r, (_, doubt)) in inputs.iter().enumerate() {
+            assert_eq!(Status(st[r]), doubt.status, "row {r}");
+            let flagged = slot_st[crate::batch::FK_SLOTS * r..][..crate::batch::FK_SLOTS]
+                .iter()
+                .filter(|&&s| Status(s).contains(Status::NOT_CONVERGED))
+                .count();
+            assert_eq!(flagged, doubt.modes.len(), "row {r}");
+        }
+    }
 
     #[test]
     fn every_mode_closes_within_the_acceptance_residual() {

@@ -418,10 +418,200 @@ fn half_sweep<T: Real, const A: usize, const B: usize, const C: usize, const D: 
     }
 }
 
+/// The relative rounding allowed for in a Horner evaluation of `p`: `|fl(p(z)) - p(z)|` is
+/// below this times `Σ |p_j| |z|^j` (the standard bound for degree 8 in complex arithmetic is
+/// about `32 ε` = 7e-15).
+const HORNER_ROUNDING: f64 = 1e-14;
+
+/// The squared inclusion radius of each root approximation `z_k = (re[k], im[k])` of the
+/// complex polynomial `(pr, pi)` of degree `deg` (lowest degree first, leading coefficient
+/// nonzero). The radius is `ρ_k = deg (|p(z_k)| + δ_k) / (|p_deg| Π_{j≠k} |z_k - z_j|)`: the
+/// Weierstrass correction's length times the degree, with `δ_k` the rounding of `p(z_k)`.
+/// It is returned as the bound `ρ_k² ≤ 2 deg² (|p(z_k)|² + δ_k²) / (|p_deg|² Π |z_k - z_j|²)`,
+/// with `|z_k| ≤ (1 + |z_k|²)/2` in `δ_k`: one division and no square root per root.
+///
+/// Whatever the approximations, every root of `p` lies in the union of the disks
+/// `|z - z_k| ≤ ρ_k`, and a connected group of `m` disks holds exactly `m` roots
+/// (Gerschgorin's theorems on the matrix `diag(z) - 1 W^T` whose eigenvalues are the roots:
+/// Braess–Hadeler; Bini–Fiorentino, Numer. Algorithms 23, 2000, §3). So a root on the unit
+/// circle lies in a disk that reaches the circle, and a disk that does not reach it holds no
+/// root on it. Two equal approximations give an infinite radius.
+#[inline(always)]
+pub(crate) fn inclusion_radii2<T: Real>(pr: &[T; 9], pi: &[T; 9], deg: usize, re: &[T; 8], im: &[T; 8]) -> [T; 8] {
+    let one = pr[0].k(1.0);
+    let mut rho2 = [pr[0].k(f64::INFINITY); 8];
+    let mut mag = [pr[0]; 9];
+    for j in 0..9 {
+        mag[j] = pr[j].abs() + pi[j].abs();
+    }
+    let lead2 = pr[deg].mul_add(pr[deg], pi[deg] * pi[deg]);
+    let scale = pr[0].k(2.0 * (deg * deg) as f64);
+    for k in 0..deg {
+        let (zr, zi) = (re[k], im[k]);
+        let r2 = zr.mul_add(zr, zi * zi);
+        let za = (one + r2) * pr[0].k(0.5);
+        let (mut vr, mut vi, mut va) = (pr[deg], pi[deg], mag[deg]);
+        for j in (0..deg).rev() {
+            let nvr = vr.mul_add(zr, (-vi).mul_add(zi, pr[j]));
+            let nvi = vr.mul_add(zi, vi.mul_add(zr, pi[j]));
+            vr = nvr;
+            vi = nvi;
+            va = va.mul_add(za, mag[j]);
+        }
+        let mut dist2 = lead2;
+        for j in 0..deg {
+            if j != k {
+                let (er, ei) = (zr - re[j], zi - im[j]);
+                dist2 = dist2 * er.mul_add(er, ei * ei);
+            }
+        }
+        let delta = va * pr[0].k(HORNER_ROUNDING);
+        rho2[k] = scale * vr.mul_add(vr, vi.mul_add(vi, delta * delta)) / dist2;
+    }
+    rho2
+}
+
+/// Whether the disk of squared radius `rho2` about `z = (zr, zi)` reaches the unit circle, by
+/// `(|z| - 1)² = (|z|² - 1)² / (|z| + 1)² ≤ ρ²` with `(|z| + 1)² ≤ 2 (|z|² + 1)` (no square
+/// root; a NaN radius counts as reaching it).
+#[inline(always)]
+pub(crate) fn reaches_circle<T: Real>(zr: T, zi: T, rho2: T) -> T::Mask {
+    let r2 = zr.mul_add(zr, zi * zi);
+    let one = zr.k(1.0);
+    let off = r2 - one;
+    // The radius with a margin for its own rounding (a few ulps).
+    !(off * off).gt(rho2 * (r2 + one) * zr.k(2.0 * (1.0 + 1e-12)))
+}
+
 /// Eight points on the circle of radius [`START_RADIUS`], turned off the axes.
 fn circle_start() -> [[f64; 2]; 8] {
     std::array::from_fn(|k| {
         let ang = std::f64::consts::TAU * (k as f64 + 0.25) / 8.0 + 0.4;
         [START_RADIUS * ang.cos(), START_RADIUS * ang.sin()]
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sample::SplitMix;
+
+    /// The monic polynomial with the given complex roots (lowest degree first).
+    fn from_roots(roots: &[[f64; 2]; 8]) -> ([f64; 9], [f64; 9]) {
+        let (mut pr, mut pi) = ([0.0; 9], [0.0; 9]);
+        pr[0] = 1.0;
+        for (n, r) in roots.iter().enumerate() {
+            // p ← p · (z - r), degree n → n + 1.
+            for j in (0..=n + 1).rev() {
+                let (lr, li) = if j > 0 { (pr[j - 1], pi[j - 1]) } else { (0.0, 0.0) };
+                let (cr, ci) = if j <= n { (pr[j], pi[j]) } else { (0.0, 0.0) };
+                pr[j] = lr - (r[0] * cr - r[1] * ci);
+                pi[j] = li - (r[0] * ci + r[1] * cr);
+            }
+        }
+        (pr, pi)
+    }
+
+    /// Roots of the kind the resultant has: some on the unit circle (simple, or in a close
+    /// pair), the rest in pairs `z`, `1/z̄` off it.
+    fn sample_roots(rng: &mut SplitMix) -> [[f64; 2]; 8] {
+        let mut roots = [[0.0; 2]; 8];
+        let on = 2 * (rng.uniform(0.0, 4.99) as usize);
+        let polar = |r: f64, t: f64| [r * t.cos(), r * t.sin()];
+        let mut k = 0;
+        while k < on {
+            let t = rng.uniform(-3.1, 3.1);
+            roots[k] = polar(1.0, t);
+            // Every other pair on the circle is a close pair (two modes about to merge).
+            let gap = if k % 4 == 0 { 10f64.powf(rng.uniform(-6.0, -2.0)) } else { rng.uniform(0.3, 1.0) };
+            roots[k + 1] = polar(1.0, t + gap);
+            k += 2;
+        }
+        while k < 8 {
+            let (r, t) = (1.0 + 10f64.powf(rng.uniform(-5.0, -0.3)), rng.uniform(-3.1, 3.1));
+            roots[k] = polar(r, t);
+            roots[k + 1] = polar(1.0 / r, t);
+            k += 2;
+        }
+        roots
+    }
+
+    #[test]
+    fn every_root_on_the_circle_lies_in_a_disk_that_reaches_it() {
+        // Approximations from exact to poor (a perturbation of 1e-12 to 0.3, and some pairs
+        // swapped out for one root twice): whatever they are, each root on the circle must lie
+        // in some disk that reaches the circle, with the radius computed from the rounded
+        // coefficients.
+        let mut rng = SplitMix(11);
+        let mut cases = 0;
+        for _ in 0..3000 {
+            let roots = sample_roots(&mut rng);
+            let (pr, pi) = from_roots(&roots);
+            let noise = 10f64.powf(rng.uniform(-12.0, -0.5));
+            let (mut re, mut im) = ([0.0; 8], [0.0; 8]);
+            for k in 0..8 {
+                re[k] = roots[k][0] + noise * rng.uniform(-1.0, 1.0);
+                im[k] = roots[k][1] + noise * rng.uniform(-1.0, 1.0);
+            }
+            if rng.uniform(0.0, 1.0) < 0.2 {
+                // One root approximated twice, its neighbour not at all.
+                re[1] = re[0] + noise * 0.1;
+                im[1] = im[0];
+            }
+            let rho = inclusion_radii2(&pr, &pi, 8, &re, &im);
+            for root in roots.iter().filter(|r| (r[0].hypot(r[1]) - 1.0).abs() < 1e-15) {
+                let covered = (0..8).any(|k| {
+                    let d = (root[0] - re[k]).hypot(root[1] - im[k]);
+                    d * d <= rho[k] && reaches_circle(re[k], im[k], rho[k])
+                });
+                assert!(covered, "root {root:?} of {roots:?} not in a reaching disk: {re:?} {im:?} {rho:?}");
+                cases += 1;
+            }
+        }
+        assert!(cases > 5000, "{cases}");
+    }
+
+    #[test]
+    fn converged_roots_off_the_circle_are_certainly_off_it() {
+        // From Aberth's own approximations: each disk holds a root; a root on the circle
+        // reaches it; a root off it does not, wherever it is farther off than the rounding of
+        // p lets any method tell (the radius that rounding alone gives at the exact root, from
+        // its distances to the other roots).
+        let mut rng = SplitMix(12);
+        let (mut on, mut off, mut too_close) = (0, 0, 0);
+        for _ in 0..2000 {
+            let roots = sample_roots(&mut rng);
+            let (pr, pi) = from_roots(&roots);
+            let (mut re, mut im) = ([0.0; 8], [0.0; 8]);
+            aberth8(&pr, &pi, &mut re, &mut im);
+            let rho = inclusion_radii2(&pr, &pi, 8, &re, &im);
+            for k in 0..8 {
+                let (z, r) = ([re[k], im[k]], re[k].hypot(im[k]));
+                let dist = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+                let (near, t) = roots
+                    .iter()
+                    .map(|&t| (dist(t, z), t))
+                    .fold((f64::INFINITY, z), |a, b| if b.0 < a.0 { b } else { a });
+                assert!(near * near <= rho[k], "{k}: approximation {near:e} from a root, radius {:e}", rho[k].sqrt());
+                let others: f64 = roots.iter().map(|&u| dist(u, t)).filter(|&d| d > 0.0).product();
+                let mag: f64 = (0..9).map(|j| pr[j].hypot(pi[j]) * r.powi(j as i32)).sum();
+                let floor = 8.0 * HORNER_ROUNDING * mag / others;
+                let (rho, floor) = (rho[k].sqrt(), floor * 2.0);
+                if (r - 1.0).abs() < 1e-9 {
+                    assert!(reaches_circle(re[k], im[k], rho * rho));
+                    on += 1;
+                } else if (t[0].hypot(t[1]) - 1.0).abs() > 10.0 * floor + 1e-7 {
+                    assert!(
+                        !reaches_circle(re[k], im[k], rho * rho),
+                        "{roots:?}: |z| = {r}, radius {rho:e}, floor {floor:e}"
+                    );
+                    off += 1;
+                } else if (t[0].hypot(t[1]) - 1.0).abs() > 1e-9 {
+                    too_close += 1;
+                }
+            }
+        }
+        eprintln!("{on} on the circle, {off} certainly off, {too_close} off by less than rounding resolves");
+        assert!(on > 4000 && off > 4000 && too_close < off / 10, "{on} {off} {too_close}");
+    }
 }
