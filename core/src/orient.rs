@@ -28,7 +28,9 @@ use crate::lanes::Real;
 use crate::limb::Derived;
 use crate::math::{self, V, V3, dot};
 use crate::pose::Inputs;
-use crate::resultant::{OrientSetup, aberth, aberth8, inclusion_radii2, orient_setup, reaches_circle, to_circle};
+use crate::resultant::{
+    OrientSetup, aberth, aberth8, inclusion_radii2, inclusion_radius2, orient_setup, reaches_circle, to_circle,
+};
 use crate::status::Status;
 
 /// Most SO(3) Newton steps that polish one candidate (each lane stops at a residual of
@@ -194,9 +196,6 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
     }
     let (mut re, mut im) = ([zero; 8], [zero; 8]);
     aberth8(&pr, &pi, &mut re, &mut im);
-    // Each root's inclusion disk: every root of the polynomial lies in one of them, so a
-    // real root lies in a disk that reaches the unit circle.
-    let rho2 = inclusion_radii2(&pr, &pi, 8, &re, &im);
 
     let base = st_pos | input_limit_bits(g, inp);
     let w1 = w[0];
@@ -209,11 +208,21 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
     for k in 0..8 {
         let (zr, zi) = (re[k], im[k]);
         // z = e^{i(t + iε)}: a root is a candidate when |ε| = |ln|z|| ≲ REAL_ROOT, or when
-        // its disk reaches the circle (it may be real; only a root Aberth left unconverged
-        // is outside the band and still reaches the circle).
+        // its inclusion disk reaches the circle: every root of the polynomial lies in one of
+        // the disks, so a real root lies in one that reaches the circle. (Only a root that
+        // Aberth left unconverged is outside the band and still reaches the circle. The disk
+        // is computed where some lane's root is outside the band, and for a candidate that
+        // does not close: a lane's answer never depends on whether it was computed.)
         let r2 = zr.mul_add(zr, zi * zi);
-        let maybe = solve & reaches_circle(zr, zi, rho2[k]);
-        let real = (solve & (r2 - one).abs().le(c(2.0 * REAL_ROOT))) | maybe;
+        let band = solve & (r2 - one).abs().le(c(2.0 * REAL_ROOT));
+        let mut reach = None;
+        let mut maybe = never;
+        if T::any(solve & !band) {
+            let m = solve & reaches_circle(zr, zi, inclusion_radius2(&pr, &pi, 8, &re, &im, k));
+            reach = Some(m);
+            maybe = m;
+        }
+        let real = band | maybe;
         if !T::any(real) {
             continue;
         }
@@ -294,7 +303,12 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         }
         // A candidate that does not close but whose disk reaches the circle cannot be told
         // from a real root: it is returned, flagged not_converged, not dropped.
-        unsure[k] = cand & !accepted & maybe;
+        let failed = cand & !accepted;
+        if T::any(failed) {
+            let m =
+                reach.unwrap_or_else(|| solve & reaches_circle(zr, zi, inclusion_radius2(&pr, &pi, 8, &re, &im, k)));
+            unsure[k] = failed & m;
+        }
         out.q[k] = q;
         out.ok[k] = ok;
         out.st[k] = base | solution_bits(d, &r, &rows, &uw) | T::bits_if(unsure[k], Status::NOT_CONVERGED.0);

@@ -438,37 +438,44 @@ const HORNER_ROUNDING: f64 = 1e-14;
 /// root on it. Two equal approximations give an infinite radius.
 #[inline(always)]
 pub(crate) fn inclusion_radii2<T: Real>(pr: &[T; 9], pi: &[T; 9], deg: usize, re: &[T; 8], im: &[T; 8]) -> [T; 8] {
-    let one = pr[0].k(1.0);
     let mut rho2 = [pr[0].k(f64::INFINITY); 8];
-    let mut mag = [pr[0]; 9];
-    for j in 0..9 {
-        mag[j] = pr[j].abs() + pi[j].abs();
-    }
-    let lead2 = pr[deg].mul_add(pr[deg], pi[deg] * pi[deg]);
-    let scale = pr[0].k(2.0 * (deg * deg) as f64);
-    for k in 0..deg {
-        let (zr, zi) = (re[k], im[k]);
-        let r2 = zr.mul_add(zr, zi * zi);
-        let za = (one + r2) * pr[0].k(0.5);
-        let (mut vr, mut vi, mut va) = (pr[deg], pi[deg], mag[deg]);
-        for j in (0..deg).rev() {
-            let nvr = vr.mul_add(zr, (-vi).mul_add(zi, pr[j]));
-            let nvi = vr.mul_add(zi, vi.mul_add(zr, pi[j]));
-            vr = nvr;
-            vi = nvi;
-            va = va.mul_add(za, mag[j]);
-        }
-        let mut dist2 = lead2;
-        for j in 0..deg {
-            if j != k {
-                let (er, ei) = (zr - re[j], zi - im[j]);
-                dist2 = dist2 * er.mul_add(er, ei * ei);
-            }
-        }
-        let delta = va * pr[0].k(HORNER_ROUNDING);
-        rho2[k] = scale * vr.mul_add(vr, vi.mul_add(vi, delta * delta)) / dist2;
+    for (k, r) in rho2.iter_mut().enumerate().take(deg) {
+        *r = inclusion_radius2(pr, pi, deg, re, im, k);
     }
     rho2
+}
+
+/// The squared inclusion radius of root `k` alone (see [`inclusion_radii2`]).
+#[inline(always)]
+pub(crate) fn inclusion_radius2<T: Real>(
+    pr: &[T; 9],
+    pi: &[T; 9],
+    deg: usize,
+    re: &[T; 8],
+    im: &[T; 8],
+    k: usize,
+) -> T {
+    let one = pr[0].k(1.0);
+    let (zr, zi) = (re[k], im[k]);
+    let r2 = zr.mul_add(zr, zi * zi);
+    let za = (one + r2) * pr[0].k(0.5);
+    let (mut vr, mut vi, mut va) = (pr[deg], pi[deg], pr[deg].abs() + pi[deg].abs());
+    for j in (0..deg).rev() {
+        let nvr = vr.mul_add(zr, (-vi).mul_add(zi, pr[j]));
+        let nvi = vr.mul_add(zi, vi.mul_add(zr, pi[j]));
+        vr = nvr;
+        vi = nvi;
+        va = va.mul_add(za, pr[j].abs() + pi[j].abs());
+    }
+    let mut dist2 = pr[deg].mul_add(pr[deg], pi[deg] * pi[deg]);
+    for j in 0..deg {
+        if j != k {
+            let (er, ei) = (zr - re[j], zi - im[j]);
+            dist2 = dist2 * er.mul_add(er, ei * ei);
+        }
+    }
+    let delta = va * pr[0].k(HORNER_ROUNDING);
+    pr[0].k(2.0 * (deg * deg) as f64) * vr.mul_add(vr, vi.mul_add(vi, delta * delta)) / dist2
 }
 
 /// Whether the disk of squared radius `rho2` about `z = (zr, zi)` reaches the unit circle, by

@@ -29,7 +29,8 @@ impl Status {
     /// The inputs admit no assembly (a limb of length ≤ 0, a negative radicand, or no real
     /// orientation).
     pub const NO_ASSEMBLY: Status = Status(1 << 8);
-    /// Tracking FK did not converge from the hint.
+    /// Tracking FK did not converge from the hint; in all-solution FK, a mode whose root
+    /// could not be certified (returned, not dropped: model.md §5, step 6).
     pub const NOT_CONVERGED: Status = Status(1 << 9);
     /// Joint-angle or link-distance interference (model.md §7).
     pub const INTERFERENCE: Status = Status(1 << 10);
