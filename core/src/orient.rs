@@ -735,6 +735,7 @@ mod tests {
                 let c = g.closure_residuals(&inp, &m.pose);
                 let r = c.iter().fold(0.0f64, |a, v| a.max(v.abs()));
                 assert!(r <= FK_ACCEPT_RESIDUAL, "input {i}: residual {r:e} of {:?}", m.pose.to_array());
+                assert!(!m.status.contains(Status::NOT_CONVERGED), "input {i}: an uncertified mode");
                 worst = worst.max(r);
                 modes += 1;
             }

@@ -427,8 +427,8 @@ const HORNER_ROUNDING: f64 = 1e-14;
 /// complex polynomial `(pr, pi)` of degree `deg` (lowest degree first, leading coefficient
 /// nonzero). The radius is `ρ_k = deg (|p(z_k)| + δ_k) / (|p_deg| Π_{j≠k} |z_k - z_j|)`: the
 /// Weierstrass correction's length times the degree, with `δ_k` the rounding of `p(z_k)`.
-/// It is returned as the bound `ρ_k² ≤ 2 deg² (|p(z_k)|² + δ_k²) / (|p_deg|² Π |z_k - z_j|²)`,
-/// with `|z_k| ≤ (1 + |z_k|²)/2` in `δ_k`: one division and no square root per root.
+/// It is returned as the bound `ρ_k² ≤ 2 deg² (|p(z_k)|² + δ_k²) / (|p_deg|² Π |z_k - z_j|²)`:
+/// one division and one square root (`|z_k|`, for `δ_k`) per root.
 ///
 /// Whatever the approximations, every root of `p` lies in the union of the disks
 /// `|z - z_k| ≤ ρ_k`, and a connected group of `m` disks holds exactly `m` roots
@@ -455,10 +455,9 @@ pub(crate) fn inclusion_radius2<T: Real>(
     im: &[T; 8],
     k: usize,
 ) -> T {
-    let one = pr[0].k(1.0);
     let (zr, zi) = (re[k], im[k]);
     let r2 = zr.mul_add(zr, zi * zi);
-    let za = (one + r2) * pr[0].k(0.5);
+    let za = r2.sqrt();
     let (mut vr, mut vi, mut va) = (pr[deg], pi[deg], pr[deg].abs() + pi[deg].abs());
     for j in (0..deg).rev() {
         let nvr = vr.mul_add(zr, (-vi).mul_add(zi, pr[j]));
@@ -535,7 +534,7 @@ mod tests {
             k += 2;
         }
         while k < 8 {
-            let (r, t) = (1.0 + 10f64.powf(rng.uniform(-5.0, -0.3)), rng.uniform(-3.1, 3.1));
+            let (r, t) = (1.0 + 10f64.powf(rng.uniform(-5.0, 2.0)), rng.uniform(-3.1, 3.1));
             roots[k] = polar(r, t);
             roots[k + 1] = polar(1.0 / r, t);
             k += 2;
