@@ -215,14 +215,12 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         // does not close: a lane's answer never depends on whether it was computed.)
         let r2 = zr.mul_add(zr, zi * zi);
         let band = solve & (r2 - one).abs().le(c(2.0 * REAL_ROOT));
-        let mut reach = None;
-        let mut maybe = never;
-        if T::any(solve & !band) {
-            let m = solve & reaches_circle(zr, zi, inclusion_radius2(&pr, &pi, 8, &re, &im, k));
-            reach = Some(m);
-            maybe = m;
-        }
-        let real = band | maybe;
+        let reach = if T::any(solve & !band) {
+            Some(solve & reaches_circle(zr, zi, inclusion_radius2(&pr, &pi, 8, &re, &im, k)))
+        } else {
+            None
+        };
+        let real = band | reach.unwrap_or(never);
         if !T::any(real) {
             continue;
         }
@@ -456,7 +454,7 @@ fn orient_finish(
         nt += 1;
     }
     let mut count = 0usize;
-    let mut doubts = [([0.0; 4], f64::INFINITY); 8];
+    let mut doubts = [[0.0; 4]; 8];
     let mut n_doubts = 0;
     for &(ct, st, maybe) in ts.iter().take(nt) {
         let f = [ct, st, 1.0];
@@ -513,11 +511,11 @@ fn orient_finish(
             }
         }
         if maybe && !closed && best.1.is_finite() && n_doubts < 8 {
-            doubts[n_doubts] = best;
+            doubts[n_doubts] = best.0;
             n_doubts += 1;
         }
     }
-    for (q, _) in doubts.iter().take(n_doubts) {
+    for q in doubts.iter().take(n_doubts) {
         if count < 8 && !out.iter().take(count).any(|o| same_rotation(&o.0, q)) {
             out[count] = (*q, true);
             count += 1;
