@@ -316,15 +316,15 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
     if (0..8).any(|k| T::any(unsure[k])) {
         let certified = out.ok;
         for k in 0..8 {
-            let mut keep = unsure[k];
+            let mut kept = unsure[k];
             for j in 0..8 {
-                keep = keep & !(certified[j] & same_rotation(&out.q[k], &out.q[j]));
+                kept = kept & !(certified[j] & same_rotation(&out.q[k], &out.q[j]));
                 if j < k {
-                    keep = keep & !(unsure[j] & same_rotation(&out.q[k], &out.q[j]));
+                    kept = kept & !(unsure[j] & same_rotation(&out.q[k], &out.q[j]));
                 }
             }
-            unsure[k] = keep;
-            out.ok[k] = out.ok[k] | keep;
+            unsure[k] = kept;
+            out.ok[k] = out.ok[k] | kept;
         }
     }
     out
