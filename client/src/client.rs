@@ -191,6 +191,10 @@ impl Client {
     /// The zero-copy path: loans the request in shared memory, lets `fill` write the
     /// `count × op.input_cols()` SoA input in place, sends it, and hands the response payload to
     /// `read` in place (no copy of either payload on the client).
+    ///
+    /// The slice handed to `fill` is not cleared: it holds what an earlier request of this
+    /// client left in that shared memory (zeros the first time), so `fill` must write every
+    /// value. (Clearing it cost a second pass over the payload: 229 KB for 4096 poses.)
     pub fn call_in_place<R>(
         &mut self,
         op: Op,
@@ -202,7 +206,7 @@ impl Client {
             return Err(CallError::TooLarge(count));
         }
         let header = self.header(op, count);
-        let mut req = self.port.loan_slice(op.input_len(count)).map_err(IpcError::of("loan"))?;
+        let mut req = loan_uncleared(&self.port, op.input_len(count))?;
         fill(req.payload_mut());
         *req.user_header_mut() = header;
         let pending = req.send().map_err(IpcError::of("send"))?;
@@ -379,6 +383,21 @@ impl Client {
 /// How long a call waits for its answer before it notifies the server's request listener (see
 /// `Client::wait`).
 pub const NOTIFY_AFTER: Duration = Duration::from_micros(5);
+
+/// A loaned request: header and `f64` payload.
+type RequestMut = iceoryx2::request_mut::RequestMut<ipc::Service, [f64], RequestHeader, [f64], ResponseHeader>;
+
+/// A request payload of `len` values loaned without clearing it (see
+/// [`Client::call_in_place`]: the caller writes every value before it is sent).
+#[allow(unsafe_code)]
+fn loan_uncleared(port: &ClientPort, len: usize) -> Result<RequestMut, CallError> {
+    let request = port.loan_slice_uninit(len).map_err(IpcError::of("loan"))?;
+    // SAFETY: the payload lies in this client's shared-memory data segment, whose bytes are
+    // initialised: the OS hands the mapping out zeroed, and afterwards only whole `f64`s of
+    // this client's earlier requests are written there (every bit pattern is a valid `f64`).
+    // The loan gives this thread the only access until it is sent.
+    Ok(unsafe { request.assume_init() })
+}
 
 /// The CPU this thread runs on, plus one (0 if unknown): `sched_getcpu`, a vDSO call of tens
 /// of ns.

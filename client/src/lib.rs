@@ -26,7 +26,7 @@
 //! assert_eq!(out.len(), 7); // l1..3, phi1..3, status
 //! ```
 
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 
 pub mod calls;
 mod client;

@@ -319,6 +319,61 @@ mod tests {
         assert_eq!(back, full);
     }
 
+    /// Every kernel writes every value of its output, whatever was there before: the server
+    /// answers into shared memory that is not cleared first (it holds an earlier response), so
+    /// a value left unwritten would leak another caller's answer. Each kernel runs twice on
+    /// the same rows (valid poses, rows with NaN, rows out of reach, non-unit quaternions,
+    /// rotary inputs off their limits), into a buffer of zeros and into one of a NaN sentinel
+    /// that no kernel computes; the two results must agree bit for bit, on one thread and
+    /// split over two.
+    #[test]
+    fn kernels_write_every_output_value() {
+        let g = Geometry::default();
+        let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let sentinel = f64::from_bits(0x7ff8_dead_beef_0001);
+        for n in [1, 7, 9, 64, 2_051, 13_001] {
+            let mut poses = pose_columns(&sample_poses(n, 23, 150.0, 0.4));
+            // Bad rows: a NaN coordinate, a pose far out of reach, a quaternion of length 2.
+            for (r, (col, v)) in [(0, f64::NAN), (2, 5_000.0), (3, 2.0)].into_iter().enumerate() {
+                if 3 * r + 1 < n {
+                    poses[col * n + 3 * r + 1] = v;
+                }
+            }
+            let mut ik = vec![0.0; Kernel::Ik.output_len(n)];
+            Kernel::Ik.run(&g, n, &poses, &mut ik, &mut Scratch::default());
+            let mut rotary = ik[..6 * n].to_vec();
+            // Rotary inputs: the IK's (with its failed rows' NaNs), one far off the limits.
+            if n > 4 {
+                rotary[3 * n + 4] = 3.0;
+            }
+            for k in Kernel::ALL {
+                let input: Vec<f64> = match k {
+                    Kernel::Ik | Kernel::Jacobian | Kernel::Check => poses.clone(),
+                    Kernel::FkAll => rotary.clone(),
+                    Kernel::FkTrack => rotary.iter().chain(&poses).copied().collect(),
+                };
+                if k == Kernel::FkAll && n > 2_051 {
+                    continue;
+                }
+                let run = |fill: f64, split: bool| {
+                    let mut out = vec![fill; k.output_len(n)];
+                    if split {
+                        two.install(|| k.run_split(&g, n, &input, &mut out, &mut Scratch::default()));
+                    } else {
+                        k.run(&g, n, &input, &mut out, &mut Scratch::default());
+                    }
+                    out
+                };
+                for split in [false, true] {
+                    let (a, b) = (run(0.0, split), run(sentinel, split));
+                    let unwritten = a.iter().zip(&b).position(|(x, y)| x.to_bits() != y.to_bits());
+                    assert_eq!(unwritten, None, "{k:?}, n = {n}, split {split}: a value is left unwritten");
+                    assert!(!b.iter().any(|v| v.to_bits() == sentinel.to_bits()), "{k:?}: sentinel kept");
+                }
+            }
+        }
+    }
+
     /// A batch split over two threads gives the same bits as on one thread, for every kernel
     /// (sizes above each kernel's split threshold, odd so that the halves are uneven).
     #[test]

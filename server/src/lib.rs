@@ -15,7 +15,7 @@
 //! - `stats`: the periodic stats line.
 //! - [`cli`]: the `tlpm-server` command line (also `tlpm serve`).
 
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 
 pub mod cli;
 mod events;

@@ -60,7 +60,11 @@ pub fn respond(
             }
             ErrorCode::Ok
         }
-        Ok(_) => ErrorCode::Internal,
+        Ok(_) => {
+            // (Never planned so: the payload is not cleared when loaned, so write it.)
+            out.fill(f64::NAN);
+            ErrorCode::Internal
+        }
         Err(e) => e,
     };
     ResponseHeader {

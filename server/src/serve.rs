@@ -94,6 +94,29 @@ impl Affinity {
 /// An iceoryx2 request of the tlpm service.
 type Request = iceoryx2::active_request::ActiveRequest<ipc::Service, [f64], RequestHeader, [f64], ResponseHeader>;
 
+/// A response payload of `len` values loaned without clearing it first. Clearing (what
+/// `loan_slice` does) writes every value once more before the kernel writes it: for a
+/// 4096-pose IK answer that was 229 KB of extra stores, and the round trip fell from 86–89 to
+/// 81–82 µs without it, with the client's request loaned the same way (README, "Through the
+/// server").
+///
+/// The payload then holds what an earlier response left in that shared memory, so whoever
+/// sends it must write every value first: [`respond`] does (each kernel writes its whole
+/// output, `tlpm_core::ops`'s test `kernels_write_every_output_value`; INFO copies its
+/// payload; a refused request gets an empty payload; a length it cannot serve gets NaNs).
+#[allow(unsafe_code)]
+fn loan_uncleared(req: &Request, len: usize) -> Result<ResponseMut, iceoryx2::port::LoanError> {
+    let response = req.loan_slice_uninit(len)?;
+    // SAFETY: the payload lies in the server's shared-memory data segment, whose bytes are
+    // initialised: the OS hands the mapping out zeroed, and afterwards only whole `f64`s of
+    // earlier responses are written there (no padding, and every bit pattern is a valid `f64`).
+    // The loan gives this thread the only access until it is sent.
+    Ok(unsafe { response.assume_init() })
+}
+
+/// A loaned response: header and `f64` payload.
+type ResponseMut = iceoryx2::response_mut::ResponseMut<ipc::Service, [f64], ResponseHeader>;
+
 /// Requests taken from the port, each with its client's turn: a client's `k`-th pending
 /// request has turn `k` (clients told apart by wake id). Answering in turn order (a stable
 /// sort) gives each client one answer per round and keeps its own requests in order.
@@ -273,7 +296,7 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
                 let payload: &[f64] = req.payload();
                 let (verdict, out_len) = plan(&h, payload.len(), fp);
                 let count = if verdict.is_ok() { h.count as usize } else { 0 };
-                let response = match req.loan_slice(out_len) {
+                let response = match loan_uncleared(&req, out_len) {
                     Ok(r) => Some(r),
                     Err(e) => {
                         tracing::warn!("cannot loan a response of {out_len} values: {e:?}");
