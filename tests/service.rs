@@ -58,6 +58,57 @@ fn the_service_answers_exactly_as_the_local_core() {
     assert!(err.contains("serves geometry"), "{err}");
 }
 
+/// Requests submitted ahead (`submit_in_place`, several in flight) are each answered with
+/// their own rows, whichever order they are collected in, equal to the in-process kernels; a
+/// ticket dropped unanswered loses nothing for the next; more open requests than the server
+/// allows get an error, not a hang.
+#[test]
+fn requests_in_flight_together_are_answered_each_with_its_own_rows() {
+    use tlpm_core::ops::{Kernel, Scratch};
+    let service = unique("flight");
+    let _server = Server::start(&service, None);
+    let mut c = Client::connect(&service).unwrap();
+    let g = tlpm_core::Geometry::default();
+    let local = |k: Kernel, n: usize, input: &[f64]| {
+        let mut out = vec![0.0; k.output_len(n)];
+        k.run(&g, n, input, &mut out, &mut Scratch::default());
+        out
+    };
+    let cases: Vec<(Kernel, usize, Vec<f64>)> = [(Kernel::Ik, 64, 3), (Kernel::Jacobian, 5, 4), (Kernel::Ik, 1, 5)]
+        .into_iter()
+        .map(|(k, n, seed)| {
+            (k, n, tlpm_core::sample::pose_columns(&tlpm_core::sample::sample_poses(n, seed, 120.0, 0.3)))
+        })
+        .collect();
+    for order in [[0, 1, 2], [1, 0, 2], [2, 1, 0]] {
+        let mut tickets: Vec<_> = cases
+            .iter()
+            .map(|(k, n, input)| Some(c.submit_in_place(Op::of(*k), *n, |buf| buf.copy_from_slice(input)).unwrap()))
+            .collect();
+        for i in order {
+            let t = tickets[i].take().unwrap();
+            let (k, n, input) = &cases[i];
+            assert_eq!((t.op(), t.count()), (Op::of(*k), *n));
+            let got = c.collect(t, <[f64]>::to_vec).unwrap();
+            assert_eq!(got, local(*k, *n, input), "case {i} collected in order {order:?}");
+        }
+    }
+    // A ticket dropped before its answer came: the next call is answered as ever.
+    let (k, n, input) = &cases[0];
+    drop(c.submit_in_place(Op::of(*k), *n, |buf| buf.copy_from_slice(input)).unwrap());
+    assert_eq!(c.call(Op::Ik, *n, input).unwrap(), local(*k, *n, input));
+    // The server allows 4 in flight per client (`--max-in-flight`): a fifth is refused at once.
+    let open: Vec<_> =
+        (0..4).map(|_| c.submit_in_place(Op::Ik, 1, |buf| buf.copy_from_slice(&cases[2].2)).unwrap()).collect();
+    let t0 = Instant::now();
+    let fifth = c.submit_in_place(Op::Ik, 1, |buf| buf.copy_from_slice(&cases[2].2));
+    assert!(fifth.is_err(), "a fifth request in flight was accepted");
+    assert!(t0.elapsed() < Duration::from_secs(1));
+    for t in open {
+        assert_eq!(c.collect(t, <[f64]>::to_vec).unwrap(), local(Kernel::Ik, 1, &cases[2].2));
+    }
+}
+
 #[test]
 fn malformed_requests_get_error_responses_and_the_server_serves_on() {
     let service = unique("bad");
@@ -163,7 +214,9 @@ fn tlpm_bench_json_lists_the_server_and_its_baselines() {
     assert_eq!(code, Some(0), "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let items = v.as_array().unwrap();
-    assert_eq!(items.len(), 15);
+    assert_eq!(items.len(), 16);
+    let stream = items.iter().find(|c| c["name"] == "server-ik-stream").expect("server-ik-stream");
+    assert_eq!(stream["batch"], 64, "streamed only where a batch has more than one pose");
     for c in items {
         for key in ["name", "batch", "clients", "period_us", "p50_ns", "p99_ns", "p999_ns", "max_ns", "poses_per_s"] {
             assert!(!c[key].is_null(), "{key} missing in {c}");

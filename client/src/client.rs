@@ -205,12 +205,41 @@ impl Client {
         if count > MAX_BATCH {
             return Err(CallError::TooLarge(count));
         }
+        let ticket = self.submit_in_place(op, count, fill)?;
+        self.collect(ticket, read)
+    }
+
+    /// The first half of [`Client::call_in_place`]: loans the request, lets `fill` write every
+    /// value of its `count × op.input_cols()` SoA input in place (the slice is not cleared),
+    /// sends it and returns at once. [`Client::collect`] waits for the answer.
+    ///
+    /// A caller that streams batches keeps two in flight: it fills and submits the next while
+    /// the server computes the last, so that writing the input (for 4096 poses, 12 µs of
+    /// copying across the cores) overlaps the kernel instead of adding to it. The server
+    /// answers one client's requests in the order they were sent; at most
+    /// `tlpm-server --max-in-flight` (4 by default) may be open at once, and a further submit
+    /// fails with a loan error.
+    pub fn submit_in_place(
+        &mut self,
+        op: Op,
+        count: usize,
+        fill: impl FnOnce(&mut [f64]),
+    ) -> Result<Ticket, CallError> {
+        if count > MAX_BATCH {
+            return Err(CallError::TooLarge(count));
+        }
         let header = self.header(op, count);
         let mut req = loan_uncleared(&self.port, op.input_len(count))?;
         fill(req.payload_mut());
         *req.user_header_mut() = header;
         let pending = req.send().map_err(IpcError::of("send"))?;
-        self.answer(&pending, header, op, read)
+        Ok(Ticket { pending, header, op })
+    }
+
+    /// Waits for the answer to `ticket` (see [`Client::submit_in_place`]), checks it and hands
+    /// its payload to `read` in place.
+    pub fn collect<R>(&mut self, ticket: Ticket, read: impl FnOnce(&[f64]) -> R) -> Result<R, CallError> {
+        self.answer(&ticket.pending, ticket.header, ticket.op, read)
     }
 
     /// Wakes the server, waits for the answer to `header` and checks it.
@@ -383,6 +412,37 @@ impl Client {
 /// How long a call waits for its answer before it notifies the server's request listener (see
 /// `Client::wait`).
 pub const NOTIFY_AFTER: Duration = Duration::from_micros(5);
+
+/// A request sent by [`Client::submit_in_place`] whose answer [`Client::collect`] has not yet
+/// taken. Dropping it discards the answer.
+#[must_use = "the answer is collected with Client::collect"]
+pub struct Ticket {
+    pending: Pending,
+    header: RequestHeader,
+    op: Op,
+}
+
+impl Ticket {
+    /// The operation asked for.
+    pub fn op(&self) -> Op {
+        self.op
+    }
+
+    /// The rows asked for.
+    pub fn count(&self) -> usize {
+        self.header.count as usize
+    }
+}
+
+impl std::fmt::Debug for Ticket {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Ticket")
+            .field("op", &self.op)
+            .field("count", &self.count())
+            .field("sequence", &self.header.sequence)
+            .finish()
+    }
+}
 
 /// A loaned request: header and `f64` payload.
 type RequestMut = iceoryx2::request_mut::RequestMut<ipc::Service, [f64], RequestHeader, [f64], ResponseHeader>;

@@ -7,6 +7,8 @@
 //! # Layout
 //! - [`Client`] (`client.rs`): the connection (request-response port plus event wake-ups) and
 //!   its calls: [`Client::call`] (copy in and out), [`Client::call_in_place`] (zero-copy),
+//!   [`Client::submit_in_place`] and [`Client::collect`] (the same in two halves, so that a
+//!   caller streaming batches keeps two in flight: a [`Ticket`] per open request),
 //!   [`Client::run`] (any number of rows, sent in chunks of at most
 //!   [`MAX_BATCH`](tlpm_wire::MAX_BATCH)), [`Client::call_raw`] (any header, for tests), and
 //!   the [`Evaluator`](tlpm_core::workspace::Evaluator) impl that runs the workspace analysis
@@ -33,6 +35,6 @@ mod client;
 pub mod error;
 
 pub use calls::{Calls, run_chunked};
-pub use client::{Client, NOTIFY_AFTER};
+pub use client::{Client, NOTIFY_AFTER, Ticket};
 pub use error::{CallError, ConnectError, NetError};
 pub use tlpm_wire::{ErrorCode, Op};

@@ -124,6 +124,7 @@ type ResponseMut = iceoryx2::response_mut::ResponseMut<ipc::Service, [f64], Resp
 struct Pending {
     requests: Vec<(usize, Request)>,
     turns: Vec<(u64, usize)>,
+    left: Vec<(u64, usize)>,
 }
 
 impl Pending {
@@ -142,11 +143,26 @@ impl Pending {
         self.requests.push((turn, r));
     }
 
-    /// The requests in turn order; empties the set.
-    fn drain_in_turns(&mut self) -> impl Iterator<Item = Request> + '_ {
-        self.turns.clear();
+    /// The requests in turn order, each with the number of other clients' requests behind it;
+    /// empties the set.
+    fn drain_in_turns(&mut self) -> impl Iterator<Item = (Request, usize)> + '_ {
         self.requests.sort_by_key(|(turn, _)| *turn);
-        self.requests.drain(..).map(|(_, r)| r)
+        let mut behind = self.requests.len();
+        // The counts per client move to `left` (counted down as its requests are answered);
+        // `turns` starts empty for the next set.
+        self.left.clear();
+        self.left.append(&mut self.turns);
+        let turns = &mut self.left;
+        self.requests.drain(..).map(move |(_, r)| {
+            behind -= 1;
+            // This client's own requests behind this one (its count left after this one).
+            let id = r.user_header().wake_id;
+            let own = turns.iter_mut().find(|(w, _)| *w == id).map_or(0, |(_, n)| {
+                *n -= 1;
+                *n
+            });
+            (r, behind - own)
+        })
     }
 }
 
@@ -287,9 +303,8 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
         }
         if !pending.requests.is_empty() {
             let now = Instant::now();
-            let total = pending.requests.len();
             let mut all_on_time = true;
-            for (k, req) in pending.drain_in_turns().enumerate() {
+            for (req, others_behind) in pending.drain_in_turns() {
                 let h = *req.user_header();
                 all_on_time &= schedule.request(h.wake_id, now, h.cpu);
                 let t0 = Instant::now();
@@ -305,8 +320,10 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
                 };
                 let Some(mut response) = response else { continue };
                 let mut header = respond(g, fp, &h, verdict, payload, response.payload_mut(), &mut scratch);
-                // The requests still waiting behind this one: a hint for the client's next wait.
-                header.queued = (total - k - 1) as u32;
+                // Other clients' requests still waiting behind this one: a hint for the client's
+                // next wait (its own, streamed with two in flight, are not counted: it will
+                // collect them next and should not block for them).
+                header.queued = others_behind as u32;
                 *response.user_header_mut() = header;
                 match response.send() {
                     Ok(_) => {

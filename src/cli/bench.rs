@@ -63,7 +63,8 @@ impl From<BenchError> for crate::error::CliError {
 #[derive(Clone, Debug)]
 pub struct Case {
     /// `server-ik` (typed call: copies in and out), `server-ik-in-place` (the zero-copy
-    /// path), `server-ik-after-idle` (single poses after 1.5–7.5 ms of quiet, at random: the server is blocked
+    /// path), `server-ik-stream` (zero-copy batches with two in flight; its times are the
+    /// intervals between answers), `server-ik-after-idle` (single poses after 1.5–7.5 ms of quiet, at random: the server is blocked
     /// on its WaitSet and the client's notification wakes it), `server-ik-periodic` (one call
     /// every `period_us`, as a controller calls), `server-ik-clients` (`clients` callers back
     /// to back at once), `raw-iceoryx2`, `raw-iceoryx2-periodic` (the periodic calls against an
@@ -401,6 +402,31 @@ fn unix_socket_case(batch: usize, iters: usize) -> Result<Case, BenchError> {
     Ok(Case::from_times("unix-socket", batch, t))
 }
 
+/// `server-ik-stream`: back-to-back zero-copy batches with two in flight (the next is filled
+/// and submitted while the server computes the last). Its times are the intervals between
+/// consecutive answers, so `poses/s` is the streaming throughput.
+fn stream_case(client: &mut Client, batch: usize, iters: usize, poses: &[f64]) -> Result<Case, BenchError> {
+    let submit = |c: &mut Client| c.submit_in_place(Op::Ik, batch, |buf| buf.copy_from_slice(poses));
+    let mut sink = 0.0;
+    let mut open = submit(client)?;
+    let mut times = Vec::with_capacity(iters);
+    let mut last = Instant::now();
+    for i in 0..iters + iters / 10 + 1 {
+        let next = submit(client)?;
+        sink += client.collect(open, |out| out[0])?;
+        open = next;
+        let now = Instant::now();
+        // (The first tenth warms up, as in `time_loop`.)
+        if i > iters / 10 {
+            times.push((now - last).as_nanos() as u64);
+        }
+        last = now;
+    }
+    sink += client.collect(open, |out| out[0])?;
+    std::hint::black_box(sink);
+    Ok(Case::from_times("server-ik-stream", batch, times))
+}
+
 /// Runs the benchmark against `client` for the given batch sizes.
 pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec<Case>, BenchError> {
     let mut cases = Vec::new();
@@ -432,6 +458,9 @@ pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec
             return Err(e.into());
         }
         cases.push(Case::from_times("server-ik-in-place", batch, t));
+        if batch > 1 {
+            cases.push(stream_case(client, batch, iters, &poses)?);
+        }
         if batch == 1 {
             // The blocked path: 1.5–7.5 ms of quiet before each call, drawn at random (a fixed
             // gap would be learned as a rhythm by the server), so the server has stopped
