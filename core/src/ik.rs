@@ -15,34 +15,44 @@ pub const SINGULAR_EPS: f64 = 1e-9;
 pub(crate) type IkFull<T> = ([LimbIk<T>; 3], [V<T>; 3], <T as Real>::Bits, <T as Real>::Mask);
 
 /// Full IK of all three limbs at a pose (frames, axes, `b_i`) with the IK status flags, for
-/// the Jacobian and interference kernels: `(limbs, R, status bits, valid)`.
+/// the interference kernel: `(limbs, R, status bits, valid)`. (The Jacobian kernel goes limb
+/// by limb instead: holding all three solutions cost it a 4 KB copy per register; the
+/// interference kernel measured no better so.)
 #[inline(always)]
 pub(crate) fn ik_full<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> IkFull<T> {
     let d = g.derived();
-    let gp = g.params();
-    let c = |v: f64| x[0].k(v);
     let (r, valid) = pose_matrix(x);
     let p = [x[0], x[1], x[2]];
     let limbs =
         [limb_ik_mode(d, 0, p, &r, sigma[0]), limb_ik_mode(d, 1, p, &r, sigma[1]), limb_ik_mode(d, 2, p, &r, sigma[2])];
     let mut st = x[0].zero_bits();
-    // Wrapped inputs lie in (-π, π]: with the full range no angle is needed for the flag.
-    let full_range = gp.phi_min <= -std::f64::consts::PI && gp.phi_max >= std::f64::consts::PI;
     for (i, k) in limbs.iter().enumerate() {
-        let li = k.rho - c(d.l0[i]);
-        let stroke_ok = li.ge(c(gp.l_min)) & li.le(c(gp.l_max));
-        st = st | T::bits_if(!stroke_ok, Status::OUT_OF_STROKE.0);
-        if !full_range {
-            let ph = math::wrap_angle(atan2(k.sin_psi, k.cos_psi) - c(d.psi_home[i]));
-            let range_ok = ph.ge(c(gp.phi_min)) & ph.le(c(gp.phi_max));
-            st = st | T::bits_if(k.reachable & !range_ok, Status::ANGLE_OUT_OF_RANGE.0);
-        }
-        st = st | T::bits_if(!k.reachable, Status::UNREACHABLE.0);
-        st = st | T::bits_if(!k.ua_cross.ge(c(SINGULAR_EPS)), Status::U_JOINT_SINGULAR.0);
-        st = st | T::bits_if(k.reachable & k.b.abs().lt(c(SINGULAR_EPS)), Status::INVERSE_SINGULAR.0);
-        st = st | T::bits_if(!k.rho.gt(c(0.0)), Status::POSITION_SINGULAR.0);
+        st = st | limb_status(g, i, k);
     }
     (limbs, r, st, valid)
+}
+
+/// The IK status flags of limb `i`'s solution `k`: stroke, rotary range, reach, singular U
+/// joint, `b_i` and position.
+#[inline(always)]
+pub(crate) fn limb_status<T: Real>(g: &Geometry, i: usize, k: &LimbIk<T>) -> T::Bits {
+    let d = g.derived();
+    let gp = g.params();
+    let c = |v: f64| k.rho.k(v);
+    let li = k.rho - c(d.l0[i]);
+    let stroke_ok = li.ge(c(gp.l_min)) & li.le(c(gp.l_max));
+    let mut st = T::bits_if(!stroke_ok, Status::OUT_OF_STROKE.0);
+    // Wrapped inputs lie in (-π, π]: with the full range no angle is needed for the flag.
+    let full_range = gp.phi_min <= -std::f64::consts::PI && gp.phi_max >= std::f64::consts::PI;
+    if !full_range {
+        let ph = math::wrap_angle(atan2(k.sin_psi, k.cos_psi) - c(d.psi_home[i]));
+        let range_ok = ph.ge(c(gp.phi_min)) & ph.le(c(gp.phi_max));
+        st = st | T::bits_if(k.reachable & !range_ok, Status::ANGLE_OUT_OF_RANGE.0);
+    }
+    st = st | T::bits_if(!k.reachable, Status::UNREACHABLE.0);
+    st = st | T::bits_if(!k.ua_cross.ge(c(SINGULAR_EPS)), Status::U_JOINT_SINGULAR.0);
+    st = st | T::bits_if(k.reachable & k.b.abs().lt(c(SINGULAR_EPS)), Status::INVERSE_SINGULAR.0);
+    st | T::bits_if(!k.rho.gt(c(0.0)), Status::POSITION_SINGULAR.0)
 }
 
 /// Raw IK kernel output for one pose.

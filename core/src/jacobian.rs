@@ -1,9 +1,9 @@
 //! Velocity kinematics and singularity measures (model.md §6).
 
 use crate::geometry::Geometry;
-use crate::ik::{SINGULAR_EPS, ik_full};
+use crate::ik::{SINGULAR_EPS, limb_status, pose_matrix};
 use crate::lanes::Real;
-use crate::limb::{Derived, LimbIk};
+use crate::limb::{Derived, LimbIk, limb_ik_mode};
 use crate::math::{self, V, cross, dot};
 use crate::pose::Pose;
 use crate::status::Status;
@@ -120,13 +120,21 @@ pub(crate) fn jacobian_lanes<T: Real, const FULL: bool>(g: &Geometry, x: &[T; 7]
     let d = g.derived();
     let c = |v: f64| x[0].k(v);
     let zero = c(0.0);
-    let (limbs, _, ik_status, valid) = ik_full(g, x, sigma);
+    // The limbs one at a time, their IK flags gathered on the way: holding all three limbs'
+    // solutions at once (an array of them, as this kernel once did) cost a 4 KB copy per
+    // register and spills.
+    let (r, valid) = pose_matrix(x);
+    let p = [x[0], x[1], x[2]];
+    let mut ik_status = zero.zero_bits();
+    let mut reachable = zero.true_mask();
     let mut jdir = [[zero; 3]; 3];
     let mut gm = [[zero; 3]; 3];
     let mut dm = [[zero; 3]; 3];
     let mut b = [zero; 3];
     for i in 0..3 {
-        let k = &limbs[i];
+        let k = &limb_ik_mode(d, i, p, &r, sigma[i]);
+        ik_status = ik_status | limb_status(g, i, k);
+        reachable = reachable & k.reachable;
         jdir[i] = k.u;
         gm[i] = grad_w_dot_v(d, i, k);
         dm[i] = cross(k.v, k.w);
@@ -175,7 +183,6 @@ pub(crate) fn jacobian_lanes<T: Real, const FULL: bool>(g: &Geometry, x: &[T; 7]
     st = st | T::bits_if(!jdir_ok, Status::POSITION_SINGULAR.0);
     st = st | T::bits_if(!d_ok, Status::ORIENTATION_SINGULAR.0);
     // J is written only where A is regular; J⁻¹ only where B is regular too.
-    let reachable = limbs[0].reachable & limbs[1].reachable & limbs[2].reachable;
     let a_ok = valid & jdir_ok & d_ok;
     let b_ok = valid & det_b.abs().ge(c(SINGULAR_EPS * SINGULAR_EPS * SINGULAR_EPS)) & reachable;
     let nan = c(f64::NAN);
