@@ -93,6 +93,19 @@ fn requests_in_flight_together_are_answered_each_with_its_own_rows() {
             assert_eq!(got, local(*k, *n, input), "case {i} collected in order {order:?}");
         }
     }
+    // `Client::run` keeps two chunks in flight: three chunks (two full, one of 5 rows) and a
+    // two-block output (tracking FK: poses and statuses) land in their own rows.
+    let n = 2 * tlpm_wire::MAX_BATCH + 5;
+    let poses = tlpm_core::sample::pose_columns(&tlpm_core::sample::sample_poses(n, 9, 120.0, 0.3));
+    let mut got = vec![f64::NAN; Kernel::Ik.output_len(n)];
+    c.run(Kernel::Ik, n, &poses, &mut got).unwrap();
+    let want = local(Kernel::Ik, n, &poses);
+    assert!(got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()), "chunked IK differs");
+    let track: Vec<f64> = want[..6 * n].iter().chain(&poses).copied().collect();
+    let mut got = vec![f64::NAN; Kernel::FkTrack.output_len(n)];
+    c.run(Kernel::FkTrack, n, &track, &mut got).unwrap();
+    let want = local(Kernel::FkTrack, n, &track);
+    assert!(got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()), "chunked tracking FK differs");
     // A ticket dropped before its answer came: the next call is answered as ever.
     let (k, n, input) = &cases[0];
     drop(c.submit_in_place(Op::of(*k), *n, |buf| buf.copy_from_slice(input)).unwrap());

@@ -1,11 +1,11 @@
 //! [`Client`]: one connection to a tlpm service.
 
-use crate::calls::{Calls, input_of, run_chunked};
+use crate::calls::{Calls, input_of};
 use crate::error::{CallError, ConnectError};
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
 use tlpm_core::Geometry;
-use tlpm_core::ops::Kernel;
+use tlpm_core::ops::{Kernel, gather_rows_into, scatter_rows};
 use tlpm_wire::names::{
     check_service_name, client_node_name, request_event_name, service_name, wake_listener_name, wake_service_name,
 };
@@ -39,8 +39,6 @@ pub struct Client {
     /// Tells the server's listener on `tlpm/<name>/requests` that a request is waiting.
     notifier: Notifier,
     wake_id: u64,
-    /// Reused chunk buffers of [`Client::run`].
-    chunk_in: Vec<f64>,
     /// The requests the server still held when it last answered this client
     /// ([`ResponseHeader::queued`]): while it is busy with others, this client blocks on its
     /// wake-up listener instead of spinning against the server for a core.
@@ -110,7 +108,6 @@ impl Client {
             listener,
             notifier,
             wake_id,
-            chunk_in: Vec::new(),
             queued_ahead: 0,
             timeout: Duration::from_secs(10),
             spin: Duration::from_micros(50),
@@ -270,12 +267,32 @@ impl Client {
 
     /// Runs `n` rows of `kernel` on the server, any `n`: the rows go out in chunks of at most
     /// [`MAX_BATCH`] and each answer is written into its rows of `out`
-    /// (`kernel.output_len(n)` values, the layout of [`tlpm_core::ops`]).
+    /// (`kernel.output_len(n)` values, the layout of [`tlpm_core::ops`]). Two chunks are in
+    /// flight at a time: the next is gathered straight into its loaned request while the
+    /// server computes the last, and each answer is scattered while the server computes the
+    /// next. On an error the rows of `out` not yet answered are left as they were.
     pub fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), CallError> {
-        let mut chunk = std::mem::take(&mut self.chunk_in);
-        let result = run_chunked(self, kernel, n, input, out, &mut chunk);
-        self.chunk_in = chunk;
-        result
+        let op = Op::of(kernel);
+        input_of(op, n, input)?;
+        if out.len() != kernel.output_len(n) {
+            return Err(CallError::BadInput { len: out.len(), count: n, cols: kernel.output_per_row() });
+        }
+        if n <= MAX_BATCH {
+            return self.call_copy(op, n, input, |resp| out.copy_from_slice(resp));
+        }
+        let mut open: Option<(Ticket, usize, usize)> = None;
+        for r0 in (0..n).step_by(MAX_BATCH) {
+            let r1 = (r0 + MAX_BATCH).min(n);
+            let next = self
+                .submit_in_place(op, r1 - r0, |buf| gather_rows_into(input, n, r0, r1, kernel.input_blocks(), buf))?;
+            if let Some((t, a, b)) = open.replace((next, r0, r1)) {
+                self.collect(t, |resp| scatter_rows(resp, out, n, a, b, kernel.output_blocks()))?;
+            }
+        }
+        if let Some((t, a, b)) = open {
+            self.collect(t, |resp| scatter_rows(resp, out, n, a, b, kernel.output_blocks()))?;
+        }
+        Ok(())
     }
 
     /// Sends a request with any header and payload (for tests of the server's checks) and

@@ -10,7 +10,7 @@
 //!   [`Client::submit_in_place`] and [`Client::collect`] (the same in two halves, so that a
 //!   caller streaming batches keeps two in flight: a [`Ticket`] per open request),
 //!   [`Client::run`] (any number of rows, sent in chunks of at most
-//!   [`MAX_BATCH`](tlpm_wire::MAX_BATCH)), [`Client::call_raw`] (any header, for tests), and
+//!   [`MAX_BATCH`](tlpm_wire::MAX_BATCH), two in flight), [`Client::call_raw`] (any header, for tests), and
 //!   the [`Evaluator`](tlpm_core::workspace::Evaluator) impl that runs the workspace analysis
 //!   through a server.
 //! - [`calls`]: the [`Calls`] trait that every connection (this crate's [`Client`], and

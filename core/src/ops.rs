@@ -234,6 +234,26 @@ pub fn gather_rows(full: &[f64], n: usize, r0: usize, r1: usize, blocks: &[Block
     }
 }
 
+/// [`gather_rows`] into `out`, which holds exactly the `(r1 - r0)`-row buffer (a loaned
+/// request, say).
+///
+/// # Panics
+/// If `out` has another length.
+pub fn gather_rows_into(full: &[f64], n: usize, r0: usize, r1: usize, blocks: &[Block], out: &mut [f64]) {
+    let m = r1 - r0;
+    assert_eq!(out.len(), values_per_row(blocks) * m, "gathered rows' length");
+    let (mut base, mut obase) = (0, 0);
+    for b in blocks {
+        for c in 0..b.cols {
+            let col = base + c * b.rows * n;
+            out[obase + c * b.rows * m..obase + (c + 1) * b.rows * m]
+                .copy_from_slice(&full[col + b.rows * r0..col + b.rows * r1]);
+        }
+        base += b.cols * b.rows * n;
+        obase += b.cols * b.rows * m;
+    }
+}
+
 /// The inverse of [`gather_rows`]: writes a compact `(r1 - r0)`-row `chunk` into rows
 /// `r0..r1` of the `n`-row buffer `full`.
 pub fn scatter_rows(chunk: &[f64], full: &mut [f64], n: usize, r0: usize, r1: usize, blocks: &[Block]) {
@@ -314,6 +334,9 @@ mod tests {
             let mut chunk = Vec::new();
             gather_rows(&full, n, r0, r1, k.output_blocks(), &mut chunk);
             assert_eq!(chunk.len(), k.output_len(r1 - r0));
+            let mut into = vec![f64::NAN; chunk.len()];
+            gather_rows_into(&full, n, r0, r1, k.output_blocks(), &mut into);
+            assert_eq!(into, chunk);
             scatter_rows(&chunk, &mut back, n, r0, r1, k.output_blocks());
         }
         assert_eq!(back, full);
