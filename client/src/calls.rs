@@ -33,6 +33,17 @@ pub fn input_of(op: Op, count: usize, input: &[f64]) -> Result<&[f64], CallError
     }
 }
 
+/// The op of a run of `n` rows of `kernel`, if `input` and `out` have their lengths, else the
+/// error that says which does not.
+pub(crate) fn run_op(kernel: Kernel, n: usize, input: &[f64], out: &[f64]) -> Result<Op, CallError> {
+    let op = Op::of(kernel);
+    input_of(op, n, input)?;
+    if out.len() != kernel.output_len(n) {
+        return Err(CallError::BadInput { len: out.len(), count: n, cols: kernel.output_per_row() });
+    }
+    Ok(op)
+}
+
 /// Runs `n` rows of `kernel` through `conn`, any `n`: the rows go out in chunks of at most
 /// [`MAX_BATCH`] and each answer is written into its rows of `out`
 /// (`kernel.output_len(n)` values, the layout of [`tlpm_core::ops`]). `chunk` is scratch for
@@ -45,11 +56,7 @@ pub fn run_chunked(
     out: &mut [f64],
     chunk: &mut Vec<f64>,
 ) -> Result<(), CallError> {
-    let op = Op::of(kernel);
-    input_of(op, n, input)?;
-    if out.len() != kernel.output_len(n) {
-        return Err(CallError::BadInput { len: out.len(), count: n, cols: kernel.output_per_row() });
-    }
+    let op = run_op(kernel, n, input, out)?;
     if n <= MAX_BATCH {
         return conn.call_with(op, n, input, |resp| out.copy_from_slice(resp));
     }

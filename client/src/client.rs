@@ -1,6 +1,6 @@
 //! [`Client`]: one connection to a tlpm service.
 
-use crate::calls::{Calls, input_of};
+use crate::calls::{Calls, input_of, run_op};
 use crate::error::{CallError, ConnectError};
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
@@ -272,11 +272,7 @@ impl Client {
     /// server computes the last, and each answer is scattered while the server computes the
     /// next. On an error the rows of `out` not yet answered are left as they were.
     pub fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), CallError> {
-        let op = Op::of(kernel);
-        input_of(op, n, input)?;
-        if out.len() != kernel.output_len(n) {
-            return Err(CallError::BadInput { len: out.len(), count: n, cols: kernel.output_per_row() });
-        }
+        let op = run_op(kernel, n, input, out)?;
         if n <= MAX_BATCH {
             return self.call_copy(op, n, input, |resp| out.copy_from_slice(resp));
         }
