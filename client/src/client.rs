@@ -199,9 +199,6 @@ impl Client {
         fill: impl FnOnce(&mut [f64]),
         read: impl FnOnce(&[f64]) -> R,
     ) -> Result<R, CallError> {
-        if count > MAX_BATCH {
-            return Err(CallError::TooLarge(count));
-        }
         let ticket = self.submit_in_place(op, count, fill)?;
         self.collect(ticket, read)
     }

@@ -96,9 +96,9 @@ type Request = iceoryx2::active_request::ActiveRequest<ipc::Service, [f64], Requ
 
 /// A response payload of `len` values loaned without clearing it first. Clearing (what
 /// `loan_slice` does) writes every value once more before the kernel writes it: for a
-/// 4096-pose IK answer that was 229 KB of extra stores, and the round trip fell from 86–89 to
-/// 81–82 µs without it, with the client's request loaned the same way (README, "Through the
-/// server").
+/// 4096-pose IK answer that was 229 KB of extra stores. The in-place round trip fell from
+/// 89–125 µs to 85–89 µs without it, and to 81–83 µs with the client's request loaned the
+/// same way (README, "Through the server").
 ///
 /// The payload then holds what an earlier response left in that shared memory, so whoever
 /// sends it must write every value first: [`respond`] does (each kernel writes its whole
@@ -155,15 +155,21 @@ impl Pending {
         let turns = &mut self.left;
         self.requests.drain(..).map(move |(_, r)| {
             behind -= 1;
-            // This client's own requests behind this one (its count left after this one).
-            let id = r.user_header().wake_id;
-            let own = turns.iter_mut().find(|(w, _)| *w == id).map_or(0, |(_, n)| {
-                *n -= 1;
-                *n
-            });
-            (r, behind - own)
+            let others = others_behind(turns, behind, r.user_header().wake_id);
+            (r, others)
         })
     }
+}
+
+/// Of the `behind` requests still to be answered after one of client `id`, how many are other
+/// clients': `left` holds each client's count of requests not yet answered (this one
+/// included), and this one is counted off.
+fn others_behind(left: &mut [(u64, usize)], behind: usize, id: u64) -> usize {
+    let own = left.iter_mut().find(|(w, _)| *w == id).map_or(0, |(_, n)| {
+        *n -= 1;
+        *n
+    });
+    behind - own
 }
 
 /// The dead-node cleanup, every [`CLEANUP_EVERY`] on its own thread until the returned sender
@@ -424,4 +430,26 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
     }
     tracing::info!("termination requested: stopping");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::others_behind;
+
+    /// The queued hint counts only other clients' requests: a client streaming its own
+    /// requests is not told to block for them.
+    #[test]
+    fn the_queued_hint_counts_only_other_clients_requests() {
+        // Answered in turn order: client 7's two requests, client 9's one, then 7's third.
+        let order = [7u64, 9, 7, 7];
+        let mut left = vec![(7u64, 3usize), (9, 1)];
+        let hints: Vec<usize> =
+            order.iter().enumerate().map(|(k, &id)| others_behind(&mut left, order.len() - k - 1, id)).collect();
+        assert_eq!(hints, [1, 2, 0, 0]);
+        assert!(left.iter().all(|&(_, n)| n == 0), "{left:?}");
+        // One client alone never hears of queued requests.
+        let mut left = vec![(3u64, 4usize)];
+        let hints: Vec<usize> = (0..4).map(|k| others_behind(&mut left, 3 - k, 3)).collect();
+        assert_eq!(hints, [0, 0, 0, 0]);
+    }
 }
