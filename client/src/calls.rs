@@ -35,7 +35,7 @@ pub fn input_of(op: Op, count: usize, input: &[f64]) -> Result<&[f64], CallError
 
 /// The op of a run of `n` rows of `kernel`, if `input` and `out` have their lengths, else the
 /// error that says which does not.
-pub(crate) fn run_op(kernel: Kernel, n: usize, input: &[f64], out: &[f64]) -> Result<Op, CallError> {
+pub fn run_op(kernel: Kernel, n: usize, input: &[f64], out: &[f64]) -> Result<Op, CallError> {
     let op = Op::of(kernel);
     input_of(op, n, input)?;
     if out.len() != kernel.output_len(n) {

@@ -3,10 +3,10 @@
 
 use crate::config::{Role, call_key, session_config, zenoh_message};
 use std::time::{Duration, Instant};
-use tlpm_client::calls::{Calls, input_of, run_chunked};
+use tlpm_client::calls::{Calls, input_of, run_op};
 use tlpm_client::{CallError, ConnectError, NetError};
 use tlpm_core::Geometry;
-use tlpm_core::ops::Kernel;
+use tlpm_core::ops::{Kernel, gather_rows, scatter_rows};
 use tlpm_wire::bytes::{encode_request, f64_at, f64s};
 use tlpm_wire::names::check_service_name;
 use tlpm_wire::{ErrorCode, MAGIC, MAX_BATCH, Op, RESPONSE_HEADER_BYTES, RequestHeader, ResponseHeader};
@@ -144,6 +144,13 @@ impl RemoteClient {
         input: &[f64],
         read: impl FnOnce(&[f64]) -> R,
     ) -> Result<R, CallError> {
+        let sent = self.send(op, count, input)?;
+        self.receive(sent, read)
+    }
+
+    /// The first half of [`RemoteClient::call_copy`]: sends the request as a query and returns
+    /// at once ([`RemoteClient::receive`] waits for its reply).
+    fn send(&mut self, op: Op, count: usize, input: &[f64]) -> Result<Sent, CallError> {
         if count > MAX_BATCH {
             return Err(CallError::TooLarge(count));
         }
@@ -154,11 +161,22 @@ impl RemoteClient {
             fingerprint: self.fingerprint,
             ..RequestHeader::new(op, count as u32)
         };
+        let budget = op.service_time(count);
+        let replies = self.ask(encode_request(&header, input), budget)?;
+        Ok(Sent { replies, header, op, budget })
+    }
+
+    /// Waits for the reply to `sent`, checks it and hands its values to `read`.
+    fn receive<R>(&mut self, sent: Sent, read: impl FnOnce(&[f64]) -> R) -> Result<R, CallError> {
+        let Sent { replies, header, op, budget } = sent;
+        let count = header.count as usize;
         let mut values = std::mem::take(&mut self.values);
-        let h = self.exchange(&header, input, |h, p| {
-            values.clear();
-            values.extend((0..p.len() / 8).map(|i| f64_at(p, i)));
-            *h
+        let h = self.reply(&replies, budget).and_then(|payload| {
+            decode(&payload, |h, p| {
+                values.clear();
+                values.extend((0..p.len() / 8).map(|i| f64_at(p, i)));
+                *h
+            })
         });
         let result = h.and_then(|h| {
             if h.magic != MAGIC || h.sequence != header.sequence {
@@ -182,10 +200,37 @@ impl RemoteClient {
     }
 
     /// Runs `n` rows of `kernel` on the server, any `n` (chunks of at most [`MAX_BATCH`] rows);
-    /// `out` gets `kernel.output_len(n)` values.
+    /// `out` gets `kernel.output_len(n)` values. Two chunks are in flight at a time: the next
+    /// is gathered, encoded and sent while the gateway and the server work on the last.
     pub fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), CallError> {
+        let op = run_op(kernel, n, input, out)?;
+        if n <= MAX_BATCH {
+            return self.call_copy(op, n, input, |resp| out.copy_from_slice(resp));
+        }
         let mut chunk = std::mem::take(&mut self.chunk);
-        let result = run_chunked(self, kernel, n, input, out, &mut chunk);
+        let mut open: Option<(Sent, usize, usize)> = None;
+        let mut result = Ok(());
+        for r0 in (0..n).step_by(MAX_BATCH) {
+            let r1 = (r0 + MAX_BATCH).min(n);
+            chunk.clear();
+            gather_rows(input, n, r0, r1, kernel.input_blocks(), &mut chunk);
+            let next = match self.send(op, r1 - r0, &chunk) {
+                Ok(s) => s,
+                Err(e) => {
+                    result = Err(e);
+                    break;
+                }
+            };
+            if let Some((sent, a, b)) = open.replace((next, r0, r1)) {
+                result = self.receive(sent, |resp| scatter_rows(resp, out, n, a, b, kernel.output_blocks()));
+                if result.is_err() {
+                    break;
+                }
+            }
+        }
+        if let (Ok(()), Some((sent, a, b))) = (&result, open) {
+            result = self.receive(sent, |resp| scatter_rows(resp, out, n, a, b, kernel.output_blocks()));
+        }
         self.chunk = chunk;
         result
     }
@@ -201,18 +246,27 @@ impl RemoteClient {
         Ok(self.query(bytes, budget)?.to_bytes().into_owned())
     }
 
-    /// Sends `bytes` as a query and waits for the reply's payload: polls for `spin` plus
-    /// `budget` (the expected service time, at most 5 ms; spinning for the first 20 µs, then
-    /// yielding the core to the gateway and the server when they run on this machine), then
-    /// blocks until [`RemoteClient::timeout`] more has passed.
+    /// Sends `bytes` as a query and waits for the reply's payload (see [`RemoteClient::reply`]).
     fn query(&mut self, bytes: Vec<u8>, budget: Duration) -> Result<zenoh::bytes::ZBytes, CallError> {
-        let replies = self
-            .session
+        let replies = self.ask(bytes, budget)?;
+        self.reply(&replies, budget)
+    }
+
+    /// Sends `bytes` as a query; its replies come on the returned channel.
+    fn ask(&mut self, bytes: Vec<u8>, budget: Duration) -> Result<Replies, CallError> {
+        self.session
             .get(&self.key)
             .payload(bytes)
             .timeout(self.timeout + budget)
             .wait()
-            .map_err(|e| CallError::Net(NetError::new("send query", e)))?;
+            .map_err(|e| CallError::Net(NetError::new("send query", e)))
+    }
+
+    /// Waits for the reply's payload on `replies`: polls for `spin` plus `budget` (the expected
+    /// service time, at most 5 ms; spinning for the first 20 µs, then yielding the core to the
+    /// gateway and the server when they run on this machine), then blocks until
+    /// [`RemoteClient::timeout`] more has passed.
+    fn reply(&self, replies: &Replies, budget: Duration) -> Result<zenoh::bytes::ZBytes, CallError> {
         let start = Instant::now();
         let gone = || CallError::GatewayGone { endpoint: self.endpoint.clone() };
         let reply = loop {
@@ -254,15 +308,32 @@ impl RemoteClient {
     ) -> Result<R, CallError> {
         let budget = Op::from_u32(header.op).map_or(Duration::ZERO, |op| op.service_time(header.count as usize));
         let payload = self.query(encode_request(header, input), budget)?;
-        let bytes = payload.to_bytes();
-        let not_a_response = || CallError::Protocol(format!("a reply of {} bytes is not a response", bytes.len()));
-        let h = ResponseHeader::from_le_bytes(&bytes).ok_or_else(not_a_response)?;
-        let values = &bytes[RESPONSE_HEADER_BYTES..];
-        if !values.len().is_multiple_of(8) {
-            return Err(not_a_response());
-        }
-        Ok(read(&h, values))
+        decode(&payload, read)
     }
+}
+
+/// The replies of one query.
+type Replies = zenoh::handlers::FifoChannelHandler<zenoh::query::Reply>;
+
+/// A request sent by `RemoteClient::send` whose reply is still to be received.
+struct Sent {
+    replies: Replies,
+    header: RequestHeader,
+    op: Op,
+    budget: Duration,
+}
+
+/// A reply's response header and payload bytes (a whole number of `f64`s) handed to `read`,
+/// in place when Zenoh received the reply in one piece.
+fn decode<R>(payload: &zenoh::bytes::ZBytes, read: impl FnOnce(&ResponseHeader, &[u8]) -> R) -> Result<R, CallError> {
+    let bytes = payload.to_bytes();
+    let not_a_response = || CallError::Protocol(format!("a reply of {} bytes is not a response", bytes.len()));
+    let h = ResponseHeader::from_le_bytes(&bytes).ok_or_else(not_a_response)?;
+    let values = &bytes[RESPONSE_HEADER_BYTES..];
+    if !values.len().is_multiple_of(8) {
+        return Err(not_a_response());
+    }
+    Ok(read(&h, values))
 }
 
 impl Calls for RemoteClient {

@@ -27,6 +27,21 @@ pub struct SoakReport {
     pub checked: u64,
     /// Round-trip times in ns.
     pub times_ns: Vec<u64>,
+    /// The errors of the lost requests, each with how often it came (a reason for every loss
+    /// in the summary).
+    pub errors: Vec<(String, u64)>,
+}
+
+impl SoakReport {
+    /// Counts one lost request with its error.
+    fn lose(&mut self, e: &dyn std::fmt::Display) {
+        self.lost += 1;
+        let text = e.to_string();
+        match self.errors.iter_mut().find(|(t, _)| *t == text) {
+            Some((_, n)) => *n += 1,
+            None => self.errors.push((text, 1)),
+        }
+    }
 }
 
 /// Where a soak's clients connect.
@@ -103,7 +118,7 @@ fn soak_with(c: &mut impl Calls, requests: u64, deadline: Option<Instant>, seed:
                 }
                 rep.mismatched += !same as u64;
             }
-            Err(_) => rep.lost += 1,
+            Err(e) => rep.lose(&e),
         }
     }
     rep
@@ -139,6 +154,12 @@ pub fn run(
         total.mismatched += r.mismatched;
         total.checked += r.checked;
         total.times_ns.extend(r.times_ns);
+        for (text, n) in r.errors {
+            match total.errors.iter_mut().find(|(t, _)| *t == text) {
+                Some((_, m)) => *m += n,
+                None => total.errors.push((text, n)),
+            }
+        }
     }
     let secs = t0.elapsed().as_secs_f64();
     let p = Percentiles::of(&mut total.times_ns);
@@ -172,7 +193,9 @@ pub fn run(
         );
     }
     if total.lost > 0 || total.mismatched > 0 {
-        return Err(CliError::Service(format!("{} lost, {} mismatched", total.lost, total.mismatched)));
+        let why: Vec<String> = total.errors.iter().map(|(t, n)| format!("{n}× {t}")).collect();
+        let why = if why.is_empty() { String::new() } else { format!(" (lost: {})", why.join("; ")) };
+        return Err(CliError::Service(format!("{} lost, {} mismatched{why}", total.lost, total.mismatched)));
     }
     Ok(())
 }
