@@ -98,9 +98,10 @@ pub struct ResponseHeader {
     pub error: u32,
     /// Rows answered.
     pub count: u32,
-    /// Requests the server still held, to answer after this one, when it sent this response:
-    /// a hint for how long the client's next request will wait (0: the server was free). Old
-    /// clients ignore it (it was a reserved 0).
+    /// Requests of other clients the server still held, to answer after this one, when it
+    /// sent this response: a hint for how long the client's next request will wait (0: the
+    /// server was free; the client's own requests in flight are not counted). Old clients
+    /// ignore it (it was a reserved 0).
     pub queued: u32,
     /// The request's sequence id.
     pub sequence: u64,
