@@ -208,31 +208,35 @@ impl RemoteClient {
             return self.call_copy(op, n, input, |resp| out.copy_from_slice(resp));
         }
         let mut chunk = std::mem::take(&mut self.chunk);
+        let result = self.run_in_flight(kernel, op, n, input, out, &mut chunk);
+        self.chunk = chunk;
+        result
+    }
+
+    /// The chunks of [`RemoteClient::run`], two in flight, gathered in `chunk`.
+    fn run_in_flight(
+        &mut self,
+        kernel: Kernel,
+        op: Op,
+        n: usize,
+        input: &[f64],
+        out: &mut [f64],
+        chunk: &mut Vec<f64>,
+    ) -> Result<(), CallError> {
         let mut open: Option<(Sent, usize, usize)> = None;
-        let mut result = Ok(());
         for r0 in (0..n).step_by(MAX_BATCH) {
             let r1 = (r0 + MAX_BATCH).min(n);
             chunk.clear();
-            gather_rows(input, n, r0, r1, kernel.input_blocks(), &mut chunk);
-            let next = match self.send(op, r1 - r0, &chunk) {
-                Ok(s) => s,
-                Err(e) => {
-                    result = Err(e);
-                    break;
-                }
-            };
+            gather_rows(input, n, r0, r1, kernel.input_blocks(), chunk);
+            let next = self.send(op, r1 - r0, chunk)?;
             if let Some((sent, a, b)) = open.replace((next, r0, r1)) {
-                result = self.receive(sent, |resp| scatter_rows(resp, out, n, a, b, kernel.output_blocks()));
-                if result.is_err() {
-                    break;
-                }
+                self.receive(sent, |resp| scatter_rows(resp, out, n, a, b, kernel.output_blocks()))?;
             }
         }
-        if let (Ok(()), Some((sent, a, b))) = (&result, open) {
-            result = self.receive(sent, |resp| scatter_rows(resp, out, n, a, b, kernel.output_blocks()));
+        if let Some((sent, a, b)) = open {
+            self.receive(sent, |resp| scatter_rows(resp, out, n, a, b, kernel.output_blocks()))?;
         }
-        self.chunk = chunk;
-        result
+        Ok(())
     }
 
     /// Sends a request with any header and payload (for tests of the gateway's and the

@@ -36,10 +36,14 @@ impl SoakReport {
     /// Counts one lost request with its error.
     fn lose(&mut self, e: &dyn std::fmt::Display) {
         self.lost += 1;
-        let text = e.to_string();
+        self.count_error(e.to_string(), 1);
+    }
+
+    /// Adds `n` occurrences of the error `text` to [`SoakReport::errors`].
+    fn count_error(&mut self, text: String, n: u64) {
         match self.errors.iter_mut().find(|(t, _)| *t == text) {
-            Some((_, n)) => *n += 1,
-            None => self.errors.push((text, 1)),
+            Some((_, m)) => *m += n,
+            None => self.errors.push((text, n)),
         }
     }
 }
@@ -155,10 +159,7 @@ pub fn run(
         total.checked += r.checked;
         total.times_ns.extend(r.times_ns);
         for (text, n) in r.errors {
-            match total.errors.iter_mut().find(|(t, _)| *t == text) {
-                Some((_, m)) => *m += n,
-                None => total.errors.push((text, n)),
-            }
+            total.count_error(text, n);
         }
     }
     let secs = t0.elapsed().as_secs_f64();
