@@ -418,6 +418,375 @@ fn half_sweep<T: Real, const A: usize, const B: usize, const C: usize, const D: 
     }
 }
 
+/// Samples of the sign test per quarter of the circle: `T = j/8` in the front half
+/// (`|t| ≤ π/2`) and `V = 1/T = j/8` in the back half, `j = -8..=8`.
+const QUARTER: usize = 8;
+
+/// Brackets of the sign test around the circle.
+const BRACKETS: usize = 4 * QUARTER;
+
+/// Bracketed Newton steps that place each separator (a critical point of `f`; it needs no
+/// more than to fall between the roots either side of it).
+const SEPARATOR_STEPS: usize = 2;
+
+/// Most Laguerre steps per root of [`real_roots8`] (from the chord, every lane of the
+/// benchmark's inputs takes at most four).
+const LAGUERRE_STEPS: usize = 8;
+
+/// Laguerre steps before the rest are plain Newton steps.
+const LAGUERRE_FIRST: usize = 2;
+
+/// A Laguerre step (in `T` or `V`, both within `[-1, 1]`) below which a root is done:
+/// convergence is cubic, so the error left is of the order of the step's cube, and the
+/// polish supplies the rest.
+const LAGUERRE_DONE: f64 = 1e-6;
+
+/// The relative rounding allowed for in a value of the resultant at `|x| ≤ 1`: a value by
+/// Horner is within this times `Σ |p_j|` of the exact one (the standard bound for degree 8 is
+/// `16 ε` = 3.6e-15).
+const SIGN_ROUNDING: f64 = 1e-14;
+
+/// `(E(y), O(y))` with `p(x) = E(x²) + x O(x²)` for the degree-8 polynomial `c`.
+#[inline(always)]
+fn even_odd<T: Real>(c: &[T; 9], y: T) -> (T, T) {
+    let e = c[8].mul_add(y, c[6]).mul_add(y, c[4]).mul_add(y, c[2]).mul_add(y, c[0]);
+    let o = c[7].mul_add(y, c[5]).mul_add(y, c[3]).mul_add(y, c[1]);
+    (e, o)
+}
+
+/// `(p(x), p'(x))` by Horner for the degree-8 polynomial `c`.
+#[inline(always)]
+fn horner_d<T: Real>(c: &[T; 9], x: T) -> (T, T) {
+    let mut v = c[8].mul_add(x, c[7]);
+    let mut d = c[8];
+    for j in (0..7).rev() {
+        d = d.mul_add(x, v);
+        v = v.mul_add(x, c[j]);
+    }
+    (v, d)
+}
+
+/// `p(x)` by Horner for the degree-8 polynomial `c`.
+#[inline(always)]
+fn horner<T: Real>(c: &[T; 9], x: T) -> T {
+    let mut v = c[8];
+    for j in (0..8).rev() {
+        v = v.mul_add(x, c[j]);
+    }
+    v
+}
+
+/// The polynomial `c` in `V = 1/x`, times `V^8`: the coefficients reversed.
+#[inline(always)]
+fn reversed<T: Real>(c: &[T; 9]) -> [T; 9] {
+    let mut r = *c;
+    for j in 0..9 {
+        r[j] = c[8 - j];
+    }
+    r
+}
+
+/// `a` where `m`, else `b`, for masks.
+#[inline(always)]
+fn mask_select<T: Real>(m: T::Mask, a: T::Mask, b: T::Mask) -> T::Mask {
+    (m & a) | (!m & b)
+}
+
+/// Per slot, `a` where `back`, else `b`, coefficient by coefficient.
+#[inline(always)]
+fn select_poly<T: Real>(back: T::Mask, a: &[T; 9], b: &[T; 9]) -> [T; 9] {
+    let mut r = *a;
+    for j in 0..9 {
+        r[j] = T::select(back, a[j], b[j]);
+    }
+    r
+}
+
+/// `steps` Newton steps per slot on the polynomial `cf[k]`, each kept inside the bracket
+/// `[lo, hi]` whose low end has the sign `sl` (bisection where a step would leave it; the
+/// bracket shrinks to each iterate's side), from `x`. Slots of lanes in `done` do not move.
+#[inline(always)]
+fn bracketed_newton<T: Real>(
+    cf: &[[T; 9]; 8],
+    lo: &mut [T; 8],
+    hi: &mut [T; 8],
+    x: &mut [T; 8],
+    sl: &[T; 8],
+    done: [T::Mask; 8],
+    steps: usize,
+) {
+    let zero = x[0].k(0.0);
+    let half = x[0].k(0.5);
+    for _ in 0..steps {
+        // The eight slots' evaluations are independent (their latencies overlap).
+        let mut vd = [(zero, zero); 8];
+        for k in 0..8 {
+            vd[k] = horner_d(&cf[k], x[k]);
+        }
+        for k in 0..8 {
+            let act = !done[k];
+            let (v, d) = vd[k];
+            let s = v * sl[k];
+            lo[k] = T::select(act & s.gt(zero), x[k], lo[k]);
+            hi[k] = T::select(act & s.lt(zero), x[k], hi[k]);
+            let nx = x[k] - v / d;
+            let inside = nx.ge(lo[k]) & nx.le(hi[k]);
+            x[k] = T::select(act, T::select(inside, nx, (lo[k] + hi[k]) * half), x[k]);
+        }
+    }
+}
+
+/// `(p(x), p'(x), p''(x)/2)` by Horner for the degree-8 polynomial `c`.
+#[inline(always)]
+fn horner_dd<T: Real>(c: &[T; 9], x: T) -> (T, T, T) {
+    let mut v = c[8].mul_add(x, c[7]);
+    let mut d = c[8];
+    let mut e = x.k(0.0);
+    for j in (0..7).rev() {
+        e = e.mul_add(x, d);
+        d = d.mul_add(x, v);
+        v = v.mul_add(x, c[j]);
+    }
+    (v, d, e)
+}
+
+/// Up to [`LAGUERRE_STEPS`] Laguerre steps per slot on the polynomial `cf[k]` (of degree 8,
+/// every root real), from `x` inside the bracket `[lo, hi]` whose low end has the sign `sl`
+/// and which holds exactly one root. Each step goes toward the side of the root (the sign of
+/// `p(x)` tells which): for a real-rooted polynomial, Laguerre's iterate on that side lies
+/// between `x` and the nearest root there, and converges to it cubically. The step is
+/// `-8 p / (p' - sl R)`, `R = √(7 (7 p'² - 8 p p''))` (the sign of `sl R` picks the side);
+/// a step that leaves the bracket (only by rounding) bisects it instead. Slots of lanes in
+/// `done` do not move; returns the lanes of each slot whose last step was below
+/// [`LAGUERRE_DONE`].
+#[inline(always)]
+fn bracketed_laguerre<T: Real>(
+    cf: &[[T; 9]; 8],
+    lo: &mut [T; 8],
+    hi: &mut [T; 8],
+    x: &mut [T; 8],
+    sl: &[T; 8],
+    mut done: [T::Mask; 8],
+) -> [T::Mask; 8] {
+    let x0 = x[0];
+    let c = |v: f64| x0.k(v);
+    let (zero, half) = (c(0.0), c(0.5));
+    for step in 0..LAGUERRE_STEPS {
+        // The eight slots' evaluations are independent (their latencies overlap); a slot
+        // whose lanes are all done still computes, unused. Past the first LAGUERRE_FIRST
+        // steps, the iterate is close enough for Newton (no square root).
+        let laguerre = step < LAGUERRE_FIRST;
+        let mut vd = [(zero, zero, zero); 8];
+        for k in 0..8 {
+            vd[k] = if laguerre {
+                horner_dd(&cf[k], x[k])
+            } else {
+                let (v, d) = horner_d(&cf[k], x[k]);
+                (v, d, zero)
+            };
+        }
+        for k in 0..8 {
+            let act = !done[k];
+            let (v, d, e) = vd[k];
+            let s = v * sl[k];
+            lo[k] = T::select(act & s.gt(zero), x[k], lo[k]);
+            hi[k] = T::select(act & s.lt(zero), x[k], hi[k]);
+            let nx = if laguerre {
+                // 7 (7 p'² - 8 p p'') with p'' = 2e.
+                let r2 = c(7.0) * (c(7.0) * d).mul_add(d, c(-16.0) * v * e);
+                let r = r2.max(zero).sqrt();
+                x[k] - c(8.0) * v / (-sl[k]).mul_add(r, d)
+            } else {
+                x[k] - v / d
+            };
+            // (Inclusive: a converged iterate may be an end of its bracket.)
+            let inside = nx.ge(lo[k]) & nx.le(hi[k]);
+            let nx = T::select(inside, nx, (lo[k] + hi[k]) * half);
+            let small = (nx - x[k]).abs().lt(c(LAGUERRE_DONE));
+            x[k] = T::select(act, nx, x[k]);
+            done[k] = done[k] | (act & small);
+        }
+        let mut all = done[0];
+        for d in &done[1..] {
+            all = all & *d;
+        }
+        if !T::any(!all) {
+            break;
+        }
+    }
+    done
+}
+
+/// The start of [`bracketed_newton`] and [`bracketed_laguerre`] in slot `k`: the sign of `cf` at `lo`, and where the
+/// chord through the bracket's ends crosses zero.
+#[inline(always)]
+fn chord_start<T: Real>(cf: &[T; 9], lo: T, hi: T) -> (T, T) {
+    let (fl, fh) = (horner(cf, lo), horner(cf, hi));
+    let one = lo.k(1.0);
+    (T::select(fl.gt(lo.k(0.0)), one, -one), lo + (hi - lo) * (fl / (fl - fh)))
+}
+
+/// The eight real roots of a resultant, where they are certified (see [`real_roots8`]): per
+/// slot, in order around the circle from `t = -π/2`, the root as `x = T = tan(t/2)` in the
+/// front half or `x = V = cot(t/2)` in the back half (`back`).
+pub(crate) struct RealRoots<T: Real> {
+    /// Per slot, the root in `[-1, 1]`.
+    pub(crate) x: [T; 8],
+    /// Per slot, whether `x` is `V` (back half) rather than `T`.
+    pub(crate) back: [T::Mask; 8],
+    /// Lanes whose eight roots are all real and simple, certified and converged.
+    pub(crate) ok: T::Mask,
+}
+
+/// All eight roots of the resultant `p` (in `T = tan(t/2)`, lowest degree first), where they
+/// are all real, without complex arithmetic; lane by lane the same operations as on one
+/// `f64`.
+///
+/// With `s = sin(t/2)`, `c = cos(t/2)`, `f(t) = Σ p_j s^j c^(8-j) = c^8 p(T) = s^8 p̃(V)`
+/// (`p̃` the reversed polynomial) is 2π-periodic with the real roots of `p` as its roots, and
+/// has at most eight in a period (a degree-8 polynomial in `z = e^{it}`). Its derivative is
+/// `c^8 g(T) / 2` with `g = (1 + T²) p' - 8 T p`, again of degree 8.
+/// 1. **Separators.** `g` is sampled at 32 points (`T` and `V` in steps of 1/8 over
+///    `[-1, 1]`); where its sign changes eight times, a few bracketed Newton steps in each
+///    bracket give eight points `y_k` around the circle, near the critical points of `f`.
+///    Nothing here needs to be exact: the roots come in close pairs (two modes about to
+///    merge), and a critical point lies between the two.
+/// 2. **Certificate.** Where `f(y_k)` has a certain sign at every `y_k` (beyond
+///    [`SIGN_ROUNDING`]) and the sign changes on each of the eight arcs between them, each
+///    arc holds a root, at most eight exist, so each holds exactly one simple root, and there
+///    is no other: the lane is `ok`.
+/// 3. **Roots.** On each arc (cut at `T = ±1` where it crosses into the other half, keeping
+///    the side where the sign changes), bracketed Newton within [`NEWTON_STEPS`].
+///
+/// Every other lane (`g` without eight changes, an uncertain sign, an arc over both ends of a
+/// half, a root not converged) is left to Aberth–Ehrlich ([`aberth8`]).
+#[inline(always)]
+pub(crate) fn real_roots8<T: Real>(p: &[T; 9]) -> RealRoots<T> {
+    let x0 = p[0];
+    let c = |v: f64| x0.k(v);
+    let (zero, one) = (c(0.0), c(1.0));
+    let never = !x0.true_mask();
+    let rev = reversed(p);
+    let mut g = [zero; 9];
+    for k in 0..9 {
+        let up = if k < 8 { p[k + 1] * c((k + 1) as f64) } else { zero };
+        let down = if k > 0 { p[k - 1] * c((9 - k) as f64) } else { zero };
+        g[k] = up - down;
+    }
+    let grev = reversed(&g);
+    // 1. The samples of g in order around the circle: T = -1 … 1 (index 0..=16), then V =
+    // 7/8 … -7/8 (17..=31); T = ±1 is V = ±1.
+    let mut gs = [zero; BRACKETS];
+    gs[QUARTER] = g[0];
+    gs[3 * QUARTER] = g[8];
+    for j in 1..=QUARTER {
+        let x = j as f64 / QUARTER as f64;
+        let (e, o) = even_odd(&g, c(x * x));
+        gs[QUARTER + j] = o.mul_add(c(x), e);
+        gs[QUARTER - j] = o.mul_add(c(-x), e);
+        if j < QUARTER {
+            let (e, o) = even_odd(&grev, c(x * x));
+            gs[3 * QUARTER - j] = o.mul_add(c(x), e);
+            gs[3 * QUARTER + j] = o.mul_add(c(-x), e);
+        }
+    }
+    let mut change = [never; BRACKETS];
+    let mut after = [zero; BRACKETS];
+    let mut count = zero;
+    for m in 0..BRACKETS {
+        change[m] = (gs[m] * gs[(m + 1) % BRACKETS]).lt(zero);
+        count = count + T::select(change[m], one, zero);
+        after[m] = count;
+    }
+    let mut ok = count.gt(c(7.5)) & count.lt(c(8.5));
+    if !T::any(ok) {
+        return RealRoots { x: [zero; 8], back: [never; 8], ok };
+    }
+    // Slot k: the bracket of the (k+1)-th change, whose index is the number of brackets with
+    // at most k changes up to and including them: the k brackets before k all count, and with
+    // eight changes in all none after k + 24 does.
+    let step = c(1.0 / QUARTER as f64);
+    let (mut lo, mut hi, mut sl, mut y) = ([zero; 8], [zero; 8], [zero; 8], [zero; 8]);
+    let mut back = [never; 8];
+    let mut cf = [[zero; 9]; 8];
+    for k in 0..8 {
+        let mut idx = c(k as f64);
+        let kk = c(k as f64 + 0.5);
+        for a in after.iter().take(BRACKETS - 8 + k + 1).skip(k) {
+            idx = T::select(a.lt(kk), idx + one, idx);
+        }
+        // Front bracket m: T from (m - 8)/8 up; back bracket m: V from (23 - m)/8 up.
+        back[k] = idx.gt(c(2.0 * QUARTER as f64 - 0.5));
+        lo[k] = T::select(back[k], c(3.0 * QUARTER as f64 - 1.0) - idx, idx - c(QUARTER as f64)) * step;
+        hi[k] = lo[k] + step;
+        cf[k] = select_poly(back[k], &grev, &g);
+        (sl[k], y[k]) = chord_start(&cf[k], lo[k], hi[k]);
+    }
+    bracketed_newton(&cf, &mut lo, &mut hi, &mut y, &sl, [!ok; 8], SEPARATOR_STEPS);
+    // 2. The signs of f at the separators.
+    let mut mag = zero;
+    for v in p {
+        mag = mag + v.abs();
+    }
+    let delta = mag * c(SIGN_ROUNDING);
+    let mut fy = [zero; 8];
+    for k in 0..8 {
+        fy[k] = horner(&select_poly(back[k], &rev, p), y[k]);
+        ok = ok & fy[k].abs().gt(delta);
+    }
+    for k in 0..8 {
+        ok = ok & (fy[k] * fy[(k + 1) % 8]).lt(zero);
+    }
+    if !T::any(ok) {
+        return RealRoots { x: [zero; 8], back: [never; 8], ok };
+    }
+    // 3. Each arc's root bracket. An arc from the front half into the back crosses T = 1 (V
+    // = 1), one from the back into the front (the last, around) T = -1 (V = -1); the last arc
+    // within one half crosses both (left to Aberth).
+    let (e1, o1) = even_odd(p, one);
+    let (f_plus, f_minus) = (e1 + o1, e1 - o1);
+    let mut rback = [never; 8];
+    let (mut fl, mut fh) = ([zero; 8], [zero; 8]);
+    for k in 0..8 {
+        let k1 = (k + 1) % 8;
+        let (ba, bb) = (back[k], back[k1]);
+        let (xa, xb) = (y[k], y[k1]);
+        let into_back = !ba & bb;
+        let into_front = ba & !bb;
+        let cross = into_back | into_front;
+        if k == 7 {
+            ok = ok & cross;
+        }
+        let fb = T::select(into_back, f_plus, f_minus);
+        ok = ok & (!cross | fb.abs().gt(delta));
+        // The root is on y_k's side of the crossing where f changes sign before it.
+        let first = (fy[k] * fb).lt(zero);
+        let (m1, p1) = (-one, one);
+        let lo_cross = T::select(first, T::select(ba, m1, xa), T::select(bb, xb, m1));
+        let hi_cross = T::select(first, T::select(ba, xa, p1), T::select(bb, p1, xb));
+        lo[k] = T::select(cross, lo_cross, T::select(ba, xb, xa));
+        hi[k] = T::select(cross, hi_cross, T::select(ba, xa, xb));
+        rback[k] = mask_select::<T>(cross, mask_select::<T>(first, ba, bb), ba);
+        // The values at the ends, known already (f at T = ±1 is p(±1) = p̃(±1)).
+        let (fa, fb1) = (fy[k], fy[k1]);
+        let fl_cross = T::select(first, T::select(ba, f_minus, fa), T::select(bb, fb1, f_minus));
+        let fh_cross = T::select(first, T::select(ba, fa, f_plus), T::select(bb, f_plus, fb1));
+        fl[k] = T::select(cross, fl_cross, T::select(ba, fb1, fa));
+        fh[k] = T::select(cross, fh_cross, T::select(ba, fa, fb1));
+    }
+    let mut x = [zero; 8];
+    for k in 0..8 {
+        cf[k] = select_poly(rback[k], &rev, p);
+        sl[k] = T::select(fl[k].gt(zero), one, -one);
+        x[k] = lo[k] + (hi[k] - lo[k]) * (fl[k] / (fl[k] - fh[k]));
+    }
+    let done = bracketed_laguerre(&cf, &mut lo, &mut hi, &mut x, &sl, [!ok; 8]);
+    for d in &done {
+        ok = ok & *d;
+    }
+    RealRoots { x, back: rback, ok }
+}
+
 /// The relative rounding allowed for in a Horner evaluation of `p`: `|fl(p(z)) - p(z)|` is
 /// below this times `Σ |p_j| |z|^j` (the standard bound for degree 8 in complex arithmetic is
 /// about `32 ε` = 7e-15).
