@@ -502,6 +502,41 @@ fn select_poly<T: Real>(back: T::Mask, a: &[T; 9], b: &[T; 9]) -> [T; 9] {
     r
 }
 
+/// `1/a` per slot, with one division per group of four (`1/a₀ = a₁ a₂ a₃ / (a₀ a₁ a₂ a₃)`,
+/// …): a few ulps from the quotient, enough for the steps below. A zero or non-finite value
+/// makes its group's reciprocals non-finite (their steps then bisect).
+#[inline(always)]
+fn recip8<T: Real>(a: &[T; 8]) -> [T; 8] {
+    let one = a[0].k(1.0);
+    let mut r = *a;
+    for g in [0, 4] {
+        let (ab, cd) = (a[g] * a[g + 1], a[g + 2] * a[g + 3]);
+        let inv = one / (ab * cd);
+        let (iab, icd) = (cd * inv, ab * inv);
+        r[g] = a[g + 1] * iab;
+        r[g + 1] = a[g] * iab;
+        r[g + 2] = a[g + 3] * icd;
+        r[g + 3] = a[g + 2] * icd;
+    }
+    r
+}
+
+/// The chord starts of [`bracketed_newton`] and [`bracketed_laguerre`]: per slot, where the
+/// chord through the bracket's ends (values `fl`, `fh`) crosses zero.
+#[inline(always)]
+fn chord_starts<T: Real>(lo: &[T; 8], hi: &[T; 8], fl: &[T; 8], fh: &[T; 8]) -> [T; 8] {
+    let mut den = *fl;
+    for k in 0..8 {
+        den[k] = fl[k] - fh[k];
+    }
+    let inv = recip8(&den);
+    let mut x = *lo;
+    for k in 0..8 {
+        x[k] = lo[k] + (hi[k] - lo[k]) * (fl[k] * inv[k]);
+    }
+    x
+}
+
 /// `steps` Newton steps per slot on the polynomial `cf[k]`, each kept inside the bracket
 /// `[lo, hi]` whose low end has the sign `sl` (bisection where a step would leave it; the
 /// bracket shrinks to each iterate's side), from `x`. Slots of lanes in `done` do not move.
@@ -520,16 +555,19 @@ fn bracketed_newton<T: Real>(
     for _ in 0..steps {
         // The eight slots' evaluations are independent (their latencies overlap).
         let mut vd = [(zero, zero); 8];
+        let mut den = [zero; 8];
         for k in 0..8 {
             vd[k] = horner_d(&cf[k], x[k]);
+            den[k] = vd[k].1;
         }
+        let inv = recip8(&den);
         for k in 0..8 {
             let act = !done[k];
-            let (v, d) = vd[k];
+            let (v, _) = vd[k];
             let s = v * sl[k];
             lo[k] = T::select(act & s.gt(zero), x[k], lo[k]);
             hi[k] = T::select(act & s.lt(zero), x[k], hi[k]);
-            let nx = x[k] - v / d;
+            let nx = x[k] - v * inv[k];
             let inside = nx.ge(lo[k]) & nx.le(hi[k]);
             x[k] = T::select(act, T::select(inside, nx, (lo[k] + hi[k]) * half), x[k]);
         }
@@ -577,6 +615,7 @@ fn bracketed_laguerre<T: Real>(
         // steps, the iterate is close enough for Newton (no square root).
         let laguerre = step < LAGUERRE_FIRST;
         let mut vd = [(zero, zero, zero); 8];
+        let mut den = [zero; 8];
         for k in 0..8 {
             vd[k] = if laguerre {
                 horner_dd(&cf[k], x[k])
@@ -584,21 +623,23 @@ fn bracketed_laguerre<T: Real>(
                 let (v, d) = horner_d(&cf[k], x[k]);
                 (v, d, zero)
             };
+            let (v, d, e) = vd[k];
+            den[k] = if laguerre {
+                // p' - sl R, R² = 7 (7 p'² - 8 p p'') with p'' = 2e.
+                let r2 = c(7.0) * (c(7.0) * d).mul_add(d, c(-16.0) * v * e);
+                (-sl[k]).mul_add(r2.max(zero).sqrt(), d)
+            } else {
+                d
+            };
         }
+        let inv = recip8(&den);
         for k in 0..8 {
             let act = !done[k];
-            let (v, d, e) = vd[k];
+            let v = vd[k].0;
             let s = v * sl[k];
             lo[k] = T::select(act & s.gt(zero), x[k], lo[k]);
             hi[k] = T::select(act & s.lt(zero), x[k], hi[k]);
-            let nx = if laguerre {
-                // 7 (7 p'² - 8 p p'') with p'' = 2e.
-                let r2 = c(7.0) * (c(7.0) * d).mul_add(d, c(-16.0) * v * e);
-                let r = r2.max(zero).sqrt();
-                x[k] - c(8.0) * v / (-sl[k]).mul_add(r, d)
-            } else {
-                x[k] - v / d
-            };
+            let nx = if laguerre { x[k] - c(8.0) * v * inv[k] } else { x[k] - v * inv[k] };
             // (Inclusive: a converged iterate may be an end of its bracket.)
             let inside = nx.ge(lo[k]) & nx.le(hi[k]);
             let nx = T::select(inside, nx, (lo[k] + hi[k]) * half);
@@ -615,15 +656,6 @@ fn bracketed_laguerre<T: Real>(
         }
     }
     done
-}
-
-/// The start of [`bracketed_newton`] and [`bracketed_laguerre`] in slot `k`: the sign of `cf` at `lo`, and where the
-/// chord through the bracket's ends crosses zero.
-#[inline(always)]
-fn chord_start<T: Real>(cf: &[T; 9], lo: T, hi: T) -> (T, T) {
-    let (fl, fh) = (horner(cf, lo), horner(cf, hi));
-    let one = lo.k(1.0);
-    (T::select(fl.gt(lo.k(0.0)), one, -one), lo + (hi - lo) * (fl / (fl - fh)))
 }
 
 /// The eight real roots of a resultant, where they are certified (see [`real_roots8`]): per
@@ -706,7 +738,7 @@ pub(crate) fn real_roots8<T: Real>(p: &[T; 9]) -> RealRoots<T> {
     // at most k changes up to and including them: the k brackets before k all count, and with
     // eight changes in all none after k + 24 does.
     let step = c(1.0 / QUARTER as f64);
-    let (mut lo, mut hi, mut sl, mut y) = ([zero; 8], [zero; 8], [zero; 8], [zero; 8]);
+    let (mut lo, mut hi, mut sl, mut gl, mut gh) = ([zero; 8], [zero; 8], [zero; 8], [zero; 8], [zero; 8]);
     let mut back = [never; 8];
     let mut cf = [[zero; 9]; 8];
     for k in 0..8 {
@@ -720,8 +752,10 @@ pub(crate) fn real_roots8<T: Real>(p: &[T; 9]) -> RealRoots<T> {
         lo[k] = T::select(back[k], c(3.0 * QUARTER as f64 - 1.0) - idx, idx - c(QUARTER as f64)) * step;
         hi[k] = lo[k] + step;
         cf[k] = select_poly(back[k], &grev, &g);
-        (sl[k], y[k]) = chord_start(&cf[k], lo[k], hi[k]);
+        (gl[k], gh[k]) = (horner(&cf[k], lo[k]), horner(&cf[k], hi[k]));
+        sl[k] = T::select(gl[k].gt(zero), one, -one);
     }
+    let mut y = chord_starts(&lo, &hi, &gl, &gh);
     bracketed_newton(&cf, &mut lo, &mut hi, &mut y, &sl, [!ok; 8], SEPARATOR_STEPS);
     // 2. The signs of f at the separators.
     let mut mag = zero;
@@ -774,12 +808,11 @@ pub(crate) fn real_roots8<T: Real>(p: &[T; 9]) -> RealRoots<T> {
         fl[k] = T::select(cross, fl_cross, T::select(ba, fb1, fa));
         fh[k] = T::select(cross, fh_cross, T::select(ba, fa, fb1));
     }
-    let mut x = [zero; 8];
     for k in 0..8 {
         cf[k] = select_poly(rback[k], &rev, p);
         sl[k] = T::select(fl[k].gt(zero), one, -one);
-        x[k] = lo[k] + (hi[k] - lo[k]) * (fl[k] / (fl[k] - fh[k]));
     }
+    let mut x = chord_starts(&lo, &hi, &fl, &fh);
     let done = bracketed_laguerre(&cf, &mut lo, &mut hi, &mut x, &sl, [!ok; 8]);
     for d in &done {
         ok = ok & *d;
