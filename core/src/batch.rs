@@ -407,125 +407,6 @@ impl FkAllRows<'_> {
     }
 }
 
-/// Rows of [`fk_all`] per chunk: the hard branches of a chunk (those [`branch_fast`] leaves
-/// to Aberth–Ehrlich, about 6 % of them) are gathered into full registers before the chunk's
-/// input flags are written.
-///
-/// [`branch_fast`]: crate::orient::branch_fast
-const FK_CHUNK: usize = 256;
-
-/// One branch of one row in a register: the row, which half of its slots, the branch.
-#[derive(Clone, Copy)]
-struct BranchRow {
-    row: usize,
-    half: usize,
-    up: bool,
-}
-
-impl FkAllRows<'_> {
-    /// The input row `r`.
-    #[inline(always)]
-    fn input(&self, r: usize) -> [f64; 6] {
-        std::array::from_fn(|k| self.a[k][r])
-    }
-
-    /// Writes the lanes' results of one register (`rows[l]` is lane `l`'s; lanes after
-    /// `rows.len()` are idle): each lane's solutions compacted into its slots, or the fallback
-    /// where the lane asks for it. Lanes marked `hard` are not written but pushed on `hard`.
-    /// Adds each written row's count of solutions to `counts` (indexed from row `c0`).
-    #[inline(always)]
-    fn write_register<S: Simd>(
-        &mut self,
-        b: &crate::orient::BranchLanes<Lane<S>>,
-        rows: &[BranchRow],
-        c0: usize,
-        counts: &mut [usize; FK_CHUNK],
-        hard: &mut Vec<BranchRow>,
-    ) {
-        let w = Lane::<S>::WIDTH;
-        let m = rows.len();
-        let mut px = [[0.0f64; 16]; 3];
-        for k in 0..3 {
-            b.p[k].store(&mut px[k][..w]);
-        }
-        let mut qx = [[[0.0f64; 16]; 4]; 8];
-        let mut okx = [[false; 16]; 8];
-        let mut stx = [[0u32; 16]; 8];
-        for slot in 0..8 {
-            okx[slot] = mask_flags(b.ok[slot]);
-            if okx[slot][..m].iter().any(|&o| o) {
-                for k in 0..4 {
-                    b.q[slot][k].store(&mut qx[slot][k][..w]);
-                }
-                b.st[slot].store(&mut stx[slot][..w]);
-            }
-        }
-        let fb = mask_flags(b.fallback);
-        let hd = mask_flags(b.hard);
-        let mut buf = [([0.0; 7], Status::OK); 8];
-        for (l, br) in rows.iter().enumerate() {
-            if hd[l] {
-                hard.push(*br);
-                continue;
-            }
-            let row0 = FK_SLOTS * br.row + 8 * br.half;
-            if fb[l] {
-                let c = crate::orient::fk_branch_scalar(self.g, &self.input(br.row), br.up, &mut buf);
-                self.write_slots(row0, &buf[..c]);
-                counts[br.row - c0] += c;
-                continue;
-            }
-            // The lane's solutions compacted, straight from the registers' slots.
-            let mut c = 0;
-            for slot in 0..8 {
-                if okx[slot][l] {
-                    let row = row0 + c;
-                    for k in 0..3 {
-                        self.out[k][row] = px[k][l];
-                    }
-                    for k in 0..4 {
-                        self.out[3 + k][row] = qx[slot][k][l];
-                    }
-                    self.slot_status[row] = stx[slot][l];
-                    c += 1;
-                }
-            }
-            self.fill_unused(row0, c);
-            counts[br.row - c0] += c;
-        }
-    }
-
-    /// One branch row alone, on `f64` (a lone row costs less so than as a register of copies,
-    /// with the same bits), by the fast path or, for a `hard` one, Aberth–Ehrlich.
-    #[inline(always)]
-    fn write_alone(&mut self, br: BranchRow, hard: bool, c0: usize, counts: &mut [usize; FK_CHUNK]) {
-        let mut buf = [([0.0; 7], Status::OK); 8];
-        let x = self.input(br.row);
-        let c = if hard {
-            crate::orient::fk_branch_hard_f64(self.g, &x, br.up, &mut buf)
-        } else {
-            crate::orient::fk_branch_f64(self.g, &x, br.up, &mut buf)
-        };
-        self.write_slots(FK_SLOTS * br.row + 8 * br.half, &buf[..c]);
-        counts[br.row - c0] += c;
-    }
-
-    /// The inputs of `rows` as one register (idle lanes repeat the first row), and the
-    /// branch mask.
-    #[inline(always)]
-    fn gather<S: Simd>(&self, simd: S, rows: &[BranchRow]) -> ([Lane<S>; 6], LaneMask<S>) {
-        let w = Lane::<S>::WIDTH;
-        let pick = |l: usize| rows[if l < rows.len() { l } else { 0 }];
-        let inp: [Lane<S>; 6] = std::array::from_fn(|k| {
-            let col: [f64; 16] = std::array::from_fn(|l| if l < w { self.a[k][pick(l).row] } else { 0.0 });
-            Lane::load(simd, &col[..w])
-        });
-        let up: [f64; 16] = std::array::from_fn(|l| if l < w && pick(l).up { 1.0 } else { 0.0 });
-        let up = Lane::load(simd, &up[..w]).gt(Lane::load(simd, &[0.0; 16][..w]));
-        (inp, up)
-    }
-}
-
 impl WithSimd for &mut FkAllRows<'_> {
     type Output = ();
 
@@ -533,52 +414,86 @@ impl WithSimd for &mut FkAllRows<'_> {
     fn with_simd<S: Simd>(self, simd: S) {
         let n = self.status.len();
         let w = Lane::<S>::WIDTH;
-        let mut hard = Vec::with_capacity(2 * FK_CHUNK);
-        let mut c0 = 0;
-        while c0 < n {
-            let cn = FK_CHUNK.min(n - c0);
-            let mut counts = [0usize; FK_CHUNK];
-            hard.clear();
-            // Every branch of the chunk's registers by the fast path.
-            let mut r0 = c0;
-            while r0 < c0 + cn {
-                let m = w.min(c0 + cn - r0);
-                for (half, up) in [(0usize, true), (1, false)] {
-                    let rows: [BranchRow; 16] = std::array::from_fn(|l| BranchRow { row: r0 + l.min(m - 1), half, up });
-                    if m == 1 {
-                        self.write_alone(rows[0], false, c0, &mut counts);
-                        continue;
-                    }
-                    let (inp, upm) = self.gather(simd, &rows[..m]);
-                    let b = crate::orient::branch_fast(self.g, &inp, upm);
-                    self.write_register(&b, &rows[..m], c0, &mut counts, &mut hard);
-                }
-                r0 += m;
-            }
-            // The hard branches, a full register at a time.
-            let queued = std::mem::take(&mut hard);
-            for group in queued.chunks(w) {
-                if group.len() == 1 {
-                    self.write_alone(group[0], true, c0, &mut counts);
+        let mut r0 = 0;
+        while r0 < n {
+            let m = w.min(n - r0);
+            // Idle lanes of a ragged tail repeat the first row (discarded).
+            let xs: [[f64; 6]; 16] =
+                std::array::from_fn(|l| std::array::from_fn(|k| self.a[k][r0 + if l < m { l } else { 0 }]));
+            let inp: [Lane<S>; 6] = std::array::from_fn(|k| {
+                let col: [f64; 16] = std::array::from_fn(|l| xs[l][k]);
+                Lane::load(simd, &col[..w])
+            });
+            let mut counts = [0usize; 16];
+            for (half, up) in [(0usize, true), (1, false)] {
+                if m == 1 {
+                    // A lone row costs less on f64 than as a register of copies (same bits).
+                    let mut buf = [([0.0; 7], Status::OK); 8];
+                    let c = crate::orient::fk_branch_f64(self.g, &xs[0], up, &mut buf);
+                    self.write_slots(FK_SLOTS * r0 + 8 * half, &buf[..c]);
+                    counts[0] += c;
                     continue;
                 }
-                let (inp, upm) = self.gather(simd, group);
-                let b = crate::orient::branch_lanes(self.g, &inp, upm);
-                self.write_register(&b, group, c0, &mut counts, &mut hard);
+                let t = inp[0].true_mask();
+                let b = crate::orient::branch_lanes(self.g, &inp, if up { t } else { !t });
+                // The register's slots taken out of the lanes, then written row by row.
+                let mut px = [[0.0f64; 16]; 3];
+                for k in 0..3 {
+                    b.p[k].store(&mut px[k][..w]);
+                }
+                let mut qx = [[[0.0f64; 16]; 4]; 8];
+                let mut okx = [[false; 16]; 8];
+                let mut stx = [[0u32; 16]; 8];
+                for slot in 0..8 {
+                    okx[slot] = mask_flags(b.ok[slot]);
+                    if okx[slot][..m].iter().any(|&o| o) {
+                        for k in 0..4 {
+                            b.q[slot][k].store(&mut qx[slot][k][..w]);
+                        }
+                        b.st[slot].store(&mut stx[slot][..w]);
+                    }
+                }
+                let fb = mask_flags(b.fallback);
+                let mut buf = [([0.0; 7], Status::OK); 8];
+                for l in 0..m {
+                    let row0 = FK_SLOTS * (r0 + l) + 8 * half;
+                    if fb[l] {
+                        let c = crate::orient::fk_branch_scalar(self.g, &xs[l], up, &mut buf);
+                        self.write_slots(row0, &buf[..c]);
+                        counts[l] += c;
+                        continue;
+                    }
+                    // The lane's solutions compacted, straight from the registers' slots.
+                    let mut c = 0;
+                    for slot in 0..8 {
+                        if okx[slot][l] {
+                            let row = row0 + c;
+                            for k in 0..3 {
+                                self.out[k][row] = px[k][l];
+                            }
+                            for k in 0..4 {
+                                self.out[3 + k][row] = qx[slot][k][l];
+                            }
+                            self.slot_status[row] = stx[slot][l];
+                            c += 1;
+                        }
+                    }
+                    self.fill_unused(row0, c);
+                    counts[l] += c;
+                }
             }
-            hard = queued;
-            for r in c0..c0 + cn {
-                let x = self.input(r);
-                let mut st = crate::fk::input_limit_flags(self.g, &x);
+            for l in 0..m {
+                let x = &xs[l];
+                let mut st = crate::fk::input_limit_flags(self.g, x);
                 st.set_if(!x.iter().all(|v| v.is_finite()), Status::INVALID_INPUT);
-                st.set_if(counts[r - c0] == 0, Status::NO_ASSEMBLY);
+                st.set_if(counts[l] == 0, Status::NO_ASSEMBLY);
                 // An unsure mode (a root that could not be certified) marks its input too.
-                let slots = &self.slot_status[FK_SLOTS * r..FK_SLOTS * (r + 1)];
+                let slots = &self.slot_status[FK_SLOTS * (r0 + l)..FK_SLOTS * (r0 + l + 1)];
                 st.set_if(slots.iter().any(|&s| s & Status::NOT_CONVERGED.0 != 0), Status::NOT_CONVERGED);
-                self.status[r] = st.0;
-                self.total += counts[r - c0];
+                self.status[r0 + l] = st.0;
+                self.total += counts[l];
             }
-            c0 += cn;
+            r0 += m;
         }
     }
 }

@@ -29,8 +29,7 @@ use crate::limb::Derived;
 use crate::math::{self, V, V3, dot};
 use crate::pose::Inputs;
 use crate::resultant::{
-    OrientSetup, aberth, aberth8, inclusion_radii2, inclusion_radius2, orient_setup, reaches_circle, real_roots8,
-    to_circle,
+    OrientSetup, aberth, aberth8, inclusion_radii2, inclusion_radius2, orient_setup, reaches_circle, to_circle,
 };
 use crate::status::Status;
 
@@ -120,8 +119,6 @@ pub(crate) struct BranchLanes<T: Real> {
     pub st: [T::Bits; 8],
     /// Lanes that must be solved by [`fk_branch_scalar`] instead.
     pub fallback: T::Mask,
-    /// Lanes that [`branch_fast`] leaves to [`branch_lanes`].
-    pub hard: T::Mask,
 }
 
 /// The closures of a candidate rotation: its matrix, the closure rows, values and residual.
@@ -156,229 +153,33 @@ fn keep<T: Real>(m: T::Mask, new: &Closure<T>, old: &Closure<T>) -> Closure<T> {
     out
 }
 
-/// What both lane paths start from: the branch's position and R1 axes, and the spherical
-/// sub-problem, for the lanes that reach it (`live`).
-struct BranchStart<T: Real> {
-    w: [V<T>; 3],
-    uw: [V<T>; 3],
-    live: T::Mask,
-    base: T::Bits,
-    o: OrientSetup<T>,
-}
-
-/// The position of one branch per lane and, where some lane is live, the set-up of its
-/// spherical sub-problem (`None` when no lane is).
-#[inline(always)]
-fn branch_start<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> (BranchLanes<T>, Option<BranchStart<T>>) {
-    let d = g.derived();
-    let x = inp[0];
-    let never = !x.true_mask();
-    let nan = x.k(f64::NAN);
-    let (p, st_pos) = position_lanes(d, [inp[0], inp[1], inp[2]], up);
-    let (w, min_ua, uw) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
-    let live = !p[0].is_nan() & min_ua.ge(x.k(SINGULAR_EPS));
-    let out =
-        BranchLanes { p, q: [[nan; 4]; 8], ok: [never; 8], st: [x.zero_bits(); 8], fallback: never, hard: never };
-    if !T::any(live) {
-        return (out, None);
-    }
-    let o = orient_setup(d, &w);
-    let base = st_pos | input_limit_bits(g, inp);
-    (out, Some(BranchStart { w, uw, live, base, o }))
-}
-
-/// One candidate orientation per lane, polished.
-struct Candidate<T: Real> {
-    /// The unit quaternion, `w ≥ 0`.
-    q: [T; 4],
-    /// Lanes where it closes.
-    accepted: T::Mask,
-    /// Lanes where it was a candidate and does not close.
-    failed: T::Mask,
-    /// Lanes where constraints 2 and 3 are too close to parallel to give the second angle.
-    pair_bad: T::Mask,
-    /// Its `orientation_singular` and `inverse_singular` flags.
-    st: T::Bits,
-}
-
-/// The candidate of the root `t` in the lanes of `real`, from `(zx, zy, zn) ∝ (cos t, sin t,
-/// 1)` and `(g0, g1) ∝ (cos(t/2), sin(t/2))` (positive factors): the second angle `s` about
-/// `n1` from constraints 2 and 3, `R = R(w1, t) R(n1, s) R_b` as a quaternion, then SO(3)
-/// Newton on the three closures.
-#[inline(always)]
-fn candidate<T: Real>(d: &Derived, s: &BranchStart<T>, real: T::Mask, z: [T; 3], half: (T, T)) -> Candidate<T> {
-    let [zx, zy, zn] = z;
-    let c = |v: f64| zx.k(v);
-    let (zero, one) = (c(0.0), c(1.0));
-    let never = !zx.true_mask();
-    let (o, w) = (&s.o, &s.w);
-    let lin = |mm: &[[T; 3]; 3]| -> [T; 3] {
-        let f = |k: usize| zx.mul_add(mm[0][k], zy.mul_add(mm[1][k], zn * mm[2][k]));
-        [f(0), f(1), f(2)]
-    };
-    // The angle s about n1 from constraints 2 and 3, linear in (cos s, sin s).
-    let [p2, q2, r2] = lin(&o.m[0]);
-    let [p3, q3, r3] = lin(&o.m[1]);
-    let det = p2 * q3 - q2 * p3;
-    let norm_prod = (p2.abs() + q2.abs()) * (p3.abs() + q3.abs());
-    let pair_ok = det.abs().gt(c(1e-6) * norm_prod) & norm_prod.gt(zero);
-    // (cos s, sin s) = sign(det) (a, b) / |(a, b)|, kept unnormalised for the half angle.
-    let sgn = T::select(det.lt(zero), -one, one);
-    let (a, b) = (sgn * (q2 * r3 - r2 * q3), sgn * (r2 * p3 - p2 * r3));
-    let rho = a.mul_add(a, b * b).sqrt();
-    // R = R(w1, t) R(n1, s) R_b as quaternions.
-    let (w1, n1) = (w[0], o.n1);
-    let (g0, g1) = half;
-    let qt = [g0, g1 * w1[0], g1 * w1[1], g1 * w1[2]];
-    let (h0, h1) = half_angle_of(a, b, rho);
-    let qs = [h0, h1 * n1[0], h1 * n1[1], h1 * n1[2]];
-    let q = quat_mul(quat_mul(qt, qs), o.qb);
-    let kn = one / q[3].mul_add(q[3], q[2].mul_add(q[2], q[1].mul_add(q[1], q[0] * q[0]))).sqrt();
-    let mut q = [q[0] * kn, q[1] * kn, q[2] * kn, q[3] * kn];
-    // SO(3) Newton on the three closures. Each lane keeps the rotation, closure rows and
-    // residual of its last evaluation while it was polishing (not of later ones made for
-    // other lanes, so that a lane's result does not depend on its neighbours).
-    let cand = real & pair_ok;
-    let mut active = cand;
-    let mut conv = never;
-    let mut last =
-        Closure { r: math::quat_to_mat(one, zero, zero, zero), rows: [[zero; 3]; 3], f: [zero; 3], res: c(f64::INFINITY) };
-    for _ in 0..POLISH_STEPS {
-        if !T::any(active) {
-            break;
-        }
-        let e = closure_at(d, &q, w);
-        last = keep(active, &e, &last);
-        let exact = active & e.res.lt(c(1e-15));
-        conv = conv | exact;
-        active = active & !exact;
-        let (dl, det) = solve3(&e.rows, [-e.f[0], -e.f[1], -e.f[2]]);
-        // The step's squared length (no square root: only compared).
-        let len2 = dot(dl, dl);
-        active = active & det.abs().ge(c(1e-14)) & len2.is_finite();
-        // Steps are clamped to 0.5 rad per axis (far candidates stay in their basin).
-        let lim = c(0.5);
-        let qn = quat_step(q, [dl[0].max(-lim).min(lim), dl[1].max(-lim).min(lim), dl[2].max(-lim).min(lim)]);
-        for i in 0..4 {
-            q[i] = T::select(active, qn[i], q[i]);
-        }
-        // A step below 1e-9 rad on a well-posed system ends the polish: the residual
-        // after it is of the order of its square, far below FK_ACCEPT_RESIDUAL, so it
-        // needs no evaluation.
-        let small = active & len2.lt(c(POLISH_DONE * POLISH_DONE));
-        conv = conv | (small & det.abs().ge(c(POLISH_WELL_POSED)));
-        active = active & !small;
-    }
-    // Lanes that stopped otherwise (the step budget, a near-singular system) are judged
-    // by their residual at the rotation they return.
-    let judge = cand & !conv;
-    if T::any(judge) {
-        last = keep(judge, &closure_at(d, &q, w), &last);
-    }
-    let Closure { r, rows, res, .. } = last;
-    let sign = T::select(q[0].lt(zero), -one, one);
-    let q = [q[0] * sign, q[1] * sign, q[2] * sign, q[3] * sign];
-    let accepted = if refusing() { never } else { cand & (conv | res.le(c(FK_ACCEPT_RESIDUAL))) };
-    Candidate { q, accepted, failed: cand & !accepted, pair_bad: real & !pair_ok, st: solution_bits(d, &r, &rows, &s.uw) }
-}
-
-impl<T: Real> BranchLanes<T> {
-    /// Stores slot `k`'s candidate: a solution where it closes and repeats no earlier slot's,
-    /// flagged `not_converged` where `unsure`.
-    #[inline(always)]
-    fn put(&mut self, k: usize, c: &Candidate<T>, base: T::Bits, unsure: T::Mask) {
-        let mut ok = c.accepted;
-        for j in 0..k {
-            ok = ok & !(self.ok[j] & same_rotation(&c.q, &self.q[j]));
-        }
-        self.fallback = self.fallback | c.pair_bad;
-        self.q[k] = c.q;
-        self.ok[k] = ok;
-        self.st[k] = base | c.st | T::bits_if(unsure, Status::NOT_CONVERGED.0);
-    }
-
-    /// Adds the unsure candidates after the certified ones: each is kept unless it repeats a
-    /// certified solution or an earlier unsure one.
-    #[inline(always)]
-    fn keep_unsure(&mut self, mut unsure: [T::Mask; 8]) {
-        if !(0..8).any(|k| T::any(unsure[k])) {
-            return;
-        }
-        let certified = self.ok;
-        for k in 0..8 {
-            let mut kept = unsure[k];
-            for j in 0..8 {
-                kept = kept & !(certified[j] & same_rotation(&self.q[k], &self.q[j]));
-                if j < k {
-                    kept = kept & !(unsure[j] & same_rotation(&self.q[k], &self.q[j]));
-                }
-            }
-            unsure[k] = kept;
-            self.ok[k] = self.ok[k] | kept;
-        }
-    }
-}
-
-/// One position branch of all-solution FK per lane (`up` selects it), by the fast path: the
-/// lanes whose resultant has eight certified real roots ([`real_roots8`]) are solved here;
-/// every other lane that reaches the spherical sub-problem is marked `hard`, for
-/// [`branch_lanes`]. Either way the decision is the lane's own.
-#[inline(always)]
-pub(crate) fn branch_fast<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> BranchLanes<T> {
-    let (mut out, start) = branch_start(g, inp, up);
-    let Some(s) = start else {
-        return out;
-    };
-    let x = inp[0];
-    let c = |v: f64| x.k(v);
-    let one = c(1.0);
-    let rr = real_roots8(&s.o.p);
-    let fast = s.live & s.o.ok & rr.ok;
-    out.hard = s.live & !fast;
-    if !T::any(fast) {
-        return out;
-    }
-    let d = g.derived();
-    let mut unsure = [!x.true_mask(); 8];
-    for k in 0..8 {
-        // x = tan(t/2) in the front half: (cos t, sin t) ∝ (1 - x², 2x), (cos(t/2), sin(t/2))
-        // ∝ (1, x); x = cot(t/2) in the back half: (x² - 1, 2x) and (x, 1).
-        let (xk, back) = (rr.x[k], rr.back[k]);
-        let om = (-xk).mul_add(xk, one);
-        let z = [T::select(back, -om, om), xk + xk, xk.mul_add(xk, one)];
-        let half = (T::select(back, xk, one), T::select(back, one, xk));
-        let cand = candidate(d, &s, fast, z, half);
-        // A certified real root whose candidate does not close is returned flagged.
-        unsure[k] = cand.failed;
-        out.put(k, &cand, s.base, unsure[k]);
-    }
-    out.keep_unsure(unsure);
-    out
-}
-
-/// One position branch of all-solution FK per lane (`up` selects it) by Aberth–Ehrlich on
-/// the resultant in `z`: every lane, whatever its roots (see the module docs).
+/// One position branch of all-solution FK per lane (`up` selects it): see the module docs.
 #[inline(always)]
 pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> BranchLanes<T> {
-    let (mut out, start) = branch_start(g, inp, up);
-    let Some(s) = start else {
-        return out;
-    };
+    let d = g.derived();
     let x = inp[0];
     let c = |v: f64| x.k(v);
-    let (zero, one) = (c(0.0), c(1.0));
+    let (zero, one, nan) = (c(0.0), c(1.0), c(f64::NAN));
     let never = !x.true_mask();
+    let (p, st_pos) = position_lanes(d, [inp[0], inp[1], inp[2]], up);
+    let (w, min_ua, uw) = r1_axes(d, p, [inp[3], inp[4], inp[5]]);
+    let live = !p[0].is_nan() & min_ua.ge(c(SINGULAR_EPS));
+    let mut out = BranchLanes { p, q: [[nan; 4]; 8], ok: [never; 8], st: [x.zero_bits(); 8], fallback: never };
+    if !T::any(live) {
+        return out;
+    }
+    let o = orient_setup(d, &w);
     // The resultant on the unit circle: a real root T is z = e^{it}, and t = π (T = ∞) is
     // z = -1, an ordinary root. Lanes whose z-polynomial loses its leading term (roots at
     // T = ±i, never seen) or whose resultant vanishes go to the fallback.
-    let (qr, qi) = to_circle(&s.o.p);
+    let (qr, qi) = to_circle(&o.p);
     let mut big = zero;
     for k in 0..9 {
         big = big.max(qr[k].abs()).max(qi[k].abs());
     }
     let lead_ok = qr[8].abs().max(qi[8].abs()).ge(c(1e-13) * big);
-    let solve = s.live & s.o.ok & lead_ok;
-    out.fallback = s.live & !solve;
+    let solve = live & o.ok & lead_ok;
+    out.fallback = live & !solve;
     if !T::any(solve) {
         return out;
     }
@@ -396,7 +197,13 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
     let (mut re, mut im) = ([zero; 8], [zero; 8]);
     aberth8(&pr, &pi, &mut re, &mut im);
 
-    let d = g.derived();
+    let base = st_pos | input_limit_bits(g, inp);
+    let w1 = w[0];
+    let n1 = o.n1;
+    let lin = |mm: &[[T; 3]; 3], cx: T, cy: T, cn: T| -> [T; 3] {
+        let f = |k: usize| cx.mul_add(mm[0][k], cy.mul_add(mm[1][k], cn * mm[2][k]));
+        [f(0), f(1), f(2)]
+    };
     let mut unsure = [never; 8];
     for k in 0..8 {
         let (zr, zi) = (re[k], im[k]);
@@ -421,17 +228,105 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         // (zx, zy, zn).
         let (zx, zy) = (T::select(real, zr, one), T::select(real, zi, zero));
         let zn = T::select(real, r2, one).sqrt();
-        let cand = candidate(d, &s, real, [zx, zy, zn], half_angle_of(zx, zy, zn));
+        // The angle s about n1 from constraints 2 and 3, linear in (cos s, sin s).
+        let [p2, q2, r2] = lin(&o.m[0], zx, zy, zn);
+        let [p3, q3, r3] = lin(&o.m[1], zx, zy, zn);
+        let det = p2 * q3 - q2 * p3;
+        let norm_prod = (p2.abs() + q2.abs()) * (p3.abs() + q3.abs());
+        let pair_ok = det.abs().gt(c(1e-6) * norm_prod) & norm_prod.gt(zero);
+        out.fallback = out.fallback | (real & !pair_ok);
+        // (cos s, sin s) = sign(det) (a, b) / |(a, b)|, kept unnormalised for the half angle.
+        let sgn = T::select(det.lt(zero), -one, one);
+        let (a, b) = (sgn * (q2 * r3 - r2 * q3), sgn * (r2 * p3 - p2 * r3));
+        let rho = a.mul_add(a, b * b).sqrt();
+        // R = R(w1, t) R(n1, s) R_b as quaternions.
+        let (g0, g1) = half_angle_of(zx, zy, zn);
+        let qt = [g0, g1 * w1[0], g1 * w1[1], g1 * w1[2]];
+        let (h0, h1) = half_angle_of(a, b, rho);
+        let qs = [h0, h1 * n1[0], h1 * n1[1], h1 * n1[2]];
+        let q = quat_mul(quat_mul(qt, qs), o.qb);
+        let kn = one / q[3].mul_add(q[3], q[2].mul_add(q[2], q[1].mul_add(q[1], q[0] * q[0]))).sqrt();
+        let mut q = [q[0] * kn, q[1] * kn, q[2] * kn, q[3] * kn];
+        // SO(3) Newton on the three closures. Each lane keeps the rotation, closure rows and
+        // residual of its last evaluation while it was polishing (not of later ones made for
+        // other lanes, so that a lane's result does not depend on its neighbours).
+        let cand = real & pair_ok;
+        let mut active = cand;
+        let mut conv = never;
+        let mut last = Closure {
+            r: math::quat_to_mat(one, zero, zero, zero),
+            rows: [[zero; 3]; 3],
+            f: [zero; 3],
+            res: c(f64::INFINITY),
+        };
+        for _ in 0..POLISH_STEPS {
+            if !T::any(active) {
+                break;
+            }
+            let e = closure_at(d, &q, &w);
+            last = keep(active, &e, &last);
+            let exact = active & e.res.lt(c(1e-15));
+            conv = conv | exact;
+            active = active & !exact;
+            let (dl, det) = solve3(&e.rows, [-e.f[0], -e.f[1], -e.f[2]]);
+            // The step's squared length (no square root: only compared).
+            let len2 = dot(dl, dl);
+            active = active & det.abs().ge(c(1e-14)) & len2.is_finite();
+            // Steps are clamped to 0.5 rad per axis (far candidates stay in their basin).
+            let lim = c(0.5);
+            let qn = quat_step(q, [dl[0].max(-lim).min(lim), dl[1].max(-lim).min(lim), dl[2].max(-lim).min(lim)]);
+            for i in 0..4 {
+                q[i] = T::select(active, qn[i], q[i]);
+            }
+            // A step below 1e-9 rad on a well-posed system ends the polish: the residual
+            // after it is of the order of its square, far below FK_ACCEPT_RESIDUAL, so it
+            // needs no evaluation.
+            let small = active & len2.lt(c(POLISH_DONE * POLISH_DONE));
+            conv = conv | (small & det.abs().ge(c(POLISH_WELL_POSED)));
+            active = active & !small;
+        }
+        // Lanes that stopped otherwise (the step budget, a near-singular system) are judged
+        // by their residual at the rotation they return.
+        let judge = cand & !conv;
+        if T::any(judge) {
+            last = keep(judge, &closure_at(d, &q, &w), &last);
+        }
+        let Closure { r, rows, res, .. } = last;
+        let sign = T::select(q[0].lt(zero), -one, one);
+        let q = [q[0] * sign, q[1] * sign, q[2] * sign, q[3] * sign];
+        let accepted = if refusing() { never } else { cand & (conv | res.le(c(FK_ACCEPT_RESIDUAL))) };
+        let mut ok = accepted;
+        for j in 0..k {
+            ok = ok & !(out.ok[j] & same_rotation(&q, &out.q[j]));
+        }
         // A candidate that does not close but whose disk reaches the circle cannot be told
         // from a real root: it is returned, flagged not_converged, not dropped.
-        if T::any(cand.failed) {
+        let failed = cand & !accepted;
+        if T::any(failed) {
             let m =
                 reach.unwrap_or_else(|| solve & reaches_circle(zr, zi, inclusion_radius2(&pr, &pi, 8, &re, &im, k)));
-            unsure[k] = cand.failed & m;
+            unsure[k] = failed & m;
         }
-        out.put(k, &cand, s.base, unsure[k]);
+        out.q[k] = q;
+        out.ok[k] = ok;
+        out.st[k] = base | solution_bits(d, &r, &rows, &uw) | T::bits_if(unsure[k], Status::NOT_CONVERGED.0);
     }
-    out.keep_unsure(unsure);
+    // The unsure candidates after the certified ones: each is kept unless it repeats a
+    // certified solution or an earlier unsure one.
+    if (0..8).any(|k| T::any(unsure[k])) {
+        let certified = out.ok;
+        for k in 0..8 {
+            let mut kept = unsure[k];
+            for j in 0..8 {
+                kept = kept & !(certified[j] & same_rotation(&out.q[k], &out.q[j]));
+                if j < k {
+                    kept = kept & !(unsure[j] & same_rotation(&out.q[k], &out.q[j]));
+                }
+            }
+            unsure[k] = kept;
+            out.ok[k] = out.ok[k] | kept;
+        }
+    }
     out
 }
 
@@ -700,17 +595,6 @@ pub(crate) fn emit(g: &Geometry, inp: &[f64; 6], up: bool, b: &BranchOut, out: &
 /// inside a dispatch: see [`fk_branch`]).
 #[inline(always)]
 pub(crate) fn fk_branch_f64(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64; 7], Status); 8]) -> usize {
-    let b = branch_fast::<f64>(g, inp, up);
-    if b.hard {
-        return fk_branch_hard_f64(g, inp, up, out);
-    }
-    let b = BranchOut { p: b.p, q: b.q, ok: b.ok, st: b.st, fallback: b.fallback };
-    emit(g, inp, up, &b, out)
-}
-
-/// [`fk_branch_f64`] for an input that [`branch_fast`] leaves to [`branch_lanes`].
-#[inline(always)]
-pub(crate) fn fk_branch_hard_f64(g: &Geometry, inp: &[f64; 6], up: bool, out: &mut [([f64; 7], Status); 8]) -> usize {
     let b = branch_lanes::<f64>(g, inp, up);
     let b = BranchOut { p: b.p, q: b.q, ok: b.ok, st: b.st, fallback: b.fallback };
     emit(g, inp, up, &b, out)
