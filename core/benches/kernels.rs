@@ -141,6 +141,25 @@ fn bench_fk_position(c: &mut Criterion) {
     }
 }
 
+/// FK inputs (column-major `n × 6`) of poses within ±150 mm and 0.6 rad of home, with the
+/// rotary inputs of every other row drawn over ±3 rad where `rotary`.
+fn wide_inputs(g: &Geometry, n: usize, rotary: bool) -> Vec<f64> {
+    let mut rng = tlpm_core::sample::SplitMix(8);
+    let mut cols = vec![0.0; 6 * n];
+    for (r, p) in sample_poses(n, 7, 150.0, 0.6).iter().enumerate() {
+        let mut x = g.ik(p).inputs.to_array();
+        if rotary && r % 2 == 1 {
+            for v in &mut x[3..] {
+                *v = rng.uniform(-3.0, 3.0);
+            }
+        }
+        for (k, v) in x.into_iter().enumerate() {
+            cols[k * n + r] = v;
+        }
+    }
+    cols
+}
+
 fn bench_fk_all(c: &mut Criterion) {
     let g = Geometry::default();
     for n in SIZES {
@@ -170,6 +189,26 @@ fn bench_fk_all(c: &mut Criterion) {
                     }
                 })
             });
+        }
+        if n == 4096 {
+            // The speed depends on the inputs (how many roots are real, how many sweeps
+            // Aberth–Ehrlich takes): wider poses, and every other input's rotary values drawn
+            // at random over ±3 rad.
+            for (name, cols) in [("batch_wide", wide_inputs(&g, n, false)), ("batch_rotary", wide_inputs(&g, n, true))]
+            {
+                grp.bench_with_input(BenchmarkId::new(name, n), &n, |b, _| {
+                    b.iter(|| {
+                        batch::fk_all(
+                            &g,
+                            MatRef::from_column_major_slice(&cols, n, 6),
+                            MatMut::from_column_major_slice_mut(&mut out, 16 * n, 7),
+                            &mut slot,
+                            &mut st,
+                        )
+                        .unwrap();
+                    })
+                });
+            }
         }
         memcpy_baseline(&mut grp, n, 6 + 16 * 7);
         grp.finish();
