@@ -169,18 +169,28 @@ fn bench_fk_all(c: &mut Criterion) {
         let mut st = vec![0u32; n];
         let mut grp = group(c, "fk_all", n);
         grp.sample_size(10);
-        grp.bench_with_input(BenchmarkId::new("batch", n), &n, |b, _| {
-            b.iter(|| {
-                batch::fk_all(
-                    &g,
-                    MatRef::from_column_major_slice(&d.input_cols, d.n, 6),
-                    MatMut::from_column_major_slice_mut(&mut out, 16 * d.n, 7),
-                    &mut slot,
-                    &mut st,
-                )
-                .unwrap();
-            })
-        });
+        // The speed depends on the inputs (how many roots are real, how many sweeps
+        // Aberth–Ehrlich takes), so at n = 4096 two wider mixes too: wider poses, and every
+        // other input's rotary values drawn at random over ±3 rad.
+        let mut mixes = vec![("batch", d.input_cols.clone())];
+        if n == 4096 {
+            mixes.push(("batch_wide", wide_inputs(&g, n, false)));
+            mixes.push(("batch_rotary", wide_inputs(&g, n, true)));
+        }
+        for (name, cols) in mixes {
+            grp.bench_with_input(BenchmarkId::new(name, n), &n, |b, _| {
+                b.iter(|| {
+                    batch::fk_all(
+                        &g,
+                        MatRef::from_column_major_slice(&cols, n, 6),
+                        MatMut::from_column_major_slice_mut(&mut out, 16 * n, 7),
+                        &mut slot,
+                        &mut st,
+                    )
+                    .unwrap();
+                })
+            });
+        }
         if n <= 4096 {
             grp.bench_with_input(BenchmarkId::new("per_pose", n), &n, |b, _| {
                 b.iter(|| {
@@ -189,26 +199,6 @@ fn bench_fk_all(c: &mut Criterion) {
                     }
                 })
             });
-        }
-        if n == 4096 {
-            // The speed depends on the inputs (how many roots are real, how many sweeps
-            // Aberth–Ehrlich takes): wider poses, and every other input's rotary values drawn
-            // at random over ±3 rad.
-            for (name, cols) in [("batch_wide", wide_inputs(&g, n, false)), ("batch_rotary", wide_inputs(&g, n, true))]
-            {
-                grp.bench_with_input(BenchmarkId::new(name, n), &n, |b, _| {
-                    b.iter(|| {
-                        batch::fk_all(
-                            &g,
-                            MatRef::from_column_major_slice(&cols, n, 6),
-                            MatMut::from_column_major_slice_mut(&mut out, 16 * n, 7),
-                            &mut slot,
-                            &mut st,
-                        )
-                        .unwrap();
-                    })
-                });
-            }
         }
         memcpy_baseline(&mut grp, n, 6 + 16 * 7);
         grp.finish();
