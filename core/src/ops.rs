@@ -224,14 +224,9 @@ pub fn statuses_to_f64(st: &[u32], out: &mut [f64]) {
 /// Rows `r0..r1` of the SoA `blocks` of an `n`-row buffer `full`, appended to `out` as a
 /// compact `(r1 - r0)`-row buffer of the same layout.
 pub fn gather_rows(full: &[f64], n: usize, r0: usize, r1: usize, blocks: &[Block], out: &mut Vec<f64>) {
-    let mut base = 0;
-    for b in blocks {
-        for c in 0..b.cols {
-            let col = base + c * b.rows * n;
-            out.extend_from_slice(&full[col + b.rows * r0..col + b.rows * r1]);
-        }
-        base += b.cols * b.rows * n;
-    }
+    let start = out.len();
+    out.resize(start + values_per_row(blocks) * (r1 - r0), 0.0);
+    gather_rows_into(full, n, r0, r1, blocks, &mut out[start..]);
 }
 
 /// [`gather_rows`] into `out`, which holds exactly the `(r1 - r0)`-row buffer (a loaned
