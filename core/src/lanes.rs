@@ -15,6 +15,10 @@
 use pulp::Simd;
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
+/// The most `f64` lanes of a register (AVX-512's 8): the size of the arrays that
+/// [`Real::to_lanes`] and [`Real::load_lanes`] take.
+pub const MAX_LANES: usize = 8;
+
 /// A real number type of one or more lanes.
 pub trait Real:
     Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self> + Neg<Output = Self>
@@ -63,6 +67,10 @@ pub trait Real:
     fn bits_if(m: Self::Mask, bit: u32) -> Self::Bits;
     /// `a` where `m`, else `b`.
     fn select_bits(m: Self::Mask, a: Self::Bits, b: Self::Bits) -> Self::Bits;
+    /// The lanes written to the front of `out`; returns how many there are.
+    fn to_lanes(self, out: &mut [f64; MAX_LANES]) -> usize;
+    /// Lanes from the front of `x`, of the same instruction set as `self`.
+    fn load_lanes(self, x: &[f64; MAX_LANES]) -> Self;
 }
 
 impl Real for f64 {
@@ -148,6 +156,15 @@ impl Real for f64 {
     #[inline(always)]
     fn select_bits(m: bool, a: u32, b: u32) -> u32 {
         if m { a } else { b }
+    }
+    #[inline(always)]
+    fn to_lanes(self, out: &mut [f64; MAX_LANES]) -> usize {
+        out[0] = self;
+        1
+    }
+    #[inline(always)]
+    fn load_lanes(self, x: &[f64; MAX_LANES]) -> Self {
+        x[0]
     }
 }
 
@@ -400,6 +417,16 @@ impl<S: Simd> Real for Lane<S> {
     #[inline(always)]
     fn select_bits(m: Self::Mask, a: Self::Bits, b: Self::Bits) -> Self::Bits {
         LaneBits(a.0, a.0.select_f64s(m.1, a.1, b.1))
+    }
+    #[inline(always)]
+    fn to_lanes(self, out: &mut [f64; MAX_LANES]) -> usize {
+        const { assert!(Self::WIDTH <= MAX_LANES) };
+        self.store(&mut out[..Self::WIDTH]);
+        Self::WIDTH
+    }
+    #[inline(always)]
+    fn load_lanes(self, x: &[f64; MAX_LANES]) -> Self {
+        Lane::load(self.0, &x[..Self::WIDTH])
     }
 }
 

@@ -29,7 +29,8 @@ use crate::limb::Derived;
 use crate::math::{self, V, V3, dot};
 use crate::pose::Inputs;
 use crate::resultant::{
-    OrientSetup, aberth, aberth8, inclusion_radii2, inclusion_radius2, orient_setup, reaches_circle, to_circle,
+    OrientSetup, aberth, aberth8, circle_start_lanes, inclusion_radii2, inclusion_radius2, orient_setup,
+    reaches_circle, sampled_start, to_circle,
 };
 use crate::status::Status;
 
@@ -194,7 +195,14 @@ pub(crate) fn branch_lanes<T: Real>(g: &Geometry, inp: &[T; 6], up: T::Mask) -> 
         pr[j] = T::select(solve, qr[j], idle);
         pi[j] = T::select(solve, qi[j], zero);
     }
-    let (mut re, mut im) = ([zero; 8], [zero; 8]);
+    // Aberth starts from the samples of each lane's resultant; idle lanes from the circle.
+    let (mut re, mut im) = circle_start_lanes(zero);
+    let (mut sr, mut si) = (re, im);
+    sampled_start(&o.p, &mut sr, &mut si);
+    for k in 0..8 {
+        re[k] = T::select(solve, sr[k], re[k]);
+        im[k] = T::select(solve, si[k], im[k]);
+    }
     aberth8(&pr, &pi, &mut re, &mut im);
 
     let base = st_pos | input_limit_bits(g, inp);
