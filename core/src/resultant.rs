@@ -1,7 +1,8 @@
 //! The spherical sub-problem of one FK branch as one polynomial (model.md §5), and its roots:
 //! the degree-8 resultant in `T = tan(t/2)`, the same polynomial in `z = e^{it}` (real roots on
-//! the unit circle), and Aberth–Ehrlich iteration for a register of them. Below
-//! [`crate::orient`], which turns the roots into orientations.
+//! the unit circle), and Aberth–Ehrlich iteration for a register of them, from starts read off
+//! samples of each polynomial on the circle ([`sampled_start`]). Below [`crate::orient`], which
+//! turns the roots into orientations.
 
 use crate::lanes::{MAX_LANES, Real};
 use crate::limb::Derived;
