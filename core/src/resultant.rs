@@ -530,6 +530,8 @@ const fn const_sin_cos(x: f64) -> (f64, f64) {
 
 /// Samples of each resultant on the unit circle, for Aberth's starts: `t_k = 2πk / SAMPLES`.
 const SAMPLES: usize = 32;
+// The per-lane flags over the samples are the bits of a `u32`.
+const _: () = assert!(SAMPLES == u32::BITS as usize);
 
 /// The sample spacing in `t`.
 const SAMPLE_STEP: f64 = std::f64::consts::TAU / SAMPLES as f64;
