@@ -374,11 +374,11 @@ fn aberth_root<T: Real, const K: usize>(
 /// ([`sampled_start`] or [`circle_start_lanes`]), lane by lane the same operations as on one
 /// `f64`: each lane's roots freeze on their own, so a batch gives the per-pose roots bit for
 /// bit. The sweeps end when every root of every lane has frozen, after at most
-/// [`ABERTH_SWEEPS`].
+/// [`ABERTH_SWEEPS`]; returns how many it took.
 #[inline(always)]
-pub(crate) fn aberth8<T: Real>(pr: &[T; 9], pi: &[T; 9], re: &mut [T; 8], im: &mut [T; 8]) {
+pub(crate) fn aberth8<T: Real>(pr: &[T; 9], pi: &[T; 9], re: &mut [T; 8], im: &mut [T; 8]) -> usize {
     let mut done = [!pr[0].true_mask(); 8];
-    for _ in 0..ABERTH_SWEEPS {
+    for sweep in 1..=ABERTH_SWEEPS {
         // Two half-sweeps, even roots then odd roots: the four updates of a half-sweep are
         // independent (more work in flight than one root after another), and each uses the
         // other half's newest values.
@@ -389,9 +389,10 @@ pub(crate) fn aberth8<T: Real>(pr: &[T; 9], pi: &[T; 9], re: &mut [T; 8], im: &m
             all = all & *d;
         }
         if !T::any(!all) {
-            break;
+            return sweep;
         }
     }
+    ABERTH_SWEEPS
 }
 
 /// Updates roots `A, B, C, D` from the same old values (see [`aberth_root`]), then stores them.
@@ -988,8 +989,8 @@ mod tests {
             sampled_start(&p, &mut re, &mut im);
             assert!(distinct_and_finite(&re, &im), "{p:?}: {re:?} {im:?}");
             let (mut cre, mut cim) = circle_start_lanes(0.0);
-            sweeps_sampled += aberth8_counting(&pr, &pi, &mut re, &mut im);
-            sweeps_circle += aberth8_counting(&pr, &pi, &mut cre, &mut cim);
+            sweeps_sampled += aberth8(&pr, &pi, &mut re, &mut im);
+            sweeps_circle += aberth8(&pr, &pi, &mut cre, &mut cim);
             // Every root is resolved: the approximation nearest it is nearer to it than to any
             // other root (the polish then goes to it), except in the closest pairs, where the
             // freeze at a step of 1e-6 can stop short from either start (it leaves about the
@@ -1017,19 +1018,6 @@ mod tests {
         assert!(unresolved[0] <= unresolved[1] * 3 / 2 + 5, "{unresolved:?}");
         // And in fewer sweeps (the point of sampling).
         assert!(sweeps_sampled * 10 < sweeps_circle * 8, "{sweeps_sampled} against {sweeps_circle}");
-    }
-
-    /// [`aberth8`] returning its number of sweeps (the same iteration).
-    fn aberth8_counting(pr: &[f64; 9], pi: &[f64; 9], re: &mut [f64; 8], im: &mut [f64; 8]) -> usize {
-        let mut done = [false; 8];
-        for sweep in 1..=ABERTH_SWEEPS {
-            half_sweep::<f64, 0, 2, 4, 6>(pr, pi, re, im, &mut done);
-            half_sweep::<f64, 1, 3, 5, 7>(pr, pi, re, im, &mut done);
-            if done.iter().all(|&d| d) {
-                return sweep;
-            }
-        }
-        ABERTH_SWEEPS
     }
 
     #[test]
