@@ -26,7 +26,7 @@ use crate::fk::{TrackParams, position_raw, track_raw};
 use crate::geometry::Geometry;
 use crate::interference::check_lanes;
 use crate::jacobian::jacobian_lanes;
-use crate::lanes::{Lane, LaneBits, LaneMask, Real};
+use crate::lanes::{Lane, LaneBits, LaneMask, MAX_LANES, Real};
 use crate::status::Status;
 use faer::{MatMut, MatRef};
 use pulp::{Arch, Simd, WithSimd};
@@ -436,24 +436,36 @@ impl WithSimd for &mut FkAllRows<'_> {
                 }
                 let t = inp[0].true_mask();
                 let b = crate::orient::branch_lanes(self.g, &inp, if up { t } else { !t });
-                // The register's slots taken out of the lanes, then written row by row.
-                let mut px = [[0.0f64; 16]; 3];
-                for k in 0..3 {
-                    b.p[k].store(&mut px[k][..w]);
+                // The register's slots taken out of the lanes: per lane a word of the slots that
+                // hold a solution (bit s for slot s, summed as exact powers of two), and the
+                // values, then written row by row.
+                let zero = inp[0].k(0.0);
+                let mut word = zero;
+                for (slot, ok) in b.ok.iter().enumerate() {
+                    word = word + Lane::select(*ok, inp[0].k(f64::from(1u32 << slot)), zero);
                 }
-                let mut qx = [[[0.0f64; 16]; 4]; 8];
-                let mut okx = [[false; 16]; 8];
-                let mut stx = [[0u32; 16]; 8];
-                for slot in 0..8 {
-                    okx[slot] = mask_flags(b.ok[slot]);
-                    if okx[slot][..m].iter().any(|&o| o) {
-                        for k in 0..4 {
-                            b.q[slot][k].store(&mut qx[slot][k][..w]);
+                let mut words = [0.0f64; MAX_LANES];
+                word.to_lanes(&mut words);
+                let fb = mask_flags(b.fallback);
+                // The slots that some lane uses.
+                let used = words[..m].iter().fold(0u32, |a, &v| a | v as u32);
+                let mut px = [[0.0f64; MAX_LANES]; 3];
+                // (Slot 8 stands for an unused slot: NaN, no_assembly.)
+                let mut qx = [[[f64::NAN; MAX_LANES]; 4]; 9];
+                let mut stx = [[Status::NO_ASSEMBLY.0; 16]; 9];
+                if used != 0 {
+                    for k in 0..3 {
+                        b.p[k].to_lanes(&mut px[k]);
+                    }
+                    for slot in 0..8 {
+                        if used >> slot & 1 != 0 {
+                            for k in 0..4 {
+                                b.q[slot][k].to_lanes(&mut qx[slot][k]);
+                            }
+                            b.st[slot].store(&mut stx[slot][..w]);
                         }
-                        b.st[slot].store(&mut stx[slot][..w]);
                     }
                 }
-                let fb = mask_flags(b.fallback);
                 let mut buf = [([0.0; 7], Status::OK); 8];
                 for l in 0..m {
                     let row0 = FK_SLOTS * (r0 + l) + 8 * half;
@@ -463,22 +475,30 @@ impl WithSimd for &mut FkAllRows<'_> {
                         counts[l] += c;
                         continue;
                     }
-                    // The lane's solutions compacted, straight from the registers' slots.
-                    let mut c = 0;
-                    for slot in 0..8 {
-                        if okx[slot][l] {
-                            let row = row0 + c;
-                            for k in 0..3 {
-                                self.out[k][row] = px[k][l];
-                            }
-                            for k in 0..4 {
-                                self.out[3 + k][row] = qx[slot][k][l];
-                            }
-                            self.slot_status[row] = stx[slot][l];
-                            c += 1;
+                    // The lane's solutions compacted, straight from the registers' slots: its
+                    // slots in order, then slot 8 for the unused rows.
+                    let mut bits = words[l] as u32;
+                    let c = bits.count_ones() as usize;
+                    let mut order = [8usize; 8];
+                    for o in order.iter_mut().take(c) {
+                        *o = bits.trailing_zeros() as usize;
+                        bits &= bits - 1;
+                    }
+                    for k in 0..3 {
+                        let col = &mut self.out[k][row0..row0 + 8];
+                        for (j, v) in col.iter_mut().enumerate() {
+                            *v = if j < c { px[k][l] } else { f64::NAN };
                         }
                     }
-                    self.fill_unused(row0, c);
+                    for k in 0..4 {
+                        let col = &mut self.out[3 + k][row0..row0 + 8];
+                        for (v, &slot) in col.iter_mut().zip(&order) {
+                            *v = qx[slot][k][l];
+                        }
+                    }
+                    for (s, &slot) in self.slot_status[row0..row0 + 8].iter_mut().zip(&order) {
+                        *s = stx[slot][l];
+                    }
                     counts[l] += c;
                 }
             }
