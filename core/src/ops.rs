@@ -109,8 +109,10 @@ impl Kernel {
     }
 
     /// Rows below which [`Kernel::run_split`] keeps a batch on one thread: about 150 µs of
-    /// kernel work per half. A hand-off to a sleeping thread costs tens of µs on a VM, and a
-    /// waiting client may hold the other core: measured on the 2-core VM, splitting 4096 IK
+    /// kernel work per half. A hand-off to a sleeping thread costs tens of µs on a VM (30–40
+    /// µs on the 2-core VM without guest halt polling; `cargo bench --bench wake` in the
+    /// repository measures it), and a waiting client may hold the other core: measured on the
+    /// 2-core VM, splitting 4096 IK
     /// rows (≈90 µs) made the service time worse (105 → 157 µs), splitting 65 536 rows made it
     /// better (2.3 → 1.7 ms).
     pub fn min_split_rows(self) -> usize {
