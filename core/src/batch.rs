@@ -376,10 +376,10 @@ struct FkAllRows<'a> {
 
 /// Lane masks as 0/1 per lane.
 #[inline(always)]
-fn mask_flags<S: Simd>(m: LaneMask<S>) -> [bool; 16] {
+fn mask_flags<S: Simd>(m: LaneMask<S>) -> [bool; MAX_LANES] {
     let s = m.0;
-    let mut tmp = [0.0f64; 16];
-    s.partial_store_f64s(&mut tmp[..Lane::<S>::WIDTH], s.select_f64s(m.1, s.splat_f64s(1.0), s.splat_f64s(0.0)));
+    let mut tmp = [0.0f64; MAX_LANES];
+    Lane(s, s.select_f64s(m.1, s.splat_f64s(1.0), s.splat_f64s(0.0))).to_lanes(&mut tmp);
     tmp.map(|v| v != 0.0)
 }
 
@@ -452,7 +452,7 @@ impl WithSimd for &mut FkAllRows<'_> {
                 let mut px = [[0.0f64; MAX_LANES]; 3];
                 // (Slot 8 stands for an unused slot: NaN, no_assembly.)
                 let mut qx = [[[f64::NAN; MAX_LANES]; 4]; 9];
-                let mut stx = [[Status::NO_ASSEMBLY.0; 16]; 9];
+                let mut stx = [[Status::NO_ASSEMBLY.0; MAX_LANES]; 9];
                 if used != 0 {
                     for k in 0..3 {
                         b.p[k].to_lanes(&mut px[k]);
