@@ -401,6 +401,42 @@ fn an_idle_blocked_server_is_woken_by_the_clients_notification() {
     assert!(slowest < Duration::from_millis(200), "slowest call to an idle server took {slowest:?}");
 }
 
+/// A large batch is split: the serving thread computes one half and a helper thread the other
+/// (the stats line counts the halves that helpers ran), and every answer equals the local
+/// kernel's bit for bit, whichever thread computed which rows.
+#[test]
+fn large_batches_are_split_with_a_helper_thread() {
+    use tlpm_core::ops::{Kernel, Scratch};
+    let service = unique("split");
+    let (_server, log) = Server::start_logged(&service, &["--threads", "2", "--stats-secs", "1"]);
+    let mut c = Client::connect(&service).unwrap();
+    let g = tlpm_core::Geometry::default();
+    let n = 4096;
+    let poses = tlpm_core::sample::pose_columns(&tlpm_core::sample::sample_poses(n, 21, 120.0, 0.3));
+    let mut want = vec![0.0; Kernel::Ik.output_len(n)];
+    Kernel::Ik.run(&g, n, &poses, &mut want, &mut Scratch::default());
+    let (mut posted, mut ran) = (0u64, 0u64);
+    let t0 = Instant::now();
+    while posted < 300 && t0.elapsed() < Duration::from_secs(30) {
+        for _ in 0..50 {
+            let got = c.call_in_place(Op::Ik, n, |buf| buf.copy_from_slice(&poses), <[f64]>::to_vec).unwrap();
+            assert!(got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()), "a split batch differs");
+        }
+        // "…, R of P split halves run by helpers"
+        while let Ok(line) = log.try_recv() {
+            if let Some(head) = line.strip_suffix(" split halves run by helpers") {
+                let nums: Vec<u64> =
+                    head.rsplit(", ").next().unwrap().split(" of ").map(|x| x.parse().unwrap()).collect();
+                ran += nums[0];
+                posted += nums[1];
+            }
+        }
+    }
+    eprintln!("helpers ran {ran} of {posted} posted halves");
+    assert!(posted >= 300, "only {posted} halves posted in 30 s");
+    assert!(ran * 20 >= posted, "helpers ran {ran} of {posted} posted halves");
+}
+
 /// A client waiting for a long request blocks on its wake-up listener instead of spinning: a
 /// 65 536-row FK-all request (about half a second of server work) costs the waiting thread
 /// under a third of the wall time in CPU, and the answer still arrives (the server's

@@ -246,7 +246,7 @@ impl Client {
     ) -> Result<R, CallError> {
         let count = header.count as usize;
         let budget = if self.queued_ahead > 0 { Duration::ZERO } else { self.spin_budget(op, count) };
-        let resp = self.wait(pending, header.sequence, budget)?;
+        let resp = self.wait(pending, header.sequence, budget, pure_spins(op, count))?;
         self.queued_ahead = resp.user_header().queued;
         let err = ErrorCode::from_u32(resp.user_header().error);
         if err != ErrorCode::Ok {
@@ -327,11 +327,11 @@ impl Client {
         *req.user_header_mut() = header;
         let pending = req.send().map_err(IpcError::of("send"))?;
         let _ = self.notifier.notify();
-        let budget = match Op::from_u32(header.op) {
-            Some(op) => self.spin_budget(op, header.count as usize),
-            None => self.spin,
+        let (budget, pure) = match Op::from_u32(header.op) {
+            Some(op) => (self.spin_budget(op, header.count as usize), pure_spins(op, header.count as usize)),
+            None => (self.spin, PURE_SPINS),
         };
-        let resp = self.wait(&pending, header.sequence, budget)?;
+        let resp = self.wait(&pending, header.sequence, budget, pure)?;
         Ok(read(&ResponseHeader { sequence: theirs, ..*resp.user_header() }, resp.payload()))
     }
 
@@ -346,9 +346,9 @@ impl Client {
         (self.spin + op.service_time(count)).min(Duration::from_millis(5))
     }
 
-    /// Waits for the response to `pending`: polls for `budget` (spinning for the first few µs,
-    /// then yielding the core), then blocks on the wake-up listener, which the server notifies
-    /// once it has sent the answer. Checks every 100 ms whether the server is gone; gives up
+    /// Waits for the response to `pending`: polls for `budget` (spinning for the first `pure`
+    /// polls, then yielding the core), then blocks on the wake-up listener, which the server
+    /// notifies once it has sent the answer. Checks every 100 ms whether the server is gone; gives up
     /// after [`Client::timeout`].
     ///
     /// The server's request listener is notified only when no answer has come within
@@ -357,7 +357,7 @@ impl Client {
     /// only have cost a system call; a server that sleeps needs it, and is woken a few µs later.
     /// A server never blocks with a request in its port (it looks once more after consuming its
     /// notifications), so a request sent without a notification is answered all the same.
-    fn wait(&self, pending: &Pending, sequence: u64, budget: Duration) -> Result<Response, CallError> {
+    fn wait(&self, pending: &Pending, sequence: u64, budget: Duration, pure: u32) -> Result<Response, CallError> {
         let start = Instant::now();
         let mut last_check = start;
         let mut spins = 0u32;
@@ -379,7 +379,7 @@ impl Client {
                 notified = true;
             }
             spins += 1;
-            if spins < 1000 {
+            if spins < pure {
                 std::hint::spin_loop();
                 continue;
             }
@@ -422,6 +422,21 @@ impl Client {
 /// How long a call waits for its answer before it notifies the server's request listener (see
 /// `Client::wait`).
 pub const NOTIFY_AFTER: Duration = Duration::from_micros(5);
+
+/// Polls of pure spinning before a call starts to yield its core while it waits (about 15 µs on
+/// the 2-core VM): the answer to a small request comes sooner than a `yield_now` would return.
+pub const PURE_SPINS: u32 = 1000;
+
+/// Expected service time from which a call yields its core almost at once while it waits: the
+/// server splits such a batch with a helper thread, which runs on the other core, this
+/// caller's, only when the caller gives it up. (Measured on the 2-core VM: a 4096-pose IK call
+/// took 57 µs with the helper waiting out the caller's pure spinning, 38 µs without.)
+pub const YIELD_EARLY_FROM: Duration = Duration::from_micros(20);
+
+/// The polls of pure spinning for `count` rows of `op` (see [`PURE_SPINS`], [`YIELD_EARLY_FROM`]).
+fn pure_spins(op: Op, count: usize) -> u32 {
+    if op.service_time(count) >= YIELD_EARLY_FROM { 64 } else { PURE_SPINS }
+}
 
 /// A request sent by [`Client::submit_in_place`] whose answer [`Client::collect`] has not yet
 /// taken. Dropping it discards the answer.

@@ -141,7 +141,7 @@ impl Kernel {
     /// # Panics
     /// If `input` or `out` has another length.
     pub fn run(self, g: &Geometry, n: usize, input: &[f64], out: &mut [f64], scratch: &mut Scratch) {
-        self.run_rows(g, n, input, out, scratch, usize::MAX);
+        self.run_rows(g, n, input, out, scratch, usize::MAX, &RayonJoin);
     }
 
     /// [`Kernel::run`], with batches above [`Kernel::min_split_rows`] halved by rows with
@@ -150,10 +150,38 @@ impl Kernel {
     /// [`Kernel::run`] bit for bit.
     pub fn run_split(self, g: &Geometry, n: usize, input: &[f64], out: &mut [f64], scratch: &mut Scratch) {
         let split = if rayon::current_num_threads() > 1 { self.min_split_rows() } else { usize::MAX };
-        self.run_rows(g, n, input, out, scratch, split);
+        self.run_rows(g, n, input, out, scratch, split, &RayonJoin);
     }
 
-    fn run_rows(self, g: &Geometry, n: usize, input: &[f64], out: &mut [f64], scratch: &mut Scratch, split: usize) {
+    /// [`Kernel::run`], with batches of at least `2 * min_rows` rows halved by rows (again and
+    /// again while the halves are that large) and each pair of halves run by `join`: the
+    /// caller's threads instead of rayon's (the server keeps its own, warm between batches).
+    /// Equals [`Kernel::run`] bit for bit, as [`Kernel::run_split`] does.
+    #[allow(clippy::too_many_arguments)]
+    pub fn run_split_with(
+        self,
+        g: &Geometry,
+        n: usize,
+        input: &[f64],
+        out: &mut [f64],
+        scratch: &mut Scratch,
+        min_rows: usize,
+        join: &dyn Join,
+    ) {
+        self.run_rows(g, n, input, out, scratch, min_rows.max(1), join);
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn run_rows(
+        self,
+        g: &Geometry,
+        n: usize,
+        input: &[f64],
+        out: &mut [f64],
+        scratch: &mut Scratch,
+        split: usize,
+        join: &dyn Join,
+    ) {
         assert_eq!(input.len(), n * self.input_cols(), "{} input length", self.name());
         assert_eq!(out.len(), self.output_len(n), "{} output length", self.name());
         scratch.status.resize(n, 0);
@@ -165,7 +193,7 @@ impl Kernel {
                 let (cols, status) = out.split_at_mut(k * n);
                 let pm = MatRef::from_column_major_slice(input, n, POSE_COLS);
                 let om = MatMut::from_column_major_slice_mut(cols, n, k);
-                split_rows(pm, None, om, 1, st, None, split, &|x, _, o, _, s| {
+                split_rows(pm, None, om, 1, st, None, split, join, &|x, _, o, _, s| {
                     match self {
                         Kernel::Ik => batch::ik(g, x, o, s),
                         Kernel::Jacobian => batch::jacobian(g, x, o, s),
@@ -181,7 +209,7 @@ impl Kernel {
                 let xm = MatRef::from_column_major_slice(inp, n, INPUT_COLS);
                 let hm = MatRef::from_column_major_slice(hints, n, POSE_COLS);
                 let om = MatMut::from_column_major_slice_mut(cols, n, POSE_COLS);
-                split_rows(xm, Some(hm), om, 1, st, None, split, &|x, h, o, _, s| {
+                split_rows(xm, Some(hm), om, 1, st, None, split, join, &|x, h, o, _, s| {
                     let h = h.expect("tracking FK has hints");
                     batch::fk_track(g, x, h, &TrackParams::default(), o, s).expect(shapes);
                 });
@@ -195,7 +223,7 @@ impl Kernel {
                 let xm = MatRef::from_column_major_slice(input, n, INPUT_COLS);
                 let om = MatMut::from_column_major_slice_mut(poses, slots, POSE_COLS);
                 let slot_st = Some(&mut scratch.slot_status[..]);
-                split_rows(xm, None, om, FK_SLOTS, st, slot_st, split, &|x, _, o, ss, s| {
+                split_rows(xm, None, om, FK_SLOTS, st, slot_st, split, join, &|x, _, o, ss, s| {
                     batch::fk_all(g, x, o, ss.expect("slot statuses"), s).expect(shapes);
                 });
                 statuses_to_f64(&scratch.slot_status, slot_out);
@@ -272,7 +300,7 @@ pub fn scatter_rows(chunk: &[f64], full: &mut [f64], n: usize, r0: usize, r1: us
 type RangeKernel<'k> =
     dyn Fn(MatRef<'_, f64>, Option<MatRef<'_, f64>>, MatMut<'_, f64>, Option<&mut [u32]>, &mut [u32]) + Sync + 'k;
 
-/// Halves the row range until it is below `min_rows`, running the halves with `rayon::join`.
+/// Halves the row range until it is below `min_rows`, running the halves with `join`.
 #[allow(clippy::too_many_arguments)]
 fn split_rows(
     x: MatRef<'_, f64>,
@@ -282,6 +310,7 @@ fn split_rows(
     st: &mut [u32],
     out_st: Option<&mut [u32]>,
     min_rows: usize,
+    join: &dyn Join,
     kernel: &RangeKernel<'_>,
 ) {
     let n = st.len();
@@ -302,10 +331,48 @@ fn split_rows(
         }
         None => (None, None),
     };
-    rayon::join(
-        || split_rows(x1, h1, o1, per_row, s1, os1, min_rows, kernel),
-        || split_rows(x2, h2, o2, per_row, s2, os2, min_rows, kernel),
+    let mut first = Some((x1, h1, o1, s1, os1));
+    let mut second = Some((x2, h2, o2, s2, os2));
+    join.join(
+        &mut || {
+            if let Some((x, h, o, s, os)) = first.take() {
+                split_rows(x, h, o, per_row, s, os, min_rows, join, kernel);
+            }
+        },
+        &mut || {
+            if let Some((x, h, o, s, os)) = second.take() {
+                split_rows(x, h, o, per_row, s, os, min_rows, join, kernel);
+            }
+        },
     );
+}
+
+/// How a split batch's two halves are run: both calls must have returned when `join` returns
+/// (each exactly once), on whatever threads. [`Kernel::run_split_with`] takes one.
+pub trait Join: Sync {
+    /// Runs `a` and `b`, possibly at the same time, and returns when both are done.
+    fn join(&self, a: &mut (dyn FnMut() + Send), b: &mut (dyn FnMut() + Send));
+}
+
+/// [`Join`] on the calling thread: `a`, then `b`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Serial;
+
+impl Join for Serial {
+    fn join(&self, a: &mut (dyn FnMut() + Send), b: &mut (dyn FnMut() + Send)) {
+        a();
+        b();
+    }
+}
+
+/// [`Join`] by `rayon::join` on the current rayon pool.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RayonJoin;
+
+impl Join for RayonJoin {
+    fn join(&self, a: &mut (dyn FnMut() + Send), b: &mut (dyn FnMut() + Send)) {
+        rayon::join(a, b);
+    }
 }
 
 #[cfg(test)]

@@ -147,6 +147,9 @@ def _doubles(ptr: int, n: int) -> np.ndarray:
 _IN_COLS = {int(op): op.input_cols for op in Op}
 _OUT_PER_ROW = {int(op): (op.output_len(1) if op != Op.INFO else 0) for op in Op}
 _SPIN_NS_PER_ROW = {1: 30, 2: 10_000, 3: 100, 4: 150, 5: 120, 6: 0}
+# Expected service time (ns) from which a wait yields its core (the Rust client's
+# `YIELD_EARLY_FROM`).
+_YIELD_EARLY_NS = 20_000
 
 
 def _raw_method(obj, name: str, public: str):
@@ -426,10 +429,15 @@ class Client(_Calls):
         deadline = t0 + self.timeout
         next_check = t0 + 0.1
         receive = pending.receive
+        # A batch the server splits with a helper thread: the helper runs on this core only
+        # when this caller yields it while it waits.
+        give_way = per_row_ns * count >= _YIELD_EARLY_NS
         while True:
             r = receive()
             if r is not None:
                 return r
+            if give_way:
+                os.sched_yield()
             now = time.perf_counter()
             if now >= budget:
                 # Consume stale notifications, look once more, then block.

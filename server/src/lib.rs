@@ -10,6 +10,7 @@
 //!   [`check_request_bytes`]).
 //! - [`serve`](mod@serve): [`run`], the service loop.
 //! - [`params`]: [`ServerParams`] and [`ServerError`].
+//! - [`helpers`]: the threads that take half of a large batch, warm between batches.
 //! - `events`: the request listener and the per-client wake-ups.
 //! - [`schedule`]: the rhythm of periodic clients, and when to be awake for them.
 //! - `stats`: the periodic stats line.
@@ -19,6 +20,7 @@
 
 pub mod cli;
 mod events;
+pub mod helpers;
 pub mod params;
 pub mod request;
 pub mod schedule;

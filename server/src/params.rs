@@ -55,7 +55,7 @@ pub enum ServerError {
         /// The service name.
         service: String,
     },
-    /// The kernel thread pool could not be built.
+    /// The kernel helper threads could not be started.
     Threads(String),
     /// iceoryx2 failed.
     Ipc(IpcError),
@@ -68,7 +68,7 @@ impl std::fmt::Display for ServerError {
             ServerError::AlreadyServed { service } => {
                 write!(f, "service `{service}` already has a live server; refusing to start a second one")
             }
-            ServerError::Threads(m) => write!(f, "kernel thread pool: {m}"),
+            ServerError::Threads(m) => write!(f, "kernel helper threads: {m}"),
             ServerError::Ipc(e) => e.fmt(f),
         }
     }

@@ -4,7 +4,7 @@
 //! property tests).
 
 use tlpm_core::Geometry;
-use tlpm_core::ops::Scratch;
+use tlpm_core::ops::{Join, Scratch};
 use tlpm_wire::header::REQUEST_HEADER_BYTES;
 use tlpm_wire::{ErrorCode, MAGIC, MAX_BATCH, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader, info_payload};
 
@@ -43,6 +43,11 @@ pub fn plan(h: &RequestHeader, payload_len: usize, fingerprint: u64) -> (Result<
 /// when the request is valid and `out` has the planned length (else [`ErrorCode::Internal`]),
 /// and returns the response header. Total: any header and payload get a header back, and a
 /// refused request gets an error code and `count = 0`.
+///
+/// A batch with halves of at least [`min_half_rows`](crate::helpers::min_half_rows) rows is
+/// split, its halves run by `join` (the server's [`Helpers`](crate::helpers::Helpers); the same
+/// results bit for bit wherever each half runs).
+#[allow(clippy::too_many_arguments)]
 pub fn respond(
     g: &Geometry,
     fingerprint: u64,
@@ -51,11 +56,15 @@ pub fn respond(
     payload: &[f64],
     out: &mut [f64],
     scratch: &mut Scratch,
+    join: &dyn Join,
 ) -> ResponseHeader {
     let err = match verdict {
         Ok(op) if out.len() == op.output_len(h.count as usize) && payload.len() == op.input_len(h.count as usize) => {
             match op.kernel() {
-                Some(k) => k.run_split(g, h.count as usize, payload, out, scratch),
+                Some(k) => {
+                    let min = crate::helpers::min_half_rows(k);
+                    k.run_split_with(g, h.count as usize, payload, out, scratch, min, join);
+                }
                 None => out.copy_from_slice(&info_payload(g)),
             }
             ErrorCode::Ok
@@ -101,7 +110,7 @@ pub fn check_request_bytes(g: &Geometry, bytes: &[u8]) -> Result<(), String> {
         return Err(format!("planned a response of {len} values"));
     }
     let mut out = vec![f64::NAN; len];
-    let r = respond(g, fp, &h, verdict, &payload, &mut out, &mut Scratch::default());
+    let r = respond(g, fp, &h, verdict, &payload, &mut out, &mut Scratch::default(), &tlpm_core::ops::Serial);
     if r.sequence != h.sequence || r.op != h.op || r.fingerprint != fp || r.magic != MAGIC {
         return Err(format!("response header does not echo the request: {r:?}"));
     }

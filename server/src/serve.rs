@@ -2,6 +2,7 @@
 //! refusal of a second server, SIGINT/SIGTERM.
 
 use crate::events::{Events, Wake};
+use crate::helpers::Helpers;
 use crate::params::{ServerError, ServerParams, ipc};
 use crate::request::{plan, respond};
 use crate::schedule::{Plan, Schedule};
@@ -91,6 +92,11 @@ impl Affinity {
     }
 }
 
+/// Whether a request of `count` rows with this verdict is split over the helpers.
+fn splits(verdict: Result<tlpm_wire::Op, tlpm_wire::ErrorCode>, count: usize) -> bool {
+    verdict.ok().and_then(|op| op.kernel()).is_some_and(|k| count >= 2 * crate::helpers::min_half_rows(k))
+}
+
 /// An iceoryx2 request of the tlpm service.
 type Request = iceoryx2::active_request::ActiveRequest<ipc::Service, [f64], RequestHeader, [f64], ResponseHeader>;
 
@@ -141,6 +147,13 @@ impl Pending {
             }
         };
         self.requests.push((turn, r));
+    }
+
+    /// Whether every request in hand is one client's.
+    fn one_client(&self) -> bool {
+        let mut ids = self.requests.iter().map(|(_, r)| r.user_header().wake_id);
+        let first = ids.next();
+        ids.all(|id| Some(id) == first)
     }
 
     /// The requests in turn order, each with the number of other clients' requests behind it;
@@ -196,18 +209,10 @@ fn spawn_cleanup() -> (mpsc::Sender<()>, Arc<AtomicU64>) {
 
 /// Serves `g` until SIGINT/SIGTERM. Calls `on_ready` once the service is up.
 ///
-/// The calling thread serves, as thread 0 of a rayon pool of [`ServerParams::threads`]: a
-/// large batch is split over the pool's threads (see `Kernel::run_split`), small requests never leave
-/// the serving thread.
+/// The calling thread serves; [`ServerParams::threads`] less one [`Helpers`] take halves of
+/// large batches (`helpers`), small requests never leave the serving thread.
 pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce() + Send) -> Result<(), ServerError> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(params.threads.max(1))
-        .use_current_thread()
-        .thread_name(|i| format!("tlpm-kernel-{i}"))
-        .build()
-        .map_err(|e| ServerError::Threads(e.to_string()))?;
-    // The current thread is the pool's thread 0, so `install` runs `serve` right here.
-    pool.install(|| serve(g, params, on_ready))
+    serve(g, params, on_ready)
 }
 
 fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result<(), ServerError> {
@@ -272,6 +277,11 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
     // Before the renice: a thread inherits its creator's nice value, and the cleanup runs at
     // normal priority.
     let (_cleanup, removals) = spawn_cleanup();
+    // Before the renice too: a helper polls on a caller's core while it is warm, and at nice
+    // -10 it would take that core from the caller (the caller's own copy-in slowed so).
+    // They stay warm as long as the serving thread polls after traffic.
+    let helpers = Helpers::start(params.threads.saturating_sub(1), params.spin)
+        .map_err(|e| ServerError::Threads(e.to_string()))?;
     if params.nice != 0 {
         raise_priority(params.nice);
     }
@@ -310,12 +320,19 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
         if !pending.requests.is_empty() {
             let now = Instant::now();
             let mut all_on_time = true;
+            let one_client = pending.one_client();
             for (req, others_behind) in pending.drain_in_turns() {
                 let h = *req.user_header();
                 all_on_time &= schedule.request(h.wake_id, now, h.cpu);
                 let t0 = Instant::now();
                 let payload: &[f64] = req.payload();
                 let (verdict, out_len) = plan(&h, payload.len(), fp);
+                // A batch that will be split, from the only client with requests in hand: off
+                // that client's CPU, so that the helper (kept off this thread's CPU) runs there,
+                // on the core the client yields while it waits.
+                if one_client && h.cpu > 0 && !helpers.is_empty() && splits(verdict, h.count as usize) {
+                    affinity.avoid(Some(h.cpu as usize - 1));
+                }
                 let count = if verdict.is_ok() { h.count as usize } else { 0 };
                 let response = match loan_uncleared(&req, out_len) {
                     Ok(r) => Some(r),
@@ -325,7 +342,7 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
                     }
                 };
                 let Some(mut response) = response else { continue };
-                let mut header = respond(g, fp, &h, verdict, payload, response.payload_mut(), &mut scratch);
+                let mut header = respond(g, fp, &h, verdict, payload, response.payload_mut(), &mut scratch, &helpers);
                 // Other clients' requests still waiting behind this one: a hint for the client's
                 // next wait (its own, streamed with two in flight, are not counted: it will
                 // collect them next and should not block for them).
@@ -352,7 +369,7 @@ fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result
             break;
         }
         if params.stats_every > Duration::ZERO && stats.since.elapsed() >= params.stats_every {
-            stats.report(schedule.periodic_clients());
+            stats.report(schedule.periodic_clients(), helpers.take_counts());
         }
         // Dead clients' ports (a client killed mid-request) are removed by the cleanup thread,
         // which frees their slots; their cached wake-up keys go with them.

@@ -38,7 +38,8 @@ impl Stats {
         }
     }
 
-    pub(crate) fn report(&mut self, periodic_clients: usize) {
+    /// Logs the line; `halves` is `(posted, run by a helper)` of the split batches' halves.
+    pub(crate) fn report(&mut self, periodic_clients: usize, halves: (u64, u64)) {
         let secs = self.since.elapsed().as_secs_f64();
         self.times_ns.sort_unstable();
         self.late_ns.sort_unstable();
@@ -46,7 +47,7 @@ impl Stats {
             |v: &[u64], p: f64| v.get(((v.len() as f64 * p) as usize).min(v.len().max(1) - 1)).copied().unwrap_or(0);
         tracing::info!(
             "stats: {:.0} requests/s, {:.0} poses/s, service time p50 {} ns, p99 {} ns, {periodic_clients} periodic clients, \
-             {} timed wake-ups late by p50 {} µs, p90 {} µs",
+             {} timed wake-ups late by p50 {} µs, p90 {} µs, {} of {} split halves run by helpers",
             self.requests as f64 / secs,
             self.poses as f64 / secs,
             pct(&self.times_ns, 0.5),
@@ -54,6 +55,8 @@ impl Stats {
             self.late_ns.len(),
             pct(&self.late_ns, 0.5) / 1000,
             pct(&self.late_ns, 0.9) / 1000,
+            halves.1,
+            halves.0,
         );
         *self = Stats::new();
     }
