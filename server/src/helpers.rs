@@ -13,7 +13,7 @@
 //! So a split never costs more than the posting (and, for a parked helper, one `unpark`).
 //!
 //! Measured on the 2-core VM (`README.md`, "Through the server"): one 4096-pose IK call in
-//! place went from 80 µs p50 to about 50 µs.
+//! place went from 81–111 µs p50 to 53–61 µs (the kernel alone takes 63 µs on one core).
 
 use std::cell::UnsafeCell;
 use std::sync::Arc;

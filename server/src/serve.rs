@@ -104,7 +104,7 @@ type Request = iceoryx2::active_request::ActiveRequest<ipc::Service, [f64], Requ
 /// `loan_slice` does) writes every value once more before the kernel writes it: for a
 /// 4096-pose IK answer that was 229 KB of extra stores. The in-place round trip fell from
 /// 89–125 µs to 85–89 µs without it, and to 81–83 µs with the client's request loaned the
-/// same way (README, "Through the server").
+/// same way (`docs/performance.md`, "Through the server").
 ///
 /// The payload then holds what an earlier response left in that shared memory, so whoever
 /// sends it must write every value first: [`respond`] does (each kernel writes its whole
