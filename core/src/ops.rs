@@ -141,7 +141,7 @@ impl Kernel {
     /// # Panics
     /// If `input` or `out` has another length.
     pub fn run(self, g: &Geometry, n: usize, input: &[f64], out: &mut [f64], scratch: &mut Scratch) {
-        self.run_rows(g, n, input, out, scratch, usize::MAX, &RayonJoin);
+        self.run_split_with(g, n, input, out, scratch, usize::MAX, &Serial);
     }
 
     /// [`Kernel::run`], with batches above [`Kernel::min_split_rows`] halved by rows with
@@ -150,7 +150,7 @@ impl Kernel {
     /// [`Kernel::run`] bit for bit.
     pub fn run_split(self, g: &Geometry, n: usize, input: &[f64], out: &mut [f64], scratch: &mut Scratch) {
         let split = if rayon::current_num_threads() > 1 { self.min_split_rows() } else { usize::MAX };
-        self.run_rows(g, n, input, out, scratch, split, &RayonJoin);
+        self.run_split_with(g, n, input, out, scratch, split, &RayonJoin);
     }
 
     /// [`Kernel::run`], with batches of at least `2 * min_rows` rows halved by rows (again and
@@ -168,20 +168,8 @@ impl Kernel {
         min_rows: usize,
         join: &dyn Join,
     ) {
-        self.run_rows(g, n, input, out, scratch, min_rows.max(1), join);
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn run_rows(
-        self,
-        g: &Geometry,
-        n: usize,
-        input: &[f64],
-        out: &mut [f64],
-        scratch: &mut Scratch,
-        split: usize,
-        join: &dyn Join,
-    ) {
+        // (At least one row per half: a zero would halve single rows forever.)
+        let split = min_rows.max(1);
         assert_eq!(input.len(), n * self.input_cols(), "{} input length", self.name());
         assert_eq!(out.len(), self.output_len(n), "{} output length", self.name());
         scratch.status.resize(n, 0);

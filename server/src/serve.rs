@@ -211,11 +211,7 @@ fn spawn_cleanup() -> (mpsc::Sender<()>, Arc<AtomicU64>) {
 ///
 /// The calling thread serves; [`ServerParams::threads`] less one [`Helpers`] take halves of
 /// large batches (`helpers`), small requests never leave the serving thread.
-pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce() + Send) -> Result<(), ServerError> {
-    serve(g, params, on_ready)
-}
-
-fn serve(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result<(), ServerError> {
+pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result<(), ServerError> {
     quiet_ipc_log(LogLevel::Error);
     let cleaned = cleanup_dead_nodes();
     if cleaned > 0 {
