@@ -348,8 +348,8 @@ impl Client {
 
     /// Waits for the response to `pending`: polls for `budget` (spinning for the first `pure`
     /// polls, then yielding the core), then blocks on the wake-up listener, which the server
-    /// notifies once it has sent the answer. Checks every 100 ms whether the server is gone; gives up
-    /// after [`Client::timeout`].
+    /// notifies once it has sent the answer. Checks every 100 ms whether the server is gone;
+    /// gives up after [`Client::timeout`].
     ///
     /// The server's request listener is notified only when no answer has come within
     /// [`NOTIFY_AFTER`] (and always before this client blocks): a server that polls, back to
