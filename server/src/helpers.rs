@@ -118,11 +118,6 @@ impl Helpers {
         (self.posted.swap(0, Ordering::Relaxed), self.taken.swap(0, Ordering::Relaxed))
     }
 
-    /// How many helpers run.
-    pub fn len(&self) -> usize {
-        self.slots.len()
-    }
-
     /// Whether no helper runs (every batch stays on the serving thread).
     pub fn is_empty(&self) -> bool {
         self.slots.is_empty()
@@ -138,12 +133,17 @@ impl Helpers {
             return;
         }
         slot.avoided.store(c, Ordering::Relaxed);
-        let mut set = base;
-        let _ = set.unset(cpu);
-        if (0..nix::sched::CpuSet::count()).any(|k| set.is_set(k).unwrap_or(false)) {
+        if let Some(set) = all_but(&base, cpu) {
             let _ = nix::sched::sched_setaffinity(nix::unistd::Pid::from_raw(tid), &set);
         }
     }
+}
+
+/// The CPUs of `base` except `cpu`, or `None` when that leaves none.
+pub(crate) fn all_but(base: &nix::sched::CpuSet, cpu: usize) -> Option<nix::sched::CpuSet> {
+    let mut set = *base;
+    let _ = set.unset(cpu);
+    (0..nix::sched::CpuSet::count()).any(|k| set.is_set(k).unwrap_or(false)).then_some(set)
 }
 
 impl Drop for Helpers {

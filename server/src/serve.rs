@@ -81,13 +81,7 @@ impl Affinity {
             return;
         }
         self.avoided = cpu;
-        let mut set = base;
-        if let Some(c) = cpu {
-            let _ = set.unset(c);
-            if (0..nix::sched::CpuSet::count()).all(|k| !set.is_set(k).unwrap_or(false)) {
-                set = base;
-            }
-        }
+        let set = cpu.and_then(|c| crate::helpers::all_but(&base, c)).unwrap_or(base);
         let _ = nix::sched::sched_setaffinity(nix::unistd::Pid::from_raw(0), &set);
     }
 }
