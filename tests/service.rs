@@ -403,7 +403,10 @@ fn an_idle_blocked_server_is_woken_by_the_clients_notification() {
 
 /// A large batch is split: the serving thread computes one half and a helper thread the other
 /// (the stats line counts the halves that helpers ran), and every answer equals the local
-/// kernel's bit for bit, whichever thread computed which rows.
+/// kernel's bit for bit, whichever thread computed which rows. (How many of the halves a helper
+/// gets depends on the other tests running beside this one: with eight soak processes on the
+/// two cores it got 15 of 305 in one CI run, 4647 of 4656 alone. So the test calls until
+/// helpers have run 100 halves, for at most 30 s.)
 #[test]
 fn large_batches_are_split_with_a_helper_thread() {
     use tlpm_core::ops::{Kernel, Scratch};
@@ -417,7 +420,7 @@ fn large_batches_are_split_with_a_helper_thread() {
     Kernel::Ik.run(&g, n, &poses, &mut want, &mut Scratch::default());
     let (mut posted, mut ran) = (0u64, 0u64);
     let t0 = Instant::now();
-    while posted < 300 && t0.elapsed() < Duration::from_secs(30) {
+    while ran < 100 && t0.elapsed() < Duration::from_secs(30) {
         for _ in 0..50 {
             let got = c.call_in_place(Op::Ik, n, |buf| buf.copy_from_slice(&poses), <[f64]>::to_vec).unwrap();
             assert!(got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()), "a split batch differs");
@@ -433,8 +436,7 @@ fn large_batches_are_split_with_a_helper_thread() {
         }
     }
     eprintln!("helpers ran {ran} of {posted} posted halves");
-    assert!(posted >= 300, "only {posted} halves posted in 30 s");
-    assert!(ran * 20 >= posted, "helpers ran {ran} of {posted} posted halves");
+    assert!(ran >= 100, "helpers ran {ran} of {posted} posted halves in 30 s");
 }
 
 /// A client waiting for a long request blocks on its wake-up listener instead of spinning: a
