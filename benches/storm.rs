@@ -13,6 +13,7 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use tlpm::child::ChildServer;
+use tlpm_client::Transport;
 use tlpm_wire::Op;
 
 fn percentiles(mut t: Vec<u64>) -> [u64; 4] {

@@ -11,7 +11,8 @@
 
 use std::time::{Duration, Instant};
 use tlpm::stats::Percentiles;
-use tlpm_client::{Client, Op};
+use tlpm_client::{Client, Op, Transport};
+use tlpm_core::ops::view::{FkTrackOut, IkOut};
 
 fn arg<T: std::str::FromStr>(name: &str, default: T) -> T {
     let args: Vec<String> = std::env::args().collect();
@@ -49,29 +50,22 @@ fn main() {
         let (hs, hc) = (0.05 * s).sin_cos();
         let pose = [40.0 * c, 40.0 * s, 20.0, hc, hs, 0.0, 0.0];
         // IK of the setpoint, in place (no copy of the payloads).
-        let inputs = client.call_in_place(
-            Op::Ik,
-            1,
-            |req| req.copy_from_slice(&pose),
-            |out| {
-                let mut x = [0.0; 7];
-                x.copy_from_slice(out);
-                x
-            },
-        );
+        let inputs =
+            client.call_in_place(Op::Ik, 1, |req| req.copy_from_slice(&pose), |out| IkOut::new(out, 1).inputs(0));
         // Tracking FK of the "measured" joints from the previous pose.
         let tracked = inputs.and_then(|x| {
             let mut req = [0.0; 13];
-            req[..6].copy_from_slice(&x[..6]);
+            req[..6].copy_from_slice(&x);
             req[6..].copy_from_slice(&hint);
             client.call(Op::FkTrack, 1, &req)
         });
         match tracked {
             Ok(out) => {
-                if out[7] != 0.0 {
+                let tracked = FkTrackOut::new(&out, 1);
+                if !tracked.status(0).is_ok() {
                     flagged += 1;
                 }
-                hint.copy_from_slice(&out[..7]);
+                hint = tracked.pose.row(0);
             }
             Err(e) => {
                 eprintln!("controller: cycle {k}: {e}");

@@ -1,7 +1,8 @@
 //! [`CliError`]: a failed command and its documented exit code.
 
 use crate::csvio::CsvError;
-use tlpm_client::{CallError, ConnectError};
+use tlpm_client::{CallError, ConnectError, report};
+use tlpm_remote::{RemoteCallError, RemoteConnectError};
 
 /// A failed command, with its exit code.
 #[derive(Debug)]
@@ -44,11 +45,26 @@ impl From<std::io::Error> for CliError {
     }
 }
 
+impl From<std::convert::Infallible> for CliError {
+    fn from(e: std::convert::Infallible) -> Self {
+        match e {}
+    }
+}
+
 impl From<CallError> for CliError {
     fn from(e: CallError) -> Self {
         match e {
-            CallError::BadInput { .. } => CliError::Input(e.to_string()),
-            other => CliError::Service(other.to_string()),
+            CallError::BadInput { .. } => CliError::Input(report(&e)),
+            other => CliError::Service(report(&other)),
+        }
+    }
+}
+
+impl From<RemoteCallError> for CliError {
+    fn from(e: RemoteCallError) -> Self {
+        match e {
+            RemoteCallError::Call(c) => c.into(),
+            other => CliError::Service(report(&other)),
         }
     }
 }
@@ -61,10 +77,19 @@ impl From<ConnectError> for CliError {
                  use --local)"
             )),
             ConnectError::BadName(m) => CliError::Input(format!("--service: {m}")),
-            ConnectError::NoGateway { .. } => CliError::Service(format!(
+            _ => CliError::Service(report(&e)),
+        }
+    }
+}
+
+impl From<RemoteConnectError> for CliError {
+    fn from(e: RemoteConnectError) -> Self {
+        match e {
+            RemoteConnectError::Connect(c) => c.into(),
+            RemoteConnectError::NoGateway { .. } => CliError::Service(format!(
                 "{e} (start one beside the server with `tlpm-gateway --service NAME --listen ENDPOINT`)"
             )),
-            _ => CliError::Service(e.to_string()),
+            other => CliError::Service(report(&other)),
         }
     }
 }

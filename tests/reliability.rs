@@ -11,7 +11,7 @@ use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use tlpm_client::Client;
+use tlpm_client::{Client, Transport};
 use tlpm_wire::Op;
 use tlpm_wire::names::{client_node_name, server_node_name, service_name};
 

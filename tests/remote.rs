@@ -7,8 +7,8 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
-use tlpm_client::CallError;
-use tlpm_remote::RemoteClient;
+use tlpm_client::{CallError, Connection, Transport};
+use tlpm_remote::{RemoteCallError, RemoteClient};
 use tlpm_wire::bytes::{decode_response, encode_request, max_request_bytes};
 use tlpm_wire::{ErrorCode, MAGIC, Op, PROTOCOL_VERSION, RequestHeader};
 
@@ -98,7 +98,7 @@ fn no_gateway_and_no_server_are_named_errors() {
 }
 
 /// Calls IK through `c` until `stop`; returns when the first call failed, with its error.
-fn call_until_error(c: &mut RemoteClient, stop: &AtomicBool) -> Option<(Instant, CallError)> {
+fn call_until_error(c: &mut RemoteClient, stop: &AtomicBool) -> Option<(Instant, RemoteCallError)> {
     let pose = [1.0, 2.0, 3.0, 1.0, 0.0, 0.0, 0.0];
     while !stop.load(Ordering::Relaxed) {
         if let Err(e) = c.call(Op::Ik, 1, &pose) {
@@ -132,7 +132,7 @@ fn killed_gateway_or_server_mid_call_is_an_error_within_a_second_and_a_restart_s
         let (at, e) = h.join().unwrap().expect("a call failed after the kill");
         let after = at.saturating_duration_since(killed);
         assert!(after < Duration::from_secs(1), "error {after:?} after the kill: {e}");
-        assert!(matches!(e, CallError::GatewayGone { .. } | CallError::Timeout), "{e}");
+        assert!(matches!(e, RemoteCallError::GatewayGone { .. } | RemoteCallError::Call(CallError::Timeout)), "{e}");
     }
     // A new gateway on the same endpoint: new connections are served.
     let _gw2 = Gateway::start_on(&service, &endpoint, &[]);
@@ -154,7 +154,7 @@ fn killed_gateway_or_server_mid_call_is_an_error_within_a_second_and_a_restart_s
     let (at, e) = r.expect("a call failed after the server's kill");
     let after = at.saturating_duration_since(killed);
     assert!(after < Duration::from_secs(1), "error {after:?} after the server's kill: {e}");
-    assert!(matches!(e, CallError::ServerGone), "{e}");
+    assert!(matches!(e, RemoteCallError::Call(CallError::ServerGone)), "{e}");
     // The server restarts: the same remote client, through the same gateway, is served again.
     let _server2 = Server::start(&service, None);
     let t0 = Instant::now();
@@ -223,7 +223,7 @@ fn a_full_queue_answers_busy_and_every_query_gets_an_answer() {
                             assert_eq!(out.len(), Op::FkAll.output_len(n));
                             ok += 1;
                         }
-                        Err(CallError::Refused(ErrorCode::Busy)) => busy += 1,
+                        Err(RemoteCallError::Call(CallError::Refused(ErrorCode::Busy))) => busy += 1,
                         Err(e) => panic!("neither an answer nor busy: {e}"),
                     }
                 }

@@ -5,7 +5,7 @@
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use tlpm_client::{CallError, Client};
+use tlpm_client::{CallError, Client, Connection, Transport};
 use tlpm_wire::{ErrorCode, MAGIC, Op, PROTOCOL_VERSION, RequestHeader};
 
 mod common;
@@ -607,4 +607,98 @@ fn a_periodic_client_is_learned_and_served_through_rhythm_changes() {
         call(&mut c, k);
     }
     assert!(calls > 1000, "{calls} calls");
+}
+
+/// `Client::connect` tells its failures apart, each with its own variant (and the iceoryx2
+/// cause as the source where there is one): a bad name, no server, a service of the same name
+/// made with other types (another protocol build or iceoryx2 version), a service whose
+/// resources are damaged, and a server that refuses this client's protocol version.
+#[test]
+fn connect_errors_tell_apart_why_a_service_cannot_be_used() {
+    use iceoryx2::prelude::*;
+    use std::error::Error;
+    use tlpm_client::{ConnectError, report};
+    use tlpm_wire::names::{request_event_name, service_name, wake_service_name};
+    // A bad name and a missing server.
+    assert!(matches!(Client::connect("no/slashes"), Err(ConnectError::BadName(_))));
+    let missing = unique("connect-missing");
+    match Client::connect(&missing) {
+        Err(ConnectError::NoServer { service }) => assert_eq!(service, missing),
+        other => panic!("expected NoServer, got {other:?}"),
+    }
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    // The same service name, other payload types.
+    let other_types = unique("connect-types");
+    let sname = ServiceName::new(&service_name(&other_types)).unwrap();
+    let _svc = node.service_builder(&sname).request_response::<[u8], [u8]>().create().unwrap();
+    match Client::connect(&other_types) {
+        Err(e @ ConnectError::Incompatible { .. }) => {
+            assert!(e.source().is_some(), "the iceoryx2 cause is kept");
+            assert!(report(&e).contains("incompatible"), "{}", report(&e));
+        }
+        other => panic!("expected Incompatible, got {other:?}"),
+    }
+    // A server that answers every request with a protocol-version refusal.
+    let old = unique("connect-version");
+    let sname = ServiceName::new(&service_name(&old)).unwrap();
+    let svc = node
+        .service_builder(&sname)
+        .request_response::<[f64], [f64]>()
+        .request_user_header::<RequestHeader>()
+        .response_user_header::<tlpm_wire::ResponseHeader>()
+        .create()
+        .unwrap();
+    let server = svc.server_builder().create().unwrap();
+    let events: Vec<_> = [wake_service_name(&old), request_event_name(&old)]
+        .iter()
+        .map(|n| node.service_builder(&ServiceName::new(n).unwrap()).event().create().unwrap())
+        .collect();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let connecting = {
+        let (old, stop) = (old.clone(), stop.clone());
+        std::thread::spawn(move || {
+            // (A client stays on the thread that connected it: only the error comes back.)
+            let r = Client::connect(&old).map(|_| ());
+            stop.store(true, std::sync::atomic::Ordering::Relaxed);
+            r
+        })
+    };
+    let t0 = Instant::now();
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) && t0.elapsed() < Duration::from_secs(20) {
+        if let Ok(Some(req)) = server.receive() {
+            let h = *req.user_header();
+            let resp = req.loan_slice_uninit(0).unwrap();
+            let mut resp = resp.write_from_fn(|_| 0.0);
+            *resp.user_header_mut() = tlpm_wire::ResponseHeader {
+                magic: MAGIC,
+                version: PROTOCOL_VERSION + 1,
+                op: h.op,
+                error: ErrorCode::BadVersion as u32,
+                count: 0,
+                queued: 0,
+                sequence: h.sequence,
+                fingerprint: 0,
+            };
+            resp.send().unwrap();
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    match connecting.join().unwrap() {
+        Err(ConnectError::ProtocolVersion { service, ours }) => {
+            assert_eq!((service, ours), (old.clone(), PROTOCOL_VERSION));
+        }
+        other => panic!("expected ProtocolVersion, got {other:?}"),
+    }
+    drop(events);
+    // A service whose description (its static config file) is garbled: corrupted.
+    let broken = unique("connect-corrupt");
+    let sname = ServiceName::new(&service_name(&broken)).unwrap();
+    let svc = node.service_builder(&sname).request_response::<[f64], [f64]>().create().unwrap();
+    let file = format!("/tmp/iceoryx2/services/iox2_{}.service", svc.service_hash().as_str());
+    assert!(std::path::Path::new(&file).is_file(), "{file}: no static config");
+    std::fs::write(&file, b"not a service description").unwrap();
+    match Client::connect(&broken) {
+        Err(e @ ConnectError::Corrupted { .. }) => assert!(e.source().is_some()),
+        other => panic!("expected Corrupted, got {other:?}"),
+    }
 }

@@ -1,11 +1,15 @@
 //! [`Client`]: one connection to a tlpm service.
 
-use crate::calls::{Calls, input_of, run_op};
-use crate::error::{CallError, ConnectError};
+use crate::error::{CallError, ConnectError, ProtocolError};
+use crate::transport::{Transport, run_pipelined};
+use iceoryx2::node::NodeCreationFailure;
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::event::EventOpenError;
+use iceoryx2::service::builder::request_response::RequestResponseOpenError;
 use std::time::{Duration, Instant};
 use tlpm_core::Geometry;
-use tlpm_core::ops::{Kernel, gather_rows_into, scatter_rows};
+use tlpm_core::conn::Connection;
+use tlpm_core::ops::Kernel;
 use tlpm_wire::names::{
     check_service_name, client_node_name, request_event_name, service_name, wake_listener_name, wake_service_name,
 };
@@ -58,14 +62,20 @@ impl std::fmt::Debug for Client {
 
 impl Client {
     /// Connects to the service `name` and asks the server for its geometry.
+    ///
+    /// The errors tell apart a bad name, no server, a service this user may not open, one made
+    /// by an incompatible iceoryx2 version or protocol build, one in a corrupted state, and a
+    /// server of another protocol version.
     pub fn connect(name: &str) -> Result<Client, ConnectError> {
         check_service_name(name).map_err(ConnectError::BadName)?;
         quiet_ipc_log(LogLevel::Error);
         let node_name = NodeName::new(&client_node_name(name)).map_err(IpcError::of("node name"))?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .create::<ipc::Service>()
-            .map_err(|e| ConnectError::Node(IpcError::new("create node", e)))?;
+        let node = NodeBuilder::new().name(&node_name).create::<ipc::Service>().map_err(|e| match e {
+            NodeCreationFailure::InsufficientPermissions => {
+                ConnectError::PermissionDenied { service: name.to_string(), source: IpcError::new("create node", e) }
+            }
+            e => ConnectError::Node(IpcError::new("create node", e)),
+        })?;
         let no_server = || ConnectError::NoServer { service: name.to_string() };
         let sname = ServiceName::new(&service_name(name)).map_err(IpcError::of("service name"))?;
         let service = node
@@ -74,7 +84,7 @@ impl Client {
             .request_user_header::<RequestHeader>()
             .response_user_header::<ResponseHeader>()
             .open()
-            .map_err(|_| no_server())?;
+            .map_err(|e| open_error(name, OpenFailure::of_request_response(&e), IpcError::new("open service", e)))?;
         if service.dynamic_config().number_of_servers() == 0 {
             return Err(no_server());
         }
@@ -85,10 +95,13 @@ impl Client {
             .initial_max_slice_len(4096 * 13)
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .create()
-            .map_err(IpcError::of("create client port"))?;
+            .map_err(|e| ConnectError::Ipc(IpcError::new("create client port", e)))?;
         let open_event = |service: String| -> Result<_, ConnectError> {
             let sname = ServiceName::new(&service).map_err(IpcError::of("service name"))?;
-            node.service_builder(&sname).event().open().map_err(|_| no_server())
+            node.service_builder(&sname)
+                .event()
+                .open()
+                .map_err(|e| open_error(name, OpenFailure::of_event(&e), IpcError::new("open event service", e)))
         };
         let wake = open_event(wake_service_name(name))?;
         let requests = open_event(request_event_name(name))?;
@@ -114,10 +127,13 @@ impl Client {
         };
         let info = c.call(Op::Info, 0, &[]).map_err(|e| match e {
             CallError::ServerGone | CallError::Timeout => no_server(),
-            other => ConnectError::Info(Box::new(other)),
+            CallError::Refused(ErrorCode::BadVersion | ErrorCode::BadMagic) => {
+                ConnectError::ProtocolVersion { service: name.to_string(), ours: PROTOCOL_VERSION }
+            }
+            other => ConnectError::Info(other),
         })?;
         let (g, fp) = tlpm_wire::geometry_from_info(&info)
-            .ok_or_else(|| ConnectError::Protocol { service: name.to_string(), detail: "bad INFO payload".into() })?;
+            .ok_or_else(|| ConnectError::BadInfo { service: name.to_string(), values: info.len() })?;
         c.geometry = g;
         c.fingerprint = fp;
         Ok(c)
@@ -157,32 +173,6 @@ impl Client {
             cpu: current_cpu(),
             reserved: 0,
         }
-    }
-
-    /// Sends one request (`count` rows of `op.input_cols()` SoA columns) and waits for its
-    /// response payload (the layout of [`tlpm_core::ops`]).
-    pub fn call(&mut self, op: Op, count: usize, input: &[f64]) -> Result<Vec<f64>, CallError> {
-        self.call_copy(op, count, input, <[f64]>::to_vec)
-    }
-
-    /// [`Client::call`] handing the response payload to `read` in place.
-    pub fn call_copy<R>(
-        &mut self,
-        op: Op,
-        count: usize,
-        input: &[f64],
-        read: impl FnOnce(&[f64]) -> R,
-    ) -> Result<R, CallError> {
-        if count > MAX_BATCH {
-            return Err(CallError::TooLarge(count));
-        }
-        let input = input_of(op, count, input)?;
-        let header = self.header(op, count);
-        let req = self.port.loan_slice_uninit(input.len()).map_err(IpcError::of("loan"))?;
-        let mut req = req.write_from_slice(input);
-        *req.user_header_mut() = header;
-        let pending = req.send().map_err(IpcError::of("send"))?;
-        self.answer(&pending, header, op, read)
     }
 
     /// The zero-copy path: loans the request in shared memory, lets `fill` write the
@@ -253,39 +243,9 @@ impl Client {
             return Err(CallError::Refused(err));
         }
         if resp.payload().len() != op.output_len(count) {
-            return Err(CallError::Protocol(format!(
-                "{} values, expected {}",
-                resp.payload().len(),
-                op.output_len(count)
-            )));
+            return Err(ProtocolError::Length { got: resp.payload().len(), expected: op.output_len(count) }.into());
         }
         Ok(read(resp.payload()))
-    }
-
-    /// Runs `n` rows of `kernel` on the server, any `n`: the rows go out in chunks of at most
-    /// [`MAX_BATCH`] and each answer is written into its rows of `out`
-    /// (`kernel.output_len(n)` values, the layout of [`tlpm_core::ops`]). Two chunks are in
-    /// flight at a time: the next is gathered straight into its loaned request while the
-    /// server computes the last, and each answer is scattered while the server computes the
-    /// next. On an error the rows of `out` not yet answered are left as they were.
-    pub fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), CallError> {
-        let op = run_op(kernel, n, input, out)?;
-        if n <= MAX_BATCH {
-            return self.call_copy(op, n, input, |resp| out.copy_from_slice(resp));
-        }
-        let mut open: Option<(Ticket, usize, usize)> = None;
-        for r0 in (0..n).step_by(MAX_BATCH) {
-            let r1 = (r0 + MAX_BATCH).min(n);
-            let next = self
-                .submit_in_place(op, r1 - r0, |buf| gather_rows_into(input, n, r0, r1, kernel.input_blocks(), buf))?;
-            if let Some((t, a, b)) = open.replace((next, r0, r1)) {
-                self.collect(t, |resp| scatter_rows(resp, out, n, a, b, kernel.output_blocks()))?;
-            }
-        }
-        if let Some((t, a, b)) = open {
-            self.collect(t, |resp| scatter_rows(resp, out, n, a, b, kernel.output_blocks()))?;
-        }
-        Ok(())
     }
 
     /// Sends a request with any header and payload (for tests of the server's checks) and
@@ -367,7 +327,7 @@ impl Client {
                 Ok(Some(resp)) => {
                     let h = *resp.user_header();
                     if h.magic != MAGIC || h.sequence != sequence {
-                        return Err(CallError::Protocol(format!("response for sequence {} to {sequence}", h.sequence)));
+                        return Err(ProtocolError::Sequence { got: h.sequence, sent: sequence }.into());
                     }
                     return Ok(resp);
                 }
@@ -490,32 +450,91 @@ fn current_cpu() -> u32 {
     nix::sched::sched_getcpu().ok().and_then(|c| u32::try_from(c + 1).ok()).unwrap_or(0)
 }
 
-impl Calls for Client {
-    fn call_with<R>(
-        &mut self,
-        op: Op,
-        count: usize,
-        input: &[f64],
-        read: impl FnOnce(&[f64]) -> R,
-    ) -> Result<R, CallError> {
-        self.call_copy(op, count, input, read)
+impl Transport for Client {
+    type Ticket = Ticket;
+    type Error = CallError;
+
+    fn submit(&mut self, op: Op, count: usize, fill: impl FnOnce(&mut [f64])) -> Result<Ticket, CallError> {
+        self.submit_in_place(op, count, fill)
     }
 
-    fn geometry(&self) -> &Geometry {
-        &self.geometry
+    fn collect<R>(&mut self, ticket: Ticket, read: impl FnOnce(&[f64]) -> R) -> Result<R, CallError> {
+        self.answer(&ticket.pending, ticket.header, ticket.op, read)
     }
 }
 
-/// The workspace analysis through a server: every batch goes to the service in chunks.
-impl tlpm_core::workspace::Evaluator for Client {
+/// The operations through the server: any number of rows, in chunks of at most [`MAX_BATCH`],
+/// two in flight ([`run_pipelined`]).
+impl Connection for Client {
     type Error = CallError;
 
     fn geometry(&self) -> &Geometry {
         &self.geometry
     }
 
-    fn eval(&mut self, kernel: Kernel, poses: &[f64], n: usize, out: &mut [f64]) -> Result<(), CallError> {
-        self.run(kernel, n, &poses[..kernel.input_cols() * n], &mut out[..kernel.output_len(n)])
+    fn describe(&self) -> String {
+        format!("through service `{}`", self.name)
+    }
+
+    fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), CallError> {
+        run_pipelined(self, kernel, n, input, out)
+    }
+}
+
+/// Which of the failures that [`Client::connect`] tells apart an iceoryx2 open error is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum OpenFailure {
+    /// No such service.
+    Missing,
+    /// This user may not open it.
+    Permission,
+    /// Another iceoryx2 version, other types or another pattern.
+    Incompatible,
+    /// Missing or half-made resources.
+    Corrupted,
+    /// Anything else.
+    Other,
+}
+
+impl OpenFailure {
+    fn of_request_response(e: &RequestResponseOpenError) -> OpenFailure {
+        use RequestResponseOpenError as E;
+        match e {
+            E::DoesNotExist | E::IsMarkedForDestruction => OpenFailure::Missing,
+            E::InsufficientPermissions => OpenFailure::Permission,
+            E::VersionMismatch
+            | E::IncompatibleRequestOrResponseType
+            | E::IncompatibleMessagingPattern
+            | E::IncompatibleAttributes
+            | E::IncompatibleOverflowBehaviorForRequests
+            | E::IncompatibleOverflowBehaviorForResponses
+            | E::IncompatibleBehaviorForFireAndForgetRequests => OpenFailure::Incompatible,
+            E::ServiceInCorruptedState | E::HangsInCreation => OpenFailure::Corrupted,
+            _ => OpenFailure::Other,
+        }
+    }
+
+    fn of_event(e: &EventOpenError) -> OpenFailure {
+        use EventOpenError as E;
+        match e {
+            E::DoesNotExist | E::IsMarkedForDestruction => OpenFailure::Missing,
+            E::InsufficientPermissions => OpenFailure::Permission,
+            E::IncompatibleMessagingPattern | E::IncompatibleAttributes => OpenFailure::Incompatible,
+            E::ServiceInCorruptedState | E::HangsInCreation => OpenFailure::Corrupted,
+            _ => OpenFailure::Other,
+        }
+    }
+}
+
+/// The [`ConnectError`] of service `name` for an open failure of kind `kind`.
+fn open_error(name: &str, kind: OpenFailure, source: IpcError) -> ConnectError {
+    let service = name.to_string();
+    match kind {
+        OpenFailure::Missing => ConnectError::NoServer { service },
+        OpenFailure::Permission => ConnectError::PermissionDenied { service, source },
+        OpenFailure::Incompatible => ConnectError::Incompatible { service, source },
+        OpenFailure::Corrupted => ConnectError::Corrupted { service, source },
+        OpenFailure::Other => ConnectError::Ipc(source),
     }
 }
 

@@ -6,35 +6,40 @@
 //!
 //! # Layout
 //! - [`Client`] (`client.rs`): the connection (request-response port plus event wake-ups) and
-//!   its calls: [`Client::call`] (copy in and out), [`Client::call_in_place`] (zero-copy),
-//!   [`Client::submit_in_place`] and [`Client::collect`] (the same in two halves, so that a
-//!   caller streaming batches keeps two in flight: a [`Ticket`] per open request),
-//!   [`Client::run`] (any number of rows, sent in chunks of at most
-//!   [`MAX_BATCH`](tlpm_wire::MAX_BATCH), two in flight), [`Client::call_raw`] (any header, for tests), and
-//!   the [`Evaluator`](tlpm_core::workspace::Evaluator) impl that runs the workspace analysis
-//!   through a server.
-//! - [`calls`]: the [`Calls`] trait that every connection (this crate's [`Client`], and
-//!   `tlpm-remote`'s client through a gateway) implements, and [`run_chunked`] on top of it.
-//! - [`error`]: [`ConnectError`] and [`CallError`].
+//!   its calls: [`Client::submit_in_place`] and [`Client::collect`] (zero-copy, in two halves
+//!   so that a caller streaming batches keeps two in flight: a [`Ticket`] per open request),
+//!   [`Client::call_in_place`] (both at once), [`Client::call_raw`] and [`Client::relay`] (any
+//!   header, for tests and the gateway).
+//! - [`transport`]: the [`Transport`] trait every transport implements (this crate's
+//!   [`Client`], and `tlpm-remote`'s client through a gateway), the copied calls
+//!   ([`Transport::call`]) and [`run_pipelined`] (any number of rows, in chunks of at most
+//!   [`MAX_BATCH`](tlpm_wire::MAX_BATCH), two in flight) written once for all of them.
+//! - [`Connection`](tlpm_core::conn::Connection) (from `tlpm-core`): the typed operations,
+//!   which [`Client`] implements on top of [`run_pipelined`], exactly as the in-process
+//!   [`Local`](tlpm_core::conn::Local) does on the kernels.
+//! - [`error`]: [`ConnectError`], [`CallError`], [`ProtocolError`], and [`report`] to print a
+//!   cause chain.
 //!
 //! The protocol itself is `tlpm-wire`; the kernels and the response layout are
 //! [`tlpm_core::ops`].
 //!
 //! ```no_run
-//! use tlpm_client::{Client, Op};
+//! use tlpm_client::{Client, Connection};
 //! let mut c = Client::connect("tlpm").unwrap();
 //! // One pose, SoA: x, y, z, qw, qx, qy, qz.
-//! let out = c.call(Op::Ik, 1, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]).unwrap();
-//! assert_eq!(out.len(), 7); // l1..3, phi1..3, status
+//! let mut out = Vec::new();
+//! let ik = c.ik(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], 1, &mut out).unwrap();
+//! println!("l1 = {} mm, {}", ik.l[0][0], ik.status(0));
 //! ```
 
 #![deny(unsafe_code)]
 
-pub mod calls;
 mod client;
 pub mod error;
+pub mod transport;
 
-pub use calls::{Calls, run_chunked};
 pub use client::{Client, NOTIFY_AFTER, Ticket};
-pub use error::{CallError, ConnectError, NetError};
+pub use error::{CallError, ConnectError, ProtocolError, report};
+pub use tlpm_core::conn::Connection;
 pub use tlpm_wire::{ErrorCode, Op};
+pub use transport::{Transport, run_pipelined};

@@ -15,7 +15,10 @@
 //! - [`batch`]: structure-of-arrays kernels over faer views, vectorised with runtime CPU
 //!   dispatch (pulp); results equal the per-pose path exactly.
 //! - [`ops`]: each service operation named once (its input and output columns) and run over
-//!   flat SoA buffers, on one thread or split over a rayon pool.
+//!   flat SoA buffers, on one thread or split over a rayon pool; [`ops::view`] names the
+//!   columns of each output.
+//! - [`conn`]: [`conn::Connection`], the one way to run the operations (in process with
+//!   [`conn::Local`], or through a server with the client crates).
 //! - [`sample`]: seeded random poses (benchmarks, load runs, tests).
 //! - [`calib`]: calibration of a built robot from measured poses (per-limb geometry and encoder
 //!   offsets by Levenberg–Marquardt on faer least squares) and measurement planning.
@@ -36,6 +39,7 @@
 
 pub mod batch;
 pub mod calib;
+pub mod conn;
 pub mod fk;
 pub mod geometry;
 pub mod ik;

@@ -29,6 +29,8 @@
 //! assert_eq!(out[6], 0.0); // status ok
 //! ```
 
+pub mod view;
+
 use crate::batch::{self, CHECK_COLS, FK_SLOTS, IK_COLS, INPUT_COLS, JACOBIAN_COLS, POSE_COLS};
 use crate::fk::TrackParams;
 use crate::geometry::Geometry;

@@ -7,56 +7,15 @@
 //! within range, `κ(J_dir)` and `κ(orientation block)` are at most `kappa_max`, and there is no
 //! interference.
 //!
-//! The kinematics come from an [`Evaluator`]: [`Local`] runs the batch kernels in process, and
-//! the client crate runs the same requests through a `tlpm-server`. Both see the response
+//! The kinematics come from a [`Connection`]: [`Local`] runs the batch kernels in process, and
+//! the client crates run the same requests through a `tlpm-server`. All see the response
 //! layout of the service (columns, then the status as a float), so the analysis is written
 //! once and gives the same answer either way.
 
+use crate::conn::{Connection, Local};
 use crate::geometry::Geometry;
-use crate::ops::{Kernel, Scratch};
 use crate::status::Status;
 use nalgebra::{UnitQuaternion, Vector3};
-
-/// Runs batches of poses through a [`Kernel`] (the analysis asks for [`Kernel::Ik`],
-/// [`Kernel::Jacobian`] and [`Kernel::Check`]). `poses` holds `n` rows as 7
-/// structure-of-arrays columns (`x, y, z, qw, qx, qy, qz`); `out` has
-/// `kernel.output_len(n)` values in the layout of [`crate::ops`], the status (a [`Status`] as
-/// `f64`) last.
-pub trait Evaluator {
-    /// Why a batch could not be evaluated (a lost server, say).
-    type Error;
-    /// The geometry the evaluations use.
-    fn geometry(&self) -> &Geometry;
-    /// Evaluates `n` poses.
-    fn eval(&mut self, kernel: Kernel, poses: &[f64], n: usize, out: &mut [f64]) -> Result<(), Self::Error>;
-}
-
-/// In-process evaluation with the batch kernels.
-#[derive(Clone, Debug)]
-pub struct Local<'g> {
-    g: &'g Geometry,
-    scratch: Scratch,
-}
-
-impl<'g> Local<'g> {
-    /// Evaluates with `g`.
-    pub fn new(g: &'g Geometry) -> Self {
-        Local { g, scratch: Scratch::default() }
-    }
-}
-
-impl Evaluator for Local<'_> {
-    type Error = std::convert::Infallible;
-
-    fn geometry(&self) -> &Geometry {
-        self.g
-    }
-
-    fn eval(&mut self, kernel: Kernel, poses: &[f64], n: usize, out: &mut [f64]) -> Result<(), Self::Error> {
-        kernel.run(self.g, n, &poses[..kernel.input_cols() * n], &mut out[..kernel.output_len(n)], &mut self.scratch);
-        Ok(())
-    }
-}
 
 /// A regular grid of cell centres over an axis-aligned box.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -278,7 +237,7 @@ fn poses_at(pos: &[f64], n: usize, q: &UnitQuaternion<f64>, out: &mut Vec<f64>) 
 /// assert!(r.reachable_volume_m3 > 0.0 && r.usable_volume_m3 <= r.reachable_volume_m3);
 /// ```
 pub fn sample(g: &Geometry, params: &WorkspaceParams) -> WorkspaceReport {
-    match sample_with(&mut Local::new(g), params, &mut |_, _| ()) {
+    match sample_with(&mut Local::new(g.clone()), params, &mut |_, _| ()) {
         Ok(r) => r,
         Err(e) => match e {},
     }
@@ -287,11 +246,11 @@ pub fn sample(g: &Geometry, params: &WorkspaceParams) -> WorkspaceReport {
 /// Samples the workspace on a `resolution³` grid of cell centres over [`bounding_box`],
 /// evaluating through `ev` in batches of at most [`CHUNK`] poses. `progress(done, total)` is
 /// called after each batch of cells.
-pub fn sample_with<E: Evaluator>(
-    ev: &mut E,
+pub fn sample_with<C: Connection + ?Sized>(
+    ev: &mut C,
     params: &WorkspaceParams,
     progress: &mut dyn FnMut(usize, usize),
-) -> Result<WorkspaceReport, E::Error> {
+) -> Result<WorkspaceReport, C::Error> {
     let g = ev.geometry().clone();
     let grid = Grid::cube(&g, params.resolution);
     let [nx, ny, nz] = grid.n;
@@ -346,13 +305,11 @@ pub fn sample_with<E: Evaluator>(
             }
         }
         poses_at(&pos, n, &identity[0], &mut poses);
-        out_ik.resize(7 * n, 0.0);
-        ev.eval(Kernel::Ik, &poses, n, &mut out_ik)?;
+        let vi = ev.ik(&poses[..7 * n], n, &mut out_ik)?;
         reach_pos.clear();
         reach_idx.clear();
         for r in 0..n {
-            if stroke_reachable(&g, [pos[r], pos[n + r], pos[2 * n + r]], [out_ik[r], out_ik[n + r], out_ik[2 * n + r]])
-            {
+            if stroke_reachable(&g, [pos[r], pos[n + r], pos[2 * n + r]], vi.l.map(|l| l[r])) {
                 reach_idx.push(z0 * slice + r);
             }
         }
@@ -367,17 +324,15 @@ pub fn sample_with<E: Evaluator>(
         let mut ko_inv_sum = vec![0.0; m];
         let mut acc = vec![[f64::NEG_INFINITY; 2]; m];
         if m > 0 {
-            out_jac.resize(Kernel::Jacobian.output_len(m), 0.0);
-            out_chk.resize(Kernel::Check.output_len(m), 0.0);
             for q in orientations {
                 poses_at(&reach_pos, m, q, &mut poses);
-                ev.eval(Kernel::Jacobian, &poses, m, &mut out_jac)?;
-                ev.eval(Kernel::Check, &poses, m, &mut out_chk)?;
+                let vj = ev.jacobian(&poses[..7 * m], m, &mut out_jac)?;
+                let vc = ev.check(&poses[..7 * m], m, &mut out_chk)?;
                 for r in 0..m {
-                    let st = Status(out_jac[41 * m + r] as u32);
-                    let k_j = out_jac[39 * m + r];
-                    let k_o = out_jac[40 * m + r];
-                    let interf = Status(out_chk[17 * m + r] as u32).contains(Status::INTERFERENCE);
+                    let st = vj.status(r);
+                    let k_j = vj.cond_jdir[r];
+                    let k_o = vj.cond_orient[r];
+                    let interf = vc.status(r).contains(Status::INTERFERENCE);
                     let mut f = 0;
                     if st.contains(Status::UNREACHABLE) {
                         f |= class::UNREACHABLE;
@@ -395,7 +350,7 @@ pub fn sample_with<E: Evaluator>(
                     kj[r] = k_j;
                     ko_max[r] = if k_o.is_nan() || ko_max[r].is_nan() { f64::NAN } else { ko_max[r].max(k_o) };
                     ko_inv_sum[r] += 1.0 / k_o;
-                    let jr: [f64; 36] = std::array::from_fn(|k| out_jac[k * m + r]);
+                    let jr = vj.j_row_major(r);
                     let (ap, ao) = accuracy_indices(&jr);
                     acc[r] = [acc[r][0].max(ap), acc[r][1].max(ao)];
                 }
@@ -654,13 +609,13 @@ fn interval_margin(x: f64, lo: f64, hi: f64) -> f64 {
 
 /// Maps the plane `plane` at orientation `q` on `n × n` cells over the bounding box's extent
 /// in the two in-plane axes, evaluating through `ev`.
-pub fn map_plane<E: Evaluator>(
-    ev: &mut E,
+pub fn map_plane<C: Connection + ?Sized>(
+    ev: &mut C,
     plane: Plane,
     n: usize,
     q: &UnitQuaternion<f64>,
     kappa_max: f64,
-) -> Result<PlaneMap, E::Error> {
+) -> Result<PlaneMap, C::Error> {
     let g = ev.geometry().clone();
     let gp = g.params();
     let bb = bounding_box(&g);
@@ -698,36 +653,30 @@ pub fn map_plane<E: Evaluator>(
             }
         }
         poses_at(&pos, m, q, &mut poses);
-        out_ik.resize(7 * m, 0.0);
-        out_jac.resize(Kernel::Jacobian.output_len(m), 0.0);
-        out_chk.resize(Kernel::Check.output_len(m), 0.0);
-        ev.eval(Kernel::Ik, &poses, m, &mut out_ik)?;
-        ev.eval(Kernel::Jacobian, &poses, m, &mut out_jac)?;
-        ev.eval(Kernel::Check, &poses, m, &mut out_chk)?;
+        let vi = ev.ik(&poses[..7 * m], m, &mut out_ik)?;
+        let vj = ev.jacobian(&poses[..7 * m], m, &mut out_jac)?;
+        let vc = ev.check(&poses[..7 * m], m, &mut out_chk)?;
         for r in 0..m {
             let c = j0 * n + r;
-            let col = |o: &[f64], k: usize| o[k * m + r];
-            let reachable =
-                stroke_reachable(&g, [pos[r], pos[m + r], pos[2 * m + r]], [0, 1, 2].map(|k| col(&out_ik, k)));
-            let st_j = Status(col(&out_jac, 41) as u32);
-            let st_c = Status(col(&out_chk, 17) as u32);
-            let (kj, ko) = (col(&out_jac, 39), col(&out_jac, 40));
+            let reachable = stroke_reachable(&g, [pos[r], pos[m + r], pos[2 * m + r]], vi.l.map(|l| l[r]));
+            let (st_j, st_c) = (vj.status(r), vc.status(r));
+            let (kj, ko) = (vj.cond_jdir[r], vj.cond_orient[r]);
             let usable = reachable
                 && !st_j.intersects(Status(Status::UNREACHABLE.0 | Status::ANGLE_OUT_OF_RANGE.0))
                 && kj <= kappa_max
                 && ko <= kappa_max
                 && !st_c.contains(Status::INTERFERENCE);
             let th1 = (0..3)
-                .map(|i| interval_margin(col(&out_chk, i), gp.theta1_min, gp.theta1_max))
+                .map(|i| interval_margin(vc.theta1[i][r], gp.theta1_min, gp.theta1_max))
                 .fold(f64::INFINITY, f64::min);
             let th2 = (0..3)
-                .map(|i| interval_margin(col(&out_chk, 3 + i), gp.theta2_min, gp.theta2_max))
+                .map(|i| interval_margin(vc.theta2[i][r], gp.theta2_min, gp.theta2_max))
                 .fold(f64::INFINITY, f64::min);
-            let least = |ks: std::ops::Range<usize>| ks.map(|k| col(&out_chk, k)).fold(f64::INFINITY, f64::min) - gp.a;
-            let (dz, ds, dzs) = (least(6..9), least(9..12), least(12..15));
+            let least = |d: [&[f64]; 3]| d.iter().map(|l| l[r]).fold(f64::INFINITY, f64::min) - gp.a;
+            let (dz, ds, dzs) = (least(vc.dz), least(vc.ds), least(vc.dzs));
             let dist = dz.min(ds).min(dzs);
             let nan_if = |v: f64| if v.is_finite() { v } else { f64::NAN };
-            let jr: [f64; 36] = std::array::from_fn(|k| col(&out_jac, k));
+            let jr = vj.j_row_major(r);
             let (ap, ao) = accuracy_indices(&jr);
             let vals = [
                 kj,
@@ -747,8 +696,8 @@ pub fn map_plane<E: Evaluator>(
             }
             map.reachable[c] = reachable;
             map.usable[c] = usable;
-            map.det_d[c] = col(&out_jac, 37);
-            map.det_b[c] = col(&out_jac, 38);
+            map.det_d[c] = vj.det_d[r];
+            map.det_b[c] = vj.det_b[r];
             map.status[c] = st_j.0 | st_c.0;
             if usable {
                 sum += 1.0 / kj;
@@ -923,7 +872,7 @@ mod tests {
     fn plane_map_values_equal_the_per_pose_path() {
         let g = alt_geometry();
         let q = UnitQuaternion::from_euler_angles(0.1, -0.05, 0.2);
-        let map = map_plane(&mut Local::new(&g), Plane { axis: 1, value: 20.0 }, 30, &q, 100.0).unwrap();
+        let map = map_plane(&mut Local::new(g.clone()), Plane { axis: 1, value: 20.0 }, 30, &q, 100.0).unwrap();
         let gp = g.params();
         for (i, j) in [(3, 4), (15, 15), (20, 25), (29, 0)] {
             let c = j * 30 + i;
@@ -956,14 +905,14 @@ mod tests {
     fn a_tilted_plane_shows_an_orientation_singular_curve() {
         let g = Geometry::default();
         let q = UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.6, 0.0));
-        let map = map_plane(&mut Local::new(&g), Plane { axis: 1, value: 0.0 }, 60, &q, 100.0).unwrap();
+        let map = map_plane(&mut Local::new(g.clone()), Plane { axis: 1, value: 0.0 }, 60, &q, 100.0).unwrap();
         let (orient, _) = map.singular_cells();
         assert!(!orient.is_empty(), "no orientation singular curve at a 34° tilt");
         // On the non-symmetric geometry a tilt about x leaves the orientation unreachable in
         // part of the plane: an inverse-singular edge.
         let steep = UnitQuaternion::from_scaled_axis(Vector3::new(0.6, 0.0, 0.0));
         let alt = alt_geometry();
-        let edge = map_plane(&mut Local::new(&alt), Plane { axis: 1, value: 0.0 }, 60, &steep, 100.0).unwrap();
+        let edge = map_plane(&mut Local::new(alt.clone()), Plane { axis: 1, value: 0.0 }, 60, &steep, 100.0).unwrap();
         let (_, inverse) = edge.singular_cells();
         assert!(!inverse.is_empty(), "no edge of the orientation's reachability of the alt geometry at 34° about x");
         for &(i, j) in &inverse {

@@ -2,11 +2,13 @@
 //! and errors of the local [`Client`](tlpm_client::Client).
 
 use crate::config::{Role, call_key, session_config, zenoh_message};
+use crate::error::{NetError, RemoteCallError, RemoteConnectError};
 use std::time::{Duration, Instant};
-use tlpm_client::calls::{Calls, input_of, run_op};
-use tlpm_client::{CallError, ConnectError, NetError};
+use tlpm_client::transport::{Transport, input_of, run_pipelined};
+use tlpm_client::{CallError, ConnectError, ProtocolError};
 use tlpm_core::Geometry;
-use tlpm_core::ops::{Kernel, gather_rows, scatter_rows};
+use tlpm_core::conn::Connection;
+use tlpm_core::ops::Kernel;
 use tlpm_wire::bytes::{encode_request, f64_at, f64s};
 use tlpm_wire::names::check_service_name;
 use tlpm_wire::{ErrorCode, MAGIC, MAX_BATCH, Op, RESPONSE_HEADER_BYTES, RequestHeader, ResponseHeader};
@@ -21,6 +23,7 @@ pub struct RemoteClient {
     geometry: Geometry,
     fingerprint: u64,
     sequence: u64,
+    /// Reused buffer of the next request's values.
     chunk: Vec<f64>,
     /// Reused buffer of the last response's values.
     values: Vec<f64>,
@@ -44,7 +47,7 @@ impl std::fmt::Debug for RemoteClient {
 impl RemoteClient {
     /// Connects to the gateway at `endpoint` (`tcp/HOST:PORT`) that serves `service`, and asks
     /// the server behind it for its geometry.
-    pub fn connect(endpoint: &str, service: &str) -> Result<RemoteClient, ConnectError> {
+    pub fn connect(endpoint: &str, service: &str) -> Result<RemoteClient, RemoteConnectError> {
         RemoteClient::connect_with(endpoint, service, None)
     }
 
@@ -54,7 +57,7 @@ impl RemoteClient {
         endpoint: &str,
         service: &str,
         config: Option<&std::path::Path>,
-    ) -> Result<RemoteClient, ConnectError> {
+    ) -> Result<RemoteClient, RemoteConnectError> {
         let mut c = RemoteClient::open(endpoint, service, config)?;
         let no_gateway = |detail: String| no_gateway(endpoint, service, detail);
         // Right after the session opens, the gateway's queryable may not be known yet: a
@@ -62,23 +65,25 @@ impl RemoteClient {
         let start = Instant::now();
         let info = loop {
             match c.call(Op::Info, 0, &[]) {
-                Err(CallError::GatewayGone { .. }) if start.elapsed() < Duration::from_millis(500) => {
+                Err(RemoteCallError::GatewayGone { .. }) if start.elapsed() < Duration::from_millis(500) => {
                     std::thread::sleep(Duration::from_millis(20));
                 }
                 other => break other,
             }
         };
         let info = info.map_err(|e| match e {
-            CallError::GatewayGone { .. } => {
+            RemoteCallError::GatewayGone { .. } => {
                 no_gateway("the endpoint answers, but no gateway there serves this service".into())
             }
-            CallError::ServerGone => ConnectError::NoServer { service: service.to_string() },
-            other => ConnectError::Info(Box::new(other)),
+            RemoteCallError::Call(CallError::ServerGone) => {
+                ConnectError::NoServer { service: service.to_string() }.into()
+            }
+            RemoteCallError::Call(other) => ConnectError::Info(other).into(),
+            RemoteCallError::Net(e) => RemoteConnectError::Net(e),
+            RemoteCallError::GatewayError(m) => no_gateway(format!("the gateway replied with an error: {m}")),
         })?;
-        let (g, fp) = tlpm_wire::geometry_from_info(&info).ok_or_else(|| ConnectError::Protocol {
-            service: service.to_string(),
-            detail: "bad INFO payload".into(),
-        })?;
+        let (g, fp) = tlpm_wire::geometry_from_info(&info)
+            .ok_or_else(|| ConnectError::BadInfo { service: service.to_string(), values: info.len() })?;
         c.geometry = g;
         c.fingerprint = fp;
         Ok(c)
@@ -86,15 +91,19 @@ impl RemoteClient {
 
     /// A session to `endpoint` for `service`'s key, without asking for the geometry (for
     /// [`RemoteClient::call_bytes`] against any queryable, such as the benchmark's echo).
-    pub fn open(endpoint: &str, service: &str, config: Option<&std::path::Path>) -> Result<RemoteClient, ConnectError> {
+    pub fn open(
+        endpoint: &str,
+        service: &str,
+        config: Option<&std::path::Path>,
+    ) -> Result<RemoteClient, RemoteConnectError> {
         check_service_name(service).map_err(ConnectError::BadName)?;
         let no_gateway = |detail: String| no_gateway(endpoint, service, detail);
         let cfg = session_config(Role::Caller, &[], &[endpoint.to_string()], config)
-            .map_err(|e| ConnectError::Net(NetError::new("configure", e)))?;
+            .map_err(|e| RemoteConnectError::Net(NetError::new("configure", e)))?;
         let session =
             zenoh::open(cfg).wait().map_err(|e| no_gateway(format!("cannot connect ({})", zenoh_message(&*e))))?;
         let key = zenoh::key_expr::KeyExpr::new(call_key(service))
-            .map_err(|e| ConnectError::Net(NetError::new("key expression", e)))?;
+            .map_err(|e| RemoteConnectError::Net(NetError::new("key expression", e)))?;
         Ok(RemoteClient {
             session,
             key,
@@ -130,149 +139,44 @@ impl RemoteClient {
         self.fingerprint
     }
 
-    /// Sends one request (`count` rows of `op.input_cols()` SoA columns) and waits for its
-    /// response payload (the layout of [`tlpm_core::ops`]).
-    pub fn call(&mut self, op: Op, count: usize, input: &[f64]) -> Result<Vec<f64>, CallError> {
-        self.call_copy(op, count, input, <[f64]>::to_vec)
-    }
-
-    /// [`RemoteClient::call`] handing the response payload to `read`.
-    pub fn call_copy<R>(
-        &mut self,
-        op: Op,
-        count: usize,
-        input: &[f64],
-        read: impl FnOnce(&[f64]) -> R,
-    ) -> Result<R, CallError> {
-        let sent = self.send(op, count, input)?;
-        self.receive(sent, read)
-    }
-
-    /// The first half of [`RemoteClient::call_copy`]: sends the request as a query and returns
-    /// at once ([`RemoteClient::receive`] waits for its reply).
-    fn send(&mut self, op: Op, count: usize, input: &[f64]) -> Result<Sent, CallError> {
-        if count > MAX_BATCH {
-            return Err(CallError::TooLarge(count));
-        }
-        let input = input_of(op, count, input)?;
-        self.sequence += 1;
-        let header = RequestHeader {
-            sequence: self.sequence,
-            fingerprint: self.fingerprint,
-            ..RequestHeader::new(op, count as u32)
-        };
-        let budget = op.service_time(count);
-        let replies = self.ask(encode_request(&header, input), budget)?;
-        Ok(Sent { replies, header, op, budget })
-    }
-
-    /// Waits for the reply to `sent`, checks it and hands its values to `read`.
-    fn receive<R>(&mut self, sent: Sent, read: impl FnOnce(&[f64]) -> R) -> Result<R, CallError> {
-        let Sent { replies, header, op, budget } = sent;
-        let count = header.count as usize;
-        let mut values = std::mem::take(&mut self.values);
-        let h = self.reply(&replies, budget).and_then(|payload| {
-            decode(&payload, |h, p| {
-                values.clear();
-                values.extend((0..p.len() / 8).map(|i| f64_at(p, i)));
-                *h
-            })
-        });
-        let result = h.and_then(|h| {
-            if h.magic != MAGIC || h.sequence != header.sequence {
-                return Err(CallError::Protocol(format!(
-                    "response for sequence {} to {}",
-                    h.sequence, header.sequence
-                )));
-            }
-            match ErrorCode::from_u32(h.error) {
-                ErrorCode::Ok => {}
-                ErrorCode::NoServer => return Err(CallError::ServerGone),
-                e => return Err(CallError::Refused(e)),
-            }
-            if values.len() != op.output_len(count) {
-                return Err(CallError::Protocol(format!("{} values, expected {}", values.len(), op.output_len(count))));
-            }
-            Ok(read(&values))
-        });
-        self.values = values;
-        result
-    }
-
-    /// Runs `n` rows of `kernel` on the server, any `n` (chunks of at most [`MAX_BATCH`] rows);
-    /// `out` gets `kernel.output_len(n)` values. Two chunks are in flight at a time: the next
-    /// is gathered, encoded and sent while the gateway and the server work on the last.
-    pub fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), CallError> {
-        let op = run_op(kernel, n, input, out)?;
-        if n <= MAX_BATCH {
-            return self.call_copy(op, n, input, |resp| out.copy_from_slice(resp));
-        }
-        let mut chunk = std::mem::take(&mut self.chunk);
-        let result = self.run_in_flight(kernel, op, n, input, out, &mut chunk);
-        self.chunk = chunk;
-        result
-    }
-
-    /// The chunks of [`RemoteClient::run`], two in flight, gathered in `chunk`.
-    fn run_in_flight(
-        &mut self,
-        kernel: Kernel,
-        op: Op,
-        n: usize,
-        input: &[f64],
-        out: &mut [f64],
-        chunk: &mut Vec<f64>,
-    ) -> Result<(), CallError> {
-        let mut open: Option<(Sent, usize, usize)> = None;
-        for r0 in (0..n).step_by(MAX_BATCH) {
-            let r1 = (r0 + MAX_BATCH).min(n);
-            chunk.clear();
-            gather_rows(input, n, r0, r1, kernel.input_blocks(), chunk);
-            let next = self.send(op, r1 - r0, chunk)?;
-            if let Some((sent, a, b)) = open.replace((next, r0, r1)) {
-                self.receive(sent, |resp| scatter_rows(resp, out, n, a, b, kernel.output_blocks()))?;
-            }
-        }
-        if let Some((sent, a, b)) = open {
-            self.receive(sent, |resp| scatter_rows(resp, out, n, a, b, kernel.output_blocks()))?;
-        }
-        Ok(())
-    }
-
     /// Sends a request with any header and payload (for tests of the gateway's and the
     /// server's checks) and returns the response header and payload as they came.
-    pub fn call_raw(&mut self, header: RequestHeader, input: &[f64]) -> Result<(ResponseHeader, Vec<f64>), CallError> {
+    pub fn call_raw(
+        &mut self,
+        header: RequestHeader,
+        input: &[f64],
+    ) -> Result<(ResponseHeader, Vec<f64>), RemoteCallError> {
         self.exchange(&header, input, |h, p| (*h, f64s(p).unwrap_or_default()))
     }
 
     /// Sends any bytes as a query (malformed ones included) and returns the reply's bytes.
-    pub fn call_bytes(&mut self, bytes: Vec<u8>, budget: Duration) -> Result<Vec<u8>, CallError> {
+    pub fn call_bytes(&mut self, bytes: Vec<u8>, budget: Duration) -> Result<Vec<u8>, RemoteCallError> {
         Ok(self.query(bytes, budget)?.to_bytes().into_owned())
     }
 
     /// Sends `bytes` as a query and waits for the reply's payload (see [`RemoteClient::reply`]).
-    fn query(&mut self, bytes: Vec<u8>, budget: Duration) -> Result<zenoh::bytes::ZBytes, CallError> {
+    fn query(&mut self, bytes: Vec<u8>, budget: Duration) -> Result<zenoh::bytes::ZBytes, RemoteCallError> {
         let replies = self.ask(bytes, budget)?;
         self.reply(&replies, budget)
     }
 
     /// Sends `bytes` as a query; its replies come on the returned channel.
-    fn ask(&mut self, bytes: Vec<u8>, budget: Duration) -> Result<Replies, CallError> {
+    fn ask(&mut self, bytes: Vec<u8>, budget: Duration) -> Result<Replies, RemoteCallError> {
         self.session
             .get(&self.key)
             .payload(bytes)
             .timeout(self.timeout + budget)
             .wait()
-            .map_err(|e| CallError::Net(NetError::new("send query", e)))
+            .map_err(|e| RemoteCallError::Net(NetError::new("send query", e)))
     }
 
     /// Waits for the reply's payload on `replies`: polls for `spin` plus `budget` (the expected
     /// service time, at most 5 ms; spinning for the first 20 µs, then yielding the core to the
     /// gateway and the server when they run on this machine), then blocks until
     /// [`RemoteClient::timeout`] more has passed.
-    fn reply(&self, replies: &Replies, budget: Duration) -> Result<zenoh::bytes::ZBytes, CallError> {
+    fn reply(&self, replies: &Replies, budget: Duration) -> Result<zenoh::bytes::ZBytes, RemoteCallError> {
         let start = Instant::now();
-        let gone = || CallError::GatewayGone { endpoint: self.endpoint.clone() };
+        let gone = || RemoteCallError::GatewayGone { endpoint: self.endpoint.clone() };
         let reply = loop {
             match replies.try_recv() {
                 Ok(Some(r)) => break r,
@@ -285,8 +189,8 @@ impl RemoteClient {
                 }
                 Ok(None) => match replies.recv_timeout(self.timeout + budget) {
                     Ok(Some(r)) => break r,
-                    Ok(None) => return Err(CallError::Timeout),
-                    Err(_) if start.elapsed() >= self.timeout + budget => return Err(CallError::Timeout),
+                    Ok(None) => return Err(CallError::Timeout.into()),
+                    Err(_) if start.elapsed() >= self.timeout + budget => return Err(CallError::Timeout.into()),
                     Err(_) => return Err(gone()),
                 },
                 // The query ended without a reply: the gateway closed, or none serves the key.
@@ -295,10 +199,7 @@ impl RemoteClient {
         };
         match reply.into_result() {
             Ok(sample) => Ok(sample.payload().clone()),
-            Err(e) => Err(CallError::Protocol(format!(
-                "the gateway replied with an error: {}",
-                String::from_utf8_lossy(&e.payload().to_bytes())
-            ))),
+            Err(e) => Err(RemoteCallError::GatewayError(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned())),
         }
     }
 
@@ -309,29 +210,21 @@ impl RemoteClient {
         header: &RequestHeader,
         input: &[f64],
         read: impl FnOnce(&ResponseHeader, &[u8]) -> R,
-    ) -> Result<R, CallError> {
+    ) -> Result<R, RemoteCallError> {
         let budget = Op::from_u32(header.op).map_or(Duration::ZERO, |op| op.service_time(header.count as usize));
         let payload = self.query(encode_request(header, input), budget)?;
-        decode(&payload, read)
+        Ok(decode(&payload, read)?)
     }
 }
 
 /// The replies of one query.
 type Replies = zenoh::handlers::FifoChannelHandler<zenoh::query::Reply>;
 
-/// A request sent by `RemoteClient::send` whose reply is still to be received.
-struct Sent {
-    replies: Replies,
-    header: RequestHeader,
-    op: Op,
-    budget: Duration,
-}
-
 /// A reply's response header and payload bytes (a whole number of `f64`s) handed to `read`,
 /// in place when Zenoh received the reply in one piece.
 fn decode<R>(payload: &zenoh::bytes::ZBytes, read: impl FnOnce(&ResponseHeader, &[u8]) -> R) -> Result<R, CallError> {
     let bytes = payload.to_bytes();
-    let not_a_response = || CallError::Protocol(format!("a reply of {} bytes is not a response", bytes.len()));
+    let not_a_response = || CallError::Protocol(ProtocolError::NotAResponse { bytes: bytes.len() });
     let h = ResponseHeader::from_le_bytes(&bytes).ok_or_else(not_a_response)?;
     let values = &bytes[RESPONSE_HEADER_BYTES..];
     if !values.len().is_multiple_of(8) {
@@ -340,36 +233,103 @@ fn decode<R>(payload: &zenoh::bytes::ZBytes, read: impl FnOnce(&ResponseHeader, 
     Ok(read(&h, values))
 }
 
-impl Calls for RemoteClient {
-    fn call_with<R>(
-        &mut self,
-        op: Op,
-        count: usize,
-        input: &[f64],
-        read: impl FnOnce(&[f64]) -> R,
-    ) -> Result<R, CallError> {
-        self.call_copy(op, count, input, read)
+/// A request sent by [`RemoteClient`]'s [`Transport::submit`] whose reply is still to be
+/// received.
+pub struct Sent {
+    replies: Replies,
+    header: RequestHeader,
+    op: Op,
+    budget: Duration,
+}
+
+impl std::fmt::Debug for Sent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Sent").field("op", &self.op).field("sequence", &self.header.sequence).finish()
     }
+}
+
+impl Transport for RemoteClient {
+    type Ticket = Sent;
+    type Error = RemoteCallError;
+
+    /// Fills the request into a reused buffer, encodes it and sends it as a query.
+    fn submit(&mut self, op: Op, count: usize, fill: impl FnOnce(&mut [f64])) -> Result<Sent, RemoteCallError> {
+        if count > MAX_BATCH {
+            return Err(CallError::TooLarge(count).into());
+        }
+        let mut chunk = std::mem::take(&mut self.chunk);
+        chunk.resize(op.input_len(count), 0.0);
+        fill(&mut chunk);
+        let sent = self.send(op, count, &chunk);
+        self.chunk = chunk;
+        sent
+    }
+
+    /// Waits for the reply to `sent`, checks it and hands its values to `read`.
+    fn collect<R>(&mut self, sent: Sent, read: impl FnOnce(&[f64]) -> R) -> Result<R, RemoteCallError> {
+        let Sent { replies, header, op, budget } = sent;
+        let count = header.count as usize;
+        let payload = self.reply(&replies, budget)?;
+        let mut values = std::mem::take(&mut self.values);
+        let result = decode(&payload, |h, p| {
+            values.clear();
+            values.extend((0..p.len() / 8).map(|i| f64_at(p, i)));
+            *h
+        })
+        .and_then(|h| {
+            if h.magic != MAGIC || h.sequence != header.sequence {
+                return Err(ProtocolError::Sequence { got: h.sequence, sent: header.sequence }.into());
+            }
+            match ErrorCode::from_u32(h.error) {
+                ErrorCode::Ok => {}
+                ErrorCode::NoServer => return Err(CallError::ServerGone),
+                e => return Err(CallError::Refused(e)),
+            }
+            if values.len() != op.output_len(count) {
+                return Err(ProtocolError::Length { got: values.len(), expected: op.output_len(count) }.into());
+            }
+            Ok(read(&values))
+        });
+        self.values = values;
+        Ok(result?)
+    }
+}
+
+impl RemoteClient {
+    /// Encodes `count` rows of `op` from `input` and sends them as a query.
+    fn send(&mut self, op: Op, count: usize, input: &[f64]) -> Result<Sent, RemoteCallError> {
+        let input = input_of(op, count, input)?;
+        self.sequence += 1;
+        let header = RequestHeader {
+            sequence: self.sequence,
+            fingerprint: self.fingerprint,
+            ..RequestHeader::new(op, count as u32)
+        };
+        let budget = op.service_time(count);
+        let replies = self.ask(encode_request(&header, input), budget)?;
+        Ok(Sent { replies, header, op, budget })
+    }
+}
+
+/// The operations through the gateway: any number of rows, in chunks of at most
+/// [`MAX_BATCH`], two in flight ([`run_pipelined`]).
+impl Connection for RemoteClient {
+    type Error = RemoteCallError;
 
     fn geometry(&self) -> &Geometry {
         &self.geometry
     }
-}
 
-/// [`ConnectError::NoGateway`] for `service` at `endpoint`.
-fn no_gateway(endpoint: &str, service: &str, detail: String) -> ConnectError {
-    ConnectError::NoGateway { endpoint: endpoint.to_string(), service: service.to_string(), detail }
-}
-
-/// The workspace analysis through a gateway.
-impl tlpm_core::workspace::Evaluator for RemoteClient {
-    type Error = CallError;
-
-    fn geometry(&self) -> &Geometry {
-        &self.geometry
+    fn describe(&self) -> String {
+        format!("through service `{}` at {}", self.name, self.endpoint)
     }
 
-    fn eval(&mut self, kernel: Kernel, poses: &[f64], n: usize, out: &mut [f64]) -> Result<(), CallError> {
-        self.run(kernel, n, &poses[..kernel.input_cols() * n], &mut out[..kernel.output_len(n)])
+    fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), RemoteCallError> {
+        run_pipelined(self, kernel, n, input, out)
     }
+}
+
+/// [`RemoteConnectError::NoGateway`] for `service` at `endpoint`.
+fn no_gateway(endpoint: &str, service: &str, detail: String) -> RemoteConnectError {
+    RemoteConnectError::NoGateway { endpoint: endpoint.to_string(), service: service.to_string(), detail }
 }

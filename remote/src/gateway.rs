@@ -304,7 +304,7 @@ fn relay(service: &str, client: &mut Option<Client>, bytes: &[u8], counters: &Co
                 *client = Some(c);
             }
             Err(ConnectError::NoServer { .. }) => {}
-            Err(e) => tracing::warn!(error = %e, "cannot connect to the server"),
+            Err(e) => tracing::warn!(error = tlpm_client::report(&e), "cannot connect to the server"),
         }
     }
     let Some(c) = client.as_mut() else {
@@ -317,7 +317,10 @@ fn relay(service: &str, client: &mut Option<Client>, bytes: &[u8], counters: &Co
             b
         }
         Err(e) => {
-            tracing::warn!(error = %e, "the server did not answer: reconnecting on the next query");
+            tracing::warn!(
+                error = tlpm_client::report(&e),
+                "the server did not answer: reconnecting on the next query"
+            );
             *client = None;
             counters.no_server.fetch_add(1, Ordering::Relaxed);
             let code = if matches!(e, CallError::Protocol(_)) { ErrorCode::Internal } else { ErrorCode::NoServer };

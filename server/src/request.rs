@@ -4,6 +4,7 @@
 //! property tests).
 
 use tlpm_core::Geometry;
+use tlpm_core::batch::{FK_SLOTS, POSE_COLS};
 use tlpm_core::ops::{Join, Scratch};
 use tlpm_wire::header::REQUEST_HEADER_BYTES;
 use tlpm_wire::{ErrorCode, MAGIC, MAX_BATCH, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader, info_payload};
@@ -127,7 +128,8 @@ pub fn check_request_bytes(g: &Geometry, bytes: &[u8]) -> Result<(), String> {
             let n = h.count as usize;
             let statuses = match op {
                 Op::Info => &out[..0],
-                Op::FkAll => &out[7 * 16 * n..],
+                // The slots' statuses, then the rows'.
+                Op::FkAll => &out[(POSE_COLS * FK_SLOTS * n).min(out.len())..],
                 _ => &out[out.len() - n..],
             };
             if let Some(bad) = statuses.iter().find(|s| !(s.fract() == 0.0 && **s >= 0.0 && **s < 4096.0)) {

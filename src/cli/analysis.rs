@@ -1,7 +1,8 @@
 //! The analysis commands: `tlpm workspace`, `tlpm map`, `tlpm sweep` (and the options they
-//! share). The numbers come from [`tlpm_core::workspace`] through an [`Evaluator`]: the batch
+//! share). The numbers come from [`tlpm_core::workspace`] through a [`Connection`](tlpm_core::conn::Connection): the batch
 //! kernels in process, or requests to a `tlpm-server`; `tlpm draw` lives in [`crate::cli`].
 
+use crate::backend::Backend;
 use crate::csvio::CsvOut;
 use crate::error::CliError;
 use crate::plot;
@@ -12,9 +13,7 @@ use rayon::prelude::*;
 use serde_json::{Value, json};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
-use tlpm_core::workspace::{
-    self, CRITERIA, Evaluator, MapIndex, Plane, PlaneMap, WorkspaceParams, WorkspaceReport, class,
-};
+use tlpm_core::workspace::{self, CRITERIA, MapIndex, Plane, PlaneMap, WorkspaceParams, WorkspaceReport, class};
 use tlpm_core::{Geometry, Status};
 
 /// The platform orientation of an analysis.
@@ -193,8 +192,8 @@ const CELL_BYTES: usize = 17;
 
 /// `tlpm workspace`.
 #[allow(clippy::too_many_arguments)]
-pub fn cmd_workspace<E: Evaluator<Error = CliError>>(
-    ev: &mut E,
+pub fn cmd_workspace(
+    ev: &mut Backend,
     args: &SampleArgs,
     json: bool,
     out: Option<&Path>,
@@ -374,8 +373,8 @@ pub fn parse_index(s: &str) -> Result<MapIndex, String> {
 
 /// `tlpm map`.
 #[allow(clippy::too_many_arguments)]
-pub fn cmd_map<E: Evaluator<Error = CliError>>(
-    ev: &mut E,
+pub fn cmd_map(
+    ev: &mut Backend,
     orient: &OrientationArgs,
     plane: Plane,
     resolution: usize,

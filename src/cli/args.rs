@@ -29,7 +29,7 @@ impl ConnArgs {
     /// Opens the backend these flags name.
     pub fn backend(&self) -> Result<crate::backend::Backend, crate::error::CliError> {
         let remote = self.remote.as_deref().map(|e| (e, self.remote_config.as_deref()));
-        crate::backend::Backend::open(self.local, self.service.as_deref(), remote, self.geometry.as_deref())
+        crate::backend::open(self.local, self.service.as_deref(), remote, self.geometry.as_deref())
     }
 }
 

@@ -9,6 +9,7 @@ use crate::error::CliError;
 use faer::{MatMut, MatRef};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
+use tlpm_core::ops::view::{CheckOut, FkAllOut, FkTrackOut, IkOut, JacobianOut, PoseCols};
 use tlpm_core::ops::{Kernel, statuses_to_f64};
 use tlpm_core::{Status, batch};
 
@@ -71,10 +72,6 @@ pub(crate) fn open_output(path: &Option<PathBuf>) -> Result<Box<dyn Write>, CliE
     }
 }
 
-fn status_at(out: &[f64], k: usize) -> String {
-    Status(out[k] as u32).to_string()
-}
-
 /// Reads `header` columns from the input chunk by chunk, runs `kernel` on each (through the
 /// backend) and hands `(first row, rows, output)` to `write`.
 fn stream(
@@ -84,7 +81,7 @@ fn stream(
     kernel: Kernel,
     write: impl FnMut(usize, usize, &[f64]) -> Result<(), CliError>,
 ) -> Result<(), CliError> {
-    stream_with(io, header, kernel, |n, input, out| b.run_into(kernel, n, input, out), write)
+    stream_with(io, header, kernel, |n, input, out| b.run(kernel, n, input, out), write)
 }
 
 /// [`stream`] with any `run(rows, input, output)` in the layout of `kernel`.
@@ -113,20 +110,21 @@ fn stream_with(
 pub fn ik(b: &mut Backend, io: &BatchArgs, modes: Option<[i8; 3]>) -> Result<(), CliError> {
     let mut w = CsvOut::new(open_output(&io.output)?, &["l1", "l2", "l3", "phi1", "phi2", "phi3", "status"])?;
     let rows = |_, n: usize, out: &[f64]| -> Result<(), CliError> {
+        let ik = IkOut::new(out, n);
         for r in 0..n {
-            let row: [f64; 6] = std::array::from_fn(|k| out[k * n + r]);
-            w.row(&row, &[&status_at(out, 6 * n + r)])?;
+            w.row(&ik.inputs(r), &[&ik.status(r).to_string()])?;
         }
         Ok(())
     };
     match modes {
         None => stream(b, io, &POSE_HEADER, Kernel::Ik, rows)?,
         Some(m) => {
-            let Backend::Local(g, _) = b else {
+            if !b.in_process() {
                 return Err(CliError::Input(
                     "--modes needs --local (the service answers with its configured modes)".into(),
                 ));
-            };
+            }
+            let g = b.geometry();
             let mut st = Vec::new();
             let run = |n: usize, data: &[f64], out: &mut [f64]| {
                 st.resize(n, 0u32);
@@ -152,23 +150,21 @@ pub fn ik(b: &mut Backend, io: &BatchArgs, modes: Option<[i8; 3]>) -> Result<(),
 pub fn fk_all(b: &mut Backend, io: &BatchArgs) -> Result<(), CliError> {
     let mut w = CsvOut::new(open_output(&io.output)?, &FK_HEADER)?;
     stream(b, io, &INPUT_HEADER, Kernel::FkAll, |r0, n, out| {
-        let slots = batch::FK_SLOTS * n;
+        let fk = FkAllOut::new(out, n);
         for r in 0..n {
             let row = (r0 + r).to_string();
             let mut any = false;
             for s in 0..batch::FK_SLOTS {
-                let k = batch::FK_SLOTS * r + s;
-                let st = Status(out[7 * slots + k] as u32);
+                let (pose, st) = fk.slot(r, s);
                 if st.contains(Status::NO_ASSEMBLY) {
                     continue;
                 }
                 any = true;
-                let pose: [f64; 7] = std::array::from_fn(|c| out[c * slots + k]);
-                let branch = if s < 8 { "up" } else { "down" };
+                let branch = if s < batch::FK_SLOTS / 2 { "up" } else { "down" };
                 w.row_prefixed(&[&row, branch], &pose, &[&st.to_string()])?;
             }
             if !any {
-                w.row_prefixed(&[&row, "none"], &[f64::NAN; 7], &[&status_at(out, 8 * slots + r)])?;
+                w.row_prefixed(&[&row, "none"], &[f64::NAN; 7], &[&fk.status(r).to_string()])?;
             }
         }
         Ok(())
@@ -204,12 +200,12 @@ pub fn fk_track(b: &mut Backend, io: &BatchArgs, hint: &Path) -> Result<(), CliE
         }
         data.extend_from_slice(&hdata);
         out.resize(Kernel::FkTrack.output_len(n), 0.0);
-        b.run_into(Kernel::FkTrack, n, &data, &mut out)?;
+        b.run(Kernel::FkTrack, n, &data, &mut out)?;
+        let (tr, hints) = (FkTrackOut::new(&out, n), PoseCols::new(&hdata, n));
         for r in 0..n {
-            let pose: [f64; 7] = std::array::from_fn(|c| out[c * n + r]);
-            let hp = nalgebra::Vector3::new(hdata[r], hdata[n + r], hdata[2 * n + r]);
+            let hp = nalgebra::Vector3::from(hints.position.map(|c| c[r]));
             let branch = if g.above_base(&hp) { "up" } else { "down" };
-            w.row_prefixed(&[&(r0 + r).to_string(), branch], &pose, &[&status_at(&out, 7 * n + r)])?;
+            w.row_prefixed(&[&(r0 + r).to_string(), branch], &tr.pose.row(r), &[&tr.status(r).to_string()])?;
         }
     }
     Ok(w.finish()?)
@@ -217,18 +213,14 @@ pub fn fk_track(b: &mut Backend, io: &BatchArgs, hint: &Path) -> Result<(), CliE
 
 /// `tlpm jacobian`.
 pub fn jacobian(b: &mut Backend, io: &BatchArgs) -> Result<(), CliError> {
-    let k = batch::JACOBIAN_COLS;
     let mut header: Vec<String> = (1..=6).flat_map(|r| (1..=6).map(move |c| format!("j{r}{c}"))).collect();
     header.extend(["det_jdir", "det_d", "det_b", "cond_jdir", "cond_orient", "status"].map(String::from));
     let header: Vec<&str> = header.iter().map(String::as_str).collect();
     let mut w = CsvOut::new(open_output(&io.output)?, &header)?;
-    let mut row = vec![0.0; k];
     stream(b, io, &POSE_HEADER, Kernel::Jacobian, |_, n, out| {
+        let jac = JacobianOut::new(out, n);
         for r in 0..n {
-            for (c, v) in row.iter_mut().enumerate() {
-                *v = out[c * n + r];
-            }
-            w.row(&row, &[&status_at(out, k * n + r)])?;
+            w.row(&jac.row(r), &[&jac.status(r).to_string()])?;
         }
         Ok(())
     })?;
@@ -239,10 +231,10 @@ pub fn jacobian(b: &mut Backend, io: &BatchArgs) -> Result<(), CliError> {
 pub fn check(b: &mut Backend, io: &BatchArgs) -> Result<(), CliError> {
     let mut w = CsvOut::new(open_output(&io.output)?, &CHECK_HEADER)?;
     stream(b, io, &POSE_HEADER, Kernel::Check, |_, n, out| {
+        let chk = CheckOut::new(out, n);
         for r in 0..n {
-            let row: [f64; 15] = std::array::from_fn(|c| out[c * n + r]);
-            let flag = |c: usize| if out[c * n + r] == 1.0 { "true" } else { "false" };
-            w.row(&row, &[flag(15), flag(16), &status_at(out, 17 * n + r)])?;
+            let flag = |c: &[f64]| if c[r] == 1.0 { "true" } else { "false" };
+            w.row(&chk.measures(r), &[flag(chk.angle_ok), flag(chk.distance_ok), &chk.status(r).to_string()])?;
         }
         Ok(())
     })?;

@@ -8,17 +8,24 @@ use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
-use tlpm_client::{CallError, Client, ConnectError, Op};
+use tlpm_client::{CallError, Client, ConnectError, Op, Transport};
 use tlpm_core::sample::{pose_columns, sample_poses};
+use tlpm_remote::RemoteCallError;
 
 /// Why a benchmark run stopped.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum BenchError {
     /// A caller could not connect.
-    Connect(ConnectError),
+    #[error("a caller could not connect")]
+    Connect(#[source] ConnectError),
     /// A call to the server failed.
-    Call(CallError),
+    #[error("a call to the server failed")]
+    Call(#[from] CallError),
+    /// A call through the gateway failed.
+    #[error("a call through the gateway failed")]
+    RemoteCall(#[from] RemoteCallError),
     /// A baseline (the raw iceoryx2 or Unix-socket echo) could not run.
+    #[error("{case} baseline: {detail}")]
     Baseline {
         /// Which baseline.
         case: &'static str,
@@ -27,35 +34,9 @@ pub enum BenchError {
     },
 }
 
-impl std::fmt::Display for BenchError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            BenchError::Connect(e) => e.fmt(f),
-            BenchError::Call(e) => e.fmt(f),
-            BenchError::Baseline { case, detail } => write!(f, "{case} baseline: {detail}"),
-        }
-    }
-}
-
-impl std::error::Error for BenchError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            BenchError::Connect(e) => Some(e),
-            BenchError::Call(e) => Some(e),
-            BenchError::Baseline { .. } => None,
-        }
-    }
-}
-
-impl From<CallError> for BenchError {
-    fn from(e: CallError) -> Self {
-        BenchError::Call(e)
-    }
-}
-
 impl From<BenchError> for crate::error::CliError {
     fn from(e: BenchError) -> Self {
-        crate::error::CliError::Service(e.to_string())
+        crate::error::CliError::Service(tlpm_client::report(&e))
     }
 }
 
@@ -577,12 +558,13 @@ pub fn run_remote(
         cases.push(tcp_echo_case(batch, iters)?);
         cases.push(zenoh_echo_case(batch, iters)?);
         if let Some(c) = local.as_deref_mut() {
+            let mut failed = None;
             let t = time_loop(iters, || {
                 if let Err(e) = c.call(Op::Ik, batch, &poses) {
                     failed = Some(e);
                 }
             });
-            if let Some(e) = failed.take() {
+            if let Some(e) = failed {
                 return Err(e.into());
             }
             cases.push(Case::from_times("server-ik", batch, t));

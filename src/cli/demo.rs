@@ -5,7 +5,7 @@ use crate::stats::Percentiles;
 use crate::text::fmt_pose;
 use nalgebra::{UnitQuaternion, Vector3};
 use std::fmt::Write as _;
-use tlpm_client::{Client, Op};
+use tlpm_client::{Client, Op, Transport};
 use tlpm_core::{Geometry, Pose};
 
 /// Prints the demo for `g` to standard output.

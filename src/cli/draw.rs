@@ -3,7 +3,6 @@
 use crate::backend::Backend;
 use crate::error::CliError;
 use crate::text::fmt_pose;
-use tlpm_core::ops::Kernel;
 use tlpm_core::{Pose, Status, batch};
 
 /// `tlpm draw`: one pose from two viewpoints, or every assembly mode of `--fk` inputs.
@@ -24,23 +23,22 @@ pub fn draw(
             if !x.iter().all(|v| v.is_finite()) {
                 return Err(CliError::Input(format!("--fk {x:?}: inputs must be finite")));
             }
-            let r = b.run(Kernel::FkAll, 1, &x)?;
-            let slots = batch::FK_SLOTS;
+            let mut out = Vec::new();
+            let fk = b.fk_all(&x, 1, &mut out)?;
             let mut panels = vec![];
-            for s in 0..slots {
-                let st = Status(r[7 * slots + s] as u32);
+            for s in 0..batch::FK_SLOTS {
+                let (a, st) = fk.slot(0, s);
                 if st.contains(Status::NO_ASSEMBLY) {
                     continue;
                 }
-                let a: [f64; 7] = std::array::from_fn(|c| r[c * slots + s]);
                 let Some(pose) = Pose::from_array(a) else { continue };
-                let branch = if s < 8 { "up" } else { "down" };
+                let branch = if s < batch::FK_SLOTS / 2 { "up" } else { "down" };
                 let k = panels.len() + 1;
                 println!("mode {k:2} ({branch}): {}  status {st}", fmt_pose(&pose));
                 panels.push(Panel { label: format!("mode {k} ({branch})"), pose });
             }
             if panels.is_empty() {
-                return Err(CliError::Input(format!("--fk {x:?}: no assembly mode ({})", Status(r[8 * slots] as u32))));
+                return Err(CliError::Input(format!("--fk {x:?}: no assembly mode ({})", fk.status(0))));
             }
             let title = format!(
                 "{} assembly modes of l = ({}, {}, {}) mm, φ = ({}, {}, {}) rad",
@@ -64,8 +62,9 @@ pub fn draw(
             let pose = Pose::from_array(a).ok_or_else(|| {
                 CliError::Input(format!("--pose {a:?}: not a valid pose (finite values and a unit quaternion)"))
             })?;
-            let r = b.run(Kernel::Ik, 1, &a)?;
-            let st = Status(r[6] as u32);
+            let mut out = Vec::new();
+            let ik = b.ik(&a, 1, &mut out)?;
+            let (r, st) = (ik.inputs(0), ik.status(0));
             println!(
                 "{}  l = ({:.3}, {:.3}, {:.3}) mm  φ = ({:.4}, {:.4}, {:.4}) rad  status {st}",
                 fmt_pose(&pose),

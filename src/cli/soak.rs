@@ -9,7 +9,7 @@
 use crate::error::CliError;
 use crate::stats::Percentiles;
 use std::time::{Duration, Instant};
-use tlpm_client::{Calls, Client, Op};
+use tlpm_client::{Client, Connection, Op, Transport, report};
 use tlpm_core::ops::Scratch;
 use tlpm_core::sample::{SplitMix, pose_columns, sample_poses};
 use tlpm_remote::RemoteClient;
@@ -81,7 +81,11 @@ pub fn soak_client(
 }
 
 /// The requests of [`soak_client`] through any connection.
-fn soak_with(c: &mut impl Calls, requests: u64, deadline: Option<Instant>, seed: u64, sample: u64) -> SoakReport {
+fn soak_with<C>(c: &mut C, requests: u64, deadline: Option<Instant>, seed: u64, sample: u64) -> SoakReport
+where
+    C: Transport + Connection,
+    <C as Transport>::Error: std::error::Error + 'static,
+{
     let g = c.geometry().clone();
     let mut rng = SplitMix(seed);
     let mut scratch = Scratch::default();
@@ -109,7 +113,7 @@ fn soak_with(c: &mut impl Calls, requests: u64, deadline: Option<Instant>, seed:
         let check = rep.requests % sample.max(1) == 0;
         rep.requests += 1;
         let t0 = Instant::now();
-        match c.call_with(op, n, &input, <[f64]>::to_vec) {
+        match c.call(op, n, &input) {
             Ok(got) => {
                 rep.times_ns.push(t0.elapsed().as_nanos() as u64);
                 let mut same = got.len() == op.output_len(n);
@@ -122,7 +126,7 @@ fn soak_with(c: &mut impl Calls, requests: u64, deadline: Option<Instant>, seed:
                 }
                 rep.mismatched += !same as u64;
             }
-            Err(e) => rep.lose(&e),
+            Err(e) => rep.lose(&report(&e)),
         }
     }
     rep

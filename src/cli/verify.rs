@@ -332,10 +332,10 @@ pub fn run(dir: &Path, conn: &ConnArgs, ops: &[String], print_geometry: bool) ->
 /// serve `g`.
 fn open_for(dir: &Path, conn: &ConnArgs, g: Geometry) -> Result<Backend, CliError> {
     if conn.local || (conn.service.is_none() && conn.remote.is_none()) {
-        return Ok(Backend::Local(Box::new(g), Default::default()));
+        return Ok(crate::backend::local(g));
     }
     let remote = conn.remote.as_deref().map(|e| (e, conn.remote_config.as_deref()));
-    let b = Backend::open(false, conn.service.as_deref(), remote, None)?;
+    let b = crate::backend::open(false, conn.service.as_deref(), remote, None)?;
     if b.geometry().fingerprint() != g.fingerprint() {
         return Err(CliError::Service(format!(
             "service `{}` serves geometry {:016x}, the vectors' geometry is {:016x} (start the server with \

@@ -25,7 +25,7 @@ impl IpcError {
 
 impl std::fmt::Display for IpcError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "iceoryx2: {}: {}", self.what, self.source)
+        write!(f, "iceoryx2: {}", self.what)
     }
 }
 
