@@ -42,4 +42,4 @@ pub use client::{Client, NOTIFY_AFTER, Ticket};
 pub use error::{CallError, ConnectError, ProtocolError, report};
 pub use tlpm_core::conn::Connection;
 pub use tlpm_wire::{ErrorCode, Op};
-pub use transport::{Transport, run_pipelined};
+pub use transport::{Transport, run_pipelined, run_rows};

@@ -78,22 +78,36 @@ pub fn run_pipelined<T: Transport + ?Sized>(
     if out.len() != kernel.output_len(n) {
         return Err(CallError::BadInput { len: out.len(), count: n, cols: kernel.output_per_row() }.into());
     }
-    if n == 0 {
-        return Ok(());
-    }
-    if n <= MAX_BATCH {
-        return t.call_copy(op, n, input, |resp| out.copy_from_slice(resp));
-    }
+    run_rows(
+        t,
+        op,
+        n,
+        |r0, r1, buf| gather_rows_into(input, n, r0, r1, kernel.input_blocks(), buf),
+        |r0, r1, resp| scatter_rows(resp, out, n, r0, r1, kernel.output_blocks()),
+    )
+}
+
+/// The chunk loop of [`run_pipelined`] for any layout of the caller's rows: `fill(r0, r1, buf)`
+/// writes every value of rows `r0..r1` as one request's SoA input, `read(r0, r1, resp)` takes
+/// that request's answer. Chunks of at most [`MAX_BATCH`] rows, two in flight; `n = 0` sends
+/// nothing. (The C ABI fills from and reads into row-major arrays so, with no copy between.)
+pub fn run_rows<T: Transport + ?Sized>(
+    t: &mut T,
+    op: Op,
+    n: usize,
+    mut fill: impl FnMut(usize, usize, &mut [f64]),
+    mut read: impl FnMut(usize, usize, &[f64]),
+) -> Result<(), T::Error> {
     let mut open: Option<(T::Ticket, usize, usize)> = None;
     for r0 in (0..n).step_by(MAX_BATCH) {
         let r1 = (r0 + MAX_BATCH).min(n);
-        let next = t.submit(op, r1 - r0, |buf| gather_rows_into(input, n, r0, r1, kernel.input_blocks(), buf))?;
+        let next = t.submit(op, r1 - r0, |buf| fill(r0, r1, buf))?;
         if let Some((ticket, a, b)) = open.replace((next, r0, r1)) {
-            t.collect(ticket, |resp| scatter_rows(resp, out, n, a, b, kernel.output_blocks()))?;
+            t.collect(ticket, |resp| read(a, b, resp))?;
         }
     }
     if let Some((ticket, a, b)) = open {
-        t.collect(ticket, |resp| scatter_rows(resp, out, n, a, b, kernel.output_blocks()))?;
+        t.collect(ticket, |resp| read(a, b, resp))?;
     }
     Ok(())
 }

@@ -1,0 +1,10 @@
+# An outside project that uses an installed tlpm: cmake -S . -B build -DCMAKE_PREFIX_PATH=P
+cmake_minimum_required(VERSION 3.16)
+project(tlpm_consumer LANGUAGES CXX)
+find_package(tlpm 0.1 REQUIRED)
+add_executable(consumer main.cpp)
+set_target_properties(consumer PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
+target_link_libraries(consumer PRIVATE tlpm::tlpm)
+add_executable(consumer_static main.cpp)
+set_target_properties(consumer_static PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
+target_link_libraries(consumer_static PRIVATE tlpm::tlpm_static)
