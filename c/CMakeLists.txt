@@ -86,7 +86,8 @@ include(CMakePackageConfigHelpers)
 install(FILES include/tlpm.h include/tlpm.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(FILES ${TLPM_SHARED_LIB} ${TLPM_STATIC_LIB} DESTINATION ${CMAKE_INSTALL_LIBDIR})
 configure_package_config_file(cmake/tlpmConfig.cmake.in "${CMAKE_CURRENT_BINARY_DIR}/tlpmConfig.cmake"
-  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tlpm)
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tlpm
+  PATH_VARS CMAKE_INSTALL_INCLUDEDIR CMAKE_INSTALL_LIBDIR)
 write_basic_package_version_file("${CMAKE_CURRENT_BINARY_DIR}/tlpmConfigVersion.cmake"
   VERSION ${PROJECT_VERSION} COMPATIBILITY SameMinorVersion)
 install(FILES "${CMAKE_CURRENT_BINARY_DIR}/tlpmConfig.cmake" "${CMAKE_CURRENT_BINARY_DIR}/tlpmConfigVersion.cmake"

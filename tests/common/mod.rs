@@ -147,7 +147,12 @@ impl Drop for Server {
 /// Standard input is fed from a thread: the batch commands stream, so they write while they
 /// read; a command that exits before reading its input (exit 2, say) leaves a broken pipe,
 /// which is ignored.
-pub fn run(mut cmd: Command, stdin: &str) -> std::process::Output {
+pub fn run(cmd: Command, stdin: &str) -> std::process::Output {
+    run_for(cmd, stdin, Duration::from_secs(60))
+}
+
+/// [`run`] with another time limit (a build, say).
+pub fn run_for(mut cmd: Command, stdin: &str, limit: Duration) -> std::process::Output {
     let mut child = cmd.stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     let mut pipe = child.stdin.take().unwrap();
     let input = stdin.to_string();
@@ -159,7 +164,7 @@ pub fn run(mut cmd: Command, stdin: &str) -> std::process::Output {
     std::thread::spawn(move || {
         let _ = tx.send(child.wait_with_output().unwrap());
     });
-    let out = rx.recv_timeout(Duration::from_secs(60)).unwrap_or_else(|_| {
+    let out = rx.recv_timeout(limit).unwrap_or_else(|_| {
         let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
         panic!("hung: {cmd:?}");
     });
