@@ -11,6 +11,8 @@ pub enum CliError {
     Input(String),
     /// Exit 2: no server, server gone, service mismatch.
     Service(String),
+    /// A command that printed its own error (`tlpm serve`), with its exit code.
+    Exit(i32),
 }
 
 impl CliError {
@@ -19,6 +21,7 @@ impl CliError {
         match self {
             CliError::Input(_) => 1,
             CliError::Service(_) => 2,
+            CliError::Exit(code) => *code,
         }
     }
 }
@@ -27,6 +30,7 @@ impl std::fmt::Display for CliError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             CliError::Input(m) | CliError::Service(m) => f.write_str(m),
+            CliError::Exit(code) => write!(f, "exit {code}"),
         }
     }
 }

@@ -12,6 +12,7 @@
 //!   (shortest round-trip floats).
 //! - [`plot`]: the PNG pictures of the analysis commands.
 //! - [`child`]: a private `tlpm-server` child process.
+//! - [`daemon`]: the command lines of `tlpm-server` (and `tlpm serve`) and `tlpm-gateway`.
 //! - [`error`]: [`CliError`](error::CliError) and the exit codes.
 //! - [`stats`], [`text`]: percentiles; text for humans.
 
@@ -21,6 +22,7 @@ pub mod backend;
 pub mod child;
 pub mod cli;
 pub mod csvio;
+pub mod daemon;
 pub mod error;
 pub mod plot;
 pub mod stats;

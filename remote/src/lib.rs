@@ -17,7 +17,8 @@
 //! - [`client`]: the remote caller, [`RemoteClient`].
 //! - [`error`]: [`RemoteConnectError`], [`RemoteCallError`], [`NetError`].
 //! - [`echo`]: a Zenoh echo of a remote call's sizes, the transport's floor for the benchmark.
-//! - [`cli`]: the `tlpm-gateway` command line.
+//! - the `tlpm-gateway` command line lives in the application (`tlpm::daemon`); this crate
+//!   takes a [`gateway::GatewayParams`].
 //!
 //! ```no_run
 //! use tlpm_remote::RemoteClient;
@@ -30,7 +31,6 @@
 
 #![forbid(unsafe_code)]
 
-pub mod cli;
 pub mod client;
 pub mod config;
 pub mod echo;

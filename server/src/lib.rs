@@ -14,11 +14,11 @@
 //! - `events`: the request listener and the per-client wake-ups.
 //! - [`schedule`]: the rhythm of periodic clients, and when to be awake for them.
 //! - `stats`: the periodic stats line.
-//! - [`cli`]: the `tlpm-server` command line (also `tlpm serve`).
+//! - the command line (`tlpm-server`, `tlpm serve`) lives in the application (`tlpm::daemon`);
+//!   this crate takes a [`ServerParams`].
 
 #![deny(unsafe_code)]
 
-pub mod cli;
 mod events;
 pub mod helpers;
 pub mod params;

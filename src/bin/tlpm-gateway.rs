@@ -5,5 +5,5 @@
 //! `--listen` without authentication or `--insecure` included), 2 Zenoh could not serve.
 
 fn main() {
-    std::process::exit(tlpm_remote::cli::main_with_args(std::env::args_os()));
+    std::process::exit(tlpm::daemon::gateway::main_with_args(std::env::args_os()));
 }

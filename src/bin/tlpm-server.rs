@@ -4,5 +4,5 @@
 //! not be served (a live server already holds it, or iceoryx2 failed).
 
 fn main() {
-    std::process::exit(tlpm_server::cli::main_with_args(std::env::args_os()));
+    std::process::exit(tlpm::daemon::server::main_with_args(std::env::args_os()));
 }

@@ -3,13 +3,5 @@
 //! executable alone.
 
 fn main() {
-    let args: Vec<std::ffi::OsString> = std::env::args_os().collect();
-    let code = if args.get(1).is_some_and(|a| a == "serve") {
-        let mut server_args = vec![std::ffi::OsString::from("tlpm serve")];
-        server_args.extend(args.into_iter().skip(2));
-        tlpm_server::cli::main_with_args(server_args)
-    } else {
-        tlpm::cli::main_with_args(args)
-    };
-    std::process::exit(code);
+    std::process::exit(tlpm::cli::main_with_args(std::env::args_os()));
 }

@@ -33,6 +33,9 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Runs a tlpm-server in this process (the flags of `tlpm-server`): how `tlpm demo` and
+    /// `tlpm bench` start a private one.
+    Serve(crate::daemon::server::ServerArgs),
     /// Inverse kinematics: CSV x,y,z,qw,qx,qy,qz → l1,l2,l3,phi1,phi2,phi3,status.
     Ik {
         #[command(flatten)]
@@ -284,6 +287,7 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
     };
     match run(cli) {
         Ok(()) => 0,
+        Err(CliError::Exit(code)) => code,
         Err(e) => {
             eprintln!("tlpm: {e}");
             e.exit_code()
@@ -293,6 +297,10 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
 
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
+        Command::Serve(server) => match server.serve() {
+            0 => Ok(()),
+            code => Err(CliError::Exit(code)),
+        },
         Command::Ik { io, modes } => {
             let mut b = io.conn.backend()?;
             let modes = match modes {

@@ -1,16 +1,20 @@
-//! The `tlpm-gateway` command line.
+//! `tlpm-gateway`'s flags and its run.
 
-use crate::gateway::{GatewayParams, run};
 use clap::Parser;
-use std::io::{IsTerminal, Write};
+use std::io::Write;
 use std::path::PathBuf;
+use std::sync::LazyLock;
+use tlpm_remote::gateway::{GatewayError, GatewayParams, Ready, run};
+
+/// The defaults, from the one place they are written.
+static D: LazyLock<GatewayParams> = LazyLock::new(GatewayParams::default);
 
 /// Zenoh gateway to a tlpm-server: remote callers reach the local service through it.
 #[derive(Parser, Debug)]
 #[command(name = "tlpm-gateway", version, about)]
 struct Args {
     /// The local service to relay to (remote callers use `--service NAME` too).
-    #[arg(long, default_value = "tlpm")]
+    #[arg(long, default_value_t = D.service.clone())]
     service: String,
     /// Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable; default:
     /// tcp/127.0.0.1:7447, or the --config file's). Beyond loopback it needs authentication
@@ -28,33 +32,23 @@ struct Args {
     #[arg(long)]
     insecure: bool,
     /// Threads relaying queries; each takes one client slot of the server.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = D.workers)]
     workers: usize,
     /// Most queries waiting for a worker; more are answered "busy".
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = D.queue)]
     queue: usize,
     /// Most MiB of queries waiting for a worker; more are answered "busy".
-    #[arg(long, default_value_t = 128)]
+    #[arg(long, default_value_t = D.queue_bytes >> 20)]
     queue_mib: usize,
 }
 
 /// `tlpm-gateway`'s command line: parses `args` (program name first), serves, and returns the
 /// exit code (0 stopped by SIGINT/SIGTERM, 1 bad arguments or configuration, 2 cannot serve).
 pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32 {
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,zenoh=error".into()),
-        )
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::stderr().is_terminal())
-        .try_init();
-    let args = match Args::try_parse_from(args) {
+    super::init_logging("info,zenoh=error");
+    let args = match super::parse::<Args>(args) {
         Ok(a) => a,
-        Err(e) => {
-            let code = if e.use_stderr() { 1 } else { 0 };
-            let _ = e.print();
-            return code;
-        }
+        Err(code) => return code,
     };
     let params = GatewayParams {
         service: args.service,
@@ -66,7 +60,7 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
         queue: args.queue,
         queue_bytes: args.queue_mib.saturating_mul(1 << 20),
     };
-    let ready = |r: &crate::gateway::Ready| {
+    let ready = |r: &Ready| {
         println!("ready service={} key={} listen={}", params.service, r.key, r.listening.join(","));
         let _ = std::io::stdout().flush();
     };
@@ -75,7 +69,7 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
         Err(e) => {
             eprintln!("tlpm-gateway: {e}");
             match e {
-                crate::gateway::GatewayError::BadName(_) | crate::gateway::GatewayError::Config(_) => 1,
+                GatewayError::BadName(_) | GatewayError::Config(_) => 1,
                 _ => 2,
             }
         }
