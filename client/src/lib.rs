@@ -38,7 +38,7 @@ mod client;
 pub mod error;
 pub mod transport;
 
-pub use client::{Client, NOTIFY_AFTER, Ticket};
+pub use client::{Client, NOTIFY_AFTER, PURE_SPINS, Ticket, YIELD_EARLY_FROM};
 pub use error::{CallError, ConnectError, ProtocolError, report};
 pub use tlpm_core::conn::Connection;
 pub use tlpm_wire::{ErrorCode, Op};

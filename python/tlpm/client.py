@@ -146,7 +146,7 @@ def _doubles(ptr: int, n: int) -> np.ndarray:
 # Per-op constants keyed by the plain int wire value (hashing an IntEnum member is slower).
 _IN_COLS = {int(op): op.input_cols for op in Op}
 _OUT_PER_ROW = {int(op): (op.output_len(1) if op != Op.INFO else 0) for op in Op}
-_SPIN_NS_PER_ROW = {1: 30, 2: 10_000, 3: 100, 4: 150, 5: 120, 6: 0}
+_SPIN_NS_PER_ROW = {1: 30, 2: 4_000, 3: 100, 4: 150, 5: 120, 6: 0}
 # Expected service time (ns) from which a wait yields its core (the Rust client's
 # `YIELD_EARLY_FROM`).
 _YIELD_EARLY_NS = 20_000

@@ -261,6 +261,12 @@ enum Command {
     Info {
         #[command(flatten)]
         conn: ConnArgs,
+        /// One JSON object: the geometry (TOML text and fingerprint), the kernels' instruction
+        /// set, and the protocol's tables (ops with their columns and service cost, error
+        /// codes, status flags, header sizes): the source other languages' tables are checked
+        /// against.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -404,7 +410,12 @@ fn run(cli: Cli) -> Result<(), CliError> {
             }
             verify::run(&dir, &conn, &ops, print_geometry)
         }
-        Command::Info { conn } => {
+        Command::Info { conn, json: true } => {
+            let b = conn.backend()?;
+            println!("{}", info_json(b.geometry()));
+            Ok(())
+        }
+        Command::Info { conn, json: false } => {
             let b = conn.backend()?;
             let g = b.geometry();
             println!("# tlpm geometry, fingerprint {:016x}", g.fingerprint());
@@ -424,4 +435,59 @@ fn run(cli: Cli) -> Result<(), CliError> {
             Ok(())
         }
     }
+}
+
+/// `tlpm info --json`: the geometry and the protocol's tables, from the wire crate.
+fn info_json(g: &tlpm_core::Geometry) -> serde_json::Value {
+    use serde_json::json;
+    let ops: Vec<serde_json::Value> = tlpm_wire::Op::ALL
+        .iter()
+        .map(|&op| {
+            let k = op.kernel();
+            json!({
+                "name": k.map_or("info", |k| k.name()),
+                "value": op as u32,
+                "input_cols": op.input_cols(),
+                "output_per_row": k.map_or(0, |k| k.output_per_row()),
+                "output_len_1": op.output_len(1),
+                "ns_per_row": k.map_or(0, |k| k.ns_per_row()),
+            })
+        })
+        .collect();
+    let codes: Vec<serde_json::Value> = tlpm_wire::ErrorCode::ALL
+        .iter()
+        .map(|&c| json!({"name": snake(&format!("{c:?}")), "value": c as u32}))
+        .collect();
+    let flags: Vec<serde_json::Value> =
+        tlpm_core::Status::NAMES.iter().map(|(s, name)| json!({"name": name, "value": s.0})).collect();
+    json!({
+        "fingerprint": format!("{:016x}", g.fingerprint()),
+        "instruction_set": tlpm_core::batch::instruction_set(),
+        "geometry_toml": g.to_toml(),
+        "protocol": {
+            "magic": tlpm_wire::MAGIC,
+            "version": tlpm_wire::PROTOCOL_VERSION,
+            "max_batch": MAX_BATCH,
+            "fk_slots": tlpm_core::batch::FK_SLOTS,
+            "info_len": tlpm_wire::INFO_LEN,
+            "request_header_bytes": tlpm_wire::REQUEST_HEADER_BYTES,
+            "response_header_bytes": tlpm_wire::RESPONSE_HEADER_BYTES,
+            "yield_early_ns": tlpm_client::YIELD_EARLY_FROM.as_nanos() as u64,
+            "ops": ops,
+            "error_codes": codes,
+            "status_flags": flags,
+        },
+    })
+}
+
+/// `BadMagic` → `bad_magic`.
+fn snake(camel: &str) -> String {
+    let mut out = String::new();
+    for (i, ch) in camel.chars().enumerate() {
+        if ch.is_ascii_uppercase() && i > 0 {
+            out.push('_');
+        }
+        out.push(ch.to_ascii_lowercase());
+    }
+    out
 }
