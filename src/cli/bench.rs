@@ -578,7 +578,6 @@ pub fn run_remote(
 /// `0.5 s × scale` each after a warm-up; `poses_per_s` is rows over the median call.
 pub fn kernel_cases(n: usize, scale: f64) -> Vec<Case> {
     use tlpm_core::ops::{Kernel, Scratch};
-    const NAMES: [&str; 5] = ["kernel-ik", "kernel-fk_all", "kernel-fk_track", "kernel-jacobian", "kernel-check"];
     let g = tlpm_core::Geometry::default();
     let sampled = sample_poses(n, 17, 120.0, 0.3);
     let poses = pose_columns(&sampled);
@@ -593,7 +592,10 @@ pub fn kernel_cases(n: usize, scale: f64) -> Vec<Case> {
     Kernel::Ik.run(&g, n, &poses, &mut ik, &mut scratch);
     let inputs = &ik[..6 * n];
     let mut cases = Vec::new();
-    for (k, name) in Kernel::ALL.into_iter().zip(NAMES) {
+    for k in Kernel::ALL {
+        // `kernel-<name>`: one string per kernel for the run's lifetime (the case names are
+        // static; a few bytes per kernel and run).
+        let name: &'static str = format!("kernel-{}", k.name()).leak();
         let input: Vec<f64> = match k {
             Kernel::Ik | Kernel::Jacobian | Kernel::Check => poses.clone(),
             Kernel::FkAll => inputs.to_vec(),

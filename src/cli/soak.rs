@@ -90,7 +90,9 @@ where
     let mut rng = SplitMix(seed);
     let mut scratch = Scratch::default();
     let mut rep = SoakReport::default();
-    let ops = [Op::Ik, Op::Ik, Op::Ik, Op::Jacobian, Op::Check, Op::FkTrack, Op::FkAll];
+    // Every op with a kernel, IK three times as often as the others.
+    let ops: Vec<Op> =
+        [Op::Ik, Op::Ik].into_iter().chain(Op::ALL.into_iter().filter(|op| op.kernel().is_some())).collect();
     while rep.requests < requests && deadline.is_none_or(|d| Instant::now() < d) {
         let op = ops[(rng.next_u64() % ops.len() as u64) as usize];
         let n = if op == Op::FkAll { 1 + (rng.next_u64() % 3) as usize } else { 1 + (rng.next_u64() % 64) as usize };
