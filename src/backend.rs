@@ -1,6 +1,6 @@
 //! [`Backend`]: where a command's kinematics run, in process or through a `tlpm-server` (by
 //! shared memory or through a gateway). Every one is a
-//! [`Connection`](tlpm_core::conn::Connection) answering in the layout of [`tlpm_core::ops`],
+//! [`Connection`] answering in the layout of [`tlpm_core::ops`],
 //! so every command is written once.
 
 use crate::error::CliError;

@@ -7,7 +7,7 @@
 //! straight into and out of the shared-memory request and response).
 //!
 //! Every function returns 0 or a negative `TLPM_ERR_*` code and never lets a panic unwind into
-//! C: each body runs under [`guard`], which turns a panic into `TLPM_ERR_INTERNAL`. The message
+//! C: each body runs under a guard that turns a panic into `TLPM_ERR_INTERNAL`. The message
 //! of the thread's last failure is kept for `tlpm_last_error`.
 //!
 //! `docs/c.md` in the repository documents the layouts, the errors, the thread rules and how to

@@ -14,7 +14,7 @@
 //!   [`Client`], and `tlpm-remote`'s client through a gateway), the copied calls
 //!   ([`Transport::call`]) and [`run_pipelined`] (any number of rows, in chunks of at most
 //!   [`MAX_BATCH`](tlpm_wire::MAX_BATCH), two in flight) written once for all of them.
-//! - [`Connection`](tlpm_core::conn::Connection) (from `tlpm-core`): the typed operations,
+//! - [`Connection`] (from `tlpm-core`): the typed operations,
 //!   which [`Client`] implements on top of [`run_pipelined`], exactly as the in-process
 //!   [`Local`](tlpm_core::conn::Local) does on the kernels.
 //! - [`error`]: [`ConnectError`], [`CallError`], [`ProtocolError`], and [`report`] to print a

@@ -12,8 +12,7 @@ use tlpm_remote::{RemoteCallError, RemoteClient};
 use tlpm_wire::bytes::{decode_response, encode_request, max_request_bytes};
 use tlpm_wire::{ErrorCode, MAGIC, Op, PROTOCOL_VERSION, RequestHeader};
 
-mod common;
-use common::*;
+use crate::common::*;
 
 const POSES: &str =
     "x,y,z,qw,qx,qy,qz\n0,0,0,1,0,0,0\n100,100,100,1,0,0,0\nnan,0,0,1,0,0,0\n10,-20,30,0.99,0.1,0.0995,0.0\n";

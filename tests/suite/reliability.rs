@@ -3,8 +3,7 @@
 //! under load) that must leak no slot and end, after a clean stop, with nothing of the service
 //! left in iceoryx2.
 
-mod common;
-use common::*;
+use crate::common::*;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use std::process::{Command, Stdio};

@@ -1,9 +1,7 @@
 //! `tlpm calibrate` end to end through the real binaries: plan, simulate, calibrate, then the
 //! identified geometry file used by `tlpm ik --geometry` and by a `tlpm-server`.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use serde_json::Value;
 use std::path::Path;
 

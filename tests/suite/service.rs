@@ -8,8 +8,7 @@ use std::time::{Duration, Instant};
 use tlpm_client::{CallError, Client, Connection, Transport};
 use tlpm_wire::{ErrorCode, MAGIC, Op, PROTOCOL_VERSION, RequestHeader};
 
-mod common;
-use common::*;
+use crate::common::*;
 
 #[test]
 fn check_vectors_pass_through_the_service_on_both_geometries() {

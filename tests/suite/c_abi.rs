@@ -6,8 +6,7 @@
 //! and through pkg-config; the C++ controller. The build runs once per test binary, through
 //! cmake (which runs cargo) in the target directory, with a time limit.
 
-mod common;
-use common::*;
+use crate::common::*;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

@@ -3,8 +3,7 @@
 
 use std::process::{Command, Output};
 
-mod common;
-use common::{run, vectors_dir};
+use crate::common::{run, vectors_dir};
 
 fn tlpm() -> Command {
     Command::new(env!("CARGO_BIN_EXE_tlpm"))
