@@ -9,6 +9,10 @@ project(tlpm VERSION 0.1.0 LANGUAGES C CXX)
 set(TLPM_CARGO_PROFILE "release" CACHE STRING "cargo profile of libtlpm_c: release, or dev (the test build's)")
 set(TLPM_CARGO_TARGET_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../target" CACHE PATH "cargo's target directory")
 option(TLPM_BUILD_TESTS "Build the C and C++ test programs and examples" ON)
+# What cargo builds besides libtlpm_c. The test suite passes the targets of `cargo test
+# --workspace`, so that cargo unifies the dependencies' features as that build did and
+# compiles nothing again (`-p tlpm-c` alone selects other features of shared dependencies).
+set(TLPM_CARGO_SELECT "-p;tlpm-c" CACHE STRING "cargo's package and target selection (a ;-list)")
 
 if(TLPM_CARGO_PROFILE STREQUAL "dev")
   set(_tlpm_profile_dir debug)
@@ -23,10 +27,11 @@ find_program(CARGO cargo REQUIRED)
 find_package(Threads REQUIRED)
 # Cargo decides what is out of date; this target always asks it.
 add_custom_target(tlpm_cargo ALL
-  COMMAND ${CARGO} build -p tlpm-c --profile ${TLPM_CARGO_PROFILE} --target-dir ${TLPM_CARGO_TARGET_DIR}
+  COMMAND ${CARGO} build ${TLPM_CARGO_SELECT} --profile ${TLPM_CARGO_PROFILE} --target-dir ${TLPM_CARGO_TARGET_DIR}
   WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}/.."
   BYPRODUCTS ${TLPM_SHARED_LIB} ${TLPM_STATIC_LIB}
-  COMMENT "cargo build -p tlpm-c (${TLPM_CARGO_PROFILE})"
+  COMMENT "cargo build ${TLPM_CARGO_SELECT} (${TLPM_CARGO_PROFILE})"
+  COMMAND_EXPAND_LISTS
   USES_TERMINAL)
 
 # What a static link of the Rust library needs besides libc.

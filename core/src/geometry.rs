@@ -21,34 +21,92 @@ pub struct Geometry {
 /// Largest geometry file read (a geometry has 22 keys; anything this size is not one).
 pub const MAX_TOML_BYTES: u64 = 1 << 20;
 
-/// The TOML keys, in contract order (the encoder offsets of model.md §8a last).
-pub const TOML_KEYS: [&str; 22] = [
-    "L",
-    "h",
-    "eta1_deg",
-    "eta2_deg",
-    "alpha1_deg",
-    "alpha2_deg",
-    "beta2_deg",
-    "l_min",
-    "l_max",
-    "phi_min_deg",
-    "phi_max_deg",
-    "theta1_min_deg",
-    "theta1_max_deg",
-    "theta2_min_deg",
-    "theta2_max_deg",
-    "a",
-    "d_tip",
-    "r1",
-    "r2",
-    "modes",
-    "l_offset",
-    "phi_offset_deg",
-];
+/// How a geometry key holds its value.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Shape {
+    /// One number.
+    Scalar,
+    /// One number for every limb, or an array of 3 (per limb, model.md §8a).
+    PerLimb,
+    /// Always an array of 3.
+    Triple,
+    /// The working modes: an array of 3 integers ±1.
+    Modes,
+}
 
-/// The keys that take one number (every limb) or an array of 3 (per limb, model.md §8a).
-pub const PER_LIMB_KEYS: [&str; 7] = ["L", "h", "alpha1_deg", "alpha2_deg", "beta2_deg", "l_offset", "phi_offset_deg"];
+/// One key of the geometry file: the one table that parsing, writing, the INFO payload and the
+/// fingerprint (through [`GeometryParams::to_values`]), `tlpm sweep --vary` and the docs' key
+/// list read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Key {
+    /// The TOML key.
+    pub name: &'static str,
+    /// How it holds its value.
+    pub shape: Shape,
+    /// Whether the file gives it in degrees (`_deg`; radians inside).
+    pub degrees: bool,
+    /// Where its values start in [`GeometryParams::to_values`].
+    pub at: usize,
+    /// Whether it describes the design (`tlpm sweep --vary` takes it) rather than a built
+    /// robot's encoder zeros.
+    pub design: bool,
+}
+
+impl Key {
+    /// Values it holds in [`GeometryParams::to_values`] (1 or 3).
+    pub fn len(&self) -> usize {
+        if self.shape == Shape::Scalar { 1 } else { 3 }
+    }
+
+    /// Whether it holds no value (never: every key holds 1 or 3).
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Whether `tlpm sweep --vary` takes it: a design key of one value for every limb.
+    pub fn sweepable(&self) -> bool {
+        self.design && matches!(self.shape, Shape::Scalar | Shape::PerLimb)
+    }
+}
+
+const fn key(name: &'static str, shape: Shape, degrees: bool, at: usize, design: bool) -> Key {
+    Key { name, shape, degrees, at, design }
+}
+
+/// Every key of the geometry file, in contract order (the encoder offsets of model.md §8a
+/// last), with its place in [`GeometryParams::to_values`].
+pub const KEYS: [Key; 22] = {
+    use Shape::*;
+    [
+        key("L", PerLimb, false, 0, true),
+        key("h", PerLimb, false, 3, true),
+        key("eta1_deg", Triple, true, 6, true),
+        key("eta2_deg", Triple, true, 9, true),
+        key("alpha1_deg", PerLimb, true, 12, true),
+        key("alpha2_deg", PerLimb, true, 15, true),
+        key("beta2_deg", PerLimb, true, 18, true),
+        key("l_min", Scalar, false, 21, true),
+        key("l_max", Scalar, false, 22, true),
+        key("phi_min_deg", Scalar, true, 23, true),
+        key("phi_max_deg", Scalar, true, 24, true),
+        key("theta1_min_deg", Scalar, true, 25, true),
+        key("theta1_max_deg", Scalar, true, 26, true),
+        key("theta2_min_deg", Scalar, true, 27, true),
+        key("theta2_max_deg", Scalar, true, 28, true),
+        key("a", Scalar, false, 29, true),
+        key("d_tip", Scalar, false, 30, true),
+        key("r1", Scalar, false, 31, true),
+        key("r2", Scalar, false, 32, true),
+        key("modes", Modes, false, 33, true),
+        key("l_offset", PerLimb, false, 36, false),
+        key("phi_offset_deg", PerLimb, true, 39, false),
+    ]
+};
+
+/// The key named `name`.
+pub fn key_named(name: &str) -> Option<&'static Key> {
+    KEYS.iter().find(|k| k.name == name)
+}
 
 impl Default for Geometry {
     /// The project's default geometry (model.md §2).
@@ -89,36 +147,24 @@ impl Geometry {
     pub fn from_toml_str(text: &str) -> Result<Geometry, GeometryError> {
         let table: toml::Table =
             text.parse().map_err(|e: toml::de::Error| err("", format!("not valid TOML: {}", e.message().trim())))?;
-        let mut p = GeometryParams::default();
-        for (key, value) in &table {
-            match key.as_str() {
-                "L" => p.l_base = per_limb(key, value)?,
-                "h" => p.h = per_limb(key, value)?,
-                "eta1_deg" => p.eta1 = triple(key, value)?.map(f64::to_radians),
-                "eta2_deg" => p.eta2 = triple(key, value)?.map(f64::to_radians),
-                "alpha1_deg" => p.alpha1 = per_limb(key, value)?.map(f64::to_radians),
-                "alpha2_deg" => p.alpha2 = per_limb(key, value)?.map(f64::to_radians),
-                "beta2_deg" => p.beta2 = per_limb(key, value)?.map(f64::to_radians),
-                "l_min" => p.l_min = number(key, value)?,
-                "l_max" => p.l_max = number(key, value)?,
-                "phi_min_deg" => p.phi_min = number(key, value)?.to_radians(),
-                "phi_max_deg" => p.phi_max = number(key, value)?.to_radians(),
-                "theta1_min_deg" => p.theta1_min = number(key, value)?.to_radians(),
-                "theta1_max_deg" => p.theta1_max = number(key, value)?.to_radians(),
-                "theta2_min_deg" => p.theta2_min = number(key, value)?.to_radians(),
-                "theta2_max_deg" => p.theta2_max = number(key, value)?.to_radians(),
-                "a" => p.a = number(key, value)?,
-                "d_tip" => p.d_tip = number(key, value)?,
-                "r1" => p.r1 = number(key, value)?,
-                "r2" => p.r2 = number(key, value)?,
-                "modes" => p.modes = modes(key, value)?,
-                "l_offset" => p.l_offset = per_limb(key, value)?,
-                "phi_offset_deg" => p.phi_offset = per_limb(key, value)?.map(f64::to_radians),
-                _ => {
-                    return Err(err(key, format!("unknown key (known keys: {})", TOML_KEYS.join(", "))));
-                }
+        let mut v = GeometryParams::default().to_values();
+        for (name, value) in &table {
+            let Some(k) = key_named(name) else {
+                let names: Vec<&str> = KEYS.iter().map(|k| k.name).collect();
+                return Err(err(name, format!("unknown key (known keys: {})", names.join(", "))));
+            };
+            let xs = match k.shape {
+                Shape::Scalar => [number(name, value)?; 3],
+                Shape::PerLimb => per_limb(name, value)?,
+                Shape::Triple => triple(name, value)?,
+                Shape::Modes => modes(name, value)?.map(f64::from),
+            };
+            let conv = |x: f64| if k.degrees { x.to_radians() } else { x };
+            for (slot, x) in v[k.at..k.at + k.len()].iter_mut().zip(xs) {
+                *slot = conv(x);
             }
         }
+        let p = GeometryParams::from_values(&v);
         Geometry::new(p)
     }
 
@@ -154,40 +200,20 @@ impl Geometry {
     /// assert_eq!(Geometry::from_toml_str(&text).unwrap().params().l_offset, [1.5, 0.0, 0.0]);
     /// ```
     pub fn to_toml(&self) -> String {
-        let p = &self.params;
-        let d = |x: f64| x.to_degrees();
-        let arr = |a: [f64; 3]| format!("[{:?}, {:?}, {:?}]", a[0], a[1], a[2]);
-        let limb = |a: [f64; 3]| if a[0] == a[1] && a[1] == a[2] { format!("{:?}", a[0]) } else { arr(a) };
-        let mut out = format!(
-            "L = {}\nh = {}\neta1_deg = {}\neta2_deg = {}\nalpha1_deg = {}\nalpha2_deg = {}\n\
-             beta2_deg = {}\nl_min = {:?}\nl_max = {:?}\nphi_min_deg = {:?}\nphi_max_deg = {:?}\n\
-             theta1_min_deg = {:?}\ntheta1_max_deg = {:?}\ntheta2_min_deg = {:?}\n\
-             theta2_max_deg = {:?}\na = {:?}\nd_tip = {:?}\nr1 = {:?}\nr2 = {:?}\nmodes = [{}, {}, {}]\n",
-            limb(p.l_base),
-            limb(p.h),
-            arr(p.eta1.map(d)),
-            arr(p.eta2.map(d)),
-            limb(p.alpha1.map(d)),
-            limb(p.alpha2.map(d)),
-            limb(p.beta2.map(d)),
-            p.l_min,
-            p.l_max,
-            d(p.phi_min),
-            d(p.phi_max),
-            d(p.theta1_min),
-            d(p.theta1_max),
-            d(p.theta2_min),
-            d(p.theta2_max),
-            p.a,
-            p.d_tip,
-            p.r1,
-            p.r2,
-            p.modes[0],
-            p.modes[1],
-            p.modes[2]
-        );
-        if p.l_offset != [0.0; 3] || p.phi_offset != [0.0; 3] {
-            out.push_str(&format!("l_offset = {}\nphi_offset_deg = {}\n", arr(p.l_offset), arr(p.phi_offset.map(d))));
+        let v = self.params.to_values();
+        let arr = |a: &[f64]| format!("[{:?}, {:?}, {:?}]", a[0], a[1], a[2]);
+        let offsets_set = KEYS.iter().filter(|k| !k.design).any(|k| v[k.at..k.at + k.len()].iter().any(|&x| x != 0.0));
+        let mut out = String::new();
+        for k in KEYS.iter().filter(|k| k.design || offsets_set) {
+            let xs: Vec<f64> =
+                v[k.at..k.at + k.len()].iter().map(|&x| if k.degrees { x.to_degrees() } else { x }).collect();
+            let text = match k.shape {
+                Shape::Scalar => format!("{:?}", xs[0]),
+                Shape::PerLimb if k.design && xs[0] == xs[1] && xs[1] == xs[2] => format!("{:?}", xs[0]),
+                Shape::PerLimb | Shape::Triple => arr(&xs),
+                Shape::Modes => format!("[{}, {}, {}]", xs[0] as i8, xs[1] as i8, xs[2] as i8),
+            };
+            out.push_str(&format!("{} = {text}\n", k.name));
         }
         out
     }
@@ -404,6 +430,32 @@ fn validate(p: &GeometryParams) -> Result<(), GeometryError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The key table tiles `to_values` in order, and every key round-trips through the flat
+    /// values and through the TOML text (a per-limb value of each key set apart).
+    #[test]
+    fn the_key_table_tiles_the_values_and_round_trips() {
+        let mut end = 0;
+        for k in KEYS {
+            assert_eq!(k.at, end, "{}", k.name);
+            end += k.len();
+        }
+        assert_eq!(end, PARAM_VALUES);
+        let p = GeometryParams {
+            h: [590.0, 600.5, 584.25],
+            alpha1: [1.5, 1.55, 1.6],
+            l_offset: [0.5, -0.25, 0.0],
+            phi_offset: [0.001, 0.0, -0.002],
+            modes: [1, -1, 1],
+            ..GeometryParams::default()
+        };
+        assert_eq!(GeometryParams::from_values(&p.to_values()), p);
+        let g = Geometry::new(p.clone()).unwrap();
+        let back = Geometry::from_toml_str(&g.to_toml()).unwrap();
+        let (a, b) = (back.params().to_values(), p.to_values());
+        assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= 1e-12 * y.abs().max(1.0)), "{a:?} vs {b:?}");
+        assert_eq!(back.params().modes, [1, -1, 1]);
+    }
 
     #[test]
     fn default_geometry_has_the_model_home_quantities() {

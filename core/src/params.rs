@@ -83,33 +83,39 @@ impl GeometryParams {
         v
     }
 
-    /// The inverse of [`GeometryParams::to_values`] (a mode below zero is -1, else +1).
+    /// The inverse of [`GeometryParams::to_values`] (a mode below zero is -1, else +1). The
+    /// places of the values are the geometry keys' ([`crate::geometry::KEYS`]).
     pub fn from_values(v: &[f64; PARAM_VALUES]) -> GeometryParams {
-        let t = |k: usize| [v[k], v[k + 1], v[k + 2]];
+        let at = |name: &str| crate::geometry::key_named(name).map_or(0, |k| k.at);
+        let t = |name: &str| {
+            let k = at(name);
+            [v[k], v[k + 1], v[k + 2]]
+        };
+        let x = |name: &str| v[at(name)];
         let m = |x: f64| if x < 0.0 { -1 } else { 1 };
         GeometryParams {
-            l_base: t(0),
-            h: t(3),
-            eta1: t(6),
-            eta2: t(9),
-            alpha1: t(12),
-            alpha2: t(15),
-            beta2: t(18),
-            l_min: v[21],
-            l_max: v[22],
-            phi_min: v[23],
-            phi_max: v[24],
-            theta1_min: v[25],
-            theta1_max: v[26],
-            theta2_min: v[27],
-            theta2_max: v[28],
-            a: v[29],
-            d_tip: v[30],
-            r1: v[31],
-            r2: v[32],
-            modes: [m(v[33]), m(v[34]), m(v[35])],
-            l_offset: t(36),
-            phi_offset: t(39),
+            l_base: t("L"),
+            h: t("h"),
+            eta1: t("eta1_deg"),
+            eta2: t("eta2_deg"),
+            alpha1: t("alpha1_deg"),
+            alpha2: t("alpha2_deg"),
+            beta2: t("beta2_deg"),
+            l_min: x("l_min"),
+            l_max: x("l_max"),
+            phi_min: x("phi_min_deg"),
+            phi_max: x("phi_max_deg"),
+            theta1_min: x("theta1_min_deg"),
+            theta1_max: x("theta1_max_deg"),
+            theta2_min: x("theta2_min_deg"),
+            theta2_max: x("theta2_max_deg"),
+            a: x("a"),
+            d_tip: x("d_tip"),
+            r1: x("r1"),
+            r2: x("r2"),
+            modes: t("modes").map(m),
+            l_offset: t("l_offset"),
+            phi_offset: t("phi_offset_deg"),
         }
     }
 

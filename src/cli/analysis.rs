@@ -495,14 +495,10 @@ pub struct Vary {
     pub values: Vec<f64>,
 }
 
-/// The keys of the geometry file that `--vary` leaves alone: the ones that only hold three
-/// values, and the encoder offsets (they shift readings, not the design).
-const TRIPLE_KEYS: [&str; 5] = ["eta1_deg", "eta2_deg", "modes", "l_offset", "phi_offset_deg"];
-
-/// Scalar keys of the geometry file that `--vary` accepts (every limb at once): the
-/// contract's keys but the triples and the encoder offsets.
+/// Scalar keys of the geometry file that `--vary` accepts (every limb at once): the design
+/// keys of one value for every limb ([`tlpm_core::geometry::Key::sweepable`]).
 pub fn sweep_keys() -> impl Iterator<Item = &'static str> {
-    tlpm_core::geometry::TOML_KEYS.into_iter().filter(|k| !TRIPLE_KEYS.contains(k))
+    tlpm_core::geometry::KEYS.iter().filter(|k| k.sweepable()).map(|k| k.name)
 }
 
 /// `KEY=START:STOP:COUNT` (COUNT values from START to STOP inclusive) or `KEY=V1,V2,…`.

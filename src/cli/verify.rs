@@ -44,7 +44,7 @@ pub fn geometry_toml(g: &Value) -> Result<String, CliError> {
     let obj = g.as_object().ok_or_else(|| CliError::Input("the vector file has no `geometry` object".into()))?;
     // The geometry file's keys, in contract order (the encoder offsets last, where present);
     // `_deg` keys hold the vector file's radians (named without the suffix) in degrees.
-    let keys = tlpm_core::geometry::TOML_KEYS;
+    let keys = tlpm_core::geometry::KEYS.map(|k| k.name);
     let mut out = String::new();
     for toml_key in keys {
         let (json_key, deg) = match toml_key.strip_suffix("_deg") {

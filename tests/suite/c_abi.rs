@@ -49,6 +49,8 @@ fn c_build() -> &'static Path {
             .arg("-B")
             .arg(&dir)
             .arg("-DTLPM_CARGO_PROFILE=dev")
+            // The selection of `cargo test --workspace`: the same features, nothing rebuilt.
+            .arg("-DTLPM_CARGO_SELECT=--workspace;--lib;--bins;--tests")
             .arg(format!("-DTLPM_CARGO_TARGET_DIR={}", target_dir().display()));
         must(configure, 120);
         let mut build = Command::new("cmake");

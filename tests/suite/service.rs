@@ -447,6 +447,9 @@ fn a_client_waiting_for_a_long_request_does_not_burn_its_core() {
     let service = unique("wake-client");
     let _server = Server::start(&service, None);
     let mut c = Client::connect(&service).unwrap();
+    // The debug build's kernel beside the other tests of the suite binary can take several
+    // seconds for this batch: only a lost answer should fail it.
+    c.timeout = Duration::from_secs(60);
     let n = 65_536;
     let mut input = Vec::with_capacity(6 * n);
     for (j, v) in [500.0, 500.0, 500.0, 0.0, 0.0, 0.0].iter().enumerate() {
