@@ -2,7 +2,8 @@
 //! process and through a real `tlpm-server`: figures equal either way and agree with
 //! independent per-pose computations; every picture decodes, has its size and is not blank.
 
-use crate::common::*;
+mod common;
+use common::*;
 use nalgebra::{UnitQuaternion, Vector3};
 use serde_json::Value;
 use std::path::Path;

@@ -212,3 +212,11 @@ pub fn tempdir(name: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// Held by the tests that load the machine (builds, storms, many client processes) and by the
+/// tests that measure timing (a learned rhythm, CPU use, a deadline of a second): no two of
+/// them run at once in one test binary, whatever else runs beside them.
+pub fn exclusive() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}

@@ -1,7 +1,8 @@
 //! `tlpm calibrate` end to end through the real binaries: plan, simulate, calibrate, then the
 //! identified geometry file used by `tlpm ik --geometry` and by a `tlpm-server`.
 
-use crate::common::*;
+mod common;
+use common::*;
 use serde_json::Value;
 use std::path::Path;
 

@@ -8,7 +8,8 @@ use std::time::{Duration, Instant};
 use tlpm_client::{CallError, Client, Connection, Transport};
 use tlpm_wire::{ErrorCode, MAGIC, Op, PROTOCOL_VERSION, RequestHeader};
 
-use crate::common::*;
+mod common;
+use common::*;
 
 #[test]
 fn check_vectors_pass_through_the_service_on_both_geometries() {
@@ -164,6 +165,7 @@ fn a_second_server_on_a_live_service_is_refused() {
 
 #[test]
 fn a_killed_server_is_reported_within_a_second_and_a_restart_serves_again() {
+    let _exclusive = exclusive();
     let service = unique("kill");
     let mut server = Server::start(&service, None);
     let mut c = Client::connect(&service).unwrap();
@@ -191,6 +193,7 @@ fn sigterm_stops_the_server_cleanly_with_exit_0() {
 
 #[test]
 fn eight_client_processes_lose_and_mismatch_nothing() {
+    let _exclusive = exclusive();
     let service = unique("soak");
     let _server = Server::start(&service, None);
     let children: Vec<_> = (0..8)
@@ -274,6 +277,7 @@ fn demo_starts_its_own_server_and_stops_it() {
 
 #[test]
 fn clients_killed_mid_request_free_their_slots_and_the_server_serves_on() {
+    let _exclusive = exclusive();
     let service = unique("clientkill");
     // A server with 4 client slots, so that leaked slots would show.
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_tlpm-server"));
@@ -308,6 +312,7 @@ fn clients_killed_mid_request_free_their_slots_and_the_server_serves_on() {
 
 #[test]
 fn sixteen_clients_are_served_at_once() {
+    let _exclusive = exclusive();
     let service = unique("sixteen");
     let _server = Server::start(&service, None);
     let handles: Vec<_> = (0..16)
@@ -385,6 +390,7 @@ fn thread_cpu_ticks() -> u64 {
 /// once-a-second cleanup, uniformly 0–1 s later: all ten under 200 ms would have odds 1e-7.)
 #[test]
 fn an_idle_blocked_server_is_woken_by_the_clients_notification() {
+    let _exclusive = exclusive();
     let service = unique("wake-server");
     let _server = Server::start_with(&service, None, &["--max-block-ms", "30000", "--spin-us", "0"]);
     let mut c = Client::connect(&service).unwrap();
@@ -408,6 +414,7 @@ fn an_idle_blocked_server_is_woken_by_the_clients_notification() {
 /// helpers have run 100 halves, for at most 30 s.)
 #[test]
 fn large_batches_are_split_with_a_helper_thread() {
+    let _exclusive = exclusive();
     use tlpm_core::ops::{Kernel, Scratch};
     let service = unique("split");
     let (_server, log) = Server::start_logged(&service, &["--threads", "2", "--stats-secs", "1"]);
@@ -444,10 +451,11 @@ fn large_batches_are_split_with_a_helper_thread() {
 /// notification ends the block).
 #[test]
 fn a_client_waiting_for_a_long_request_does_not_burn_its_core() {
+    let _exclusive = exclusive();
     let service = unique("wake-client");
     let _server = Server::start(&service, None);
     let mut c = Client::connect(&service).unwrap();
-    // The debug build's kernel beside the other tests of the suite binary can take several
+    // The debug build's kernel beside the other tests of this binary can take several
     // seconds for this batch: only a lost answer should fail it.
     c.timeout = Duration::from_secs(60);
     let n = 65_536;
@@ -550,6 +558,7 @@ fn cpus_allowed(pid: u32, tid: u32) -> String {
 /// it has stopped, the serving thread may run anywhere again.
 #[test]
 fn a_periodic_client_is_learned_and_served_through_rhythm_changes() {
+    let _exclusive = exclusive();
     let service = unique("periodic");
     let (server, log) = Server::start_logged(&service, &["--stats-secs", "1", "--lead-us", "150"]);
     let pid = server.child.id();

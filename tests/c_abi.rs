@@ -6,7 +6,8 @@
 //! and through pkg-config; the C++ controller. The build runs once per test binary, through
 //! cmake (which runs cargo) in the target directory, with a time limit.
 
-use crate::common::*;
+mod common;
+use common::*;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -41,6 +42,7 @@ fn must(cmd: Command, secs: u64) -> String {
 fn c_build() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
+        let _exclusive = exclusive();
         let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("c-build");
         let mut configure = Command::new("cmake");
         configure
@@ -223,6 +225,9 @@ fn c_errors_thread_rules_and_the_cpp_header() {
 /// reach no malloc, in process and through a client.
 #[test]
 fn c_calls_allocate_nothing_after_a_warm_up() {
+    // (The build first: it takes the same lock.)
+    c_build();
+    let _exclusive = exclusive();
     let service = unique("c-alloc");
     let _server = Server::start(&service, None);
     let mut alloc = c_bin("tlpm_test_alloc");
@@ -239,6 +244,9 @@ fn wall_us() -> u128 {
 /// SIGKILL, and connects again once a new server is up.
 #[test]
 fn c_client_reports_a_killed_server_within_a_second_and_reconnects() {
+    // (The build first: it takes the same lock.)
+    c_build();
+    let _exclusive = exclusive();
     let service = unique("c-gone");
     let mut server = Server::start(&service, None);
     let mut child = c_bin("tlpm_test_gone").arg(&service).stdout(Stdio::piped()).spawn().unwrap();

@@ -12,7 +12,8 @@ use tlpm_remote::{RemoteCallError, RemoteClient};
 use tlpm_wire::bytes::{decode_response, encode_request, max_request_bytes};
 use tlpm_wire::{ErrorCode, MAGIC, Op, PROTOCOL_VERSION, RequestHeader};
 
-use crate::common::*;
+mod common;
+use common::*;
 
 const POSES: &str =
     "x,y,z,qw,qx,qy,qz\n0,0,0,1,0,0,0\n100,100,100,1,0,0,0\nnan,0,0,1,0,0,0\n10,-20,30,0.99,0.1,0.0995,0.0\n";
@@ -109,6 +110,7 @@ fn call_until_error(c: &mut RemoteClient, stop: &AtomicBool) -> Option<(Instant,
 
 #[test]
 fn killed_gateway_or_server_mid_call_is_an_error_within_a_second_and_a_restart_serves_again() {
+    let _exclusive = exclusive();
     let service = unique("rkill");
     let mut server = Server::start(&service, None);
     let mut gw = Gateway::start(&service, &[]);
@@ -257,6 +259,7 @@ fn a_public_listener_without_authentication_is_refused_and_sigterm_stops_cleanly
 
 #[test]
 fn four_remote_soak_clients_lose_and_mismatch_nothing() {
+    let _exclusive = exclusive();
     let service = unique("rsoak");
     let _server = Server::start(&service, None);
     let gw = Gateway::start(&service, &[]);

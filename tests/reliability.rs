@@ -3,7 +3,8 @@
 //! under load) that must leak no slot and end, after a clean stop, with nothing of the service
 //! left in iceoryx2.
 
-use crate::common::*;
+mod common;
+use common::*;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use std::process::{Command, Stdio};
@@ -46,6 +47,7 @@ fn output_within(mut child: std::process::Child, limit: Duration, what: &str) ->
 
 #[test]
 fn a_rogue_storm_leaves_well_behaved_clients_correct() {
+    let _exclusive = exclusive();
     let service = unique("storm");
     // The storm is a number of rounds, not a time: on a loaded 2-core machine its pace varies
     // 2x from run to run (38-100 rounds in 4 s), so a timed storm was sometimes too mild to
@@ -111,6 +113,7 @@ fn service_exists(service: &str) -> bool {
 
 #[test]
 fn a_sigkill_campaign_leaks_no_slot_and_a_clean_stop_leaves_nothing() {
+    let _exclusive = exclusive();
     let service = unique("sigkill");
     let slots = 8;
     let extra = ["--max-clients", "8"];

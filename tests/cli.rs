@@ -3,7 +3,8 @@
 
 use std::process::{Command, Output};
 
-use crate::common::{run, vectors_dir};
+mod common;
+use common::{run, vectors_dir};
 
 fn tlpm() -> Command {
     Command::new(env!("CARGO_BIN_EXE_tlpm"))
