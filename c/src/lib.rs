@@ -56,6 +56,9 @@ pub const MAX_ROWS: usize = 1 << 32;
 /// thread allocates only until it has made a call of this many rows (`TLPM_LOCAL_CHUNK_ROWS`).
 pub const LOCAL_CHUNK_ROWS: usize = 4096;
 
+/// Rows below which an in-process IK call uses the per-pose code instead of the batch kernel.
+const SMALL_ROWS: usize = 8;
+
 /// A geometry: the model of one robot (opaque to C).
 pub struct tlpm_geometry {
     g: Geometry,
@@ -359,6 +362,11 @@ struct LocalScratch {
 /// Runs `n` rows of `layout` in process on `g`, in chunks of [`LOCAL_CHUNK_ROWS`] rows on this
 /// thread.
 fn run_local(g: &Geometry, layout: &Layout<'_>, n: usize) -> Result<(), Fail> {
+    // Below a register's width of rows the per-pose code is cheaper than the batch kernel,
+    // and gives the same bits.
+    if n < SMALL_ROWS && layout.ik_per_pose(g, n) {
+        return Ok(());
+    }
     let kernel = layout.kernel();
     LOCAL.with(|cell| {
         let mut s = cell.borrow_mut();

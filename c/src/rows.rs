@@ -103,6 +103,26 @@ impl Layout<'_> {
 }
 
 impl Layout<'_> {
+    /// IK of `n` rows through the per-pose API (the same bits as the batch kernel, and
+    /// cheaper below a register's width of rows); `false` if this is not an IK call.
+    pub fn ik_per_pose(&self, g: &tlpm_core::Geometry, n: usize) -> bool {
+        if self.kind != Kind::Ik {
+            return false;
+        }
+        let mut outs = self.outs.borrow_mut();
+        let Outs { values, statuses } = &mut *outs;
+        let [l, phi] = values;
+        for r in 0..n {
+            let row: [f64; POSE_COLS] = std::array::from_fn(|c| self.ins[0][r * POSE_COLS + c]);
+            let s = g.ik_array(&row);
+            let (inputs, status) = (s.inputs.to_array(), s.status.0);
+            l[3 * r..3 * r + 3].copy_from_slice(&inputs[..3]);
+            phi[3 * r..3 * r + 3].copy_from_slice(&inputs[3..]);
+            statuses[0][r] = status;
+        }
+        true
+    }
+
     /// The service kernel of the call.
     pub fn kernel(&self) -> Kernel {
         self.kind.kernel()
@@ -114,9 +134,12 @@ impl Layout<'_> {
         let m = r1 - r0;
         let mut col0 = 0;
         for (a, &w) in self.ins.iter().zip(self.kind.inputs()) {
-            for (r, row) in a[r0 * w..r1 * w].chunks_exact(w).enumerate() {
-                for (c, &v) in row.iter().enumerate() {
-                    buf[(col0 + c) * m + r] = v;
+            let rows = &a[r0 * w..r1 * w];
+            // Column by column: contiguous writes, strided reads, no bounds checks.
+            for c in 0..w {
+                let col = &mut buf[(col0 + c) * m..(col0 + c + 1) * m];
+                for (d, &v) in col.iter_mut().zip(rows.iter().skip(c).step_by(w)) {
+                    *d = v;
                 }
             }
             col0 += w;
@@ -151,9 +174,11 @@ impl Layout<'_> {
                 let (vals, _) = self.kind.outputs();
                 let mut col0 = 0;
                 for (a, &w) in values.iter_mut().zip(vals) {
-                    for (r, row) in a[r0 * w..r1 * w].chunks_exact_mut(w).enumerate() {
-                        for (c, v) in row.iter_mut().enumerate() {
-                            *v = resp[(col0 + c) * m + r];
+                    let rows = &mut a[r0 * w..r1 * w];
+                    for c in 0..w {
+                        let col = &resp[(col0 + c) * m..(col0 + c + 1) * m];
+                        for (d, &v) in rows.iter_mut().skip(c).step_by(w).zip(col) {
+                            *d = v;
                         }
                     }
                     col0 += w;

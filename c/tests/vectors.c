@@ -120,6 +120,25 @@ int main(int argc, char **argv) {
         size_t n = len / (8 * cols[k]);
         snprintf(path, sizeof path, "%s/%s.local", argv[3], ops[k]);
         run(g, NULL, ops[k], in, n, path);
+        if (k == 0) {
+            /* IK of one row at a time (the per-pose path) gives the batch's bits. */
+            double l[3], phi[3], lb[3], phib[3];
+            uint32_t st, stb;
+            double *lall = calloc(3 * n + 1, 8), *phiall = calloc(3 * n + 1, 8);
+            uint32_t *stall = calloc(n + 1, 4);
+            if (tlpm_ik(g, in, n, lall, phiall, stall)) fail("ik", -1);
+            for (size_t r = 0; r < n; r++) {
+                if (tlpm_ik(g, in + 7 * r, 1, l, phi, &st)) fail("ik of one row", -1);
+                memcpy(lb, lall + 3 * r, sizeof lb);
+                memcpy(phib, phiall + 3 * r, sizeof phib);
+                stb = stall[r];
+                if (memcmp(l, lb, sizeof l) || memcmp(phi, phib, sizeof phi) || st != stb) {
+                    fprintf(stderr, "ik row %zu: one row at a time differs from the batch\n", r);
+                    return 3;
+                }
+            }
+            free(lall), free(phiall), free(stall);
+        }
         if (c) {
             snprintf(path, sizeof path, "%s/%s.client", argv[3], ops[k]);
             run(g, c, ops[k], in, n, path);
