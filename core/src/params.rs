@@ -53,6 +53,93 @@ pub struct GeometryParams {
     pub phi_offset: [f64; 3],
 }
 
+/// How a geometry key holds its value.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Shape {
+    /// One number.
+    Scalar,
+    /// One number for every limb, or an array of 3 (per limb, model.md §8a).
+    PerLimb,
+    /// Always an array of 3.
+    Triple,
+    /// The working modes: an array of 3 integers ±1.
+    Modes,
+}
+
+/// One key of the geometry file: the one table that parsing, writing, the INFO payload and the
+/// fingerprint (through [`GeometryParams::to_values`]), `tlpm sweep --vary` and the docs' key
+/// list read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Key {
+    /// The TOML key.
+    pub name: &'static str,
+    /// How it holds its value.
+    pub shape: Shape,
+    /// Whether the file gives it in degrees (`_deg`; radians inside).
+    pub degrees: bool,
+    /// Where its values start in [`GeometryParams::to_values`].
+    pub at: usize,
+    /// Whether it describes the design (`tlpm sweep --vary` takes it) rather than a built
+    /// robot's encoder zeros.
+    pub design: bool,
+}
+
+impl Key {
+    /// Values it holds in [`GeometryParams::to_values`] (1 or 3).
+    pub fn len(&self) -> usize {
+        if self.shape == Shape::Scalar { 1 } else { 3 }
+    }
+
+    /// Whether it holds no value (never: every key holds 1 or 3).
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Whether `tlpm sweep --vary` takes it: a design key of one value for every limb.
+    pub fn sweepable(&self) -> bool {
+        self.design && matches!(self.shape, Shape::Scalar | Shape::PerLimb)
+    }
+}
+
+const fn key(name: &'static str, shape: Shape, degrees: bool, at: usize, design: bool) -> Key {
+    Key { name, shape, degrees, at, design }
+}
+
+/// Every key of the geometry file, in contract order (the encoder offsets of model.md §8a
+/// last), with its place in [`GeometryParams::to_values`].
+pub const KEYS: [Key; 22] = {
+    use Shape::*;
+    [
+        key("L", PerLimb, false, 0, true),
+        key("h", PerLimb, false, 3, true),
+        key("eta1_deg", Triple, true, 6, true),
+        key("eta2_deg", Triple, true, 9, true),
+        key("alpha1_deg", PerLimb, true, 12, true),
+        key("alpha2_deg", PerLimb, true, 15, true),
+        key("beta2_deg", PerLimb, true, 18, true),
+        key("l_min", Scalar, false, 21, true),
+        key("l_max", Scalar, false, 22, true),
+        key("phi_min_deg", Scalar, true, 23, true),
+        key("phi_max_deg", Scalar, true, 24, true),
+        key("theta1_min_deg", Scalar, true, 25, true),
+        key("theta1_max_deg", Scalar, true, 26, true),
+        key("theta2_min_deg", Scalar, true, 27, true),
+        key("theta2_max_deg", Scalar, true, 28, true),
+        key("a", Scalar, false, 29, true),
+        key("d_tip", Scalar, false, 30, true),
+        key("r1", Scalar, false, 31, true),
+        key("r2", Scalar, false, 32, true),
+        key("modes", Modes, false, 33, true),
+        key("l_offset", PerLimb, false, 36, false),
+        key("phi_offset_deg", PerLimb, true, 39, false),
+    ]
+};
+
+/// The key named `name`.
+pub fn key_named(name: &str) -> Option<&'static Key> {
+    KEYS.iter().find(|k| k.name == name)
+}
+
 /// Number of values in [`GeometryParams::to_values`].
 pub const PARAM_VALUES: usize = 42;
 
@@ -84,9 +171,9 @@ impl GeometryParams {
     }
 
     /// The inverse of [`GeometryParams::to_values`] (a mode below zero is -1, else +1). The
-    /// places of the values are the geometry keys' ([`crate::geometry::KEYS`]).
+    /// places of the values are the geometry keys' ([`KEYS`]).
     pub fn from_values(v: &[f64; PARAM_VALUES]) -> GeometryParams {
-        let at = |name: &str| crate::geometry::key_named(name).map_or(0, |k| k.at);
+        let at = |name: &str| key_named(name).map_or(0, |k| k.at);
         let t = |name: &str| {
             let k = at(name);
             [v[k], v[k + 1], v[k + 2]]
