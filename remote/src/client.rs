@@ -265,6 +265,19 @@ impl Transport for RemoteClient {
         sent
     }
 
+    /// One request encoded straight from `input` (not through `submit`'s buffer: a single
+    /// call copies its input once, into the query's bytes).
+    fn call_copy<R>(
+        &mut self,
+        op: Op,
+        count: usize,
+        input: &[f64],
+        read: impl FnOnce(&[f64]) -> R,
+    ) -> Result<R, RemoteCallError> {
+        let sent = self.send(op, count, input)?;
+        self.collect(sent, read)
+    }
+
     /// Waits for the reply to `sent`, checks it and hands its values to `read`.
     fn collect<R>(&mut self, sent: Sent, read: impl FnOnce(&[f64]) -> R) -> Result<R, RemoteCallError> {
         let Sent { replies, header, op, budget } = sent;

@@ -283,13 +283,9 @@ fn connect_or_start(service: Option<&str>) -> Result<(Client, Option<ChildServer
 
 /// Runs the command line with `args` (including the program name); returns the exit code.
 pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32 {
-    let cli = match Cli::try_parse_from(args) {
+    let cli = match crate::daemon::parse::<Cli>(args) {
         Ok(c) => c,
-        Err(e) => {
-            let code = if e.use_stderr() { 1 } else { 0 };
-            let _ = e.print();
-            return code;
-        }
+        Err(code) => return code,
     };
     match run(cli) {
         Ok(()) => 0,

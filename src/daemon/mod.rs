@@ -21,8 +21,8 @@ fn init_logging(default: &str) {
 }
 
 /// Parses `args` as `P`, or the exit code of a parse failure (0 for `--help`/`--version`, else 1)
-/// after printing it.
-fn parse<P: clap::Parser>(args: impl IntoIterator<Item = std::ffi::OsString>) -> Result<P, i32> {
+/// after printing it. (The `tlpm` command line parses so as well.)
+pub(crate) fn parse<P: clap::Parser>(args: impl IntoIterator<Item = std::ffi::OsString>) -> Result<P, i32> {
     P::try_parse_from(args).map_err(|e| {
         let code = if e.use_stderr() { 1 } else { 0 };
         let _ = e.print();
