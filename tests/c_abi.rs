@@ -151,6 +151,9 @@ fn vector_inputs(set: &str, g: &Geometry) -> Vec<(Kernel, &'static str, usize, V
 /// library) and through a real server: the bytes equal the Rust client's answers exactly.
 #[test]
 fn c_calls_equal_the_rust_client_bit_for_bit_on_every_vector_case() {
+    // (The build first: it takes the same lock, alone.)
+    c_build();
+    let _shared = shared();
     let tmp = tempdir("c-vectors");
     for set in ["default", "alt", "perlimb"] {
         let toml = vector_geometry(set, &tmp);
@@ -206,6 +209,9 @@ fn c_calls_equal_the_rust_client_bit_for_bit_on_every_vector_case() {
 /// C++ wrapper gives the C API's bits (built with and without exceptions).
 #[test]
 fn c_errors_thread_rules_and_the_cpp_header() {
+    // (The build first: it takes the same lock, alone.)
+    c_build();
+    let _shared = shared();
     must(c_bin("tlpm_header_c"), 30);
     let out = must(c_bin("tlpm_test_errors"), 30);
     assert!(out.contains("checks passed"), "{out}");
@@ -276,6 +282,9 @@ fn c_client_reports_a_killed_server_within_a_second_and_reconnects() {
 /// and static) and that pkg-config describes; the programs built from it run.
 #[test]
 fn the_installed_package_serves_an_outside_cmake_project_and_pkg_config() {
+    // (The build first: it takes the same lock, alone.)
+    c_build();
+    let _shared = shared();
     let prefix = Path::new(env!("CARGO_TARGET_TMPDIR")).join("c-install");
     let _ = std::fs::remove_dir_all(&prefix);
     let mut install = Command::new("cmake");
@@ -327,6 +336,9 @@ fn the_installed_package_serves_an_outside_cmake_project_and_pkg_config() {
 /// printed.
 #[test]
 fn the_cpp_controller_runs_against_a_server() {
+    // (The build first: it takes the same lock, alone.)
+    c_build();
+    let _shared = shared();
     let service = unique("c-controller");
     let _server = Server::start(&service, None);
     let mut ctl = c_bin("tlpm_controller");
@@ -339,7 +351,9 @@ fn the_cpp_controller_runs_against_a_server() {
 /// hand: a function added on one side only fails here).
 #[test]
 fn the_header_declares_exactly_the_exported_functions() {
+    // (The build first: it takes the same lock, alone.)
     c_build();
+    let _shared = shared();
     let header = std::fs::read_to_string(repo().join("c/include/tlpm.h")).unwrap();
     // Every identifier `tlpm_…` directly followed by `(`.
     let mut declared: Vec<String> = header

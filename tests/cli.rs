@@ -305,3 +305,40 @@ fn bench_kernels_lists_every_kernel() {
         assert!(c["poses_per_s"].as_f64().unwrap() > 0.0, "{c}");
     }
 }
+
+/// iceoryx2's own log level follows `IOX2_LOG_LEVEL` (any level, or none), and neither binary
+/// ever prints iceoryx2's warning that it runs without a config file (tlpm runs on iceoryx2's
+/// defaults by design).
+#[test]
+fn iceoryx2_logs_obey_iox2_log_level_and_never_warn_of_a_missing_config() {
+    let service = format!("nosuch-log-{}", std::process::id());
+    for level in [None, Some("Error"), Some("warn"), Some("Info"), Some("Debug")] {
+        let mut cmd = tlpm();
+        cmd.args(["ik", "--service", &service]);
+        let mut server = Command::new(env!("CARGO_BIN_EXE_tlpm-server"));
+        // A name the server refuses after it has set up iceoryx2's logging and configuration.
+        server.args(["--service", "no/slash"]);
+        for c in [&mut cmd, &mut server] {
+            c.env_remove("IOX2_LOG_LEVEL");
+            if let Some(l) = level {
+                c.env("IOX2_LOG_LEVEL", l);
+            }
+        }
+        for (what, o) in [("tlpm", run(cmd, "x,y,z,qw,qx,qy,qz\n")), ("tlpm-server", run(server, ""))] {
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(!err.contains("No config file was loaded"), "{what} at {level:?}: {err}");
+            // iceoryx2 tags its lines `N [W]`, `N [D]`, …
+            let tagged = |t: &str| err.lines().any(|l| l.split_whitespace().nth(1) == Some(t));
+            match level {
+                None | Some("Error") => {
+                    assert!(!tagged("[W]") && !tagged("[I]") && !tagged("[D]"), "{what} at {level:?}: {err}")
+                }
+                // (The client's failed open always logs at debug level; the server's start may not.)
+                Some("Debug") => {
+                    assert!(what != "tlpm" || tagged("[D]"), "{what}: IOX2_LOG_LEVEL=Debug not honoured: {err}")
+                }
+                _ => assert!(!tagged("[D]"), "{what} at {level:?}: {err}"),
+            }
+        }
+    }
+}

@@ -20,6 +20,7 @@ const POSES: &str =
 
 #[test]
 fn vectors_and_every_command_through_a_gateway_equal_the_local_core() {
+    let _shared = shared();
     let dir = tempdir("remote-vectors");
     for set in ["default", "alt", "perlimb"] {
         let service = unique(&format!("rv-{set}"));
@@ -73,6 +74,7 @@ fn vectors_and_every_command_through_a_gateway_equal_the_local_core() {
 
 #[test]
 fn no_gateway_and_no_server_are_named_errors() {
+    let _shared = shared();
     // Nothing listens on the port: exit 2 at once, with a message that names the gateway.
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let t0 = Instant::now();
@@ -171,6 +173,7 @@ fn killed_gateway_or_server_mid_call_is_an_error_within_a_second_and_a_restart_s
 
 #[test]
 fn malformed_and_oversized_queries_get_error_replies_and_the_gateway_keeps_serving() {
+    let _shared = shared();
     let service = unique("rbad");
     let _server = Server::start(&service, None);
     let gw = Gateway::start(&service, &[]);
@@ -203,6 +206,7 @@ fn malformed_and_oversized_queries_get_error_replies_and_the_gateway_keeps_servi
 
 #[test]
 fn a_full_queue_answers_busy_and_every_query_gets_an_answer() {
+    let _shared = shared();
     let service = unique("rbusy");
     let _server = Server::start(&service, None);
     // One worker, two queued queries at most: 8 callers of 512-row all-solution FK batches (about 2 ms each)
@@ -244,6 +248,7 @@ fn a_full_queue_answers_busy_and_every_query_gets_an_answer() {
 
 #[test]
 fn a_public_listener_without_authentication_is_refused_and_sigterm_stops_cleanly() {
+    let _shared = shared();
     // The exposure check runs before any socket is opened: nothing binds 0.0.0.0.
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_tlpm-gateway"))
         .args(["--service", "x", "--listen", "tcp/0.0.0.0:7447"])
@@ -276,6 +281,7 @@ fn four_remote_soak_clients_lose_and_mismatch_nothing() {
 
 #[test]
 fn a_gateway_with_user_password_authentication_serves_only_callers_with_the_password() {
+    let _shared = shared();
     let dir = tempdir("remote-auth");
     let dict = dir.join("callers.txt");
     std::fs::write(&dict, "cell:s3cret\n").unwrap();
@@ -314,6 +320,7 @@ fn a_gateway_with_user_password_authentication_serves_only_callers_with_the_pass
 
 #[test]
 fn bench_remote_reports_the_gateway_next_to_its_baselines() {
+    let _exclusive = exclusive();
     let service = unique("rbench");
     let _server = Server::start(&service, None);
     let gw = Gateway::start(&service, &[]);

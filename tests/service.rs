@@ -13,6 +13,7 @@ use common::*;
 
 #[test]
 fn check_vectors_pass_through_the_service_on_both_geometries() {
+    let _shared = shared();
     let dir = tempdir("vectors");
     for set in ["default", "alt", "perlimb"] {
         let service = unique(&format!("cv-{set}"));
@@ -24,6 +25,7 @@ fn check_vectors_pass_through_the_service_on_both_geometries() {
 
 #[test]
 fn the_service_answers_exactly_as_the_local_core() {
+    let _shared = shared();
     let service = unique("same");
     let _server = Server::start(&service, None);
     let input =
@@ -64,6 +66,7 @@ fn the_service_answers_exactly_as_the_local_core() {
 /// allows get an error, not a hang.
 #[test]
 fn requests_in_flight_together_are_answered_each_with_its_own_rows() {
+    let _shared = shared();
     use tlpm_core::ops::{Kernel, Scratch};
     let service = unique("flight");
     let _server = Server::start(&service, None);
@@ -124,6 +127,7 @@ fn requests_in_flight_together_are_answered_each_with_its_own_rows() {
 
 #[test]
 fn malformed_requests_get_error_responses_and_the_server_serves_on() {
+    let _shared = shared();
     let service = unique("bad");
     let _server = Server::start(&service, None);
     let mut c = Client::connect(&service).unwrap();
@@ -153,6 +157,7 @@ fn malformed_requests_get_error_responses_and_the_server_serves_on() {
 
 #[test]
 fn a_second_server_on_a_live_service_is_refused() {
+    let _shared = shared();
     let service = unique("second");
     let _first = Server::start(&service, None);
     let o = Command::new(env!("CARGO_BIN_EXE_tlpm-server"))
@@ -186,6 +191,7 @@ fn a_killed_server_is_reported_within_a_second_and_a_restart_serves_again() {
 
 #[test]
 fn sigterm_stops_the_server_cleanly_with_exit_0() {
+    let _shared = shared();
     let service = unique("term");
     let mut server = Server::start(&service, None);
     assert_eq!(server.terminate(), Some(0));
@@ -224,6 +230,7 @@ fn eight_client_processes_lose_and_mismatch_nothing() {
 
 #[test]
 fn tlpm_bench_json_lists_the_server_and_its_baselines() {
+    let _exclusive = exclusive();
     let args = ["bench", "--json", "--sizes", "1,64", "--scale", "0.02", "--period-us", "1000", "--calls", "300"];
     let (code, out, err) = tlpm(&[&args[..], &["--clients", "2", "--seconds", "0.3"]].concat(), "");
     assert_eq!(code, Some(0), "{err}");
@@ -268,6 +275,7 @@ fn tlpm_bench_json_lists_the_server_and_its_baselines() {
 
 #[test]
 fn demo_starts_its_own_server_and_stops_it() {
+    let _shared = shared();
     let (code, out, err) = tlpm(&["demo"], "");
     assert_eq!(code, Some(0), "{err}");
     assert!(out.contains("through tlpm-server"));
@@ -336,6 +344,7 @@ fn sixteen_clients_are_served_at_once() {
 
 #[test]
 fn a_client_that_never_reads_its_responses_does_not_stall_the_server() {
+    let _shared = shared();
     use iceoryx2::prelude::*;
     use tlpm_wire::ResponseHeader;
     let service = unique("rogue");
@@ -478,6 +487,7 @@ fn a_client_waiting_for_a_long_request_does_not_burn_its_core() {
 /// machine, holding no service data) is the one exception, and is named so.
 #[test]
 fn the_services_shared_memory_and_sockets_are_owner_only() {
+    let _shared = shared();
     let service = unique("perms");
     let before = std::time::SystemTime::now() - Duration::from_secs(1);
     let _server = Server::start(&service, None);
@@ -519,6 +529,7 @@ fn current_uid() -> u32 {
 /// checks nothing else.
 #[test]
 fn a_client_of_another_user_cannot_connect() {
+    let _shared = shared();
     if current_uid() != 0 || Command::new("setpriv").arg("--version").output().is_err() {
         eprintln!("skipped: needs root and setpriv to run a client as another user");
         return;
@@ -551,11 +562,22 @@ fn cpus_allowed(pid: u32, tid: u32) -> String {
     status.lines().find_map(|l| l.strip_prefix("Cpus_allowed_list:")).unwrap().trim().to_string()
 }
 
-/// A periodic caller is learned by the server (its stats line counts it), every answer stays
-/// right while the schedule adapts, and a caller that changes its rhythm, stops, or calls back
-/// to back is served as before; once it has stopped the server counts no periodic client.
-/// While the caller is periodic (and pinned to CPU 0) the serving thread keeps off CPU 0; once
-/// it has stopped, the serving thread may run anywhere again.
+/// The period in µs of a "periodic client learned" log line of the server.
+fn learned_period_us(line: &str) -> Option<u64> {
+    let rest = line.split("periodic client learned: period ").nth(1)?;
+    rest.split(' ').next()?.parse().ok()
+}
+
+/// A periodic caller is learned by the server (it logs the period), every answer stays right
+/// while the schedule adapts, a caller that changes its rhythm is learned again at the new
+/// period, and one that calls back to back and then stops is forgotten. While the caller is
+/// periodic (and pinned to CPU 0) the serving thread keeps off CPU 0; once it has stopped, the
+/// serving thread may run anywhere again.
+///
+/// Each step waits for the server's own event (a log line, the thread's affinity) with a
+/// deadline of seconds, instead of asserting the state at a fixed instant: a rhythm is learned
+/// from 8 regular bursts, and on a loaded VM the first regular run of 8 may come late (this
+/// test failed 1 run in 3 when it looked at a fixed 2.5 s).
 #[test]
 fn a_periodic_client_is_learned_and_served_through_rhythm_changes() {
     let _exclusive = exclusive();
@@ -569,55 +591,69 @@ fn a_periodic_client_is_learned_and_served_through_rhythm_changes() {
         let mut only0 = nix::sched::CpuSet::new();
         only0.set(0).unwrap();
         nix::sched::sched_setaffinity(nix::unistd::Pid::from_raw(0), &only0).unwrap();
+    } else {
+        eprintln!("a_periodic_client_is_learned…: one CPU only: the affinity checks are skipped");
     }
     let g = tlpm_core::Geometry::default();
     let mut c = Client::connect(&service).unwrap();
-    let mut calls = 0;
-    let mut call = |c: &mut Client, k: usize| {
-        let pose = [(k % 50) as f64, -10.0, 20.0, 1.0, 0.0, 0.0, 0.0];
-        let out = c.call(Op::Ik, 1, &pose).unwrap();
-        let want = g.ik_array(&pose);
-        assert_eq!(&out[..6], &want.inputs.to_array(), "call {k}");
-        assert_eq!(out[6], want.status.0 as f64);
-        calls += 1;
-    };
-    let periodic = |c: &mut Client, call: &mut dyn FnMut(&mut Client, usize), period_ms: u64, secs: f64| {
+    let mut calls = 0usize;
+    let mut seen: Vec<String> = Vec::new();
+    // Calls every `period_ms` (absolute deadlines) until `done` holds for a server log line
+    // (or, with `affinity`, for the serving thread's CPU list), at most `secs`; every answer
+    // is checked against the local core.
+    let mut periodic = |c: &mut Client, period_ms: u64, secs: u64, done: &dyn Fn(&str) -> bool, affinity: bool| {
         let start = Instant::now();
         let period = Duration::from_millis(period_ms);
-        let mut k = 0;
-        while start.elapsed().as_secs_f64() < secs {
+        for k in 0.. {
             let due = start + period * k as u32;
             if let Some(w) = due.checked_duration_since(Instant::now()) {
                 std::thread::sleep(w);
             }
-            call(c, k);
-            k += 1;
+            let pose = [(k % 50) as f64, -10.0, 20.0, 1.0, 0.0, 0.0, 0.0];
+            let out = c.call(Op::Ik, 1, &pose).unwrap();
+            let want = g.ik_array(&pose);
+            assert_eq!(&out[..6], &want.inputs.to_array(), "call {k}");
+            assert_eq!(out[6], want.status.0 as f64);
+            calls += 1;
+            let fresh: Vec<String> = log.try_iter().collect();
+            seen.extend(fresh.iter().cloned());
+            let hit = if affinity { done(&cpus_allowed(pid, pid)) } else { fresh.iter().any(|l| done(l)) };
+            if hit {
+                return;
+            }
+            assert!(start.elapsed() < Duration::from_secs(secs), "not within {secs} s at {period_ms} ms: {seen:#?}");
         }
     };
-    let periodic_lines = |log: &std::sync::mpsc::Receiver<String>| -> Vec<String> {
-        log.try_iter().filter(|l| l.contains("stats:")).collect()
-    };
-    // 2 ms for 2.5 s: learned, so a stats line while it runs counts one periodic client.
-    periodic(&mut c, &mut call, 2, 2.5);
-    let while_periodic = cpus_allowed(pid, pid);
+    // 2 ms: learned.
+    let near = |want: u64| move |l: &str| learned_period_us(l).is_some_and(|p| p.abs_diff(want) * 10 <= want);
+    periodic(&mut c, 2, 10, &near(2000), false);
     if two_cpus {
-        assert!(!while_periodic.split(',').any(|r| r.starts_with('0')), "{while_periodic} (at start: {everywhere})");
+        // While it keeps its rhythm, the serving thread leaves its CPU.
+        periodic(&mut c, 2, 5, &|cpus| !cpus.split(',').any(|r| r.starts_with('0')), true);
     }
-    let lines = periodic_lines(&log);
-    assert!(lines.iter().any(|l| l.contains(" 1 periodic clients")), "{lines:?}");
-    // Another rhythm (5 ms), then back to back, then silence: all answered right.
-    periodic(&mut c, &mut call, 5, 2.0);
+    // Another rhythm (5 ms): learned again at its period.
+    periodic(&mut c, 5, 10, &near(5000), false);
+    // Back to back, then silence: forgotten, and the serving thread may run anywhere again.
     for k in 0..500 {
-        call(&mut c, k);
+        let pose = [(k % 50) as f64, -10.0, 20.0, 1.0, 0.0, 0.0, 0.0];
+        assert_eq!(c.call(Op::Ik, 1, &pose).unwrap()[..6], g.ik_array(&pose).inputs.to_array());
     }
-    std::thread::sleep(Duration::from_millis(2500));
-    let lines = periodic_lines(&log);
-    assert!(lines.last().is_some_and(|l| l.contains(" 0 periodic clients")), "{lines:?}");
-    assert_eq!(cpus_allowed(pid, pid), everywhere);
-    for k in 0..20 {
-        call(&mut c, k);
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        seen.extend(log.try_iter());
+        let forgotten = seen.iter().any(|l| l.contains("periodic client forgotten: 0 periodic clients"));
+        if forgotten && cpus_allowed(pid, pid) == everywhere {
+            break;
+        }
+        assert!(Instant::now() < deadline, "not forgotten within 5 s: {seen:#?}");
+        std::thread::sleep(Duration::from_millis(20));
     }
-    assert!(calls > 1000, "{calls} calls");
+    // The next stats line counts no periodic client.
+    let line = log.recv_timeout(Duration::from_secs(3)).into_iter().chain(log.iter()).find(|l| l.contains("stats:"));
+    assert!(line.as_ref().is_some_and(|l| l.contains(" 0 periodic clients")), "{line:?}");
+    // Two rhythms learned from at least 8 bursts each.
+    assert!(calls >= 16, "{calls} calls");
+    eprintln!("{calls} periodic calls; the server's log: {seen:#?}");
 }
 
 /// `Client::connect` tells its failures apart, each with its own variant (and the iceoryx2
@@ -626,6 +662,7 @@ fn a_periodic_client_is_learned_and_served_through_rhythm_changes() {
 /// resources are damaged, and a server that refuses this client's protocol version.
 #[test]
 fn connect_errors_tell_apart_why_a_service_cannot_be_used() {
+    let _shared = shared();
     use iceoryx2::prelude::*;
     use std::error::Error;
     use tlpm_client::{ConnectError, report};

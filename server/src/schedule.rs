@@ -56,12 +56,14 @@ struct Rhythm {
 }
 
 impl Rhythm {
-    fn request(&mut self, t: Instant, lead: Duration) {
+    /// Records a request at `t`; returns the period when this request made it known.
+    fn request(&mut self, t: Instant, lead: Duration) -> Option<Duration> {
         let new_burst = self.last.is_none_or(|l| t.saturating_duration_since(l) > BURST_GAP);
         self.last = Some(t);
         if !new_burst {
-            return;
+            return None;
         }
+        let known = self.period.is_some();
         self.on_time = self.due.is_some_and(|d| t + lead + BURST_GAP >= d);
         self.misses = 0;
         // The cycle number: one more than the last start's, or more if whole periods passed.
@@ -82,6 +84,7 @@ impl Rhythm {
             }
         }
         self.due = self.period.map(|p| self.earliest_next(p));
+        self.period.filter(|_| !known)
     }
 
     /// The period: the median of the slopes between every two recent starts (Theil–Sen), in
@@ -93,9 +96,18 @@ impl Rhythm {
         if self.starts.len() < MIN_BURSTS {
             return None;
         }
-        let v: Vec<(i64, Instant)> = self.starts.iter().copied().collect();
-        let mut gaps: Vec<f64> =
-            v.windows(2).map(|w| (w[1].1 - w[0].1).as_secs_f64() / (w[1].0 - w[0].0).max(1) as f64).collect();
+        // Fixed-size arrays on the stack: this runs on the serving thread once per burst, which
+        // must not allocate.
+        let (mut v, n) = ([(0i64, self.starts[0].1); KEEP], self.starts.len());
+        for (slot, s) in v.iter_mut().zip(&self.starts) {
+            *slot = *s;
+        }
+        let v = &v[..n];
+        let mut gaps = [0.0f64; KEEP];
+        for (g, w) in gaps.iter_mut().zip(v.windows(2)) {
+            *g = (w[1].1 - w[0].1).as_secs_f64() / (w[1].0 - w[0].0).max(1) as f64;
+        }
+        let gaps = &mut gaps[..n - 1];
         gaps.sort_unstable_by(f64::total_cmp);
         let median = gaps[gaps.len() / 2];
         if median < PERIODS.0.as_secs_f64() || median > PERIODS.1.as_secs_f64() {
@@ -105,14 +117,20 @@ impl Rhythm {
         if regular * 4 < gaps.len() * 3 {
             return None;
         }
-        let mut slopes = Vec::with_capacity(v.len() * (v.len() - 1) / 2);
-        for i in 0..v.len() {
-            for j in i + 1..v.len() {
+        let mut slopes = [0.0f64; KEEP * (KEEP - 1) / 2];
+        let mut m = 0;
+        for i in 0..n {
+            for j in i + 1..n {
                 let cycles = v[j].0 - v[i].0;
                 if cycles > 0 {
-                    slopes.push((v[j].1 - v[i].1).as_secs_f64() / cycles as f64);
+                    slopes[m] = (v[j].1 - v[i].1).as_secs_f64() / cycles as f64;
+                    m += 1;
                 }
             }
+        }
+        let slopes = &mut slopes[..m];
+        if slopes.is_empty() {
+            return None;
         }
         slopes.sort_unstable_by(f64::total_cmp);
         Some(Duration::from_secs_f64(slopes[slopes.len() / 2]))
@@ -158,27 +176,51 @@ pub struct Schedule {
     /// The CPU (plus one, 0: none) of the client whose window the latest [`Schedule::plan`]
     /// chose.
     avoid: u32,
+    /// Rhythms dropped since the last [`Schedule::take_forgotten`].
+    forgotten: u32,
+}
+
+/// What the schedule made of one request.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Heard {
+    /// The client is periodic and its current burst came on time: its next request is a
+    /// period away.
+    pub on_time: bool,
+    /// This request made the client's period known (the server logs it).
+    pub learned: Option<Duration>,
 }
 
 impl Schedule {
     /// A schedule with the given lead; `lead = 0` turns periodic scheduling off.
     pub fn new(lead: Duration) -> Schedule {
-        Schedule { clients: HashMap::new(), lead, grace: Duration::from_micros(300), avoid: 0 }
+        Schedule {
+            clients: HashMap::with_capacity(64),
+            lead,
+            grace: Duration::from_micros(300),
+            avoid: 0,
+            forgotten: 0,
+        }
     }
 
     /// Records a request of the client `wake_id` received at `t`, sent from CPU `cpu - 1`
     /// (`cpu` 0: unknown).
     ///
-    /// Returns whether the client is periodic and its current burst came on time: then its
-    /// next request is a period away.
-    pub fn request(&mut self, wake_id: u64, t: Instant, cpu: u32) -> bool {
+    /// A client seen for the first time takes a table entry (an allocation when the table
+    /// grows past its first 64 clients); every later request of it allocates nothing.
+    pub fn request(&mut self, wake_id: u64, t: Instant, cpu: u32) -> Heard {
         if self.lead.is_zero() || wake_id == 0 {
-            return false;
+            return Heard { on_time: false, learned: None };
         }
         let r = self.clients.entry(wake_id).or_default();
-        r.request(t, self.lead);
+        let learned = r.request(t, self.lead);
         r.cpu = cpu;
-        r.period.is_some() && r.on_time
+        Heard { on_time: r.period.is_some() && r.on_time, learned }
+    }
+
+    /// How many rhythms were dropped (a client that stopped or changed its rhythm, after
+    /// [`MAX_MISSES`] missed bursts; or gone quiet for 5 s) since the last call.
+    pub fn take_forgotten(&mut self) -> u32 {
+        std::mem::take(&mut self.forgotten)
     }
 
     /// Clients whose rhythm is known.
@@ -202,7 +244,13 @@ impl Schedule {
     pub fn plan(&mut self, now: Instant) -> Plan {
         let (lead, grace) = (self.lead, self.grace);
         let mut next: Option<(Instant, u32)> = None;
-        self.clients.retain(|_, r| r.last.is_some_and(|l| now.saturating_duration_since(l) < STALE));
+        let forgotten = &mut self.forgotten;
+        self.clients.retain(|_, r| {
+            let keep = r.last.is_some_and(|l| now.saturating_duration_since(l) < STALE);
+            *forgotten += u32::from(!keep && r.period.is_some());
+            keep
+        });
+        let forgotten = &mut self.forgotten;
         for r in self.clients.values_mut() {
             let (Some(period), Some(due)) = (r.period, r.due) else { continue };
             let grace = grace.max(period / 2).min(Duration::from_millis(1));
@@ -210,6 +258,7 @@ impl Schedule {
                 // Missed: expect the following one, or drop the rhythm.
                 r.misses += 1;
                 if r.misses >= MAX_MISSES {
+                    *forgotten += 1;
                     r.period = None;
                     r.due = None;
                     r.starts.clear();
@@ -251,11 +300,16 @@ mod tests {
         let t0 = Instant::now();
         let mut s = Schedule::new(us(100));
         let late = [0, 40, 10, 200, 5, 60, 0, 30, 120, 20];
+        let mut learned = vec![];
         for (k, l) in late.iter().enumerate() {
             let t = t0 + us(1000 * k as u64 + l);
-            s.request(7, t, 2);
-            s.request(7, t + us(3), 2); // the second request of the cycle
+            learned.extend(s.request(7, t, 2).learned.map(|p| (k, p)));
+            // The second request of the cycle: never a new start.
+            assert_eq!(s.request(7, t + us(3), 2).learned, None);
         }
+        // Learned once, at the eighth burst start.
+        assert_eq!(learned.len(), 1, "{learned:?}");
+        assert_eq!(learned[0].0, MIN_BURSTS - 1);
         let period = s.period_of(7).expect("a period");
         assert!(period.abs_diff(us(1000)) <= us(3), "{period:?}");
         // The last starts came 120, 20, 0, 30 µs late: the earliest projection is ≈ 10.000 ms,
@@ -276,6 +330,8 @@ mod tests {
         assert_eq!(s.plan(now), Plan::Block, "{plans:?}");
         assert_eq!(s.avoid_cpu(), None);
         assert_eq!(s.periodic_clients(), 0);
+        assert_eq!(s.take_forgotten(), 1);
+        assert_eq!(s.take_forgotten(), 0);
     }
 
     /// Irregular and back-to-back callers are never scheduled.

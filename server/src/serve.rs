@@ -313,7 +313,16 @@ pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Resu
             let one_client = pending.one_client();
             for (req, others_behind) in pending.drain_in_turns() {
                 let h = *req.user_header();
-                all_on_time &= schedule.request(h.wake_id, now, h.cpu);
+                let heard = schedule.request(h.wake_id, now, h.cpu);
+                all_on_time &= heard.on_time;
+                if let Some(period) = heard.learned {
+                    tracing::info!(
+                        "periodic client learned: period {} µs, calls from CPU {}, {} periodic clients",
+                        period.as_micros(),
+                        h.cpu as i64 - 1,
+                        schedule.periodic_clients()
+                    );
+                }
                 let t0 = Instant::now();
                 let payload: &[f64] = req.payload();
                 let (verdict, out_len) = plan(&h, payload.len(), fp);
@@ -371,6 +380,10 @@ pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Resu
         let now = Instant::now();
         let quiet = now - last_busy;
         let plan = if quiet < spin { Plan::Spin } else { schedule.plan(now) };
+        let forgotten = schedule.take_forgotten();
+        if forgotten > 0 {
+            tracing::info!("periodic client forgotten: {} periodic clients", schedule.periodic_clients());
+        }
         match plan {
             Plan::Spin => {
                 // Right after traffic: keep polling (a blocked wake-up costs 100 µs and more on

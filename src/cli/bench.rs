@@ -129,7 +129,7 @@ pub fn process_cpu_ns(pid: u32) -> Option<u64> {
 pub fn server_pid(service: &str) -> Option<u32> {
     let wanted = tlpm_wire::names::server_node_name(service);
     let mut pid = None;
-    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+    let _ = Node::<ipc::Service>::list(tlpm_wire::nodes::ipc_config(), |state| {
         if let NodeState::<ipc::Service>::Alive(view) = state
             && view.details().as_ref().is_some_and(|d| d.name().as_str() == wanted)
         {

@@ -213,10 +213,21 @@ pub fn tempdir(name: &str) -> std::path::PathBuf {
     d
 }
 
-/// Held by the tests that load the machine (builds, storms, many client processes) and by the
-/// tests that measure timing (a learned rhythm, CPU use, a deadline of a second): no two of
-/// them run at once in one test binary, whatever else runs beside them.
-pub fn exclusive() -> std::sync::MutexGuard<'static, ()> {
-    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+/// One test binary's lock on the machine: tests that load it or measure timing hold it
+/// alone ([`exclusive`]), every other test of the binary holds it shared ([`shared`]).
+static MACHINE: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
+/// Held by the tests that load the machine (builds, storms, many client processes, a
+/// benchmark) and by the tests that measure timing (a learned rhythm, CPU use, a deadline of a
+/// second): while one holds it, no other test of its binary runs. (A shared lock among the
+/// timing tests alone was not enough: a learned 2 ms rhythm was lost, 1 run in 3, while
+/// `tlpm bench` of another test of the same binary spun both cores.)
+pub fn exclusive() -> std::sync::RwLockWriteGuard<'static, ()> {
+    MACHINE.write().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Held by every other test of a binary that has [`exclusive`] tests: they run together, but
+/// never beside an exclusive one.
+pub fn shared() -> std::sync::RwLockReadGuard<'static, ()> {
+    MACHINE.read().unwrap_or_else(|e| e.into_inner())
 }
