@@ -8,7 +8,6 @@ use crate::request::{plan, respond};
 use crate::schedule::{Plan, Schedule};
 use crate::stats::Stats;
 use iceoryx2::prelude::*;
-use iceoryx2::waitset::WaitSetRunResult;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc;
@@ -122,12 +121,18 @@ type ResponseMut = iceoryx2::response_mut::ResponseMut<ipc::Service, [f64], Resp
 /// sort) gives each client one answer per round and keeps its own requests in order.
 #[derive(Default)]
 struct Pending {
-    requests: Vec<(usize, Request)>,
+    /// (turn, arrival, request).
+    requests: Vec<(usize, usize, Request)>,
     turns: Vec<(u64, usize)>,
     left: Vec<(u64, usize)>,
 }
 
 impl Pending {
+    /// Room for `n` pending requests and as many clients, so that the loop never grows it.
+    fn with_capacity(n: usize) -> Pending {
+        Pending { requests: Vec::with_capacity(n), turns: Vec::with_capacity(n), left: Vec::with_capacity(n) }
+    }
+
     fn push(&mut self, r: Request) {
         let id = r.user_header().wake_id;
         let turn = match self.turns.iter_mut().find(|(w, _)| *w == id) {
@@ -140,12 +145,13 @@ impl Pending {
                 0
             }
         };
-        self.requests.push((turn, r));
+        let arrival = self.requests.len();
+        self.requests.push((turn, arrival, r));
     }
 
     /// Whether every request in hand is one client's.
     fn one_client(&self) -> bool {
-        let mut ids = self.requests.iter().map(|(_, r)| r.user_header().wake_id);
+        let mut ids = self.requests.iter().map(|(_, _, r)| r.user_header().wake_id);
         let first = ids.next();
         ids.all(|id| Some(id) == first)
     }
@@ -153,14 +159,15 @@ impl Pending {
     /// The requests in turn order, each with the number of other clients' requests behind it;
     /// empties the set.
     fn drain_in_turns(&mut self) -> impl Iterator<Item = (Request, usize)> + '_ {
-        self.requests.sort_by_key(|(turn, _)| *turn);
+        // Turn, then arrival: the order of a stable sort, without the buffer one allocates.
+        self.requests.sort_unstable_by_key(|&(turn, arrival, _)| (turn, arrival));
         let mut behind = self.requests.len();
         // The counts per client move to `left` (counted down as its requests are answered);
         // `turns` starts empty for the next set.
         self.left.clear();
         self.left.append(&mut self.turns);
         let turns = &mut self.left;
-        self.requests.drain(..).map(move |(_, r)| {
+        self.requests.drain(..).map(move |(_, _, r)| {
             behind -= 1;
             let others = others_behind(turns, behind, r.user_header().wake_id);
             (r, others)
@@ -201,11 +208,36 @@ fn spawn_cleanup() -> (mpsc::Sender<()>, Arc<AtomicU64>) {
     (tx, removals)
 }
 
+/// The server's port on the tlpm service.
+type Port = iceoryx2::port::server::Server<ipc::Service, [f64], RequestHeader, [f64], ResponseHeader>;
+/// The tlpm service.
+type Service = iceoryx2::service::port_factory::request_response::PortFactory<
+    ipc::Service,
+    [f64],
+    RequestHeader,
+    [f64],
+    ResponseHeader,
+>;
+
 /// Serves `g` until SIGINT/SIGTERM. Calls `on_ready` once the service is up.
 ///
 /// The calling thread serves; [`ServerParams::threads`] less one [`Helpers`] take halves of
 /// large batches (`helpers`), small requests never leave the serving thread.
 pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Result<(), ServerError> {
+    serve_turns(g, params, on_ready, |turn| while turn() {})
+}
+
+/// [`run`] with the loop in the caller's hands: sets the service up, calls `on_ready`, then
+/// calls `turns` with a function that serves one turn of the loop (answers what is pending, or
+/// polls, sleeps or blocks once) and returns `false` once a termination request has come and
+/// the queue is served. A test drives the loop this way to count what one turn allocates.
+#[doc(hidden)]
+pub fn serve_turns(
+    g: &Geometry,
+    params: &ServerParams,
+    on_ready: impl FnOnce(),
+    turns: impl FnOnce(&mut dyn FnMut() -> bool),
+) -> Result<(), ServerError> {
     quiet_ipc_log(LogLevel::Error);
     let cleaned = cleanup_dead_nodes();
     if cleaned > 0 {
@@ -218,42 +250,8 @@ pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Resu
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<ipc::Service>()
         .map_err(ipc("create node"))?;
-    let sname = ServiceName::new(&service_name(&params.service)).map_err(ipc("service name"))?;
-    let service = node
-        .service_builder(&sname)
-        .request_response::<[f64], [f64]>()
-        .request_user_header::<RequestHeader>()
-        .response_user_header::<ResponseHeader>()
-        .max_clients(params.max_clients)
-        .max_servers(2)
-        .max_nodes(params.max_clients + 4)
-        .max_active_requests_per_client(params.max_in_flight)
-        .max_loaned_requests(params.max_in_flight)
-        .enable_safe_overflow_for_requests(false)
-        .enable_safe_overflow_for_responses(false)
-        .open_or_create()
-        .map_err(ipc("open or create service"))?;
-    if service.dynamic_config().number_of_servers() > 0 {
-        return Err(ServerError::AlreadyServed { service: params.service.clone() });
-    }
-    // A response that cannot be delivered (a client that never reads) is dropped instead of
-    // stalling the server; each request has its own one-response buffer, so a client that does
-    // read never loses one.
-    let server = service
-        .server_builder()
-        .backpressure_strategy(BackpressureStrategy::DiscardData)
-        .initial_max_slice_len(4096 * 42)
-        .allocation_strategy(AllocationStrategy::PowerOfTwo)
-        .create()
-        .map_err(ipc("create server port"))?;
+    let (service, port) = open_service(&node, params)?;
     let events = Events::open(&node, params)?;
-    let waitset = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
-        .create::<ipc::Service>()
-        .map_err(ipc("create waitset"))?;
-    let _guard = waitset.attach_notification(&events.listener).map_err(ipc("attach listener"))?;
-    let mut wake = Wake::default();
-    let fp = g.fingerprint();
     // iceoryx2 installs its SIGINT/SIGTERM handler lazily, on the first termination check:
     // make that check now, so that a signal right after the ready line is handled, not fatal.
     if node.wait(Duration::ZERO).is_err() {
@@ -276,25 +274,135 @@ pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Resu
         raise_priority(params.nice);
     }
     on_ready();
-    let mut scratch = Scratch::default();
-    let mut stats = Stats::new();
-    let mut schedule = Schedule::new(params.lead);
-    let mut pending = Pending::default();
-    let most = params.max_clients * params.max_in_flight;
-    let mut last_busy = Instant::now();
-    let mut spin = params.spin;
-    let mut removals_seen = 0;
-    let mut affinity = Affinity::new();
-    let mut spins = 0u32;
-    // Set on SIGINT/SIGTERM: the loop serves what is queued once more, then ends.
-    let mut stop = false;
-    loop {
-        // Take every pending request first, then answer them one client after another
-        // (round robin, each client's own requests in order): iceoryx2 hands out requests
-        // connection by connection, which would let one client's queue go ahead of the others'.
+    let ports = Ports { node: &node, service: &service, port: &port, events: &events };
+    let mut serving = Serving::new(g, params, ports, &helpers, &removals);
+    turns(&mut || serving.turn());
+    tracing::info!("termination requested: stopping");
+    Ok(())
+}
+
+/// Opens (or creates) the request-response service and its server port; refuses a service
+/// that already has a live server.
+fn open_service(node: &Node<ipc::Service>, params: &ServerParams) -> Result<(Service, Port), ServerError> {
+    let sname = ServiceName::new(&service_name(&params.service)).map_err(ipc("service name"))?;
+    let service = node
+        .service_builder(&sname)
+        .request_response::<[f64], [f64]>()
+        .request_user_header::<RequestHeader>()
+        .response_user_header::<ResponseHeader>()
+        .max_clients(params.max_clients)
+        .max_servers(2)
+        .max_nodes(params.max_clients + 4)
+        .max_active_requests_per_client(params.max_in_flight)
+        .max_loaned_requests(params.max_in_flight)
+        .enable_safe_overflow_for_requests(false)
+        .enable_safe_overflow_for_responses(false)
+        .open_or_create()
+        .map_err(ipc("open or create service"))?;
+    if service.dynamic_config().number_of_servers() > 0 {
+        return Err(ServerError::AlreadyServed { service: params.service.clone() });
+    }
+    // A response that cannot be delivered (a client that never reads) is dropped instead of
+    // stalling the server; each request has its own one-response buffer, so a client that does
+    // read never loses one.
+    let port = service
+        .server_builder()
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .initial_max_slice_len(4096 * 42)
+        .allocation_strategy(AllocationStrategy::PowerOfTwo)
+        .create()
+        .map_err(ipc("create server port"))?;
+    Ok((service, port))
+}
+
+/// The iceoryx2 objects one serving loop uses.
+struct Ports<'a> {
+    node: &'a Node<ipc::Service>,
+    service: &'a Service,
+    port: &'a Port,
+    events: &'a Events,
+}
+
+/// The serving loop's state: what it serves with, and what it has learned.
+struct Serving<'a> {
+    g: &'a Geometry,
+    fp: u64,
+    params: &'a ServerParams,
+    ports: Ports<'a>,
+    helpers: &'a Helpers,
+    /// Passes of the cleanup thread that removed something.
+    removals: &'a AtomicU64,
+    removals_seen: u64,
+    wake: Wake,
+    scratch: Scratch,
+    stats: Stats,
+    schedule: Schedule,
+    pending: Pending,
+    /// Most requests that can be pending at once.
+    most: usize,
+    last_busy: Instant,
+    /// How long to poll after the latest request.
+    spin: Duration,
+    affinity: Affinity,
+    spins: u32,
+    /// Set on SIGINT/SIGTERM: the loop serves what is queued once more, then ends.
+    stop: bool,
+}
+
+impl<'a> Serving<'a> {
+    fn new(
+        g: &'a Geometry,
+        params: &'a ServerParams,
+        ports: Ports<'a>,
+        helpers: &'a Helpers,
+        removals: &'a AtomicU64,
+    ) -> Serving<'a> {
+        let most = params.max_clients * params.max_in_flight;
+        Serving {
+            g,
+            fp: g.fingerprint(),
+            params,
+            ports,
+            helpers,
+            removals,
+            removals_seen: 0,
+            wake: Wake::default(),
+            scratch: Scratch::default(),
+            stats: Stats::new(),
+            schedule: Schedule::new(params.lead),
+            pending: Pending::with_capacity(most),
+            most,
+            last_busy: Instant::now(),
+            spin: params.spin,
+            affinity: Affinity::new(),
+            spins: 0,
+            stop: false,
+        }
+    }
+
+    /// One turn: answers every pending request, or (with none) polls, sleeps or blocks once.
+    /// Returns `false` once a termination request has come and nothing is pending.
+    fn turn(&mut self) -> bool {
+        self.receive();
+        if !self.pending.requests.is_empty() {
+            self.answer();
+            return true;
+        }
+        if self.stop {
+            return false;
+        }
+        self.housekeeping();
+        self.idle();
+        true
+    }
+
+    /// Takes every pending request first, to answer them one client after another (round
+    /// robin, each client's own requests in order): iceoryx2 hands out requests connection by
+    /// connection, which would let one client's queue go ahead of the others'.
+    fn receive(&mut self) {
         loop {
-            match server.receive() {
-                Ok(Some(r)) => pending.push(r),
+            match self.ports.port.receive() {
+                Ok(Some(r)) => self.pending.push(r),
                 Ok(None) => break,
                 Err(e) => {
                     tracing::warn!("receive failed: {e:?}");
@@ -303,87 +411,102 @@ pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Resu
             }
             // One client alone needs no round robin: answer at once (a further `receive`
             // costs ≈ 150 ns of a 2.2 µs round trip).
-            if pending.requests.len() >= most || service.dynamic_config().number_of_clients() <= 1 {
+            if self.pending.requests.len() >= self.most || self.ports.service.dynamic_config().number_of_clients() <= 1
+            {
                 break;
             }
         }
-        if !pending.requests.is_empty() {
-            let now = Instant::now();
-            let mut all_on_time = true;
-            let one_client = pending.one_client();
-            for (req, others_behind) in pending.drain_in_turns() {
-                let h = *req.user_header();
-                let heard = schedule.request(h.wake_id, now, h.cpu);
-                all_on_time &= heard.on_time;
-                if let Some(period) = heard.learned {
-                    tracing::info!(
-                        "periodic client learned: period {} µs, calls from CPU {}, {} periodic clients",
-                        period.as_micros(),
-                        h.cpu as i64 - 1,
-                        schedule.periodic_clients()
-                    );
-                }
-                let t0 = Instant::now();
-                let payload: &[f64] = req.payload();
-                let (verdict, out_len) = plan(&h, payload.len(), fp);
-                // A batch that will be split, from the only client with requests in hand: off
-                // that client's CPU, so that the helper (kept off this thread's CPU) runs there,
-                // on the core the client yields while it waits.
-                if one_client && h.cpu > 0 && !helpers.is_empty() && splits(verdict, h.count as usize) {
-                    affinity.avoid(Some(h.cpu as usize - 1));
-                }
-                let count = if verdict.is_ok() { h.count as usize } else { 0 };
-                let response = match loan_uncleared(&req, out_len) {
-                    Ok(r) => Some(r),
-                    Err(e) => {
-                        tracing::warn!("cannot loan a response of {out_len} values: {e:?}");
-                        req.loan_slice(0).ok()
-                    }
-                };
-                let Some(mut response) = response else { continue };
-                let mut header = respond(g, fp, &h, verdict, payload, response.payload_mut(), &mut scratch, &helpers);
-                // Other clients' requests still waiting behind this one: a hint for the client's
-                // next wait (its own, streamed with two in flight, are not counted: it will
-                // collect them next and should not block for them).
-                header.queued = others_behind as u32;
-                *response.user_header_mut() = header;
-                match response.send() {
-                    Ok(_) => {
-                        if h.wake_id != 0 {
-                            wake.notify(&events.notifier, h.wake_id);
-                        }
-                    }
-                    Err(e) => tracing::warn!("send failed: {e:?}"),
-                }
-                stats.record(count, t0.elapsed());
-            }
-            last_busy = Instant::now();
-            // A periodic client's next request is a period away: after its burst, spin only
-            // long enough for the rest of the burst (unless it came early: catching up, its
-            // next requests come back to back).
-            spin = if all_on_time { params.spin.min(BURST_SPIN) } else { params.spin };
-            continue;
-        }
-        if stop {
-            break;
-        }
-        if params.stats_every > Duration::ZERO && stats.since.elapsed() >= params.stats_every {
-            stats.report(schedule.periodic_clients(), helpers.take_counts());
-        }
-        // Dead clients' ports (a client killed mid-request) are removed by the cleanup thread,
-        // which frees their slots; their cached wake-up keys go with them.
-        let seen = removals.load(Ordering::Acquire);
-        if seen != removals_seen || wake.len() > 4 * params.max_clients {
-            removals_seen = seen;
-            wake.forget_all();
-        }
+    }
+
+    /// Answers the pending requests in turn order.
+    fn answer(&mut self) {
         let now = Instant::now();
-        let quiet = now - last_busy;
-        let plan = if quiet < spin { Plan::Spin } else { schedule.plan(now) };
-        let forgotten = schedule.take_forgotten();
-        if forgotten > 0 {
-            tracing::info!("periodic client forgotten: {} periodic clients", schedule.periodic_clients());
+        let mut all_on_time = true;
+        let one_client = self.pending.one_client();
+        let mut pending = std::mem::take(&mut self.pending);
+        for (req, others_behind) in pending.drain_in_turns() {
+            all_on_time &= self.answer_one(req, others_behind, now, one_client);
         }
+        self.pending = pending;
+        self.last_busy = Instant::now();
+        // A periodic client's next request is a period away: after its burst, spin only long
+        // enough for the rest of the burst (unless it came early: catching up, its next
+        // requests come back to back).
+        self.spin = if all_on_time { self.params.spin.min(BURST_SPIN) } else { self.params.spin };
+    }
+
+    /// Answers one request received at `now` (with `others_behind` requests of other clients
+    /// still to answer after it); returns whether it came on time from a periodic client.
+    fn answer_one(&mut self, req: Request, others_behind: usize, now: Instant, one_client: bool) -> bool {
+        let h = *req.user_header();
+        let heard = self.schedule.request(h.wake_id, now, h.cpu);
+        if let Some(period) = heard.learned {
+            tracing::info!(
+                "periodic client learned: period {} µs, calls from CPU {}, {} periodic clients",
+                period.as_micros(),
+                h.cpu as i64 - 1,
+                self.schedule.periodic_clients()
+            );
+        }
+        let t0 = Instant::now();
+        let payload: &[f64] = req.payload();
+        let (verdict, out_len) = plan(&h, payload.len(), self.fp);
+        // A batch that will be split, from the only client with requests in hand: off that
+        // client's CPU, so that the helper (kept off this thread's CPU) runs there, on the core
+        // the client yields while it waits.
+        if one_client && h.cpu > 0 && !self.helpers.is_empty() && splits(verdict, h.count as usize) {
+            self.affinity.avoid(Some(h.cpu as usize - 1));
+        }
+        let count = if verdict.is_ok() { h.count as usize } else { 0 };
+        let response = match loan_uncleared(&req, out_len) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                tracing::warn!("cannot loan a response of {out_len} values: {e:?}");
+                req.loan_slice(0).ok()
+            }
+        };
+        let Some(mut response) = response else { return heard.on_time };
+        let mut header =
+            respond(self.g, self.fp, &h, verdict, payload, response.payload_mut(), &mut self.scratch, self.helpers);
+        // Other clients' requests still waiting behind this one: a hint for the client's next
+        // wait (its own, streamed with two in flight, are not counted: it will collect them
+        // next and should not block for them).
+        header.queued = others_behind as u32;
+        *response.user_header_mut() = header;
+        match response.send() {
+            Ok(_) => {
+                if h.wake_id != 0 {
+                    self.wake.notify(&self.ports.events.notifier, h.wake_id);
+                }
+            }
+            Err(e) => tracing::warn!("send failed: {e:?}"),
+        }
+        self.stats.record(count, t0.elapsed());
+        heard.on_time
+    }
+
+    /// The stats line when it is due; forgets cached wake-up keys after the cleanup thread
+    /// removed dead clients' ports (a removed client's key may be handed out again).
+    fn housekeeping(&mut self) {
+        if self.params.stats_every > Duration::ZERO && self.stats.since.elapsed() >= self.params.stats_every {
+            self.stats.report(self.schedule.periodic_clients(), self.helpers.take_counts());
+        }
+        let seen = self.removals.load(Ordering::Acquire);
+        if seen != self.removals_seen || self.wake.len() > 4 * self.params.max_clients {
+            self.removals_seen = seen;
+            self.wake.forget_all();
+        }
+    }
+
+    /// With nothing pending: polls, sleeps until a periodic window, or blocks once.
+    fn idle(&mut self) {
+        let now = Instant::now();
+        let quiet = now - self.last_busy;
+        let plan = if quiet < self.spin { Plan::Spin } else { self.schedule.plan(now) };
+        if self.schedule.take_forgotten() > 0 {
+            tracing::info!("periodic client forgotten: {} periodic clients", self.schedule.periodic_clients());
+        }
+        let node = self.ports.node;
         match plan {
             Plan::Spin => {
                 // Right after traffic: keep polling (a blocked wake-up costs 100 µs and more on
@@ -396,60 +519,61 @@ pub fn run(g: &Geometry, params: &ServerParams, on_ready: impl FnOnce()) -> Resu
                 } else {
                     std::thread::yield_now();
                 }
-                spins = spins.wrapping_add(1);
+                self.spins = self.spins.wrapping_add(1);
                 // `Node::wait` is a syscall: look for a termination request only now and then.
-                stop = spins.is_multiple_of(1024) && node.wait(Duration::ZERO).is_err();
+                self.stop = self.spins.is_multiple_of(1024) && node.wait(Duration::ZERO).is_err();
             }
             Plan::PollUntil(_) => {
                 // In a periodic client's window: spin without yielding. (Measured on the 2-core
                 // VM at 1 kHz: polling with `yield_now` here kept the median round trip at
                 // 85 µs, as if the server slept; pure spinning brought it to 6–10 µs.)
-                affinity.avoid(schedule.avoid_cpu());
+                self.affinity.avoid(self.schedule.avoid_cpu());
                 std::hint::spin_loop();
-                spins = spins.wrapping_add(1);
-                stop = spins.is_multiple_of(4096) && node.wait(Duration::ZERO).is_err();
+                self.spins = self.spins.wrapping_add(1);
+                self.stop = self.spins.is_multiple_of(4096) && node.wait(Duration::ZERO).is_err();
             }
             Plan::SleepUntil(t) if t.saturating_duration_since(now) < PRECISE_SLEEP => {
                 // A periodic client's window opens soon: sleep on the precise timer. (The
                 // WaitSet's timeout counts whole milliseconds.) A request that comes meanwhile
                 // waits at most this long. Off the CPU of the client of that window: woken there
                 // it would wait behind the polling server.
-                affinity.avoid(schedule.avoid_cpu());
+                self.affinity.avoid(self.schedule.avoid_cpu());
                 std::thread::sleep(t.saturating_duration_since(now));
-                stats.woke_late(Instant::now().saturating_duration_since(t));
-                stop = node.wait(Duration::ZERO).is_err();
+                self.stats.woke_late(Instant::now().saturating_duration_since(t));
+                self.stop = node.wait(Duration::ZERO).is_err();
             }
             Plan::SleepUntil(_) | Plan::Block => {
                 if plan == Plan::Block {
-                    affinity.avoid(None);
+                    self.affinity.avoid(None);
                 }
-                // Idle: consume the notifications, look once more (a request sent before its
-                // notification was consumed), then block until a client notifies, a periodic
-                // window (less the precise sleep), or `max_block`.
-                let _ = events.listener.try_wait(|_| {});
-                if !server.has_requests().unwrap_or(true) {
-                    let mut timeout = params.max_block;
-                    if let Plan::SleepUntil(t) = plan {
-                        timeout = timeout.min(t.saturating_duration_since(now).saturating_sub(PRECISE_SLEEP));
-                        // Whole milliseconds, rounded down (the WaitSet rounds up).
-                        timeout = Duration::from_millis(timeout.as_millis() as u64);
-                    }
-                    let timeout = timeout.max(Duration::from_micros(100));
-                    match waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout) {
-                        Ok(WaitSetRunResult::TerminationRequest) => stop = true,
-                        Ok(WaitSetRunResult::Interrupt) => stop = node.wait(Duration::ZERO).is_err(),
-                        Ok(_) => {}
-                        Err(e) => {
-                            tracing::warn!("waitset: {e:?}");
-                            stop = node.wait(params.max_block).is_err();
-                        }
-                    }
-                }
+                self.block(plan, now);
             }
         }
     }
-    tracing::info!("termination requested: stopping");
-    Ok(())
+
+    /// Idle: consumes the notifications, looks once more (a request sent before its
+    /// notification was consumed), then blocks until a client notifies, a periodic window
+    /// (less the precise sleep), or `max_block`.
+    fn block(&mut self, plan: Plan, now: Instant) {
+        let _ = self.ports.events.listener.try_wait(|_| {});
+        if self.ports.port.has_requests().unwrap_or(true) {
+            return;
+        }
+        let mut timeout = self.params.max_block;
+        if let Plan::SleepUntil(t) = plan {
+            timeout = timeout.min(t.saturating_duration_since(now).saturating_sub(PRECISE_SLEEP));
+            // Whole milliseconds, rounded down (the WaitSet rounds up).
+            timeout = Duration::from_millis(timeout.as_millis() as u64);
+        }
+        let timeout = timeout.max(Duration::from_micros(100));
+        // On the request listener itself, not a WaitSet: a WaitSet's wait allocates two
+        // vectors each time (iceoryx2 0.10), which the serving loop must not.
+        if let Err(e) = self.ports.events.listener.timed_wait(|_| {}, timeout) {
+            // (A signal interrupts the wait; the termination check below sees it.)
+            tracing::debug!("request listener: {e:?}");
+        }
+        self.stop = self.ports.node.wait(Duration::ZERO).is_err();
+    }
 }
 
 #[cfg(test)]
