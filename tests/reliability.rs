@@ -212,3 +212,153 @@ fn a_sigkill_campaign_leaks_no_slot_and_a_clean_stop_leaves_nothing() {
     let left = nodes_left(&service);
     assert!(left.is_empty(), "iceoryx2 nodes left after a clean stop: {left:?}");
 }
+
+/// The iceoryx2 segments in /dev/shm.
+fn shm_segments() -> std::collections::HashSet<std::path::PathBuf> {
+    std::fs::read_dir("/dev/shm").unwrap().flatten().map(|e| e.path()).collect()
+}
+
+/// What a SIGKILLed crowd left beside a live service: dead nodes, and a service of their own
+/// whose dynamic storage is empty.
+struct Leftovers {
+    /// The crowd's own service.
+    own: String,
+    /// Its dynamic storage.
+    empty: std::path::PathBuf,
+}
+
+impl Leftovers {
+    /// Empties the storage again (or makes it again, once removed), two seconds old: as a
+    /// process killed between `shm_open` and `ftruncate` leaves it.
+    fn plant(&self) {
+        let f = std::fs::OpenOptions::new().write(true).create(true).truncate(true).open(&self.empty).unwrap();
+        f.set_modified(std::time::SystemTime::now() - Duration::from_secs(2)).unwrap();
+    }
+}
+
+/// Dead nodes in a crowd: hundreds (the state that once hung a client's drop for 15 minutes
+/// had 225). (Each node the crowd makes costs more than the one before: 300 took 9 s.)
+const CROWD: &str = "200";
+
+/// Builds the state a SIGKILLed crowd leaves beside the live service `service`: [`CROWD`]
+/// dead nodes (4 of them with client ports and unanswered requests on `service`) and a service
+/// of their own whose dynamic storage is empty ([`Leftovers::plant`]).
+fn crowd_leftovers(service: &str) -> Leftovers {
+    let before = shm_segments();
+    let mut rogue = Command::new(env!("CARGO_BIN_EXE_tlpm-rogue"))
+        .args(["--service", service, "--hold", CROWD])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stdout = rogue.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        for line in std::io::BufReader::new(stdout).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let line = rx.recv_timeout(Duration::from_secs(60));
+    let _ = rogue.kill();
+    let o = rogue.wait_with_output().unwrap();
+    let line =
+        line.unwrap_or_else(|_| panic!("tlpm-rogue --hold did not hold: {}", String::from_utf8_lossy(&o.stderr)));
+    let own = line.rsplit(' ').next().unwrap().to_string();
+    let mut emptied: Vec<_> =
+        shm_segments().difference(&before).filter(|p| p.extension().is_some_and(|x| x == "dynamic")).cloned().collect();
+    assert_eq!(emptied.len(), 1, "the own service's dynamic storage: {emptied:?}");
+    let left = Leftovers { own, empty: emptied.remove(0) };
+    left.plant();
+    left
+}
+
+/// Runs `f` on a thread of its own; fails unless it returns within `limit`.
+fn within<T: Send + 'static>(limit: Duration, what: &str, f: impl FnOnce() -> T + Send + 'static) -> (T, Duration) {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let t0 = Instant::now();
+    std::thread::spawn(move || {
+        let _ = tx.send(f());
+    });
+    let v = rx.recv_timeout(limit).unwrap_or_else(|_| panic!("{what} did not finish within {limit:?}"));
+    (v, t0.elapsed())
+}
+
+/// With hundreds of dead nodes on the machine and a storage that a killed process left empty
+/// (iceoryx2 0.10 waits forever on one: docs/realtime.md), a connect, a call, a drop, the
+/// dead-node cleanup, a server's start and a running server's cleanup thread each finish within
+/// a second, and the running server serves on.
+#[test]
+fn leftovers_of_killed_processes_never_make_connect_drop_start_or_cleanup_wait() {
+    let _exclusive = exclusive();
+    let service = unique("leftovers");
+    // No cleanup thread: each step below meets the leftovers itself.
+    let mut server = Server::start_with(&service, None, &["--cleanup-ms", "0"]);
+    let limit = Duration::from_secs(1);
+    let mut report = Vec::new();
+    // The dead-node cleanup itself.
+    crowd_leftovers(&service);
+    let (removed, t) = within(limit, "cleanup_dead_nodes", tlpm_wire::nodes::cleanup_dead_nodes);
+    assert!(removed >= 200, "{removed} dead nodes removed");
+    report.push(("cleanup of the dead nodes", t));
+    // A connect to the service whose storage is empty: an error, at once. (iceoryx2 scans for
+    // dead nodes at every node creation, service open and node drop too: the crowd first.)
+    let left = crowd_leftovers(&service);
+    let own = left.own.clone();
+    let (r, t) = within(limit, "a connect to the emptied service", move || Client::connect(&own).map(|_| ()));
+    assert!(r.is_err());
+    report.push(("connect to the emptied service", t));
+    // A connect and a call to the live service, then the client's drop, on a thread of their
+    // own (a client stays on its thread).
+    let left = crowd_leftovers(&service);
+    let (go_tx, go_rx) = std::sync::mpsc::channel::<()>();
+    let (done_tx, done_rx) = std::sync::mpsc::channel::<&'static str>();
+    let s = service.clone();
+    std::thread::spawn(move || {
+        let mut c = Client::connect(&s).unwrap();
+        c.call(Op::Ik, 1, &HOME).unwrap();
+        let _ = done_tx.send("connect and call");
+        let _ = go_rx.recv();
+        drop(c);
+        let _ = done_tx.send("drop");
+    });
+    for step in ["connect and call", "drop"] {
+        if step == "drop" {
+            left.plant();
+            go_tx.send(()).unwrap();
+        }
+        let t0 = Instant::now();
+        let done = done_rx.recv_timeout(limit).unwrap_or_else(|_| panic!("{step} did not finish within {limit:?}"));
+        assert_eq!(done, step);
+        report.push((step, t0.elapsed()));
+    }
+    // A server's start (its own cleanup first).
+    crowd_leftovers(&service);
+    let other = unique("leftovers-start");
+    let t0 = Instant::now();
+    let mut second = Server::start(&other, None);
+    let t = t0.elapsed();
+    assert!(t < limit, "tlpm-server took {t:?} to be ready");
+    report.push(("server start to ready", t));
+    second.terminate();
+    assert_eq!(server.terminate(), Some(0));
+    // A running server's cleanup thread: its next pass removes them within a second, and the
+    // server answers meanwhile.
+    let third = unique("leftovers-cleanup");
+    let (mut server, log) = Server::start_logged(&third, &["--cleanup-ms", "1000"]);
+    crowd_leftovers(&third);
+    let t0 = Instant::now();
+    let mut c = Client::connect(&third).unwrap();
+    c.call(Op::Ik, 1, &HOME).unwrap();
+    let bound = Duration::from_secs(1) + limit;
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(log.iter().find(|l| l.contains("removed resources of dead nodes")));
+    });
+    let line = rx.recv_timeout(bound).unwrap_or_else(|_| panic!("no cleanup pass within {bound:?}"));
+    assert!(line.is_some_and(|l| l.contains("removed")));
+    report.push(("running server's cleanup pass (period 1 s)", t0.elapsed()));
+    c.call(Op::Ik, 1, &HOME).unwrap();
+    assert_eq!(server.terminate(), Some(0));
+    eprintln!("{report:?}");
+}

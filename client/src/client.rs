@@ -13,7 +13,7 @@ use tlpm_core::ops::Kernel;
 use tlpm_wire::names::{
     check_service_name, client_node_name, request_event_name, service_name, wake_listener_name, wake_service_name,
 };
-use tlpm_wire::nodes::{cleanup_dead_nodes, quiet_ipc_log};
+use tlpm_wire::nodes::{cleanup_dead_nodes, process_alive, quiet_ipc_log, remove_unfinished_segments, server_pid};
 use tlpm_wire::{ErrorCode, IpcError, MAGIC, MAX_BATCH, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader};
 
 type Service = iceoryx2::service::port_factory::request_response::PortFactory<
@@ -43,6 +43,9 @@ pub struct Client {
     /// Tells the server's listener on `tlpm/<name>/requests` that a request is waiting.
     notifier: Notifier,
     wake_id: u64,
+    /// The server's process, found at connect: while it runs, a waiting call need not scan
+    /// every iceoryx2 node to learn whether the server is gone.
+    server_pid: Option<u32>,
     /// The requests the server still held when it last answered this client
     /// ([`ResponseHeader::queued`]): while it is busy with others, this client blocks on its
     /// wake-up listener instead of spinning against the server for a core.
@@ -52,6 +55,14 @@ pub struct Client {
     /// How long to poll for an answer before blocking on the wake-up listener, on top of the
     /// expected service time of the request (see [`Client::spin_budget`]).
     pub spin: Duration,
+}
+
+impl Drop for Client {
+    /// Dropping the ports opens the storages of their connections: any that a killed process
+    /// left empty go first (see [`remove_unfinished_segments`]).
+    fn drop(&mut self) {
+        remove_unfinished_segments();
+    }
 }
 
 impl std::fmt::Debug for Client {
@@ -69,6 +80,8 @@ impl Client {
     pub fn connect(name: &str) -> Result<Client, ConnectError> {
         check_service_name(name).map_err(ConnectError::BadName)?;
         quiet_ipc_log(LogLevel::Error);
+        // (Opening a storage that a killed process left empty would wait forever.)
+        remove_unfinished_segments();
         let node_name = NodeName::new(&client_node_name(name)).map_err(IpcError::of("node name"))?;
         let node = NodeBuilder::new().name(&node_name).create::<ipc::Service>().map_err(|e| match e {
             NodeCreationFailure::InsufficientPermissions => {
@@ -121,6 +134,7 @@ impl Client {
             listener,
             notifier,
             wake_id,
+            server_pid: server_pid(name),
             queued_ahead: 0,
             timeout: Duration::from_secs(10),
             spin: Duration::from_micros(50),
@@ -372,8 +386,14 @@ impl Client {
         }
     }
 
-    /// Whether the service has lost its server (dead nodes are cleaned up first).
+    /// Whether the service has lost its server. While the server's process runs it has not (a
+    /// read of `/proc` instead of a scan of every iceoryx2 node: with 400 stale nodes on the
+    /// machine, scanning every 100 ms took 44 % of a core); else dead nodes are cleaned up
+    /// first, which removes a killed server's port.
     fn server_dead(&self) -> bool {
+        if self.server_pid.is_some_and(process_alive) {
+            return false;
+        }
         cleanup_dead_nodes();
         self.service.dynamic_config().number_of_servers() == 0
     }

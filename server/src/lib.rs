@@ -29,4 +29,4 @@ mod stats;
 
 pub use params::{ServerError, ServerParams};
 pub use request::{check_request_bytes, decode_raw, plan, respond, validate};
-pub use serve::{CLEANUP_EVERY, run};
+pub use serve::run;

@@ -27,6 +27,9 @@ pub struct ServerParams {
     /// The nice value the serving thread asks for (0: leave it). Below zero needs
     /// `CAP_SYS_NICE` (root); without it the server warns and serves at normal priority.
     pub nice: i32,
+    /// How often the cleanup thread removes the resources of dead nodes (killed clients'
+    /// ports, whose slots it frees); zero: only at start.
+    pub cleanup_every: Duration,
 }
 
 impl Default for ServerParams {
@@ -41,6 +44,7 @@ impl Default for ServerParams {
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             lead: Duration::from_micros(150),
             nice: -10,
+            cleanup_every: Duration::from_secs(1),
         }
     }
 }

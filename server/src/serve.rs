@@ -15,13 +15,8 @@ use std::time::{Duration, Instant};
 use tlpm_core::Geometry;
 use tlpm_core::ops::Scratch;
 use tlpm_wire::names::{check_service_name, server_node_name, service_name};
-use tlpm_wire::nodes::{cleanup_dead_nodes, quiet_ipc_log};
+use tlpm_wire::nodes::{cleanup_dead_nodes, quiet_ipc_log, remove_unfinished_segments};
 use tlpm_wire::{RequestHeader, ResponseHeader};
-
-/// How often the server removes the resources of dead nodes (on a thread of its own: with a
-/// few hundred nodes on the machine one pass takes milliseconds, which the serving thread
-/// must not spend inside a periodic client's window).
-pub const CLEANUP_EVERY: Duration = Duration::from_secs(1);
 
 /// How long the server polls after a burst of periodic clients only (their next request is a
 /// period away; this covers the rest of a burst, such as an IK followed by a tracking FK).
@@ -186,15 +181,28 @@ fn others_behind(left: &mut [(u64, usize)], behind: usize, id: u64) -> usize {
     behind - own
 }
 
-/// The dead-node cleanup, every [`CLEANUP_EVERY`] on its own thread until the returned sender
-/// is dropped. The counter counts the passes that removed something (the serving thread then
+/// The dead-node cleanup, every `every` on its own thread (not at all for zero) until the
+/// returned sender is dropped. (On a thread of its own: with a few hundred nodes on the machine
+/// one pass takes milliseconds, which the serving thread must not spend inside a periodic
+/// client's window.) The counter counts the passes that removed something (the serving thread then
 /// forgets its cached wake-up keys: a removed client's key may be handed out again).
-fn spawn_cleanup() -> (mpsc::Sender<()>, Arc<AtomicU64>) {
+/// Logs the removal of segments that killed processes left half-created.
+fn log_unfinished(n: usize) {
+    if n > 0 {
+        tracing::warn!(removed = n, "removed empty shared-memory segments left half-created by killed processes");
+    }
+}
+
+fn spawn_cleanup(every: Duration) -> (mpsc::Sender<()>, Arc<AtomicU64>) {
     let (tx, rx) = mpsc::channel::<()>();
     let removals = Arc::new(AtomicU64::new(0));
     let counter = removals.clone();
+    if every.is_zero() {
+        return (tx, removals);
+    }
     let spawned = std::thread::Builder::new().name("tlpm-cleanup".into()).spawn(move || {
-        while let Err(mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(CLEANUP_EVERY) {
+        while let Err(mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(every) {
+            log_unfinished(remove_unfinished_segments());
             let n = cleanup_dead_nodes();
             if n > 0 {
                 counter.fetch_add(1, Ordering::Release);
@@ -239,6 +247,7 @@ pub fn serve_turns(
     turns: impl FnOnce(&mut dyn FnMut() -> bool),
 ) -> Result<(), ServerError> {
     quiet_ipc_log(LogLevel::Error);
+    log_unfinished(remove_unfinished_segments());
     let cleaned = cleanup_dead_nodes();
     if cleaned > 0 {
         tracing::info!(cleaned, "removed stale resources of dead nodes");
@@ -264,7 +273,7 @@ pub fn serve_turns(
     }
     // Before the renice: a thread inherits its creator's nice value, and the cleanup runs at
     // normal priority.
-    let (_cleanup, removals) = spawn_cleanup();
+    let (_cleanup, removals) = spawn_cleanup(params.cleanup_every);
     // Before the renice too: a helper polls on a caller's core while it is warm, and at nice
     // -10 it would take that core from the caller (the caller's own copy-in slowed so).
     // They stay warm as long as the serving thread polls after traffic.

@@ -9,7 +9,10 @@
 //! rounds per second, 0: as fast as it can; `--until-eof`: also stop when standard input
 //! closes; `--burn`: no iceoryx2 at all, only a busy loop: the control that tells CPU
 //! contention from what the storm costs the server; `--nodes-only`: create and drop nodes
-//! without ever opening the service). Prints `rogue: R rounds (connects), G garbage requests, H unread requests,
+//! without ever opening the service; `--hold N`: create N nodes, the first 4 with a client port
+//! on the service holding unread requests, and one request-response service of their own,
+//! `<service>-own-<pid>`; print `holding N nodes, own service NAME` and wait to be killed: the state a SIGKILLed crowd leaves).
+//! Prints `rogue: R rounds (connects), G garbage requests, H unread requests,
 //! E errors` at the end; exit 0 unless the service could not be opened at all.
 
 use iceoryx2::prelude::*;
@@ -106,6 +109,58 @@ fn round(service: &str, rng: &mut SplitMix, c: &mut Counts) -> Result<(), String
     Ok(())
 }
 
+/// `--hold N`: builds the leftovers of a crowd of processes, then waits to be killed.
+fn hold(service: &str, n: usize) -> Result<(), String> {
+    let mut nodes = Vec::new();
+    let mut ports = Vec::new();
+    // Without iceoryx2's scan of every node at each node creation and service open (on by
+    // default), which would make each node of the crowd cost more than the one before.
+    let mut config = Config::global_config().clone();
+    config.global.node.cleanup_dead_nodes_on_creation = false;
+    config.global.node.cleanup_dead_nodes_on_destruction = false;
+    config.global.service.cleanup_dead_nodes_on_open = false;
+    for k in 0..n {
+        let node =
+            NodeBuilder::new().config(&config).create::<ipc::Service>().map_err(|e| format!("node {k}: {e:?}"))?;
+        if k < 4 {
+            let svc = node
+                .service_builder(&service_name(service).as_str().try_into().map_err(|e| format!("{e:?}"))?)
+                .request_response::<[f64], [f64]>()
+                .request_user_header::<RequestHeader>()
+                .response_user_header::<ResponseHeader>()
+                .open()
+                .map_err(|e| format!("open: {e:?}"))?;
+            let port = svc.client_builder().initial_max_slice_len(7).create().map_err(|e| format!("port: {e:?}"))?;
+            let req = port.loan_slice_uninit(7).map_err(|e| format!("loan: {e:?}"))?;
+            let mut req = req.write_from_fn(|i| if i == 3 { 1.0 } else { 0.0 });
+            *req.user_header_mut() = RequestHeader {
+                magic: MAGIC,
+                version: PROTOCOL_VERSION,
+                op: Op::Ik as u32,
+                count: 1,
+                ..Default::default()
+            };
+            let pending = req.send().map_err(|e| format!("send: {e:?}"))?;
+            ports.push((svc, port, pending));
+        }
+        if k == 4 {
+            let own = service_name(&format!("{service}-own-{}", std::process::id()));
+            let svc = node
+                .service_builder(&own.as_str().try_into().map_err(|e| format!("{e:?}"))?)
+                .request_response::<[f64], [f64]>()
+                .open_or_create()
+                .map_err(|e| format!("own service: {e:?}"))?;
+            let server = svc.server_builder().create().map_err(|e| format!("own server: {e:?}"))?;
+            std::mem::forget((svc, server));
+        }
+        nodes.push(node);
+    }
+    println!("holding {} nodes, own service {service}-own-{}", nodes.len(), std::process::id());
+    loop {
+        std::thread::sleep(Duration::from_secs(1));
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let Some(service) = arg(&args, "--service") else {
@@ -117,6 +172,12 @@ fn main() {
     let rate: f64 = arg(&args, "--rate").and_then(|s| s.parse().ok()).unwrap_or(0.0);
     if std::env::var_os("IOX2_LOG_LEVEL").is_none() {
         iceoryx2::prelude::set_log_level(LogLevel::Fatal);
+    }
+    if let Some(n) = arg(&args, "--hold").and_then(|s| s.parse().ok())
+        && let Err(e) = hold(&service, n)
+    {
+        eprintln!("tlpm-rogue: {e}");
+        std::process::exit(2);
     }
     let mut rng = SplitMix(std::process::id() as u64);
     let mut c = Counts::default();

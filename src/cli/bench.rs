@@ -4,7 +4,6 @@
 
 use crate::stats::Percentiles;
 use faer::{MatMut, MatRef};
-use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
@@ -124,22 +123,7 @@ pub fn process_cpu_ns(pid: u32) -> Option<u64> {
     Some(total)
 }
 
-/// The process id of the live `tlpm-server` of `service` (its iceoryx2 node is named
-/// `tlpm-server/<service>`).
-pub fn server_pid(service: &str) -> Option<u32> {
-    let wanted = tlpm_wire::names::server_node_name(service);
-    let mut pid = None;
-    let _ = Node::<ipc::Service>::list(tlpm_wire::nodes::ipc_config(), |state| {
-        if let NodeState::<ipc::Service>::Alive(view) = state
-            && view.details().as_ref().is_some_and(|d| d.name().as_str() == wanted)
-        {
-            pid = view.id().pid::<ipc::Service>().ok().map(|p| p.value() as u32);
-            return CallbackProgression::Stop;
-        }
-        CallbackProgression::Continue
-    });
-    pid
-}
+pub use tlpm_wire::nodes::server_pid;
 
 /// Measures the server's CPU share over what `f` does.
 struct CpuMeter {

@@ -47,6 +47,10 @@ pub struct ServerArgs {
     /// Seconds between stats lines (0: none).
     #[arg(long, default_value_t = D.stats_every.as_secs())]
     pub stats_secs: u64,
+    /// Milliseconds between passes of the dead-node cleanup, which frees the slots of killed
+    /// clients (0: only at start).
+    #[arg(long, default_value_t = D.cleanup_every.as_millis() as u64)]
+    pub cleanup_ms: u64,
 }
 
 /// Shared-memory kinematics server for the TLPM parallel robot.
@@ -70,6 +74,7 @@ impl ServerArgs {
             threads: self.threads.unwrap_or(D.threads),
             lead: Duration::from_micros(self.lead_us),
             nice: self.nice,
+            cleanup_every: Duration::from_millis(self.cleanup_ms),
         }
     }
 
