@@ -236,7 +236,7 @@ fn tlpm_bench_json_lists_the_server_and_its_baselines() {
     assert_eq!(code, Some(0), "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let items = v.as_array().unwrap();
-    assert_eq!(items.len(), 16);
+    assert_eq!(items.len(), 20);
     let stream = items.iter().find(|c| c["name"] == "server-ik-stream").expect("server-ik-stream");
     assert_eq!(stream["batch"], 64, "streamed only where a batch has more than one pose");
     for c in items {
@@ -257,8 +257,19 @@ fn tlpm_bench_json_lists_the_server_and_its_baselines() {
         assert!(ratio > 0.0 && ratio <= 1.0, "{c}");
         assert!(c["server_cpu_pct"].as_f64().is_some(), "{c}");
     }
-    let idle = items.iter().find(|c| c["name"] == "server-ik-after-idle").expect("server-ik-after-idle");
-    assert_eq!(idle["batch"], 1);
+    for name in ["server-ik-after-idle", "raw-iceoryx2-after-idle"] {
+        let idle = items.iter().find(|c| c["name"] == name).expect(name);
+        assert_eq!(idle["batch"], 1);
+        assert!(idle["p50_ns"].as_u64().unwrap() > 0, "{idle}");
+    }
+    // Priority: the periodic caller beside a bulk caller, and the bulk caller alone and beside.
+    let loaded = items.iter().find(|c| c["name"] == "server-ik-periodic-loaded").expect("server-ik-periodic-loaded");
+    assert_eq!((loaded["period_us"].as_u64(), loaded["batch"].as_u64()), (Some(1000), Some(1)));
+    for name in ["server-ik-bulk", "server-ik-bulk-loaded"] {
+        let c = items.iter().find(|c| c["name"] == name).expect(name);
+        assert_eq!(c["batch"], 65_536);
+        assert!(c["poses_per_s"].as_f64().unwrap() > 0.0, "{c}");
+    }
     for name in ["server-ik", "server-ik-in-place", "raw-iceoryx2", "unix-socket", "in-process-ik"] {
         for batch in [1, 64] {
             let c = items
@@ -749,4 +760,64 @@ fn connect_errors_tell_apart_why_a_service_cannot_be_used() {
         Err(e @ ConnectError::Corrupted { .. }) => assert!(e.source().is_some()),
         other => panic!("expected Corrupted, got {other:?}"),
     }
+}
+
+/// A large batch is answered a range at a time, and another client's small calls are answered
+/// between the ranges: many of them within one large call, every answer (large, ranged, and
+/// small) equal to the in-process kernels bit for bit.
+#[test]
+fn small_calls_are_answered_between_the_ranges_of_a_large_batch() {
+    let _exclusive = exclusive();
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    use tlpm_core::ops::{Kernel, Scratch};
+    let service = unique("ranges");
+    let _server = Server::start_with(&service, None, &["--threads", "2"]);
+    let g = tlpm_core::Geometry::default();
+    // 3000 FK-all rows: about 12 ms of kernel work in 80 ranges.
+    let n = 3000;
+    let poses = tlpm_core::sample::pose_columns(&tlpm_core::sample::sample_poses(n, 31, 120.0, 0.3));
+    let mut ik = vec![0.0; Kernel::Ik.output_len(n)];
+    Kernel::Ik.run(&g, n, &poses, &mut ik, &mut Scratch::default());
+    let joints = ik[..6 * n].to_vec();
+    let mut want = vec![0.0; Kernel::FkAll.output_len(n)];
+    Kernel::FkAll.run(&g, n, &joints, &mut want, &mut Scratch::default());
+    let (small_done, in_big) = (std::sync::Arc::new(AtomicUsize::new(0)), std::sync::Arc::new(AtomicBool::new(false)));
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let (s, done, big, halt) = (service.clone(), small_done.clone(), in_big.clone(), stop.clone());
+    let small = std::thread::spawn(move || {
+        let mut c = Client::connect(&s).unwrap();
+        let g = tlpm_core::Geometry::default();
+        let (mut during, mut k) = (0usize, 0usize);
+        while !halt.load(Ordering::Acquire) {
+            let pose = [(k % 60) as f64 - 30.0, 5.0, -10.0, 1.0, 0.0, 0.0, 0.0];
+            let started_in_big = big.load(Ordering::Acquire);
+            let out = c.call(Op::Ik, 1, &pose).unwrap();
+            assert_eq!(&out[..6], &g.ik_array(&pose).inputs.to_array(), "small call {k}");
+            if started_in_big && big.load(Ordering::Acquire) {
+                during += 1;
+            }
+            done.fetch_add(1, Ordering::Release);
+            k += 1;
+        }
+        during
+    });
+    let mut c = Client::connect(&service).unwrap();
+    while small_done.load(Ordering::Acquire) < 10 {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    for _ in 0..5 {
+        in_big.store(true, Ordering::Release);
+        let out = c.call(Op::FkAll, n, &joints).unwrap();
+        in_big.store(false, Ordering::Release);
+        assert!(out.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()), "a ranged FK-all answer differs");
+        // And a large IK batch (13 ranges).
+        let out = c.call(Op::Ik, n, &poses).unwrap();
+        assert!(out.iter().zip(&ik).all(|(a, b)| a.to_bits() == b.to_bits()), "a ranged IK answer differs");
+    }
+    stop.store(true, Ordering::Release);
+    let during = small.join().unwrap();
+    // Five large calls of about 12 ms each: answered only after each, at most one small call
+    // per large one would fall inside it.
+    eprintln!("{during} small calls answered inside the large ones");
+    assert!(during >= 40, "{during} small calls answered inside the large ones (without the ranges: 13)");
 }

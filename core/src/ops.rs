@@ -170,19 +170,45 @@ impl Kernel {
         min_rows: usize,
         join: &dyn Join,
     ) {
+        self.run_rows_with(g, n, 0..n, input, out, scratch, min_rows, join);
+    }
+
+    /// [`Kernel::run_split_with`] on the rows `rows` of an `n`-row batch only: writes those rows
+    /// of every output column (and their statuses) and leaves the others as they are. Running
+    /// every row of a batch so, range after range, equals [`Kernel::run`] bit for bit when each
+    /// range starts at a multiple of 8 rows (the widest SIMD lanes stay aligned as in one run).
+    /// The server answers a large batch so, a range at a time, and serves small requests
+    /// between the ranges.
+    ///
+    /// # Panics
+    /// If `input` or `out` has another length than `n` rows need, or `rows` is not within `n`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn run_rows_with(
+        self,
+        g: &Geometry,
+        n: usize,
+        rows: std::ops::Range<usize>,
+        input: &[f64],
+        out: &mut [f64],
+        scratch: &mut Scratch,
+        min_rows: usize,
+        join: &dyn Join,
+    ) {
         // (At least one row per half: a zero would halve single rows forever.)
         let split = min_rows.max(1);
         assert_eq!(input.len(), n * self.input_cols(), "{} input length", self.name());
         assert_eq!(out.len(), self.output_len(n), "{} output length", self.name());
+        assert!(rows.start <= rows.end && rows.end <= n, "{} rows {rows:?} of {n}", self.name());
+        let (r0, m) = (rows.start, rows.end - rows.start);
         scratch.status.resize(n, 0);
-        let st = &mut scratch.status[..];
+        let st = &mut scratch.status[rows.clone()];
         let shapes = "shapes follow from the kernel's blocks";
         match self {
             Kernel::Ik | Kernel::Jacobian | Kernel::Check => {
                 let k = self.output_per_row() - 1;
                 let (cols, status) = out.split_at_mut(k * n);
-                let pm = MatRef::from_column_major_slice(input, n, POSE_COLS);
-                let om = MatMut::from_column_major_slice_mut(cols, n, k);
+                let pm = MatRef::from_column_major_slice(input, n, POSE_COLS).subrows(r0, m);
+                let om = MatMut::from_column_major_slice_mut(cols, n, k).subrows_mut(r0, m);
                 split_rows(pm, None, om, 1, st, None, split, join, &|x, _, o, _, s| {
                     match self {
                         Kernel::Ik => batch::ik(g, x, o, s),
@@ -191,33 +217,35 @@ impl Kernel {
                     }
                     .expect(shapes);
                 });
-                statuses_to_f64(st, status);
+                statuses_to_f64(st, &mut status[rows]);
             }
             Kernel::FkTrack => {
                 let (cols, status) = out.split_at_mut(POSE_COLS * n);
                 let (inp, hints) = input.split_at(INPUT_COLS * n);
-                let xm = MatRef::from_column_major_slice(inp, n, INPUT_COLS);
-                let hm = MatRef::from_column_major_slice(hints, n, POSE_COLS);
-                let om = MatMut::from_column_major_slice_mut(cols, n, POSE_COLS);
+                let xm = MatRef::from_column_major_slice(inp, n, INPUT_COLS).subrows(r0, m);
+                let hm = MatRef::from_column_major_slice(hints, n, POSE_COLS).subrows(r0, m);
+                let om = MatMut::from_column_major_slice_mut(cols, n, POSE_COLS).subrows_mut(r0, m);
                 split_rows(xm, Some(hm), om, 1, st, None, split, join, &|x, h, o, _, s| {
                     let h = h.expect("tracking FK has hints");
                     batch::fk_track(g, x, h, &TrackParams::default(), o, s).expect(shapes);
                 });
-                statuses_to_f64(st, status);
+                statuses_to_f64(st, &mut status[rows]);
             }
             Kernel::FkAll => {
                 let slots = FK_SLOTS * n;
+                let slot_rows = FK_SLOTS * r0..FK_SLOTS * rows.end;
                 scratch.slot_status.resize(slots, 0);
                 let (poses, rest) = out.split_at_mut(POSE_COLS * slots);
                 let (slot_out, status) = rest.split_at_mut(slots);
-                let xm = MatRef::from_column_major_slice(input, n, INPUT_COLS);
-                let om = MatMut::from_column_major_slice_mut(poses, slots, POSE_COLS);
-                let slot_st = Some(&mut scratch.slot_status[..]);
+                let xm = MatRef::from_column_major_slice(input, n, INPUT_COLS).subrows(r0, m);
+                let om = MatMut::from_column_major_slice_mut(poses, slots, POSE_COLS)
+                    .subrows_mut(FK_SLOTS * r0, FK_SLOTS * m);
+                let slot_st = Some(&mut scratch.slot_status[slot_rows.clone()]);
                 split_rows(xm, None, om, FK_SLOTS, st, slot_st, split, join, &|x, _, o, ss, s| {
                     batch::fk_all(g, x, o, ss.expect("slot statuses"), s).expect(shapes);
                 });
-                statuses_to_f64(&scratch.slot_status, slot_out);
-                statuses_to_f64(st, status);
+                statuses_to_f64(&scratch.slot_status[slot_rows.clone()], &mut slot_out[slot_rows]);
+                statuses_to_f64(&scratch.status[rows.clone()], &mut status[rows]);
             }
         }
     }
@@ -482,6 +510,39 @@ mod tests {
             let (a, b) = (run(&one), run(&two));
             assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "{k:?}: split result differs");
             assert!(a[a.len() - n..].contains(&0.0), "{k:?}: some rows are valid");
+        }
+    }
+
+    /// A batch run range after range (ranges starting at multiples of 8 rows, the last one
+    /// ragged, some split over two threads) gives the same bits as one run, for every kernel.
+    #[test]
+    fn row_ranges_equal_one_run() {
+        let g = Geometry::default();
+        let n = 1_003;
+        let poses = pose_columns(&sample_poses(n, 9, 120.0, 0.3));
+        let mut ik = vec![0.0; Kernel::Ik.output_len(n)];
+        Kernel::Ik.run(&g, n, &poses, &mut ik, &mut Scratch::default());
+        for k in Kernel::ALL {
+            let input: Vec<f64> = match k {
+                Kernel::Ik | Kernel::Jacobian | Kernel::Check => poses.clone(),
+                Kernel::FkAll => ik[..6 * n].to_vec(),
+                Kernel::FkTrack => ik[..6 * n].iter().chain(&poses).copied().collect(),
+            };
+            let mut whole = vec![0.0; k.output_len(n)];
+            k.run(&g, n, &input, &mut whole, &mut Scratch::default());
+            let mut ranged = vec![f64::NAN; k.output_len(n)];
+            let mut scratch = Scratch::default();
+            let mut r0 = 0;
+            for (i, len) in [8usize, 96, 400, 16, 480].into_iter().cycle().enumerate() {
+                let r1 = (r0 + len).min(n);
+                let min = if i % 2 == 0 { 64 } else { usize::MAX };
+                k.run_rows_with(&g, n, r0..r1, &input, &mut ranged, &mut scratch, min, &RayonJoin);
+                r0 = r1;
+                if r0 == n {
+                    break;
+                }
+            }
+            assert!(whole.iter().zip(&ranged).all(|(x, y)| x.to_bits() == y.to_bits()), "{k:?}: ranged result differs");
         }
     }
 }

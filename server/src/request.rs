@@ -89,6 +89,60 @@ pub fn respond(
     }
 }
 
+/// Kernel work on one core (ns) of each range of a large batch that [`respond_in_ranges`]
+/// answers range by range: what a small request from another client may wait at most (half
+/// of it when the range is split over a helper).
+pub const RANGE_NS: u64 = 150_000;
+
+/// Rows per range of a large batch of `k` (a multiple of 8: the ranges keep the SIMD lanes
+/// aligned, so the result equals one run bit for bit).
+pub fn range_rows(k: tlpm_core::ops::Kernel) -> usize {
+    ((RANGE_NS / k.ns_per_row().max(1)) as usize).max(8).next_multiple_of(8)
+}
+
+/// [`respond`], with a batch of at least two ranges ([`range_rows`]) computed range by range
+/// and `between` called after each range but the last (the server answers other clients'
+/// small requests there). The response equals [`respond`]'s bit for bit.
+#[allow(clippy::too_many_arguments)]
+pub fn respond_in_ranges(
+    g: &Geometry,
+    fingerprint: u64,
+    h: &RequestHeader,
+    verdict: Result<Op, ErrorCode>,
+    payload: &[f64],
+    out: &mut [f64],
+    scratch: &mut Scratch,
+    join: &dyn Join,
+    between: &mut dyn FnMut(),
+) -> ResponseHeader {
+    let n = h.count as usize;
+    let ranged = verdict
+        .ok()
+        .and_then(|op| op.kernel())
+        .filter(|&k| n >= 2 * range_rows(k) && out.len() == k.output_len(n) && payload.len() == k.input_cols() * n);
+    let Some(k) = ranged else { return respond(g, fingerprint, h, verdict, payload, out, scratch, join) };
+    let (step, min) = (range_rows(k), crate::helpers::min_half_rows(k));
+    let mut r0 = 0;
+    while r0 < n {
+        let r1 = (r0 + step).min(n);
+        k.run_rows_with(g, n, r0..r1, payload, out, scratch, min, join);
+        r0 = r1;
+        if r0 < n {
+            between();
+        }
+    }
+    ResponseHeader {
+        magic: MAGIC,
+        version: PROTOCOL_VERSION,
+        op: h.op,
+        error: ErrorCode::Ok as u32,
+        count: h.count,
+        queued: 0,
+        sequence: h.sequence,
+        fingerprint,
+    }
+}
+
 /// Decodes a request from raw bytes as a fuzzer or a hostile client could lay them out: the
 /// first 48 bytes are the [`RequestHeader`] (little-endian fields), the rest `f64`s (a ragged
 /// tail is ignored, as iceoryx2 would never deliver one).

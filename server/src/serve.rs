@@ -4,7 +4,7 @@
 use crate::events::{Events, Wake};
 use crate::helpers::Helpers;
 use crate::params::{ServerError, ServerParams, ipc};
-use crate::request::{plan, respond};
+use crate::request::{plan, respond, respond_in_ranges};
 use crate::schedule::{Plan, Schedule};
 use crate::stats::Stats;
 use iceoryx2::prelude::*;
@@ -21,6 +21,10 @@ use tlpm_wire::{RequestHeader, ResponseHeader};
 /// How long the server polls after a burst of periodic clients only (their next request is a
 /// period away; this covers the rest of a burst, such as an IK followed by a tracking FK).
 pub const BURST_SPIN: Duration = Duration::from_micros(50);
+
+/// Requests of at most this many rows are answered between the ranges of another client's
+/// large batch ([`crate::request::respond_in_ranges`]).
+pub const SMALL_ROWS: usize = 64;
 
 /// Below this, a wait for a periodic window is a precise sleep (the WaitSet counts whole
 /// milliseconds); above it, the server blocks on the WaitSet until this much is left.
@@ -142,6 +146,21 @@ impl Pending {
         };
         let arrival = self.requests.len();
         self.requests.push((turn, arrival, r));
+    }
+
+    /// Removes and returns a request of at most `rows` rows from a client other than
+    /// `not_of`, if one is in hand.
+    fn take_small(&mut self, rows: usize, not_of: u64) -> Option<Request> {
+        let at = self.requests.iter().position(|(_, _, r)| {
+            let h = r.user_header();
+            h.wake_id != not_of && (h.count as usize) <= rows
+        })?;
+        let (_, _, r) = self.requests.remove(at);
+        let id = r.user_header().wake_id;
+        if let Some((_, n)) = self.turns.iter_mut().find(|(w, _)| *w == id) {
+            *n -= 1;
+        }
+        Some(r)
     }
 
     /// Whether every request in hand is one client's.
@@ -347,6 +366,10 @@ struct Serving<'a> {
     stats: Stats,
     schedule: Schedule,
     pending: Pending,
+    /// Takes the requests that arrive while `pending`'s are answered.
+    spare: Pending,
+    /// The scratch of the small requests answered between the ranges of a large one.
+    small_scratch: Scratch,
     /// Most requests that can be pending at once.
     most: usize,
     last_busy: Instant,
@@ -380,6 +403,8 @@ impl<'a> Serving<'a> {
             stats: Stats::new(),
             schedule: Schedule::new(params.lead),
             pending: Pending::with_capacity(most),
+            spare: Pending::with_capacity(most),
+            small_scratch: Scratch::default(),
             most,
             last_busy: Instant::now(),
             spin: params.spin,
@@ -432,11 +457,20 @@ impl<'a> Serving<'a> {
         let now = Instant::now();
         let mut all_on_time = true;
         let one_client = self.pending.one_client();
-        let mut pending = std::mem::take(&mut self.pending);
+        // The requests in hand are answered from `pending`; `self.pending` (the spare, empty)
+        // takes what arrives meanwhile (between the ranges of a large batch).
+        let spare = std::mem::take(&mut self.spare);
+        let mut pending = std::mem::replace(&mut self.pending, spare);
         for (req, others_behind) in pending.drain_in_turns() {
             all_on_time &= self.answer_one(req, others_behind, now, one_client);
         }
-        self.pending = pending;
+        // What arrived meanwhile goes first next turn; `pending`, empty, is the spare again.
+        let mut arrived = std::mem::replace(&mut self.pending, pending);
+        for (_, _, r) in arrived.requests.drain(..) {
+            self.pending.push(r);
+        }
+        arrived.turns.clear();
+        self.spare = arrived;
         self.last_busy = Instant::now();
         // A periodic client's next request is a period away: after its burst, spin only long
         // enough for the rest of the burst (unless it came early: catching up, its next
@@ -475,8 +509,19 @@ impl<'a> Serving<'a> {
             }
         };
         let Some(mut response) = response else { return heard.on_time };
-        let mut header =
-            respond(self.g, self.fp, &h, verdict, payload, response.payload_mut(), &mut self.scratch, self.helpers);
+        // A large batch is answered a range at a time, and between the ranges other clients'
+        // small requests are answered at once (a controller's call waits for one range, not
+        // for the whole batch). A small request answered there uses the other scratch.
+        let (g, fp, helpers) = (self.g, self.fp, self.helpers);
+        let small = h.count as usize <= SMALL_ROWS;
+        let mut scratch = std::mem::take(if small { &mut self.small_scratch } else { &mut self.scratch });
+        let mut header = if small {
+            respond(g, fp, &h, verdict, payload, response.payload_mut(), &mut scratch, helpers)
+        } else {
+            let between = &mut || self.serve_small(h.wake_id);
+            respond_in_ranges(g, fp, &h, verdict, payload, response.payload_mut(), &mut scratch, helpers, between)
+        };
+        *(if small { &mut self.small_scratch } else { &mut self.scratch }) = scratch;
         // Other clients' requests still waiting behind this one: a hint for the client's next
         // wait (its own, streamed with two in flight, are not counted: it will collect them
         // next and should not block for them).
@@ -492,6 +537,16 @@ impl<'a> Serving<'a> {
         }
         self.stats.record(count, t0.elapsed());
         heard.on_time
+    }
+
+    /// Between the ranges of a large batch of client `big`: takes what has arrived and answers
+    /// at once every request of at most [`SMALL_ROWS`] rows from the other clients (the rest
+    /// waits for the next turn).
+    fn serve_small(&mut self, big: u64) {
+        self.receive();
+        while let Some(r) = self.pending.take_small(SMALL_ROWS, big) {
+            self.answer_one(r, 0, Instant::now(), false);
+        }
     }
 
     /// The stats line when it is due; forgets cached wake-up keys after the cleanup thread

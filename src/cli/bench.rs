@@ -175,6 +175,59 @@ pub fn periodic_case(client: &mut Client, period: Duration, calls: usize) -> Res
     Ok(case)
 }
 
+/// Rows of each bulk request in the loaded cases.
+pub const BULK_ROWS: usize = 65_536;
+
+/// IK batches of [`BULK_ROWS`] poses back to back on a connection of its own until `stop`;
+/// returns the poses answered and the seconds taken.
+fn bulk_caller(service: &str, stop: &std::sync::atomic::AtomicBool) -> Result<(f64, f64), BenchError> {
+    let mut c = Client::connect(service).map_err(BenchError::Connect)?;
+    let poses = pose_columns(&sample_poses(BULK_ROWS, 29, 120.0, 0.3));
+    let t0 = Instant::now();
+    let mut n = 0usize;
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        c.call_in_place(Op::Ik, BULK_ROWS, |buf| buf.copy_from_slice(&poses), |out| std::hint::black_box(out[0]))?;
+        n += BULK_ROWS;
+    }
+    Ok((n as f64, t0.elapsed().as_secs_f64()))
+}
+
+/// `server-ik-periodic-loaded`: the periodic single-pose caller of [`periodic_case`] while
+/// another connection sends IK batches of [`BULK_ROWS`] poses back to back; with
+/// `server-ik-bulk` (that bulk caller alone, for as long) and `server-ik-bulk-loaded` (its
+/// throughput beside the periodic caller) in `poses_per_s`.
+pub fn periodic_loaded_cases(client: &mut Client, period: Duration, calls: usize) -> Result<Vec<Case>, BenchError> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let service = client.service_name().to_string();
+    let seconds = (period * calls as u32).as_secs_f64().max(0.5);
+    let bulk = |stop: std::sync::Arc<AtomicBool>| {
+        let service = service.clone();
+        std::thread::spawn(move || bulk_caller(&service, &stop))
+    };
+    let joined = |h: std::thread::JoinHandle<Result<(f64, f64), BenchError>>| {
+        h.join().map_err(|_| BenchError::Baseline { case: "bulk caller", detail: "panicked".into() })?
+    };
+    let rate_case = |name: &'static str, (n, secs): (f64, f64)| Case {
+        poses_per_s: n / secs.max(1e-9),
+        ..Case::from_times(name, BULK_ROWS, vec![(secs * 1e9) as u64])
+    };
+    // The bulk caller alone.
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let h = bulk(stop.clone());
+    std::thread::sleep(Duration::from_secs_f64(seconds));
+    stop.store(true, Ordering::Relaxed);
+    let alone = rate_case("server-ik-bulk", joined(h)?);
+    // Beside the periodic caller.
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let h = bulk(stop.clone());
+    let periodic = periodic_case(client, period, calls);
+    stop.store(true, Ordering::Relaxed);
+    let loaded = rate_case("server-ik-bulk-loaded", joined(h)?);
+    let mut periodic = periodic?;
+    periodic.name = "server-ik-periodic-loaded";
+    Ok(vec![periodic, alone, loaded])
+}
+
 /// `clients` callers back to back at once for `seconds`, each with its own connection.
 pub fn concurrent_case(service: &str, clients: usize, batch: usize, seconds: f64) -> Result<Case, BenchError> {
     let pid = server_pid(service);
@@ -342,6 +395,95 @@ fn raw_iceoryx2_case(batch: usize, iters: usize, period: Option<Duration>) -> Re
     Ok(case)
 }
 
+/// `raw-iceoryx2-after-idle`: the floor of `server-ik-after-idle`. A raw iceoryx2
+/// request-response echo of the same bytes where both sides block on iceoryx2 events between
+/// calls, after the same random pauses: the client sends, notifies the echo's listener and
+/// blocks on its own; the echo, woken, answers and notifies back.
+fn raw_iceoryx2_after_idle_case(batch: usize, calls: usize) -> Result<Case, BenchError> {
+    let err = |detail: String| BenchError::Baseline { case: "raw iceoryx2 after idle", detail };
+    let e = |x: &dyn std::fmt::Debug| format!("{x:?}");
+    let name = format!("tlpm-bench-raw-idle-{}-{batch}", std::process::id());
+    let bytes = batch * 7 * 8;
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (stop2, sname) = (stop.clone(), name.clone());
+    fn event(
+        node: &Node<ipc::Service>,
+        name: &str,
+        suffix: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, String> {
+        let n = format!("{name}/{suffix}");
+        node.service_builder(&n.as_str().try_into().map_err(|x| format!("{x:?}"))?)
+            .event()
+            .open_or_create()
+            .map_err(|x| format!("{x:?}"))
+    }
+    let echo = std::thread::spawn({
+        move || -> Result<(), String> {
+            let node = NodeBuilder::new().create::<ipc::Service>().map_err(|x| e(&x))?;
+            let svc = node
+                .service_builder(&sname.as_str().try_into().map_err(|x| e(&x))?)
+                .request_response::<[u8], [u8]>()
+                .open_or_create()
+                .map_err(|x| e(&x))?;
+            let server = svc.server_builder().initial_max_slice_len(bytes.max(1)).create().map_err(|x| e(&x))?;
+            let listener = event(&node, &sname, "req")?.listener_builder().create().map_err(|x| e(&x))?;
+            let notifier = event(&node, &sname, "resp")?.notifier_builder().create().map_err(|x| e(&x))?;
+            let _ = ready_tx.send(());
+            while !stop2.load(std::sync::atomic::Ordering::Relaxed) {
+                let _ = listener.timed_wait(|_| {}, Duration::from_millis(50));
+                while let Some(req) = server.receive().map_err(|x| e(&x))? {
+                    let resp = req.loan_slice_uninit(bytes).map_err(|x| e(&x))?;
+                    resp.write_from_slice(req.payload()).send().map_err(|x| e(&x))?;
+                    notifier.notify().map_err(|x| e(&x))?;
+                }
+            }
+            Ok(())
+        }
+    });
+    ready_rx.recv_timeout(Duration::from_secs(10)).map_err(|_| err("echo server did not start".into()))?;
+    let run = || -> Result<Vec<u64>, String> {
+        let node = NodeBuilder::new().create::<ipc::Service>().map_err(|x| e(&x))?;
+        let svc = node
+            .service_builder(&name.as_str().try_into().map_err(|x| e(&x))?)
+            .request_response::<[u8], [u8]>()
+            .open_or_create()
+            .map_err(|x| e(&x))?;
+        let client = svc.client_builder().initial_max_slice_len(bytes.max(1)).create().map_err(|x| e(&x))?;
+        let notifier = event(&node, &name, "req")?.notifier_builder().create().map_err(|x| e(&x))?;
+        let listener = event(&node, &name, "resp")?.listener_builder().create().map_err(|x| e(&x))?;
+        let payload = vec![7u8; bytes];
+        let mut rng = tlpm_core::sample::SplitMix(41);
+        let mut t = Vec::with_capacity(calls);
+        for _ in 0..calls {
+            std::thread::sleep(Duration::from_micros(rng.uniform(1500.0, 7500.0) as u64));
+            let t0 = Instant::now();
+            let pending = client
+                .loan_slice_uninit(bytes)
+                .map_err(|x| e(&x))?
+                .write_from_slice(&payload)
+                .send()
+                .map_err(|x| e(&x))?;
+            notifier.notify().map_err(|x| e(&x))?;
+            loop {
+                if let Some(r) = pending.receive().map_err(|x| e(&x))? {
+                    std::hint::black_box(r.payload().len());
+                    break;
+                }
+                let _ = listener.timed_wait(|_| {}, Duration::from_millis(100));
+            }
+            t.push(t0.elapsed().as_nanos() as u64);
+        }
+        Ok(t)
+    };
+    let t = run();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let echoed = echo.join().map_err(|_| err("echo server panicked".into()))?;
+    let t = t.map_err(err)?;
+    echoed.map_err(err)?;
+    Ok(Case::from_times("raw-iceoryx2-after-idle", batch, t))
+}
+
 /// A Unix-socket echo of the same bytes (request bytes in, response bytes back).
 fn unix_socket_case(batch: usize, iters: usize) -> Result<Case, BenchError> {
     let (mut a, mut b) = std::os::unix::net::UnixStream::pair()
@@ -445,6 +587,7 @@ pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec
                 return Err(e.into());
             }
             cases.push(Case::from_times("server-ik-after-idle", batch, t));
+            cases.push(raw_iceoryx2_after_idle_case(batch, quiet)?);
         }
         cases.push(raw_iceoryx2_case(batch, iters, None)?);
         cases.push(unix_socket_case(batch, iters)?);
@@ -631,9 +774,13 @@ impl Default for BenchPlan {
 /// Runs every case of `plan` against `client`'s service.
 pub fn run(client: &mut Client, plan: &BenchPlan) -> Result<Vec<Case>, BenchError> {
     let mut cases = run_cases(client, &plan.sizes, plan.scale)?;
-    for &p in plan.period_us.iter().filter(|&&p| p > 0) {
+    for (k, &p) in plan.period_us.iter().filter(|&&p| p > 0).enumerate() {
         cases.push(periodic_case(client, Duration::from_micros(p), plan.calls.max(1))?);
         cases.push(raw_iceoryx2_case(1, plan.calls.max(1), Some(Duration::from_micros(p)))?);
+        if k == 0 {
+            // Priority: the first period again, beside a bulk caller.
+            cases.extend(periodic_loaded_cases(client, Duration::from_micros(p), plan.calls.max(1))?);
+        }
     }
     let service = client.service_name().to_string();
     for &n in plan.clients.iter().filter(|&&n| n > 0) {
