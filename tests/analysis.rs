@@ -294,8 +294,10 @@ fn bad_analysis_input_gets_a_clear_error() {
 /// on stderr; the CSV is the same as without one.
 #[test]
 fn sweep_draws_a_progress_bar_on_a_terminal_only() {
-    if Command::new("script").arg("--version").output().is_err() {
-        eprintln!("skipped: util-linux `script` (for a pseudo-terminal) is not installed");
+    if !prerequisite(
+        "util-linux `script` (for a pseudo-terminal)",
+        Command::new("script").arg("--version").output().is_ok(),
+    ) {
         return;
     }
     let dir = tempdir("sweep-tty");

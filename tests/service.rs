@@ -536,13 +536,13 @@ fn current_uid() -> u32 {
 }
 
 /// A client running as another user (uid 65534 via `setpriv`) cannot reach the service: exit 2
-/// with a message that says why. Needs root to switch users; otherwise the test says so and
-/// checks nothing else.
+/// with a message that says why. Needs root and `setpriv` to switch users: without them it
+/// fails, unless `TLPM_ALLOW_SKIP=1` lets it skip (loudly).
 #[test]
 fn a_client_of_another_user_cannot_connect() {
     let _shared = shared();
-    if current_uid() != 0 || Command::new("setpriv").arg("--version").output().is_err() {
-        eprintln!("skipped: needs root and setpriv to run a client as another user");
+    let able = current_uid() == 0 && Command::new("setpriv").arg("--version").output().is_ok();
+    if !prerequisite("root and `setpriv` (to run a client as another user)", able) {
         return;
     }
     let service = unique("other-user");
@@ -816,8 +816,8 @@ fn small_calls_are_answered_between_the_ranges_of_a_large_batch() {
     }
     stop.store(true, Ordering::Release);
     let during = small.join().unwrap();
-    // Five large calls of about 12 ms each: answered only after each, at most one small call
-    // per large one would fall inside it.
+    // Five large calls of about 12 ms each: 83–260 small calls fell inside them; 13 when the
+    // server answered them only after each large one (measured with the ranges turned off).
     eprintln!("{during} small calls answered inside the large ones");
     assert!(during >= 40, "{during} small calls answered inside the large ones (without the ranges: 13)");
 }

@@ -231,3 +231,17 @@ pub fn exclusive() -> std::sync::RwLockWriteGuard<'static, ()> {
 pub fn shared() -> std::sync::RwLockReadGuard<'static, ()> {
     MACHINE.read().unwrap_or_else(|e| e.into_inner())
 }
+
+/// Whether a test whose prerequisite `what` is missing (`present` false) may skip: only when
+/// `TLPM_ALLOW_SKIP=1` is set, and then it says so on stderr; otherwise the test fails, so
+/// that a suite never passes without checking (CI runs as root, with `script` and `setpriv`).
+pub fn prerequisite(what: &str, present: bool) -> bool {
+    if present {
+        return true;
+    }
+    if std::env::var_os("TLPM_ALLOW_SKIP").is_some_and(|v| v == "1") {
+        eprintln!("SKIPPED (TLPM_ALLOW_SKIP=1): {what}");
+        return false;
+    }
+    panic!("missing: {what} (set TLPM_ALLOW_SKIP=1 to skip this test instead)");
+}
