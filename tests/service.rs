@@ -582,8 +582,8 @@ fn learned_period_us(line: &str) -> Option<u64> {
 /// A periodic caller is learned by the server (it logs the period), every answer stays right
 /// while the schedule adapts, a caller that changes its rhythm is learned again at the new
 /// period, and one that calls back to back and then stops is forgotten. While the caller is
-/// periodic (and pinned to CPU 0) the serving thread keeps off CPU 0; once it has stopped, the
-/// serving thread may run anywhere again.
+/// periodic (and pinned to CPU 0) the serving thread keeps off CPU 0; idle, it blocks off the
+/// CPU of the client it served last.
 ///
 /// Each step waits for the server's own event (a log line, the thread's affinity) with a
 /// deadline of seconds, instead of asserting the state at a fixed instant: a rhythm is learned
@@ -653,11 +653,35 @@ fn a_periodic_client_is_learned_and_served_through_rhythm_changes() {
     loop {
         seen.extend(log.try_iter());
         let forgotten = seen.iter().any(|l| l.contains("periodic client forgotten: 0 periodic clients"));
-        if forgotten && cpus_allowed(pid, pid) == everywhere {
+        if forgotten {
             break;
         }
         assert!(Instant::now() < deadline, "not forgotten within 5 s: {seen:#?}");
         std::thread::sleep(Duration::from_millis(20));
+    }
+    if two_cpus {
+        // Idle, the serving thread blocks off the CPU of the client it served last (CPU 0);
+        // once a client calls from CPU 1, it blocks off CPU 1 instead.
+        let off = |cpu: char, cpus: &str| !cpus.split(',').any(|r| r.starts_with(cpu));
+        let wait_for = |what: &str, done: &dyn Fn(&str) -> bool| {
+            let deadline = Instant::now() + Duration::from_secs(5);
+            while !done(&cpus_allowed(pid, pid)) {
+                assert!(Instant::now() < deadline, "{what}: {} (at start: {everywhere})", cpus_allowed(pid, pid));
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        };
+        wait_for("idle, off CPU 0", &|c| off('0', c));
+        let s = service.clone();
+        std::thread::spawn(move || {
+            let mut only1 = nix::sched::CpuSet::new();
+            only1.set(1).unwrap();
+            nix::sched::sched_setaffinity(nix::unistd::Pid::from_raw(0), &only1).unwrap();
+            let mut c = Client::connect(&s).unwrap();
+            c.call(Op::Ik, 1, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]).unwrap();
+        })
+        .join()
+        .unwrap();
+        wait_for("idle after a call from CPU 1, off CPU 1", &|c| c.split(',').all(|r| r.starts_with('0')) && c != everywhere);
     }
     // The next stats line counts no periodic client.
     let line = log.recv_timeout(Duration::from_secs(3)).into_iter().chain(log.iter()).find(|l| l.contains("stats:"));

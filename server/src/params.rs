@@ -21,9 +21,14 @@ pub struct ServerParams {
     pub stats_every: Duration,
     /// Kernel threads, the serving thread included: a large batch is split over them.
     pub threads: usize,
-    /// How long before a periodic client's next request is due the server wakes and polls
-    /// for it ([`crate::schedule`]); zero turns periodic scheduling off.
+    /// The least time before a periodic client's next request is due that the server wakes and
+    /// polls for it ([`crate::schedule`]; the server raises it to its measured wake-up
+    /// lateness); zero turns periodic scheduling off.
     pub lead: Duration,
+    /// The most the server raises the lead to, from its measured wake-up lateness (at most
+    /// [`ServerParams::lead`], the default: a fixed lead; adapting did not lower the 1 kHz
+    /// p99 and cost CPU, `docs/realtime.md`).
+    pub max_lead: Duration,
     /// The nice value the serving thread asks for (0: leave it). Below zero needs
     /// `CAP_SYS_NICE` (root); without it the server warns and serves at normal priority.
     pub nice: i32,
@@ -43,6 +48,7 @@ impl Default for ServerParams {
             stats_every: Duration::from_secs(10),
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             lead: Duration::from_micros(150),
+            max_lead: Duration::from_micros(150),
             nice: -10,
             cleanup_every: Duration::from_secs(1),
         }

@@ -5,7 +5,7 @@ use crate::events::{Events, Wake};
 use crate::helpers::Helpers;
 use crate::params::{ServerError, ServerParams, ipc};
 use crate::request::{plan, respond, respond_in_ranges};
-use crate::schedule::{Plan, Schedule};
+use crate::schedule::{Heard, Plan, Schedule};
 use crate::stats::Stats;
 use iceoryx2::prelude::*;
 use std::sync::Arc;
@@ -16,7 +16,7 @@ use tlpm_core::Geometry;
 use tlpm_core::ops::Scratch;
 use tlpm_wire::names::{check_service_name, server_node_name, service_name};
 use tlpm_wire::nodes::{cleanup_dead_nodes, quiet_ipc_log, remove_unfinished_segments};
-use tlpm_wire::{RequestHeader, ResponseHeader};
+use tlpm_wire::{Op, RequestHeader, ResponseHeader};
 
 /// How long the server polls after a burst of periodic clients only (their next request is a
 /// period away; this covers the rest of a burst, such as an IK followed by a tracking FK).
@@ -26,6 +26,14 @@ pub const BURST_SPIN: Duration = Duration::from_micros(50);
 /// large batch ([`crate::request::respond_in_ranges`]).
 pub const SMALL_ROWS: usize = 64;
 
+/// Requests whose expected kernel time is at most this count towards their client's rhythm
+/// ([`crate::schedule`]); larger ones (a bulk caller's) do not.
+pub const SCHEDULED_WORK: Duration = Duration::from_micros(100);
+
+/// Precise wake-ups per adaptation of the lead ([`Serving::adapt_lead`]).
+pub const LEAD_WINDOW: u64 = 200;
+/// Added to the wake-ups' 99th percentile lateness to make the lead.
+pub const LEAD_MARGIN: Duration = Duration::from_micros(20);
 /// Below this, a wait for a periodic window is a precise sleep (the WaitSet counts whole
 /// milliseconds); above it, the server blocks on the WaitSet until this much is left.
 pub const PRECISE_SLEEP: Duration = Duration::from_micros(1500);
@@ -366,6 +374,8 @@ struct Serving<'a> {
     stats: Stats,
     schedule: Schedule,
     pending: Pending,
+    /// How late the latest precise sleeps woke ([`Serving::adapt_lead`]).
+    recent_late: crate::stats::Histogram,
     /// Takes the requests that arrive while `pending`'s are answered.
     spare: Pending,
     /// The scratch of the small requests answered between the ranges of a large one.
@@ -376,6 +386,8 @@ struct Serving<'a> {
     /// How long to poll after the latest request.
     spin: Duration,
     affinity: Affinity,
+    /// The CPU the latest request was sent from, if known.
+    last_cpu: Option<usize>,
     spins: u32,
     /// Set on SIGINT/SIGTERM: the loop serves what is queued once more, then ends.
     stop: bool,
@@ -404,11 +416,13 @@ impl<'a> Serving<'a> {
             schedule: Schedule::new(params.lead),
             pending: Pending::with_capacity(most),
             spare: Pending::with_capacity(most),
+            recent_late: crate::stats::Histogram::default(),
             small_scratch: Scratch::default(),
             most,
             last_busy: Instant::now(),
             spin: params.spin,
             affinity: Affinity::new(),
+            last_cpu: None,
             spins: 0,
             stop: false,
         }
@@ -482,7 +496,16 @@ impl<'a> Serving<'a> {
     /// still to answer after it); returns whether it came on time from a periodic client.
     fn answer_one(&mut self, req: Request, others_behind: usize, now: Instant, one_client: bool) -> bool {
         let h = *req.user_header();
-        let heard = self.schedule.request(h.wake_id, now, h.cpu);
+        self.last_cpu = (h.cpu > 0).then(|| h.cpu as usize - 1);
+        // Only calls that take a short while have a rhythm worth a window: a bulk caller's
+        // batches recur too (every 7 ms for 65 536 IK rows back to back), and scheduled windows
+        // for it would keep the serving thread off its CPU and polling for nothing.
+        let heard = match Op::from_u32(h.op) {
+            Some(op) if op.service_time(h.count as usize) <= SCHEDULED_WORK => {
+                self.schedule.request(h.wake_id, now, h.cpu)
+            }
+            _ => Heard { on_time: false, learned: None },
+        };
         if let Some(period) = heard.learned {
             tracing::info!(
                 "periodic client learned: period {} µs, calls from CPU {}, {} periodic clients",
@@ -537,6 +560,26 @@ impl<'a> Serving<'a> {
         }
         self.stats.record(count, t0.elapsed());
         heard.on_time
+    }
+
+    /// Adapts how early the server wakes before a periodic window to how late its precise
+    /// sleeps wake: every [`LEAD_WINDOW`] wake-ups, the lead becomes their 99th percentile plus
+    /// [`LEAD_MARGIN`], never below [`ServerParams::lead`] and never above
+    /// [`ServerParams::max_lead`] (equal: a fixed lead). (A fixed lead
+    /// either wastes CPU polling early, or, on a VM whose wake-ups are late by hundreds of µs
+    /// now and then, opens the window after the request came.)
+    fn adapt_lead(&mut self, late: Duration) {
+        self.recent_late.record(late.as_nanos() as u64);
+        if self.recent_late.count() < LEAD_WINDOW {
+            return;
+        }
+        let p99 = Duration::from_nanos(self.recent_late.quantile(0.99));
+        self.recent_late.clear();
+        let lead = (p99 + LEAD_MARGIN).clamp(self.params.lead, self.params.max_lead.max(self.params.lead));
+        if lead != self.schedule.lead {
+            tracing::debug!(lead_us = lead.as_micros() as u64, "periodic lead adapted");
+            self.schedule.lead = lead;
+        }
     }
 
     /// Between the ranges of a large batch of client `big`: takes what has arrived and answers
@@ -603,12 +646,18 @@ impl<'a> Serving<'a> {
                 // it would wait behind the polling server.
                 self.affinity.avoid(self.schedule.avoid_cpu());
                 std::thread::sleep(t.saturating_duration_since(now));
-                self.stats.woke_late(Instant::now().saturating_duration_since(t));
+                let late = Instant::now().saturating_duration_since(t);
+                self.stats.woke_late(late);
+                self.adapt_lead(late);
                 self.stop = node.wait(Duration::ZERO).is_err();
             }
             Plan::SleepUntil(_) | Plan::Block => {
                 if plan == Plan::Block {
-                    self.affinity.avoid(None);
+                    // Blocked off the CPU of the client served last: woken by its next call on
+                    // that client's CPU, the serving thread would wait behind the client (on the
+                    // 2-core VM a call after 1.5–7.5 ms of quiet took 276–340 µs so, 112–149 µs
+                    // with server and client on CPUs of their own).
+                    self.affinity.avoid(self.last_cpu);
                 }
                 self.block(plan, now);
             }

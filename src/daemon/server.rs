@@ -37,9 +37,15 @@ pub struct ServerArgs {
     #[arg(long)]
     pub threads: Option<usize>,
     /// Microseconds before a periodic client's next request is due that the server wakes and
-    /// polls for it (0: no periodic scheduling; more: fewer late wake-ups, more CPU).
+    /// polls for it (0: no periodic scheduling; more: fewer late wake-ups, more CPU). With
+    /// `--max-lead-us` above it, the server raises it to how late its own wake-ups come (their
+    /// 99th percentile plus 20 µs).
     #[arg(long, default_value_t = D.lead.as_micros() as u64)]
     pub lead_us: u64,
+    /// The most microseconds the server raises the lead to (at most `--lead-us`, the default:
+    /// a fixed lead).
+    #[arg(long, default_value_t = D.max_lead.as_micros() as u64)]
+    pub max_lead_us: u64,
     /// Nice value of the serving thread (0: leave it; below 0 needs CAP_SYS_NICE, else a
     /// warning): keeps spinning callers from taking its core.
     #[arg(long, default_value_t = D.nice, allow_negative_numbers = true)]
@@ -73,6 +79,7 @@ impl ServerArgs {
             stats_every: Duration::from_secs(self.stats_secs),
             threads: self.threads.unwrap_or(D.threads),
             lead: Duration::from_micros(self.lead_us),
+            max_lead: Duration::from_micros(self.max_lead_us),
             nice: self.nice,
             cleanup_every: Duration::from_millis(self.cleanup_ms),
         }
