@@ -681,7 +681,9 @@ fn a_periodic_client_is_learned_and_served_through_rhythm_changes() {
         })
         .join()
         .unwrap();
-        wait_for("idle after a call from CPU 1, off CPU 1", &|c| c.split(',').all(|r| r.starts_with('0')) && c != everywhere);
+        wait_for("idle after a call from CPU 1, off CPU 1", &|c| {
+            c.split(',').all(|r| r.starts_with('0')) && c != everywhere
+        });
     }
     // The next stats line counts no periodic client.
     let line = log.recv_timeout(Duration::from_secs(3)).into_iter().chain(log.iter()).find(|l| l.contains("stats:"));
