@@ -30,7 +30,7 @@ pub const SMALL_ROWS: usize = 64;
 /// ([`crate::schedule`]); larger ones (a bulk caller's) do not.
 pub const SCHEDULED_WORK: Duration = Duration::from_micros(100);
 
-/// Precise wake-ups per adaptation of the lead ([`Serving::adapt_lead`]).
+/// Precise wake-ups per adaptation of the lead (with `--max-lead-us` above `--lead-us`).
 pub const LEAD_WINDOW: u64 = 200;
 /// Added to the wake-ups' 99th percentile lateness to make the lead.
 pub const LEAD_MARGIN: Duration = Duration::from_micros(20);
