@@ -346,9 +346,11 @@ fn leftovers_of_killed_processes_never_make_connect_drop_start_or_cleanup_wait()
     // server answers meanwhile.
     let third = unique("leftovers-cleanup");
     let (mut server, log) = Server::start_logged(&third, &["--cleanup-ms", "1000"]);
+    // (Connected first: iceoryx2 removes dead nodes itself whenever a node is created, so a
+    // connect after the crowd would leave the server's pass nothing to do.)
+    let mut c = Client::connect(&third).unwrap();
     crowd_leftovers(&third);
     let t0 = Instant::now();
-    let mut c = Client::connect(&third).unwrap();
     c.call(Op::Ik, 1, &HOME).unwrap();
     let bound = Duration::from_secs(1) + limit;
     let (tx, rx) = std::sync::mpsc::channel();
