@@ -451,9 +451,9 @@ fn large_batches_are_split_with_a_helper_thread() {
             let got = c.call_in_place(Op::Ik, n, |buf| buf.copy_from_slice(&poses), <[f64]>::to_vec).unwrap();
             assert!(got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()), "a split batch differs");
         }
-        // "…, R of P split halves run by helpers"
+        // "…, R of P split halves run by helpers, …"
         while let Ok(line) = log.try_recv() {
-            if let Some(head) = line.strip_suffix(" split halves run by helpers") {
+            if let Some((head, _)) = line.split_once(" split halves run by helpers") {
                 let nums: Vec<u64> =
                     head.rsplit(", ").next().unwrap().split(" of ").map(|x| x.parse().unwrap()).collect();
                 ran += nums[0];
@@ -797,7 +797,7 @@ fn small_calls_are_answered_between_the_ranges_of_a_large_batch() {
     use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
     use tlpm_core::ops::{Kernel, Scratch};
     let service = unique("ranges");
-    let _server = Server::start_with(&service, None, &["--threads", "2"]);
+    let (_server, log) = Server::start_logged(&service, &["--threads", "2", "--stats-secs", "1"]);
     let g = tlpm_core::Geometry::default();
     // 3000 FK-all rows: about 12 ms of kernel work in 80 ranges.
     let n = 3000;
@@ -842,8 +842,19 @@ fn small_calls_are_answered_between_the_ranges_of_a_large_batch() {
     }
     stop.store(true, Ordering::Release);
     let during = small.join().unwrap();
-    // Five large calls of about 12 ms each: 83–260 small calls fell inside them; 13 when the
-    // server answered them only after each large one (measured with the ranges turned off).
-    eprintln!("{during} small calls answered inside the large ones");
-    assert!(during >= 40, "{during} small calls answered inside the large ones (without the ranges: 13)");
+    // The server counts what it answered between ranges (in its stats line, once a second):
+    // at least one per large FK-all call. (Counted on the client side, 37–260 small calls fell
+    // inside the five large calls, and 13 with the ranges turned off: a count too close to
+    // assert on a loaded machine.)
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let mut between = 0;
+    while between < 5 {
+        let line = log.recv_timeout(deadline.saturating_duration_since(Instant::now()));
+        let line = line.unwrap_or_else(|_| {
+            panic!("{between} small requests answered between ranges ({during} on the client side)")
+        });
+        if let Some(n) = line.split(" small requests answered between").next().and_then(|l| l.rsplit(' ').next()) {
+            between += n.parse::<u64>().unwrap_or(0);
+        }
+    }
 }

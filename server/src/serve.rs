@@ -589,6 +589,7 @@ impl<'a> Serving<'a> {
         self.receive();
         while let Some(r) = self.pending.take_small(SMALL_ROWS, big) {
             self.answer_one(r, 0, Instant::now(), false);
+            self.stats.answered_between();
         }
     }
 

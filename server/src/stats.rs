@@ -92,6 +92,8 @@ pub(crate) struct Stats {
     times_ns: Histogram,
     /// How late the precise sleeps before periodic windows woke (ns).
     late_ns: Histogram,
+    /// Small requests answered between the ranges of a large one.
+    between: u64,
 }
 
 impl Stats {
@@ -102,7 +104,13 @@ impl Stats {
             poses: 0,
             times_ns: Histogram::default(),
             late_ns: Histogram::default(),
+            between: 0,
         }
+    }
+
+    /// A small request answered between the ranges of a large one.
+    pub(crate) fn answered_between(&mut self) {
+        self.between += 1;
     }
 
     pub(crate) fn record(&mut self, poses: usize, t: Duration) {
@@ -122,7 +130,8 @@ impl Stats {
         let secs = self.since.elapsed().as_secs_f64();
         tracing::info!(
             "stats: {:.0} requests/s, {:.0} poses/s, service time p50 {} ns, p99 {} ns, {periodic_clients} periodic clients, \
-             {} timed wake-ups late by p50 {} µs, p90 {} µs, {} of {} split halves run by helpers",
+             {} timed wake-ups late by p50 {} µs, p90 {} µs, {} of {} split halves run by helpers, \
+             {} small requests answered between the ranges of large ones",
             self.requests as f64 / secs,
             self.poses as f64 / secs,
             self.times_ns.quantile(0.5),
@@ -132,10 +141,12 @@ impl Stats {
             self.late_ns.quantile(0.9) / 1000,
             halves.1,
             halves.0,
+            self.between,
         );
         self.since = Instant::now();
         self.requests = 0;
         self.poses = 0;
+        self.between = 0;
         self.times_ns.clear();
         self.late_ns.clear();
     }
