@@ -303,3 +303,41 @@ def test_the_op_table_matches_the_rust_one():
         assert int(r[4].rstrip(":")) == op.value
         assert int(r[5]) == op.input_cols
         assert int(r[8]) * 3 == op.output_len(3)
+
+
+def test_unfinished_segments_are_removed_only_when_empty_and_old(tmp_path):
+    """An empty segment older than a second goes (iceoryx2 would wait on it forever); a young
+    empty one, a sized one and another prefix's stay."""
+    import os
+
+    old_empty = tmp_path / "iox2_leftover.dynamic"
+    young_empty = tmp_path / "iox2_creating.dynamic"
+    sized = tmp_path / "iox2_live.dynamic"
+    other = tmp_path / "other_empty"
+    for p in (old_empty, young_empty, other):
+        p.write_bytes(b"")
+    sized.write_bytes(b"x" * 64)
+    past = time.time() - 5
+    for p in (old_empty, sized, other):
+        os.utime(p, (past, past))
+    from tlpm.client import remove_unfinished_segments
+
+    assert remove_unfinished_segments(str(tmp_path)) == 1
+    assert not old_empty.exists()
+    assert young_empty.exists() and sized.exists() and other.exists()
+
+
+@pytest.mark.parametrize("level", [None, "Error", "Warn", "Info"])
+def test_iceoryx2_never_warns_of_a_missing_config(level):
+    """tlpm runs on iceoryx2's defaults by design: the first client loads the configuration
+    with iceoryx2's logging off, then sets the level from IOX2_LOG_LEVEL (else errors only)."""
+    import os
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "IOX2_LOG_LEVEL"}
+    if level:
+        env["IOX2_LOG_LEVEL"] = level
+    code = "import tlpm\ntry:\n    tlpm.Client('nosuch-config-warning')\nexcept tlpm.NoServer:\n    print('no server')\n"
+    o = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+    assert o.stdout.strip() == "no server", o.stderr
+    assert "No config file was loaded" not in o.stderr, o.stderr

@@ -300,6 +300,42 @@ class _Calls:
         raise NotImplementedError
 
 
+#: Whether iceoryx2's configuration was loaded (quietly) by a first client.
+_CONFIG_LOADED = False
+
+#: How old an empty iceoryx2 shared-memory segment must be before
+#: `remove_unfinished_segments` removes it (a live creator sizes its segment microseconds
+#: after creating it).
+UNFINISHED_AFTER_S = 1.0
+
+
+def remove_unfinished_segments(directory: str = "/dev/shm", prefix: str = "iox2_") -> int:
+    """Removes this user's iceoryx2 shared-memory segments that a killed process left
+    half-created (empty, older than `UNFINISHED_AFTER_S`); returns how many.
+
+    iceoryx2 0.10 waits forever to open such a segment (its retry loop never times out on a
+    zero-length mapping), and connecting, closing and the dead-node cleanup all open them: the
+    Rust client does the same before each (`tlpm_wire::nodes::remove_unfinished_segments`;
+    docs/realtime.md in the repository)."""
+    uid, now, removed = os.geteuid(), time.time(), 0
+    try:
+        entries = os.scandir(directory)
+    except OSError:
+        return 0
+    with entries:
+        for e in entries:
+            if not e.name.startswith(prefix):
+                continue
+            try:
+                st = e.stat(follow_symlinks=False)
+                if st.st_size == 0 and st.st_uid == uid and now - st.st_mtime >= UNFINISHED_AFTER_S:
+                    os.unlink(e.path)
+                    removed += 1
+            except OSError:
+                continue
+    return removed
+
+
 class Client(_Calls):
     """A connection to one tlpm service.
 
@@ -310,13 +346,22 @@ class Client(_Calls):
 
     def __init__(self, service: str = "tlpm", *, timeout: float = 10.0, spin_us: float = 50.0):
         check_service_name(service)
-        if "IOX2_LOG_LEVEL" not in os.environ:
-            iox2.set_log_level(iox2.LogLevel.Error)
+        global _CONFIG_LOADED
+        if not _CONFIG_LOADED:
+            # iceoryx2 warns, on the first use of its configuration, that no config file was
+            # loaded (tlpm runs on its defaults by design): that first use with its logging off.
+            iox2.set_log_level(iox2.LogLevel.Fatal)
         self.name = service
         self.timeout = timeout
         self.spin_us = spin_us
         self._sequence = 0
-        self._node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
+        remove_unfinished_segments()
+        try:
+            self._node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
+        finally:
+            _CONFIG_LOADED = True
+            # IOX2_LOG_LEVEL when the user set it, else errors only.
+            iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
         try:
             sname = iox2.ServiceName.new(service_name(service))
             wname = iox2.ServiceName.new(wake_service_name(service))
@@ -357,6 +402,7 @@ class Client(_Calls):
 
     def close(self) -> None:
         """Releases the ports (also done when the client is garbage-collected)."""
+        remove_unfinished_segments()
         for attr in ("_listener", "_notifier", "_port"):
             port = getattr(self, attr, None)
             if port is not None:
@@ -449,6 +495,7 @@ class Client(_Calls):
                 now = time.perf_counter()
             if now >= next_check:
                 next_check = now + 0.1
+                remove_unfinished_segments()
                 self._service.try_cleanup_dead_nodes()
                 if self._service.dynamic_config.number_of_servers == 0:
                     raise ServerGone(f"the tlpm-server of {self.name!r} went away before answering")
