@@ -16,13 +16,8 @@ use tlpm_wire::names::{
 use tlpm_wire::nodes::{cleanup_dead_nodes, process_alive, quiet_ipc_log, remove_unfinished_segments, server_pid};
 use tlpm_wire::{ErrorCode, IpcError, MAGIC, MAX_BATCH, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader};
 
-type Service = iceoryx2::service::port_factory::request_response::PortFactory<
-    ipc::Service,
-    [f64],
-    RequestHeader,
-    [f64],
-    ResponseHeader,
->;
+/// The tlpm service.
+type Service = tlpm_wire::ServiceFactory;
 type ClientPort = iceoryx2::port::client::Client<ipc::Service, [f64], RequestHeader, [f64], ResponseHeader>;
 type Pending = iceoryx2::pending_response::PendingResponse<ipc::Service, [f64], RequestHeader, [f64], ResponseHeader>;
 type Response = iceoryx2::response::Response<ipc::Service, [f64], ResponseHeader>;

@@ -77,6 +77,12 @@ pub fn respond(
         }
         Err(e) => e,
     };
+    response_header(h, fingerprint, err)
+}
+
+/// The header answering `h` with `err`: `count` echoes the request's when it was answered, 0
+/// when it was refused.
+fn response_header(h: &RequestHeader, fingerprint: u64, err: ErrorCode) -> ResponseHeader {
     ResponseHeader {
         magic: MAGIC,
         version: PROTOCOL_VERSION,
@@ -131,16 +137,7 @@ pub fn respond_in_ranges(
             between();
         }
     }
-    ResponseHeader {
-        magic: MAGIC,
-        version: PROTOCOL_VERSION,
-        op: h.op,
-        error: ErrorCode::Ok as u32,
-        count: h.count,
-        queued: 0,
-        sequence: h.sequence,
-        fingerprint,
-    }
+    response_header(h, fingerprint, ErrorCode::Ok)
 }
 
 /// Decodes a request from raw bytes as a fuzzer or a hostile client could lay them out: the

@@ -246,13 +246,7 @@ fn spawn_cleanup(every: Duration) -> (mpsc::Sender<()>, Arc<AtomicU64>) {
 /// The server's port on the tlpm service.
 type Port = iceoryx2::port::server::Server<ipc::Service, [f64], RequestHeader, [f64], ResponseHeader>;
 /// The tlpm service.
-type Service = iceoryx2::service::port_factory::request_response::PortFactory<
-    ipc::Service,
-    [f64],
-    RequestHeader,
-    [f64],
-    ResponseHeader,
->;
+type Service = tlpm_wire::ServiceFactory;
 
 /// Serves `g` until SIGINT/SIGTERM. Calls `on_ready` once the service is up.
 ///
@@ -536,15 +530,17 @@ impl<'a> Serving<'a> {
         // small requests are answered at once (a controller's call waits for one range, not
         // for the whole batch). A small request answered there uses the other scratch.
         let (g, fp, helpers) = (self.g, self.fp, self.helpers);
-        let small = h.count as usize <= SMALL_ROWS;
-        let mut scratch = std::mem::take(if small { &mut self.small_scratch } else { &mut self.scratch });
-        let mut header = if small {
-            respond(g, fp, &h, verdict, payload, response.payload_mut(), &mut scratch, helpers)
+        let mut header = if h.count as usize <= SMALL_ROWS {
+            respond(g, fp, &h, verdict, payload, response.payload_mut(), &mut self.small_scratch, helpers)
         } else {
+            // (Taken out for the call: `between` borrows the rest of `self`.)
+            let mut scratch = std::mem::take(&mut self.scratch);
             let between = &mut || self.serve_small(h.wake_id);
-            respond_in_ranges(g, fp, &h, verdict, payload, response.payload_mut(), &mut scratch, helpers, between)
+            let header =
+                respond_in_ranges(g, fp, &h, verdict, payload, response.payload_mut(), &mut scratch, helpers, between);
+            self.scratch = scratch;
+            header
         };
-        *(if small { &mut self.small_scratch } else { &mut self.scratch }) = scratch;
         // Other clients' requests still waiting behind this one: a hint for the client's next
         // wait (its own, streamed with two in flight, are not counted: it will collect them
         // next and should not block for them).

@@ -298,6 +298,41 @@ fn time_loop(n: usize, mut f: impl FnMut()) -> Vec<u64> {
         .collect()
 }
 
+/// The pauses before the after-idle calls, the same in `server-ik-after-idle` and its floor:
+/// 1.5–7.5 ms, drawn at random (a fixed gap would be learned as a rhythm by the server).
+fn idle_pauses(calls: usize) -> impl Iterator<Item = Duration> {
+    let mut rng = tlpm_core::sample::SplitMix(41);
+    (0..calls).map(move |_| Duration::from_micros(rng.uniform(1500.0, 7500.0) as u64))
+}
+
+/// The raw `[u8]` request-response service of the iceoryx2 baselines.
+type RawService = iceoryx2::service::port_factory::request_response::PortFactory<ipc::Service, [u8], (), [u8], ()>;
+
+/// A node and the raw service `name` of the iceoryx2 baselines (opened, or created by
+/// whichever side comes first).
+fn raw_echo_service(name: &str) -> Result<(Node<ipc::Service>, RawService), String> {
+    let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| format!("{e:?}"))?;
+    let svc = node
+        .service_builder(&name.try_into().map_err(|e| format!("{e:?}"))?)
+        .request_response::<[u8], [u8]>()
+        .open_or_create()
+        .map_err(|e| format!("{e:?}"))?;
+    Ok((node, svc))
+}
+
+/// The event service `name/suffix` of the after-idle floor, opened or created.
+fn raw_event(
+    node: &Node<ipc::Service>,
+    name: &str,
+    suffix: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, String> {
+    let n = format!("{name}/{suffix}");
+    node.service_builder(&n.as_str().try_into().map_err(|e| format!("{e:?}"))?)
+        .event()
+        .open_or_create()
+        .map_err(|e| format!("{e:?}"))
+}
+
 /// A raw iceoryx2 request-response echo: `[u8]` in, the response's byte count out; with a
 /// `period`, one call every period to an echo server that spins without pause.
 fn raw_iceoryx2_case(batch: usize, iters: usize, period: Option<Duration>) -> Result<Case, BenchError> {
@@ -309,12 +344,7 @@ fn raw_iceoryx2_case(batch: usize, iters: usize, period: Option<Duration>) -> Re
     let stop2 = stop.clone();
     let sname = name.clone();
     let server = std::thread::spawn(move || -> Result<(), String> {
-        let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| format!("{e:?}"))?;
-        let svc = node
-            .service_builder(&sname.as_str().try_into().map_err(|e| format!("{e:?}"))?)
-            .request_response::<[u8], [u8]>()
-            .open_or_create()
-            .map_err(|e| format!("{e:?}"))?;
+        let (_node, svc) = raw_echo_service(&sname)?;
         let server =
             svc.server_builder().initial_max_slice_len(out_bytes.max(1)).create().map_err(|e| format!("{e:?}"))?;
         let _ = ready_tx.send(());
@@ -329,12 +359,7 @@ fn raw_iceoryx2_case(batch: usize, iters: usize, period: Option<Duration>) -> Re
         Ok(())
     });
     ready_rx.recv_timeout(Duration::from_secs(10)).map_err(|_| err("echo server did not start".into()))?;
-    let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| err(format!("{e:?}")))?;
-    let svc = node
-        .service_builder(&name.as_str().try_into().map_err(|e| err(format!("{e:?}")))?)
-        .request_response::<[u8], [u8]>()
-        .open_or_create()
-        .map_err(|e| err(format!("{e:?}")))?;
+    let (_node, svc) = raw_echo_service(&name).map_err(err)?;
     let client =
         svc.client_builder().initial_max_slice_len(in_bytes.max(1)).create().map_err(|e| err(format!("{e:?}")))?;
     let payload = vec![7u8; in_bytes];
@@ -407,28 +432,12 @@ fn raw_iceoryx2_after_idle_case(batch: usize, calls: usize) -> Result<Case, Benc
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let (stop2, sname) = (stop.clone(), name.clone());
-    fn event(
-        node: &Node<ipc::Service>,
-        name: &str,
-        suffix: &str,
-    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, String> {
-        let n = format!("{name}/{suffix}");
-        node.service_builder(&n.as_str().try_into().map_err(|x| format!("{x:?}"))?)
-            .event()
-            .open_or_create()
-            .map_err(|x| format!("{x:?}"))
-    }
     let echo = std::thread::spawn({
         move || -> Result<(), String> {
-            let node = NodeBuilder::new().create::<ipc::Service>().map_err(|x| e(&x))?;
-            let svc = node
-                .service_builder(&sname.as_str().try_into().map_err(|x| e(&x))?)
-                .request_response::<[u8], [u8]>()
-                .open_or_create()
-                .map_err(|x| e(&x))?;
+            let (node, svc) = raw_echo_service(&sname)?;
             let server = svc.server_builder().initial_max_slice_len(bytes.max(1)).create().map_err(|x| e(&x))?;
-            let listener = event(&node, &sname, "req")?.listener_builder().create().map_err(|x| e(&x))?;
-            let notifier = event(&node, &sname, "resp")?.notifier_builder().create().map_err(|x| e(&x))?;
+            let listener = raw_event(&node, &sname, "req")?.listener_builder().create().map_err(|x| e(&x))?;
+            let notifier = raw_event(&node, &sname, "resp")?.notifier_builder().create().map_err(|x| e(&x))?;
             let _ = ready_tx.send(());
             while !stop2.load(std::sync::atomic::Ordering::Relaxed) {
                 let _ = listener.timed_wait(|_| {}, Duration::from_millis(50));
@@ -443,20 +452,14 @@ fn raw_iceoryx2_after_idle_case(batch: usize, calls: usize) -> Result<Case, Benc
     });
     ready_rx.recv_timeout(Duration::from_secs(10)).map_err(|_| err("echo server did not start".into()))?;
     let run = || -> Result<Vec<u64>, String> {
-        let node = NodeBuilder::new().create::<ipc::Service>().map_err(|x| e(&x))?;
-        let svc = node
-            .service_builder(&name.as_str().try_into().map_err(|x| e(&x))?)
-            .request_response::<[u8], [u8]>()
-            .open_or_create()
-            .map_err(|x| e(&x))?;
+        let (node, svc) = raw_echo_service(&name)?;
         let client = svc.client_builder().initial_max_slice_len(bytes.max(1)).create().map_err(|x| e(&x))?;
-        let notifier = event(&node, &name, "req")?.notifier_builder().create().map_err(|x| e(&x))?;
-        let listener = event(&node, &name, "resp")?.listener_builder().create().map_err(|x| e(&x))?;
+        let notifier = raw_event(&node, &name, "req")?.notifier_builder().create().map_err(|x| e(&x))?;
+        let listener = raw_event(&node, &name, "resp")?.listener_builder().create().map_err(|x| e(&x))?;
         let payload = vec![7u8; bytes];
-        let mut rng = tlpm_core::sample::SplitMix(41);
         let mut t = Vec::with_capacity(calls);
-        for _ in 0..calls {
-            std::thread::sleep(Duration::from_micros(rng.uniform(1500.0, 7500.0) as u64));
+        for pause in idle_pauses(calls) {
+            std::thread::sleep(pause);
             let t0 = Instant::now();
             let pending = client
                 .loan_slice_uninit(bytes)
@@ -569,14 +572,13 @@ pub fn run_cases(client: &mut Client, sizes: &[usize], scale: f64) -> Result<Vec
             cases.push(stream_case(client, batch, iters, &poses)?);
         }
         if batch == 1 {
-            // The blocked path: 1.5–7.5 ms of quiet before each call, drawn at random (a fixed
-            // gap would be learned as a rhythm by the server), so the server has stopped
-            // polling and sleeps on its WaitSet, and the client's notification must wake it.
+            // The blocked path: quiet before each call ([`idle_pauses`]), so the server has
+            // stopped polling and blocks on its listener, and the client's notification must
+            // wake it.
             let quiet = ((200.0 * scale) as usize).max(10);
             let mut t = Vec::with_capacity(quiet);
-            let mut rng = tlpm_core::sample::SplitMix(41);
-            for _ in 0..quiet {
-                std::thread::sleep(Duration::from_micros(rng.uniform(1500.0, 7500.0) as u64));
+            for pause in idle_pauses(quiet) {
+                std::thread::sleep(pause);
                 let t0 = Instant::now();
                 if let Err(e) = client.call(Op::Ik, batch, &poses) {
                     failed = Some(e);

@@ -109,6 +109,17 @@ pub struct ResponseHeader {
     pub fingerprint: u64,
 }
 
+/// The tlpm service as iceoryx2 types it: request-response with `[f64]` payloads and the
+/// two headers above, on the process-to-process (`ipc`) service kind. The server creates it,
+/// clients open it.
+pub type ServiceFactory = iceoryx2::service::port_factory::request_response::PortFactory<
+    iceoryx2::service::ipc::Service,
+    [f64],
+    RequestHeader,
+    [f64],
+    ResponseHeader,
+>;
+
 /// Bytes of a [`ResponseHeader`].
 pub const RESPONSE_HEADER_BYTES: usize = 40;
 

@@ -12,7 +12,8 @@
 //! - [`op`]: [`Op`] (the op numbers, each mapped to a [`Kernel`](tlpm_core::ops::Kernel)) and
 //!   [`ErrorCode`].
 //! - [`header`]: [`RequestHeader`], [`ResponseHeader`], [`MAGIC`], [`PROTOCOL_VERSION`],
-//!   [`MAX_BATCH`], and the little-endian byte form of a request.
+//!   [`MAX_BATCH`], the little-endian byte form of a request, and [`ServiceFactory`] (the
+//!   service's iceoryx2 type).
 //! - [`bytes`]: a whole request or response as little-endian bytes (for the network).
 //! - [`names`]: service names and the iceoryx2 names derived from them.
 //! - [`info`]: the [`Op::Info`] payload (the geometry and its fingerprint).
@@ -39,6 +40,7 @@ pub mod op;
 pub use error::IpcError;
 pub use header::{
     MAGIC, MAX_BATCH, PROTOCOL_VERSION, REQUEST_HEADER_BYTES, RESPONSE_HEADER_BYTES, RequestHeader, ResponseHeader,
+    ServiceFactory,
 };
 pub use info::{INFO_LEN, geometry_from_info, info_payload};
 pub use names::NameError;
