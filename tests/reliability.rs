@@ -298,8 +298,8 @@ fn leftovers_of_killed_processes_never_make_connect_drop_start_or_cleanup_wait()
     let mut report = Vec::new();
     // The dead-node cleanup itself.
     crowd_leftovers(&service);
-    let (removed, t) = within(limit, "cleanup_dead_nodes", tlpm_wire::nodes::cleanup_dead_nodes);
-    assert!(removed >= 200, "{removed} dead nodes removed");
+    let (cleaned, t) = within(limit, "cleanup_dead_nodes", tlpm_wire::nodes::cleanup_dead_nodes);
+    assert!(cleaned.nodes >= 200 && cleaned.segments >= 1, "{cleaned:?}");
     report.push(("cleanup of the dead nodes", t));
     // A connect to the service whose storage is empty: an error, at once. (iceoryx2 scans for
     // dead nodes at every node creation, service open and node drop too: the crowd first.)

@@ -836,7 +836,7 @@ fn small_calls_are_answered_between_the_ranges_of_a_large_batch() {
         let out = c.call(Op::FkAll, n, &joints).unwrap();
         in_big.store(false, Ordering::Release);
         assert!(out.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()), "a ranged FK-all answer differs");
-        // And a large IK batch (13 ranges).
+        // And a large IK batch (3000 rows: below two ranges of 5000, answered whole).
         let out = c.call(Op::Ik, n, &poses).unwrap();
         assert!(out.iter().zip(&ik).all(|(a, b)| a.to_bits() == b.to_bits()), "a ranged IK answer differs");
     }
@@ -848,11 +848,13 @@ fn small_calls_are_answered_between_the_ranges_of_a_large_batch() {
     // assert on a loaded machine.)
     let deadline = Instant::now() + Duration::from_secs(5);
     let mut between = 0;
+    let mut seen = Vec::new();
     while between < 5 {
         let line = log.recv_timeout(deadline.saturating_duration_since(Instant::now()));
         let line = line.unwrap_or_else(|_| {
-            panic!("{between} small requests answered between ranges ({during} on the client side)")
+            panic!("{between} small requests answered between ranges ({during} on the client side): {seen:#?}")
         });
+        seen.push(line.clone());
         if let Some(n) = line.split(" small requests answered between").next().and_then(|l| l.rsplit(' ').next()) {
             between += n.parse::<u64>().unwrap_or(0);
         }

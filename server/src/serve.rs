@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use tlpm_core::Geometry;
 use tlpm_core::ops::Scratch;
 use tlpm_wire::names::{check_service_name, server_node_name, service_name};
-use tlpm_wire::nodes::{cleanup_dead_nodes, quiet_ipc_log, remove_unfinished_segments};
+use tlpm_wire::nodes::{cleanup_dead_nodes, quiet_ipc_log};
 use tlpm_wire::{Op, RequestHeader, ResponseHeader};
 
 /// How long the server polls after a burst of periodic clients only (their next request is a
@@ -124,8 +124,9 @@ fn loan_uncleared(req: &Request, len: usize) -> Result<ResponseMut, iceoryx2::po
 type ResponseMut = iceoryx2::response_mut::ResponseMut<ipc::Service, [f64], ResponseHeader>;
 
 /// Requests taken from the port, each with its client's turn: a client's `k`-th pending
-/// request has turn `k` (clients told apart by wake id). Answering in turn order (a stable
-/// sort) gives each client one answer per round and keeps its own requests in order.
+/// request has turn `k` (clients told apart by wake id). Answering in turn order gives each
+/// client one answer per round and keeps its own requests in order; within a round, requests
+/// of at most [`SMALL_ROWS`] rows go before larger ones.
 #[derive(Default)]
 struct Pending {
     /// (turn, arrival, request).
@@ -181,8 +182,14 @@ impl Pending {
     /// The requests in turn order, each with the number of other clients' requests behind it;
     /// empties the set.
     fn drain_in_turns(&mut self) -> impl Iterator<Item = (Request, usize)> + '_ {
-        // Turn, then arrival: the order of a stable sort, without the buffer one allocates.
-        self.requests.sort_unstable_by_key(|&(turn, arrival, _)| (turn, arrival));
+        // Turn, then small before large, then arrival (unstable: a stable sort allocates).
+        // Small first: a small request taken in the same turn as another client's large batch
+        // would otherwise wait for the whole batch, out of reach of the between-range answers
+        // (`Serving::serve_small` sees only what arrives later). Two clients calling back to
+        // back fell into that step together: 4 small calls answered in a second, 0 between
+        // ranges.
+        self.requests
+            .sort_unstable_by_key(|(turn, arrival, r)| (*turn, r.user_header().count as usize > SMALL_ROWS, *arrival));
         let mut behind = self.requests.len();
         // The counts per client move to `left` (counted down as its requests are answered);
         // `turns` starts empty for the next set.
@@ -229,11 +236,11 @@ fn spawn_cleanup(every: Duration) -> (mpsc::Sender<()>, Arc<AtomicU64>) {
     }
     let spawned = std::thread::Builder::new().name("tlpm-cleanup".into()).spawn(move || {
         while let Err(mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(every) {
-            log_unfinished(remove_unfinished_segments());
-            let n = cleanup_dead_nodes();
-            if n > 0 {
+            let cleaned = cleanup_dead_nodes();
+            log_unfinished(cleaned.segments);
+            if cleaned.nodes > 0 {
                 counter.fetch_add(1, Ordering::Release);
-                tracing::info!(removed = n, "removed resources of dead nodes");
+                tracing::info!(removed = cleaned.nodes, "removed resources of dead nodes");
             }
         }
     });
@@ -268,10 +275,10 @@ pub fn serve_turns(
     turns: impl FnOnce(&mut dyn FnMut() -> bool),
 ) -> Result<(), ServerError> {
     quiet_ipc_log(LogLevel::Error);
-    log_unfinished(remove_unfinished_segments());
     let cleaned = cleanup_dead_nodes();
-    if cleaned > 0 {
-        tracing::info!(cleaned, "removed stale resources of dead nodes");
+    log_unfinished(cleaned.segments);
+    if cleaned.nodes > 0 {
+        tracing::info!(cleaned = cleaned.nodes, "removed stale resources of dead nodes");
     }
     check_service_name(&params.service).map_err(ServerError::BadName)?;
     let node_name = NodeName::new(&server_node_name(&params.service)).map_err(ipc("node name"))?;

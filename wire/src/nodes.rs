@@ -39,22 +39,31 @@ pub fn remove_unfinished_segments() -> usize {
     removed
 }
 
+/// What one [`cleanup_dead_nodes`] pass removed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Cleaned {
+    /// Half-created segments ([`remove_unfinished_segments`]).
+    pub segments: usize,
+    /// Dead nodes whose resources went.
+    pub nodes: usize,
+}
+
 /// Removes the resources of dead iceoryx2 nodes (killed servers and clients), after the
-/// segments they left half-created ([`remove_unfinished_segments`]); returns how many nodes
+/// segments they left half-created ([`remove_unfinished_segments`]); returns how many of each
 /// were removed. The server calls it at start and every second, clients when the server they
 /// wait for has died.
-pub fn cleanup_dead_nodes() -> usize {
-    remove_unfinished_segments();
-    let mut removed = 0;
+pub fn cleanup_dead_nodes() -> Cleaned {
+    let segments = remove_unfinished_segments();
+    let mut nodes = 0;
     let _ = Node::<ipc::Service>::list(ipc_config(), |state| {
         if let NodeState::<ipc::Service>::Dead(view) = state
             && view.try_remove_stale_resources().is_ok()
         {
-            removed += 1;
+            nodes += 1;
         }
         CallbackProgression::Continue
     });
-    removed
+    Cleaned { segments, nodes }
 }
 
 /// iceoryx2's global configuration, loaded once with iceoryx2's logging off: without a config
