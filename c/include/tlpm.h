@@ -63,7 +63,7 @@ extern "C" {
 #define TLPM_MAX_BATCH 65536
 /* Rows per chunk of an in-process call: a thread allocates scratch only until its first call
  * of this many rows; after that, calls allocate nothing. */
-#define TLPM_LOCAL_CHUNK_ROWS 4096
+#define TLPM_LOCAL_CHUNK_ROWS 256
 /* Values per row of a pose: x, y, z (mm), qw, qx, qy, qz. */
 #define TLPM_POSE_COLS 7
 /* Values per row of the inputs: l1, l2, l3 (mm), phi1, phi2, phi3 (rad). */

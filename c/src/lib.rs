@@ -54,7 +54,7 @@ pub const MAX_ROWS: usize = 1 << 32;
 
 /// Rows per chunk of an in-process call: a thread's scratch holds at most this many rows, so a
 /// thread allocates only until it has made a call of this many rows (`TLPM_LOCAL_CHUNK_ROWS`).
-pub const LOCAL_CHUNK_ROWS: usize = 4096;
+pub const LOCAL_CHUNK_ROWS: usize = 256;
 
 /// Rows below which an in-process IK call uses the per-pose code instead of the batch kernel.
 const SMALL_ROWS: usize = 8;
