@@ -155,13 +155,27 @@ fn c_calls_equal_the_rust_client_bit_for_bit_on_every_vector_case() {
     c_build();
     let _shared = shared();
     let tmp = tempdir("c-vectors");
-    for set in ["default", "alt", "perlimb"] {
-        let toml = vector_geometry(set, &tmp);
+    // "framed": the perlimb set's geometry and inputs with world and tool frames (small ones,
+    // so that its poses stay mostly in reach as TCP poses in the world frame).
+    for label in ["default", "alt", "perlimb", "framed"] {
+        let (set, toml) = if label == "framed" {
+            let toml = vector_geometry("perlimb", &tmp);
+            let mut text = std::fs::read_to_string(&toml).unwrap();
+            text.push_str(
+                "\n[frame]\nbase_in_world = { position = [3.0, -2.0, 5.0], orientation = [0.9998476951563913, 0.01323063517584849, -0.009261444623093943, 0.006615317587924245] }\n\
+                 tool = { position = [1.5, 0.5, 4.0], orientation = [0.9999619230641713, 0.0, 0.0, 0.008726535498373935] }\n",
+            );
+            let framed = tmp.join("framed.toml");
+            std::fs::write(&framed, text).unwrap();
+            ("perlimb", framed)
+        } else {
+            (label, vector_geometry(label, &tmp))
+        };
         let g = Geometry::from_toml_file(&toml).unwrap();
-        let service = unique(&format!("c-vectors-{set}"));
+        let service = unique(&format!("c-vectors-{label}"));
         let _server = Server::start(&service, Some(&toml));
         let mut client = Client::connect(&service).unwrap();
-        let dir = tmp.join(set);
+        let dir = tmp.join(label);
         std::fs::create_dir_all(&dir).unwrap();
         let inputs = vector_inputs(set, &g);
         let mut want = Vec::new();
@@ -176,7 +190,7 @@ fn c_calls_equal_the_rust_client_bit_for_bit_on_every_vector_case() {
             };
             let mut out = vec![0.0; kernel.output_len(n)];
             client.run(*kernel, n, &input, &mut out).unwrap();
-            assert!(n > 0, "{set} {name}: no cases");
+            assert!(n > 0, "{label} {name}: no cases");
             want.push((*name, n, c_bytes(*kernel, n, &out)));
         }
         let mut vectors = c_bin("tlpm_test_vectors");
@@ -185,11 +199,11 @@ fn c_calls_equal_the_rust_client_bit_for_bit_on_every_vector_case() {
         for (name, n, bytes) in &want {
             for side in ["local", "client"] {
                 let got = std::fs::read(dir.join(format!("{name}.{side}"))).unwrap();
-                assert_eq!(got.len(), bytes.len(), "{set} {name} {side}: length");
+                assert_eq!(got.len(), bytes.len(), "{label} {name} {side}: length");
                 let first = got.iter().zip(bytes).position(|(a, b)| a != b);
                 assert_eq!(
                     first, None,
-                    "{set} {name} ({n} rows) {side}: differs from the Rust client at byte {first:?}"
+                    "{label} {name} ({n} rows) {side}: differs from the Rust client at byte {first:?}"
                 );
             }
         }
@@ -198,7 +212,7 @@ fn c_calls_equal_the_rust_client_bit_for_bit_on_every_vector_case() {
         stat.arg(&toml).arg("-").arg(&dir);
         must(stat, 60);
         for (name, _, bytes) in &want {
-            assert_eq!(&std::fs::read(dir.join(format!("{name}.local"))).unwrap(), bytes, "{set} {name} static");
+            assert_eq!(&std::fs::read(dir.join(format!("{name}.local"))).unwrap(), bytes, "{label} {name} static");
         }
     }
     let _ = std::fs::remove_dir_all(&tmp);

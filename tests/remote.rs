@@ -338,3 +338,73 @@ fn bench_remote_reports_the_gateway_next_to_its_baselines() {
         }
     }
 }
+
+/// World and tool frames go everywhere the geometry goes: a server serving a geometry file
+/// with a `[frame]` table hands it to the local and the remote client (fingerprint included),
+/// and every command through the server and through the gateway gives the bytes of the local
+/// core with that file; the typed calls equal the in-process kernels bit for bit, and their
+/// world-frame IK is the base-frame IK of `B⁻¹ · T_world · T⁻¹`.
+#[test]
+fn frames_reach_the_server_the_gateway_and_every_client() {
+    use tlpm_core::ops::Kernel;
+    let _shared = shared();
+    let dir = tempdir("remote-frames");
+    let g = tlpm_core::Geometry::new(tlpm_core::GeometryParams {
+        frames: tlpm_core::sample::sample_frames(11),
+        ..Default::default()
+    })
+    .unwrap();
+    let file = dir.join("framed.toml");
+    std::fs::write(&file, g.to_toml()).unwrap();
+    let service = unique("rframes");
+    let _server = Server::start(&service, Some(&file));
+    let gw = Gateway::start(&service, &[]);
+    // World TCP poses of platform poses near home, as CSV.
+    let platform = tlpm_core::sample::sample_poses(6, 3, 100.0, 0.2);
+    let world: Vec<[f64; 7]> = platform.iter().map(|p| g.frames().world_from_platform(&p.to_array())).collect();
+    let mut csv = String::from("x,y,z,qw,qx,qy,qz\n");
+    for w in &world {
+        csv.push_str(&w.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(","));
+        csv.push('\n');
+    }
+    let file_arg = file.to_str().unwrap();
+    let local = ["--local", "--geometry", file_arg];
+    let served = ["--service", service.as_str()];
+    let remote = ["--service", service.as_str(), "--remote", gw.endpoint.as_str()];
+    for cmd in ["ik", "jacobian", "check", "info"] {
+        let input = if cmd == "info" { "" } else { csv.as_str() };
+        let l = tlpm(&[&[cmd][..], &local[..]].concat(), input);
+        assert_eq!(l.0, Some(0), "{cmd}: {}", l.2);
+        for mode in [&served[..], &remote[..]] {
+            let r = tlpm(&[&[cmd][..], mode].concat(), input);
+            assert_eq!(r.0, Some(0), "{cmd} {mode:?}: {}", r.2);
+            assert_eq!(l.1, r.1, "{cmd} {mode:?}: output differs from the local core's");
+        }
+        if cmd == "info" {
+            assert!(l.1.contains("[frame]") && l.1.contains("base_in_world = {"), "{}", l.1);
+        }
+    }
+    // Both clients hold the served frames; typed calls equal the in-process kernels.
+    let mut c = tlpm_client::Client::connect(&service).unwrap();
+    let mut rc = RemoteClient::connect(&gw.endpoint, &service).unwrap();
+    assert_eq!(c.geometry(), &g);
+    assert_eq!(rc.geometry(), &g);
+    assert_eq!(c.fingerprint(), g.fingerprint());
+    let n = world.len();
+    let cols: Vec<f64> = (0..7).flat_map(|k| world.iter().map(move |w| w[k])).collect();
+    let mut want = vec![0.0; Kernel::Ik.output_len(n)];
+    Kernel::Ik.run(&g, n, &cols, &mut want, &mut Default::default());
+    for out in [c.call(Op::Ik, n, &cols).unwrap(), rc.call(Op::Ik, n, &cols).unwrap()] {
+        assert!(out.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()), "IK through a client differs");
+    }
+    let plain = tlpm_core::Geometry::default();
+    for (r, p) in platform.iter().enumerate() {
+        let base = plain.ik(p);
+        if base.status.is_ok() {
+            for k in 0..6 {
+                let got = want[k * n + r];
+                assert!((got - base.inputs.to_array()[k]).abs() < 1e-9, "row {r} input {k}: {got}");
+            }
+        }
+    }
+}

@@ -64,7 +64,9 @@ extern "C" {
 /* Rows per chunk of an in-process call: a thread allocates scratch only until its first call
  * of this many rows; after that, calls allocate nothing. */
 #define TLPM_LOCAL_CHUNK_ROWS 256
-/* Values per row of a pose: x, y, z (mm), qw, qx, qy, qz. */
+/* Values per row of a pose: x, y, z (mm), qw, qx, qy, qz. Every pose in and out is the TCP pose in the
+ * world frame of the geometry's [frame] table (docs/model.md section 2); without one, the platform pose
+ * in the base frame. */
 #define TLPM_POSE_COLS 7
 /* Values per row of the inputs: l1, l2, l3 (mm), phi1, phi2, phi3 (rad). */
 #define TLPM_INPUT_COLS 6

@@ -114,7 +114,8 @@ impl Layout<'_> {
         let [l, phi] = values;
         for r in 0..n {
             let row: [f64; POSE_COLS] = std::array::from_fn(|c| self.ins[0][r * POSE_COLS + c]);
-            let s = g.ik_array(&row);
+            // The TCP pose in the world frame to the platform pose, as the batch path does.
+            let s = g.ik_array(&g.frames().platform_from_world(&row));
             let (inputs, status) = (s.inputs.to_array(), s.status.0);
             l[3 * r..3 * r + 3].copy_from_slice(&inputs[..3]);
             phi[3 * r..3 * r + 3].copy_from_slice(&inputs[3..]);

@@ -1,9 +1,10 @@
 //! Robot geometry (model.md §2) and its TOML form (cli-contract.md).
 
+use crate::frame::{FRAME_KEYS, FrameMap, Frames};
 use crate::limb::{Derived, derive};
 use crate::math::V3;
 use crate::params::err;
-pub use crate::params::{GeometryError, GeometryParams, KEYS, Key, PARAM_VALUES, Shape, key_named};
+pub use crate::params::{GeometryError, GeometryParams, KEY_VALUES, KEYS, Key, PARAM_VALUES, Shape, key_named};
 use std::f64::consts::PI;
 
 /// Every parameter of model.md §2, angles in radians, lengths in millimetres, plus the
@@ -16,6 +17,7 @@ use std::f64::consts::PI;
 pub struct Geometry {
     params: GeometryParams,
     derived: Derived,
+    frames: FrameMap,
 }
 
 /// Largest geometry file read (a geometry has 22 keys; anything this size is not one).
@@ -40,13 +42,16 @@ impl Geometry {
     /// ```
     pub fn new(params: GeometryParams) -> Result<Geometry, GeometryError> {
         validate(&params)?;
+        params.frames.validate()?;
         let derived = derive(&params)?;
-        Ok(Geometry { params, derived })
+        let frames = FrameMap::new(&params.frames);
+        Ok(Geometry { params, derived, frames })
     }
 
     /// Parses the TOML geometry file format of cli-contract.md: flat keys, lengths in mm,
-    /// angles in degrees (`_deg`). Missing keys take their defaults; unknown keys, wrong
-    /// types and impossible values are errors naming the key.
+    /// angles in degrees (`_deg`), and an optional `[frame]` table (`base_in_world`, `tool`:
+    /// `{ position = [x, y, z], orientation = [qw, qx, qy, qz] }`). Missing keys take their
+    /// defaults; unknown keys, wrong types and impossible values are errors naming the key.
     ///
     /// ```
     /// use tlpm_core::Geometry;
@@ -62,8 +67,13 @@ impl Geometry {
             text.parse().map_err(|e: toml::de::Error| err("", format!("not valid TOML: {}", e.message().trim())))?;
         let mut v = GeometryParams::default().to_values();
         for (name, value) in &table {
+            if name == "frame" {
+                let f = frames(value)?;
+                v[KEY_VALUES..].copy_from_slice(&f.to_values());
+                continue;
+            }
             let Some(k) = key_named(name) else {
-                let names: Vec<&str> = KEYS.iter().map(|k| k.name).collect();
+                let names: Vec<&str> = KEYS.iter().map(|k| k.name).chain(["[frame]"]).collect();
                 return Err(err(name, format!("unknown key (known keys: {})", names.join(", "))));
             };
             let xs = match k.shape {
@@ -128,6 +138,16 @@ impl Geometry {
             };
             out.push_str(&format!("{} = {text}\n", k.name));
         }
+        let f = &self.params.frames;
+        if !f.is_identity() {
+            out.push_str("\n[frame]\n");
+            for (name, x) in FRAME_KEYS.iter().zip([&f.base_in_world, &f.tool]) {
+                out.push_str(&format!(
+                    "{name} = {{ position = [{:?}, {:?}, {:?}], orientation = [{:?}, {:?}, {:?}, {:?}] }}\n",
+                    x[0], x[1], x[2], x[3], x[4], x[5], x[6]
+                ));
+            }
+        }
         out
     }
 
@@ -190,11 +210,23 @@ impl Geometry {
         self.derived.psi_home
     }
 
+    /// The world and tool frames, ready to apply (model.md §2): the operations of
+    /// [`crate::ops::Kernel`] take and return TCP poses in the world frame through them, while
+    /// the per-pose methods of `Geometry` ([`Geometry::ik`] and the rest) and the workspace
+    /// compute with platform poses in the base frame.
+    pub fn frames(&self) -> &FrameMap {
+        &self.frames
+    }
+
     /// A 64-bit fingerprint of every parameter's exact bits (FNV-1a), so that two processes
-    /// can tell whether they use the same geometry.
+    /// can tell whether they use the same geometry. The frames count only when one is not
+    /// the identity, so that a geometry without frames keeps the fingerprint it had before
+    /// frames existed.
     pub fn fingerprint(&self) -> u64 {
         let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
-        for x in self.params.to_values() {
+        let v = self.params.to_values();
+        let n = if self.params.frames.is_identity() { KEY_VALUES } else { PARAM_VALUES };
+        for x in &v[..n] {
             for byte in x.to_bits().to_le_bytes() {
                 hash ^= byte as u64;
                 hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
@@ -206,6 +238,48 @@ impl Geometry {
     pub(crate) fn derived(&self) -> &Derived {
         &self.derived
     }
+}
+
+/// The `[frame]` table: `base_in_world` and `tool`, each `{ position = [x, y, z], orientation
+/// = [qw, qx, qy, qz] }`, both optional.
+fn frames(v: &toml::Value) -> Result<Frames, GeometryError> {
+    let table = v.as_table().ok_or_else(|| err("frame", format!("expected a table, found {}", v.type_str())))?;
+    let mut f = Frames::default();
+    for (name, value) in table {
+        let key = format!("frame.{name}");
+        let slot = match name.as_str() {
+            "base_in_world" => &mut f.base_in_world,
+            "tool" => &mut f.tool,
+            _ => return Err(err(&key, "unknown key (known keys: base_in_world, tool)")),
+        };
+        let t = value.as_table().ok_or_else(|| {
+            err(
+                &key,
+                format!(
+                    "expected {{ position = [x, y, z], orientation = [qw, qx, qy, qz] }}, found {}",
+                    value.type_str()
+                ),
+            )
+        })?;
+        for (part, x) in t {
+            let (at, len) = match part.as_str() {
+                "position" => (0, 3),
+                "orientation" => (3, 4),
+                _ => return Err(err(&format!("{key}.{part}"), "unknown key (known keys: position, orientation)")),
+            };
+            let pkey = format!("{key}.{part}");
+            let arr = x
+                .as_array()
+                .ok_or_else(|| err(&pkey, format!("expected an array of {len} numbers, found {}", x.type_str())))?;
+            if arr.len() != len {
+                return Err(err(&pkey, format!("expected {len} numbers, found {}", arr.len())));
+            }
+            for (k, a) in arr.iter().enumerate() {
+                slot[at + k] = number(&pkey, a)?;
+            }
+        }
+    }
+    Ok(f)
 }
 
 fn number(key: &str, v: &toml::Value) -> Result<f64, GeometryError> {
@@ -353,8 +427,9 @@ mod tests {
             assert_eq!(k.at, end, "{}", k.name);
             end += k.len();
         }
-        assert_eq!(end, PARAM_VALUES);
+        assert_eq!((end, end + 14), (KEY_VALUES, PARAM_VALUES));
         let p = GeometryParams {
+            frames: crate::sample::sample_frames(3),
             h: [590.0, 600.5, 584.25],
             alpha1: [1.5, 1.55, 1.6],
             l_offset: [0.5, -0.25, 0.0],

@@ -7,6 +7,7 @@
 //!
 //! # Layout
 //! - [`geometry`]: parameters (§2), TOML form, derived constants.
+//! - [`frame`]: world and tool frames (§2): the TCP pose in the world frame of every operation.
 //! - [`ik`]: pose → inputs (§3–§4).
 //! - [`fk`]: inputs → all assembly modes, and tracking FK (§5).
 //! - [`jacobian`]: A, B, J, J⁻¹, determinants, condition numbers (§6).
@@ -41,6 +42,7 @@ pub mod batch;
 pub mod calib;
 pub mod conn;
 pub mod fk;
+pub mod frame;
 pub mod geometry;
 pub mod ik;
 pub mod interference;

@@ -199,6 +199,87 @@ impl Kernel {
         assert_eq!(input.len(), n * self.input_cols(), "{} input length", self.name());
         assert_eq!(out.len(), self.output_len(n), "{} output length", self.name());
         assert!(rows.start <= rows.end && rows.end <= n, "{} rows {rows:?} of {n}", self.name());
+        let frames = g.frames();
+        if !frames.is_identity() {
+            // World TCP poses in, platform poses in the base frame to the kernel; the kernel's
+            // poses and Jacobians back to the world TCP (the frame module's per-row code, so
+            // that a row's bits do not depend on the batch it came in).
+            let mut moved = std::mem::take(&mut scratch.frame_input);
+            moved.resize(input.len(), 0.0);
+            self.poses_to_platform(g, n, rows.clone(), input, &mut moved);
+            self.run_base_frame(g, n, rows.clone(), &moved, out, scratch, split, join);
+            self.results_to_world(g, n, rows, &moved, out);
+            scratch.frame_input = moved;
+            return;
+        }
+        self.run_base_frame(g, n, rows, input, out, scratch, split, join);
+    }
+
+    /// Rows `rows` of `input` into the same rows of `moved` (of the same length), their pose
+    /// columns turned from TCP poses in the world frame into platform poses in the base frame.
+    fn poses_to_platform(self, g: &Geometry, n: usize, rows: std::ops::Range<usize>, input: &[f64], moved: &mut [f64]) {
+        for c in 0..self.input_cols() {
+            moved[c * n + rows.start..c * n + rows.end].copy_from_slice(&input[c * n + rows.start..c * n + rows.end]);
+        }
+        let first = match self {
+            Kernel::Ik | Kernel::Jacobian | Kernel::Check => 0,
+            Kernel::FkTrack => INPUT_COLS,
+            Kernel::FkAll => return,
+        };
+        let cols = &mut moved[first * n..(first + POSE_COLS) * n];
+        for r in rows {
+            let w: [f64; POSE_COLS] = std::array::from_fn(|c| cols[c * n + r]);
+            for (c, v) in g.frames().platform_from_world(&w).into_iter().enumerate() {
+                cols[c * n + r] = v;
+            }
+        }
+    }
+
+    /// The outputs of rows `rows` (poses, Jacobians) turned from the base frame's platform to
+    /// the world frame's TCP; `input` holds the platform poses the kernel computed with.
+    fn results_to_world(self, g: &Geometry, n: usize, rows: std::ops::Range<usize>, input: &[f64], out: &mut [f64]) {
+        let f = g.frames();
+        let poses_to_world = |cols: &mut [f64], len: usize, rows: std::ops::Range<usize>| {
+            for r in rows {
+                let p: [f64; POSE_COLS] = std::array::from_fn(|c| cols[c * len + r]);
+                for (c, v) in f.world_from_platform(&p).into_iter().enumerate() {
+                    cols[c * len + r] = v;
+                }
+            }
+        };
+        match self {
+            Kernel::Ik | Kernel::Check => {}
+            Kernel::FkTrack => poses_to_world(&mut out[..POSE_COLS * n], n, rows),
+            Kernel::FkAll => {
+                let slots = FK_SLOTS * n;
+                poses_to_world(&mut out[..POSE_COLS * slots], slots, FK_SLOTS * rows.start..FK_SLOTS * rows.end);
+            }
+            Kernel::Jacobian => {
+                for r in rows {
+                    let p: [f64; POSE_COLS] = std::array::from_fn(|c| input[c * n + r]);
+                    let mut j: [f64; 36] = std::array::from_fn(|c| out[c * n + r]);
+                    f.jacobian_to_world(&p, &mut j);
+                    for (c, v) in j.into_iter().enumerate() {
+                        out[c * n + r] = v;
+                    }
+                }
+            }
+        }
+    }
+
+    /// [`Kernel::run_rows_with`] in the base frame: the kernels themselves.
+    #[allow(clippy::too_many_arguments)]
+    fn run_base_frame(
+        self,
+        g: &Geometry,
+        n: usize,
+        rows: std::ops::Range<usize>,
+        input: &[f64],
+        out: &mut [f64],
+        scratch: &mut Scratch,
+        split: usize,
+        join: &dyn Join,
+    ) {
         let (r0, m) = (rows.start, rows.end - rows.start);
         scratch.status.resize(n, 0);
         let st = &mut scratch.status[rows.clone()];
@@ -260,6 +341,8 @@ fn values_per_row(blocks: &[Block]) -> usize {
 pub struct Scratch {
     status: Vec<u32>,
     slot_status: Vec<u32>,
+    /// The input with its poses in the base frame, when the geometry has frames.
+    frame_input: Vec<f64>,
 }
 
 /// Writes status words as the `f64` values of the response layout.

@@ -1,5 +1,6 @@
 //! The free parameters of the geometry (model.md §2) and why a set of them is refused.
 
+use crate::frame::Frames;
 use std::f64::consts::PI;
 use std::fmt;
 
@@ -51,6 +52,9 @@ pub struct GeometryParams {
     pub l_offset: [f64; 3],
     /// Rotary encoder offsets (rad): model angle = reading + offset.
     pub phi_offset: [f64; 3],
+    /// Where the base frame sits in the world and the TCP on the platform (the geometry
+    /// file's `[frame]` table; both the identity by default).
+    pub frames: Frames,
 }
 
 /// How a geometry key holds its value.
@@ -140,13 +144,17 @@ pub fn key_named(name: &str) -> Option<&'static Key> {
     KEYS.iter().find(|k| k.name == name)
 }
 
-/// Number of values in [`GeometryParams::to_values`].
-pub const PARAM_VALUES: usize = 42;
+/// Number of values in [`GeometryParams::to_values`]: the [`KEYS`]' 42, then the frames' 14.
+pub const PARAM_VALUES: usize = KEY_VALUES + 14;
+
+/// Number of values the [`KEYS`] hold (the frames follow them in [`GeometryParams::to_values`]).
+pub const KEY_VALUES: usize = 42;
 
 impl GeometryParams {
     /// Every parameter as one flat list, in the TOML contract's key order, every per-limb key
     /// as its three values (lengths in mm, angles in radians, modes as ±1.0), then
-    /// `l_offset` and `phi_offset`.
+    /// `l_offset` and `phi_offset`, then the frames `base_in_world` and `tool` (7 values each:
+    /// `x, y, z, qw, qx, qy, qz`).
     pub fn to_values(&self) -> [f64; PARAM_VALUES] {
         let p = self;
         let mut v = [0.0; PARAM_VALUES];
@@ -167,6 +175,7 @@ impl GeometryParams {
         put(&p.modes.map(f64::from));
         put(&p.l_offset);
         put(&p.phi_offset);
+        put(&p.frames.to_values());
         v
     }
 
@@ -203,6 +212,7 @@ impl GeometryParams {
             modes: t("modes").map(m),
             l_offset: t("l_offset"),
             phi_offset: t("phi_offset_deg"),
+            frames: Frames::from_values(v[KEY_VALUES..].try_into().expect("14 frame values")),
         }
     }
 
@@ -246,6 +256,7 @@ impl Default for GeometryParams {
             modes: [1, 1, 1],
             l_offset: [0.0; 3],
             phi_offset: [0.0; 3],
+            frames: Frames::default(),
         }
     }
 }

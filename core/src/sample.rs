@@ -1,6 +1,7 @@
 //! Seeded random numbers and sample poses for benchmarks, load runs and tests (no external
 //! RNG needed).
 
+use crate::frame::Frames;
 use crate::pose::Pose;
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -56,4 +57,17 @@ pub fn pose_columns(poses: &[Pose]) -> Vec<f64> {
         }
     }
     out
+}
+
+/// Random world and tool frames: the base anywhere within ±2 m of the world origin, the TCP
+/// within ±150 mm of the platform point, both rotated about random axes by any angle.
+pub fn sample_frames(seed: u64) -> Frames {
+    let mut rng = SplitMix(seed);
+    let mut frame = |reach: f64| {
+        let p = [rng.uniform(-reach, reach), rng.uniform(-reach, reach), rng.uniform(-reach, reach)];
+        let axis = Vector3::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0));
+        let q = UnitQuaternion::from_scaled_axis(axis.normalize() * rng.uniform(0.0, std::f64::consts::PI));
+        Pose::new(Vector3::new(p[0], p[1], p[2]), q).to_array()
+    };
+    Frames { base_in_world: frame(2000.0), tool: frame(150.0) }
 }

@@ -13,6 +13,7 @@
 //! once and gives the same answer either way.
 
 use crate::conn::{Connection, Local};
+use crate::frame::FrameMap;
 use crate::geometry::Geometry;
 use crate::status::Status;
 use nalgebra::{UnitQuaternion, Vector3};
@@ -220,12 +221,24 @@ fn stroke_reachable(g: &Geometry, p: [f64; 3], l: [f64; 3]) -> bool {
 pub const CHUNK: usize = 65_536;
 
 /// Fills SoA pose columns for positions `pos` (3 columns of `n`) at orientation `q`.
-fn poses_at(pos: &[f64], n: usize, q: &UnitQuaternion<f64>, out: &mut Vec<f64>) {
+/// The poses of the platform points `pos` (3 columns of `n`) at orientation `q` in the base
+/// frame, as SoA columns for the operations: turned into world TCP poses when the geometry has
+/// frames, so that the operations (which take the TCP in the world frame) compute at them. The
+/// workspace stays the base frame's.
+fn poses_at(pos: &[f64], n: usize, q: &UnitQuaternion<f64>, frames: &FrameMap, out: &mut Vec<f64>) {
     out.clear();
     out.extend_from_slice(&pos[..3 * n]);
     let q = q.quaternion();
     for v in [q.w, q.i, q.j, q.k] {
         out.extend(std::iter::repeat_n(v, n));
+    }
+    if !frames.is_identity() {
+        for r in 0..n {
+            let p: [f64; 7] = std::array::from_fn(|c| out[c * n + r]);
+            for (c, v) in frames.world_from_platform(&p).into_iter().enumerate() {
+                out[c * n + r] = v;
+            }
+        }
     }
 }
 
@@ -252,6 +265,7 @@ pub fn sample_with<C: Connection + ?Sized>(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<WorkspaceReport, C::Error> {
     let g = ev.geometry().clone();
+    let frames = *g.frames();
     let grid = Grid::cube(&g, params.resolution);
     let [nx, ny, nz] = grid.n;
     let slice = nx * ny;
@@ -304,7 +318,7 @@ pub fn sample_with<C: Connection + ?Sized>(
                 }
             }
         }
-        poses_at(&pos, n, &identity[0], &mut poses);
+        poses_at(&pos, n, &identity[0], &frames, &mut poses);
         let vi = ev.ik(&poses[..7 * n], n, &mut out_ik)?;
         reach_pos.clear();
         reach_idx.clear();
@@ -325,7 +339,7 @@ pub fn sample_with<C: Connection + ?Sized>(
         let mut acc = vec![[f64::NEG_INFINITY; 2]; m];
         if m > 0 {
             for q in orientations {
-                poses_at(&reach_pos, m, q, &mut poses);
+                poses_at(&reach_pos, m, q, &frames, &mut poses);
                 let vj = ev.jacobian(&poses[..7 * m], m, &mut out_jac)?;
                 let vc = ev.check(&poses[..7 * m], m, &mut out_chk)?;
                 for r in 0..m {
@@ -617,6 +631,7 @@ pub fn map_plane<C: Connection + ?Sized>(
     kappa_max: f64,
 ) -> Result<PlaneMap, C::Error> {
     let g = ev.geometry().clone();
+    let frames = *g.frames();
     let gp = g.params();
     let bb = bounding_box(&g);
     let (ha, va) = plane.axes();
@@ -652,7 +667,7 @@ pub fn map_plane<C: Connection + ?Sized>(
                 pos[va * m + r] = coord(1, j);
             }
         }
-        poses_at(&pos, m, q, &mut poses);
+        poses_at(&pos, m, q, &frames, &mut poses);
         let vi = ev.ik(&poses[..7 * m], m, &mut out_ik)?;
         let vj = ev.jacobian(&poses[..7 * m], m, &mut out_jac)?;
         let vc = ev.check(&poses[..7 * m], m, &mut out_chk)?;

@@ -119,10 +119,41 @@ def test_info_states_the_servers_geometry(make_server, vset):
         for key, want in vec["geometry"].items():
             # A scalar in the vector file is every limb's value; INFO lists all three.
             assert np.allclose(g[key], want, rtol=1e-12, atol=1e-12), key
-        assert info["max_batch"] == tlpm.MAX_BATCH and info["protocol_version"] == 3
+        assert info["max_batch"] == tlpm.MAX_BATCH and info["protocol_version"] == 4
         assert info["fingerprint"] != 0
         if vset == "perlimb":
             assert g["L"] == [300.0, 310.0, 295.0] and g["l_offset"] == [1.5, -2.0, 0.5]
+
+
+def test_frames_reach_the_python_client_and_its_answers_equal_the_cli(make_server, tmp_path):
+    """A served geometry with world and tool frames: INFO states them, and IK of world TCP
+    poses through the Python client equals `tlpm ik --local` with the same file, bit for bit."""
+    from conftest import BIN_DIR, geometry_toml
+    vec = vectors("default", "ik.json")
+    base = [120.0, -40.0, 300.0, math.cos(0.3), 0.0, 0.0, math.sin(0.3)]
+    tool = [0.0, 5.0, 60.0, math.cos(0.05), math.sin(0.05), 0.0, 0.0]
+    geometry = dict(vec["geometry"], frame={
+        "base_in_world": {"position": base[:3], "orientation": base[3:]},
+        "tool": {"position": tool[:3], "orientation": tool[3:]},
+    })
+    srv = make_server(geometry)
+    path = tmp_path / "framed.toml"
+    path.write_text(geometry_toml(geometry, tmp_path))
+    poses = np.array([[120.0 + dx, -40.0 + dy, 360.0 + dz, math.cos(0.3), 0.0, 0.0, math.sin(0.3)]
+                      for dx, dy, dz in [(0, 0, 0), (20, -10, 5), (-30, 15, 40), (1e4, 0, 0)]])
+    with tlpm.Client(srv.service) as c:
+        g = c.info()["geometry"]
+        assert g["base_in_world"] == base and g["tool"] == tool
+        l, phi, st = c.ik(poses)
+    csv = "x,y,z,qw,qx,qy,qz\n" + "".join(",".join(repr(float(x)) for x in p) + "\n" for p in poses)
+    out = subprocess.run([str(BIN_DIR / "tlpm"), "ik", "--local", "--geometry", str(path)], input=csv,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    rows = [line.split(",") for line in out.stdout.strip().splitlines()[1:]]
+    assert len(rows) == len(poses)
+    for i, r in enumerate(rows[:3]):
+        assert [float(x) for x in r[:6]] == list(l[i]) + list(phi[i]), i
+    assert not st[:3].any() and st[3] != 0
 
 
 def test_tracking_fk_returns_the_pose_from_a_nearby_hint(server):

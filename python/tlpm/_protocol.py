@@ -4,7 +4,7 @@ import ctypes
 import enum
 
 MAGIC = int.from_bytes(b"TLPM", "little")
-PROTOCOL_VERSION = 3
+PROTOCOL_VERSION = 4
 MAX_BATCH = 65_536
 FK_SLOTS = 16
 
@@ -119,18 +119,19 @@ class Status(enum.IntFlag):
         return "|".join(names) or "ok"
 
 
-# The INFO payload: the 42 geometry values in the TOML contract's key order, every per-limb
+# The INFO payload: the 56 geometry values in the TOML contract's key order, every per-limb
 # key as its 3 values (mm, radians, modes as ±1), then the encoder offsets l_offset (mm) and
-# phi_offset (rad), the fingerprint's low and high 32 bits, the largest batch.
+# phi_offset (rad), then the world and tool frames base_in_world and tool (x, y, z in mm, qw, qx,
+# qy, qz each), the fingerprint's low and high 32 bits, the largest batch.
 GEOMETRY_KEYS = [
     ("L", 3), ("h", 3), ("eta1", 3), ("eta2", 3), ("alpha1", 3), ("alpha2", 3), ("beta2", 3),
     ("l_min", 1), ("l_max", 1), ("phi_min", 1), ("phi_max", 1), ("theta1_min", 1), ("theta1_max", 1),
     ("theta2_min", 1), ("theta2_max", 1), ("a", 1), ("d_tip", 1), ("r1", 1), ("r2", 1), ("modes", 3),
-    ("l_offset", 3), ("phi_offset", 3),
+    ("l_offset", 3), ("phi_offset", 3), ("base_in_world", 7), ("tool", 7),
 ]
 PARAM_VALUES = sum(k for _, k in GEOMETRY_KEYS)
 INFO_LEN = PARAM_VALUES + 3
-assert PARAM_VALUES == 42
+assert PARAM_VALUES == 56
 
 
 MAX_SERVICE_NAME = 64

@@ -66,6 +66,31 @@ pub fn geometry_toml(g: &Value) -> Result<String, CliError> {
         };
         out.push_str(&format!("{toml_key} = {text}\n"));
     }
+    // World and tool frames, where the vector file has them: a `frame` object (or top-level
+    // keys) `base_in_world` and `tool`, each `{ position, orientation }` or 7 numbers.
+    let frame = obj.get("frame").and_then(Value::as_object).unwrap_or(obj);
+    let mut lines = Vec::new();
+    for name in tlpm_core::frame::FRAME_KEYS {
+        let Some(f) = frame.get(name) else { continue };
+        let all = nums(f);
+        let (p, q) = match f {
+            Value::Array(_) if all.len() == 7 => (all[..3].to_vec(), all[3..].to_vec()),
+            _ => (nums(&f["position"]), nums(&f["orientation"])),
+        };
+        let list = |xs: &[f64]| xs.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(", ");
+        let mut parts = Vec::new();
+        if !p.is_empty() {
+            parts.push(format!("position = [{}]", list(&p)));
+        }
+        if !q.is_empty() {
+            parts.push(format!("orientation = [{}]", list(&q)));
+        }
+        lines.push(format!("{name} = {{ {} }}\n", parts.join(", ")));
+    }
+    if !lines.is_empty() {
+        out.push_str("\n[frame]\n");
+        out.extend(lines);
+    }
     Ok(out)
 }
 

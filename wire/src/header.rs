@@ -3,8 +3,9 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Protocol version; a request of another version gets
-/// [`ErrorCode::BadVersion`](crate::ErrorCode::BadVersion).
-pub const PROTOCOL_VERSION: u32 = 3;
+/// [`ErrorCode::BadVersion`](crate::ErrorCode::BadVersion). Version 4 added the world and
+/// tool frames to the INFO payload (and poses in the world frame to every op).
+pub const PROTOCOL_VERSION: u32 = 4;
 /// `"TLPM"` little-endian: the first field of every header.
 pub const MAGIC: u32 = u32::from_le_bytes(*b"TLPM");
 /// Largest batch a request may carry.

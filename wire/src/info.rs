@@ -4,10 +4,11 @@ use crate::MAX_BATCH;
 use tlpm_core::geometry::PARAM_VALUES;
 use tlpm_core::{Geometry, GeometryParams};
 
-/// Length of the [`Op::Info`](crate::Op::Info) payload: the 42 geometry values of
+/// Length of the [`Op::Info`](crate::Op::Info) payload: the 56 geometry values of
 /// [`GeometryParams::to_values`] (the TOML contract's key order, every per-limb key as its
 /// three values, lengths in mm, angles in radians, modes as ±1.0, then `l_offset` and
-/// `phi_offset`), then the fingerprint's low and high 32 bits, then [`MAX_BATCH`].
+/// `phi_offset`, then the frames `base_in_world` and `tool` as `x, y, z, qw, qx, qy, qz`
+/// each), then the fingerprint's low and high 32 bits, then [`MAX_BATCH`].
 pub const INFO_LEN: usize = PARAM_VALUES + 3;
 
 /// The [`Op::Info`](crate::Op::Info) payload of a geometry.
@@ -39,7 +40,8 @@ mod tests {
     #[test]
     fn info_payload_round_trips_the_geometry_and_fingerprint() {
         let g = Geometry::from_toml_str(
-            "L = 250\nalpha1_deg = [80, 85, 90]\nh = [590, 600, 584]\nmodes = [1, -1, 1]\nl_offset = [1, 0, -1]\nphi_offset_deg = [0, 2, 0]",
+            "L = 250\nalpha1_deg = [80, 85, 90]\nh = [590, 600, 584]\nmodes = [1, -1, 1]\nl_offset = [1, 0, -1]\nphi_offset_deg = [0, 2, 0]\n\
+             [frame]\ntool = { position = [0, 0, 80], orientation = [0, 1, 0, 0] }",
         )
         .unwrap();
         let (back, fp) = geometry_from_info(&info_payload(&g)).unwrap();

@@ -62,8 +62,25 @@ pub fn geometry(v: &Value) -> Geometry {
         modes: std::array::from_fn(|i| m[i].as_i64().unwrap() as i8),
         l_offset: limb(&g["l_offset"], 0.0),
         phi_offset: limb(&g["phi_offset"], 0.0),
+        frames: frames(&g["frame"]),
     };
     Geometry::new(p).unwrap()
+}
+
+/// A vector file's `frame` object (`base_in_world`, `tool`: `position`, `orientation`), each
+/// part the identity where it is missing.
+fn frames(v: &Value) -> tlpm_core::frame::Frames {
+    let mut f = tlpm_core::frame::Frames::default();
+    for (name, slot) in [("base_in_world", &mut f.base_in_world), ("tool", &mut f.tool)] {
+        for (part, at) in [("position", 0), ("orientation", 3)] {
+            if let Some(a) = v[name][part].as_array() {
+                for (k, x) in a.iter().enumerate() {
+                    slot[at + k] = x.as_f64().unwrap();
+                }
+            }
+        }
+    }
+    f
 }
 
 pub fn angdiff(a: f64, b: f64) -> f64 {
