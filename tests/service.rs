@@ -649,11 +649,21 @@ fn a_periodic_client_is_learned_and_served_through_rhythm_changes() {
         let pose = [(k % 50) as f64, -10.0, 20.0, 1.0, 0.0, 0.0, 0.0];
         assert_eq!(c.call(Op::Ik, 1, &pose).unwrap()[..6], g.ik_array(&pose).inputs.to_array());
     }
+    // (The back-to-back calls may be learned as a rhythm of their own and forgotten in the
+    // silence after them: wait until the last event is a forgetting that leaves none, and
+    // stays the last for 300 ms.)
+    let last_leaves_none = |seen: &[String]| {
+        seen.iter()
+            .rev()
+            .find(|l| l.contains("periodic client learned") || l.contains("periodic client forgotten"))
+            .is_some_and(|l| l.contains("periodic client forgotten: 0 periodic clients"))
+    };
     let deadline = Instant::now() + Duration::from_secs(5);
+    let mut since: Option<Instant> = None;
     loop {
         seen.extend(log.try_iter());
-        let forgotten = seen.iter().any(|l| l.contains("periodic client forgotten: 0 periodic clients"));
-        if forgotten {
+        since = if last_leaves_none(&seen) { since.or(Some(Instant::now())) } else { None };
+        if since.is_some_and(|t| t.elapsed() > Duration::from_millis(300)) {
             break;
         }
         assert!(Instant::now() < deadline, "not forgotten within 5 s: {seen:#?}");
@@ -685,9 +695,18 @@ fn a_periodic_client_is_learned_and_served_through_rhythm_changes() {
             c.split(',').all(|r| r.starts_with('0')) && c != everywhere
         });
     }
-    // The next stats line counts no periodic client.
-    let line = log.recv_timeout(Duration::from_secs(3)).into_iter().chain(log.iter()).find(|l| l.contains("stats:"));
-    assert!(line.as_ref().is_some_and(|l| l.contains(" 0 periodic clients")), "{line:?}");
+    // A stats line counts no periodic client (within a few stats periods).
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let mut stats = Vec::new();
+    while !stats.last().is_some_and(|l: &String| l.contains(" 0 periodic clients")) {
+        let left = deadline.saturating_duration_since(Instant::now());
+        assert!(!left.is_zero(), "no stats line with 0 periodic clients within 5 s: {stats:#?}");
+        if let Ok(l) = log.recv_timeout(left)
+            && l.contains("stats:")
+        {
+            stats.push(l);
+        }
+    }
     // Two rhythms learned from at least 8 bursts each.
     assert!(calls >= 16, "{calls} calls");
     eprintln!("{calls} periodic calls; the server's log: {seen:#?}");
