@@ -16,7 +16,6 @@
 //! assert_eq!(m.platform_from_world(&[1000.0, 0.0, 50.0, 1.0, 0.0, 0.0, 0.0]), home);
 //! ```
 
-use crate::params::{GeometryError, err};
 use crate::pose::{Pose, pose_is_valid};
 
 /// The identity transform `[x, y, z, qw, qx, qy, qz]`.
@@ -61,25 +60,6 @@ impl Frames {
     /// The inverse of [`Frames::to_values`].
     pub fn from_values(v: &[f64; 14]) -> Frames {
         Frames { base_in_world: std::array::from_fn(|k| v[k]), tool: std::array::from_fn(|k| v[7 + k]) }
-    }
-
-    /// Refuses a non-finite value or a quaternion that is not unit within [`FRAME_QUAT_TOL`],
-    /// naming the key (`frame.tool.orientation`, say).
-    pub(crate) fn validate(&self) -> Result<(), GeometryError> {
-        for (name, f) in FRAME_KEYS.iter().zip([&self.base_in_world, &self.tool]) {
-            if let Some(k) = f.iter().position(|x| !x.is_finite()) {
-                let part = if k < 3 { "position" } else { "orientation" };
-                return Err(err(&format!("frame.{name}.{part}"), format!("value {} is not finite", f[k])));
-            }
-            let norm = f[3..].iter().map(|x| x * x).sum::<f64>().sqrt();
-            if (norm - 1.0).abs() > FRAME_QUAT_TOL {
-                return Err(err(
-                    &format!("frame.{name}.orientation"),
-                    format!("the quaternion's norm is {norm:.12}; a frame's is 1 within {FRAME_QUAT_TOL:e}"),
-                ));
-            }
-        }
-        Ok(())
     }
 }
 
@@ -259,15 +239,9 @@ mod tests {
         }
     }
 
-    /// A bad frame names its key; a bad pose passes through untouched.
+    /// A bad pose passes through untouched (the kernels flag it as they would have).
     #[test]
-    fn bad_frames_are_named_and_bad_poses_pass_through() {
-        let mut f = Frames::default();
-        f.tool[3] = 1.0 + 1e-8;
-        assert_eq!(f.validate().unwrap_err().key, "frame.tool.orientation");
-        f.tool = IDENTITY;
-        f.base_in_world[1] = f64::NAN;
-        assert_eq!(f.validate().unwrap_err().key, "frame.base_in_world.position");
+    fn bad_poses_pass_through() {
         let m = FrameMap::new(&sample_frames(3));
         let bad = [0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0];
         assert_eq!(m.platform_from_world(&bad), bad);

@@ -1,6 +1,6 @@
 //! Robot geometry (model.md §2) and its TOML form (cli-contract.md).
 
-use crate::frame::{FRAME_KEYS, FrameMap, Frames};
+use crate::frame::{FRAME_KEYS, FRAME_QUAT_TOL, FrameMap, Frames};
 use crate::limb::{Derived, derive};
 use crate::math::V3;
 use crate::params::err;
@@ -42,7 +42,7 @@ impl Geometry {
     /// ```
     pub fn new(params: GeometryParams) -> Result<Geometry, GeometryError> {
         validate(&params)?;
-        params.frames.validate()?;
+        validate_frames(&params.frames)?;
         let derived = derive(&params)?;
         let frames = FrameMap::new(&params.frames);
         Ok(Geometry { params, derived, frames })
@@ -280,6 +280,25 @@ fn frames(v: &toml::Value) -> Result<Frames, GeometryError> {
         }
     }
     Ok(f)
+}
+
+/// Refuses a frame with a non-finite value or a quaternion that is not unit within
+/// [`FRAME_QUAT_TOL`], naming the key (`frame.tool.orientation`, say).
+fn validate_frames(f: &Frames) -> Result<(), GeometryError> {
+    for (name, x) in FRAME_KEYS.iter().zip([&f.base_in_world, &f.tool]) {
+        if let Some(k) = x.iter().position(|v| !v.is_finite()) {
+            let part = if k < 3 { "position" } else { "orientation" };
+            return Err(err(&format!("frame.{name}.{part}"), format!("value {} is not finite", x[k])));
+        }
+        let norm = x[3..].iter().map(|v| v * v).sum::<f64>().sqrt();
+        if (norm - 1.0).abs() > FRAME_QUAT_TOL {
+            return Err(err(
+                &format!("frame.{name}.orientation"),
+                format!("the quaternion's norm is {norm:.12}; a frame's is 1 within {FRAME_QUAT_TOL:e}"),
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn number(key: &str, v: &toml::Value) -> Result<f64, GeometryError> {
