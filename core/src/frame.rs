@@ -166,6 +166,23 @@ impl FrameMap {
     }
 }
 
+/// Applies `map` in place to rows `rows` of the seven pose columns `cols` (column-major,
+/// `len` values per column): the one loop through which the operations and the workspace turn
+/// SoA poses between the frames.
+pub fn map_pose_columns(
+    cols: &mut [f64],
+    len: usize,
+    rows: std::ops::Range<usize>,
+    map: impl Fn(&[f64; 7]) -> [f64; 7],
+) {
+    for r in rows {
+        let p: [f64; 7] = std::array::from_fn(|c| cols[c * len + r]);
+        for (c, v) in map(&p).into_iter().enumerate() {
+            cols[c * len + r] = v;
+        }
+    }
+}
+
 fn pose_of(a: [f64; 7]) -> Pose {
     let q = nalgebra::Quaternion::new(a[3], a[4], a[5], a[6]);
     Pose::new(nalgebra::Vector3::new(a[0], a[1], a[2]), nalgebra::UnitQuaternion::from_quaternion(q))

@@ -33,6 +33,7 @@ pub mod view;
 
 use crate::batch::{self, CHECK_COLS, FK_SLOTS, IK_COLS, INPUT_COLS, JACOBIAN_COLS, POSE_COLS};
 use crate::fk::TrackParams;
+use crate::frame::map_pose_columns;
 use crate::geometry::Geometry;
 use faer::{MatMut, MatRef};
 
@@ -226,13 +227,8 @@ impl Kernel {
             Kernel::FkTrack => INPUT_COLS,
             Kernel::FkAll => return,
         };
-        let cols = &mut moved[first * n..(first + POSE_COLS) * n];
-        for r in rows {
-            let w: [f64; POSE_COLS] = std::array::from_fn(|c| cols[c * n + r]);
-            for (c, v) in g.frames().platform_from_world(&w).into_iter().enumerate() {
-                cols[c * n + r] = v;
-            }
-        }
+        let f = g.frames();
+        map_pose_columns(&mut moved[first * n..(first + POSE_COLS) * n], n, rows, |w| f.platform_from_world(w));
     }
 
     /// The outputs of rows `rows` (poses, Jacobians) turned from the base frame's platform to
@@ -240,12 +236,7 @@ impl Kernel {
     fn results_to_world(self, g: &Geometry, n: usize, rows: std::ops::Range<usize>, input: &[f64], out: &mut [f64]) {
         let f = g.frames();
         let poses_to_world = |cols: &mut [f64], len: usize, rows: std::ops::Range<usize>| {
-            for r in rows {
-                let p: [f64; POSE_COLS] = std::array::from_fn(|c| cols[c * len + r]);
-                for (c, v) in f.world_from_platform(&p).into_iter().enumerate() {
-                    cols[c * len + r] = v;
-                }
-            }
+            map_pose_columns(cols, len, rows, |p| f.world_from_platform(p));
         };
         match self {
             Kernel::Ik | Kernel::Check => {}

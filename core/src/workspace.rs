@@ -13,7 +13,7 @@
 //! once and gives the same answer either way.
 
 use crate::conn::{Connection, Local};
-use crate::frame::FrameMap;
+use crate::frame::{FrameMap, map_pose_columns};
 use crate::geometry::Geometry;
 use crate::status::Status;
 use nalgebra::{UnitQuaternion, Vector3};
@@ -233,12 +233,7 @@ fn poses_at(pos: &[f64], n: usize, q: &UnitQuaternion<f64>, frames: &FrameMap, o
         out.extend(std::iter::repeat_n(v, n));
     }
     if !frames.is_identity() {
-        for r in 0..n {
-            let p: [f64; 7] = std::array::from_fn(|c| out[c * n + r]);
-            for (c, v) in frames.world_from_platform(&p).into_iter().enumerate() {
-                out[c * n + r] = v;
-            }
-        }
+        map_pose_columns(out, n, 0..n, |p| frames.world_from_platform(p));
     }
 }
 
