@@ -1,12 +1,23 @@
-//! One limb's least-squares problem and its solution: Levenberg–Marquardt with column scaling
-//! and faer QR steps, the SVD of the scaled Jacobian, and the holding of parameters the data
-//! cannot determine.
+//! Least squares for calibration: Levenberg–Marquardt with column scaling and faer QR steps,
+//! the SVD of the scaled Jacobian, the holding of parameters the data cannot determine, and
+//! the sandwich covariance. Written once over [`Lsq`], which one limb's problem ([`LimbFit`])
+//! and the joint problem of frames, targets and all limbs (`tracker`) implement.
 
-use super::model::{LIMB_PARAMS, LimbModel, limb_model_grad};
+use super::model::{LIMB_PARAMS, LimbModel, limb_model_grad, nine};
 use super::{Row, param_name};
 use faer::Mat;
-use faer::linalg::solvers::SolveLstsq;
+use faer::linalg::solvers::{Solve, SolveLstsq};
 use rayon::prelude::*;
+
+/// A weighted least-squares problem over a parameter vector.
+pub(super) trait Lsq {
+    /// The weighted sum of squares at `x` (∞ when a row cannot be evaluated).
+    fn cost(&self, x: &[f64]) -> f64;
+    /// The weighted residuals and the Jacobian's `free` columns at `x`.
+    fn linearise(&self, x: &[f64], free: &[usize]) -> (Vec<f64>, Mat<f64>);
+    /// Parameter `j`'s report name.
+    fn name(&self, j: usize) -> String;
+}
 
 /// One limb's least-squares problem over a set of rows.
 pub(super) struct LimbFit<'a> {
@@ -46,11 +57,12 @@ impl<'a> LimbFit<'a> {
             })
             .collect()
     }
+}
 
-    /// Weighted sum of squares (∞ when a row is unreachable).
-    pub(super) fn cost(&self, x: &[f64; LIMB_PARAMS]) -> f64 {
+impl Lsq for LimbFit<'_> {
+    fn cost(&self, x: &[f64]) -> f64 {
         let s: f64 = self
-            .raw(x)
+            .raw(&nine(x))
             .iter()
             .enumerate()
             .map(|(k, r)| self.row_weight(k).powi(2) * ((r[0] * self.w_l).powi(2) + (r[1] * self.w_phi).powi(2)))
@@ -58,10 +70,9 @@ impl<'a> LimbFit<'a> {
         if s.is_finite() { s } else { f64::INFINITY }
     }
 
-    /// Weighted residuals and the Jacobian's `free` columns (`2n × free`, rows `l, φ` per
-    /// measurement).
-    pub(super) fn linearise(&self, x: &[f64; LIMB_PARAMS], free: &[usize]) -> (Vec<f64>, Mat<f64>) {
-        let model = limb_model_grad(x, self.sigma);
+    /// Rows `l, φ` per measurement.
+    fn linearise(&self, x: &[f64], free: &[usize]) -> (Vec<f64>, Mat<f64>) {
+        let model = limb_model_grad(&nine(x), self.sigma);
         let rows: Vec<_> = self
             .rows
             .par_iter()
@@ -84,11 +95,15 @@ impl<'a> LimbFit<'a> {
         }
         (res, jac)
     }
+
+    fn name(&self, j: usize) -> String {
+        param_name(self.limb, j)
+    }
 }
 
 /// Result of one Levenberg–Marquardt fit.
 pub(super) struct LmOut {
-    pub x: [f64; LIMB_PARAMS],
+    pub x: Vec<f64>,
     pub iterations: usize,
     pub converged: bool,
 }
@@ -97,11 +112,22 @@ pub(super) fn col_norms(j: &Mat<f64>) -> Vec<f64> {
     (0..j.ncols()).map(|c| (0..j.nrows()).map(|r| j[(r, c)] * j[(r, c)]).sum::<f64>().sqrt()).collect()
 }
 
+/// The triangular factor of the QR of `[J D⁻¹ | r]`: its first `p` columns are `R`, the top of
+/// its last column is `Qᵀ r`. Every damped step then costs a `2p × p` solve instead of a QR
+/// of the whole Jacobian.
+fn reduce(jac: &Mat<f64>, r: &[f64], scale: &[f64]) -> Mat<f64> {
+    let (m, p) = (jac.nrows(), jac.ncols());
+    let aug = Mat::from_fn(m, p + 1, |i, c| if c < p { jac[(i, c)] / scale[c] } else { r[i] });
+    let qr = aug.qr();
+    let t = qr.thin_R();
+    Mat::from_fn(t.nrows(), p + 1, |i, c| t[(i, c)])
+}
+
 /// Levenberg–Marquardt on the `free` parameters of `fit` from `x0`, with column scaling
 /// (Moré's: the largest column norm seen) and each step the least-squares solution of
-/// `[J D⁻¹; √λ I] δ = [-r; 0]` by a faer QR.
-pub(super) fn levenberg_marquardt(fit: &LimbFit, x0: [f64; LIMB_PARAMS], free: &[usize], max_iter: usize) -> LmOut {
-    let mut x = x0;
+/// `[J D⁻¹; √λ I] δ = [-r; 0]`, through one faer QR of `[J D⁻¹ | r]` per linearisation.
+pub(super) fn levenberg_marquardt(fit: &impl Lsq, x0: &[f64], free: &[usize], max_iter: usize) -> LmOut {
+    let mut x = x0.to_vec();
     if free.is_empty() {
         return LmOut { x, iterations: 0, converged: true };
     }
@@ -109,22 +135,23 @@ pub(super) fn levenberg_marquardt(fit: &LimbFit, x0: [f64; LIMB_PARAMS], free: &
     let (mut r, mut jac) = fit.linearise(&x, free);
     let mut cost: f64 = r.iter().map(|v| v * v).sum();
     let mut scale: Vec<f64> = col_norms(&jac).iter().map(|&n| if n > 0.0 { n } else { 1.0 }).collect();
+    let mut red = reduce(&jac, &r, &scale);
     let mut lambda: f64 = 1e-3;
     for it in 1..=max_iter {
         loop {
-            let m = r.len();
-            let a = Mat::from_fn(m + p, p, |i, c| {
-                if i < m {
-                    jac[(i, c)] / scale[c]
-                } else if i - m == c {
+            let k = red.nrows().min(p);
+            let a = Mat::from_fn(k + p, p, |i, c| {
+                if i < k {
+                    red[(i, c)]
+                } else if i - k == c {
                     lambda.sqrt()
                 } else {
                     0.0
                 }
             });
-            let b = Mat::from_fn(m + p, 1, |i, _| if i < m { -r[i] } else { 0.0 });
+            let b = Mat::from_fn(k + p, 1, |i, _| if i < k { -red[(i, p)] } else { 0.0 });
             let step = a.qr().solve_lstsq(&b);
-            let mut xn = x;
+            let mut xn = x.clone();
             let mut step_norm: f64 = 0.0;
             for (c, &j) in free.iter().enumerate() {
                 let ds = step[(c, 0)];
@@ -140,6 +167,7 @@ pub(super) fn levenberg_marquardt(fit: &LimbFit, x0: [f64; LIMB_PARAMS], free: &
                 for (s, n) in scale.iter_mut().zip(col_norms(&jac)) {
                     *s = s.max(n);
                 }
+                red = reduce(&jac, &r, &scale);
                 lambda = (lambda / 3.0).max(1e-12);
                 // Converged once the step is a millionth of a standard deviation (the scaled
                 // parameters' unit) or the cost has stopped falling.
@@ -172,16 +200,29 @@ pub(super) fn scaled_svd(jac: &Mat<f64>) -> (Vec<f64>, Mat<f64>) {
     }
 }
 
-/// Holds, one at a time, the parameter that dominates the weakest direction while that
-/// direction is below `min_singular` of the largest singular value. Returns the held
-/// parameters (indices into the limb's nine) and the directions, as text.
+/// What [`hold_unidentifiable`] held.
+#[derive(Default)]
+pub(super) struct Holds {
+    /// The held parameters (indices into the problem's vector).
+    pub held: Vec<usize>,
+    /// The directions that made them so, as text.
+    pub combinations: Vec<String>,
+    /// Those of `held` that the convention chose (see [`hold_unidentifiable`]).
+    pub by_convention: Vec<usize>,
+}
+
+/// Holds, one at a time, a parameter of the weakest direction while that direction is below
+/// `min_singular` of the largest singular value: the first of `convention` (a priority list)
+/// that takes a real part in it (at least 0.3 of the largest part among them), else the
+/// parameter that dominates it.
 pub(super) fn hold_unidentifiable(
-    fit: &LimbFit,
-    x: &[f64; LIMB_PARAMS],
+    fit: &impl Lsq,
+    x: &[f64],
     free: &mut Vec<usize>,
     min_singular: f64,
-) -> (Vec<usize>, Vec<String>) {
-    let (mut held, mut combos) = (Vec::new(), Vec::new());
+    convention: &[usize],
+) -> Holds {
+    let mut out = Holds::default();
     while !free.is_empty() {
         let (_, jac) = fit.linearise(x, free);
         let (s, v) = scaled_svd(&jac);
@@ -192,8 +233,12 @@ pub(super) fn hold_unidentifiable(
             break;
         }
         let comp: Vec<f64> = (0..free.len()).map(|c| v[(c, kmin)]).collect();
-        let big =
+        let dominant =
             comp.iter().cloned().enumerate().fold((0, 0.0), |a, (c, x)| if x.abs() > a.1 { (c, x.abs()) } else { a }).0;
+        let part = |j: usize| free.iter().position(|&f| f == j).map_or(0.0, |c| comp[c].abs());
+        let top = convention.iter().map(|&j| part(j)).fold(0.0, f64::max);
+        let chosen = convention.iter().find(|&&j| top > 1e-6 && part(j) >= 0.3 * top);
+        let big = chosen.map_or(dominant, |&j| free.iter().position(|&f| f == j).unwrap_or(dominant));
         let sign = if comp[big] < 0.0 { -1.0 } else { 1.0 };
         let mut terms: Vec<(f64, usize)> =
             comp.iter().enumerate().filter(|(_, x)| x.abs() >= 0.1).map(|(c, &x)| (sign * x, free[c])).collect();
@@ -202,7 +247,7 @@ pub(super) fn hold_unidentifiable(
             .iter()
             .enumerate()
             .map(|(n, (w, j))| {
-                let name = param_name(fit.limb, *j);
+                let name = fit.name(*j);
                 match (n, *w < 0.0) {
                     (0, _) => format!("{:.2} {name}", w),
                     (_, true) => format!("- {:.2} {name}", -w),
@@ -210,8 +255,53 @@ pub(super) fn hold_unidentifiable(
                 }
             })
             .collect();
-        combos.push(format!("{} (scaled singular value {:.1e} of {:.1e})", text.join(" "), smin, smax));
-        held.push(free.remove(big));
+        out.combinations.push(format!("{} (scaled singular value {:.1e} of {:.1e})", text.join(" "), smin, smax));
+        let j = free.remove(big);
+        if chosen.is_some() {
+            out.by_convention.push(j);
+        }
+        out.held.push(j);
     }
-    (held, combos)
+    out
+}
+
+/// Standard deviations of the free parameters (in their own units) from the sandwich
+/// covariance `(JᵀJ)⁻¹ (Σ_k J_kᵀ r̃_k r̃_kᵀ J_k) (JᵀJ)⁻¹`, the sum over the measurements, each
+/// `block` consecutive rows of `jac` and `r` one measurement, whose residuals are inflated by
+/// `(I - H_kk)⁻¹` (the jackknife-like "HC3" leverage correction). It holds when the noise
+/// differs from pose to pose and between the residuals of a measurement. `(JᵀJ)⁻¹` from the
+/// SVD of the column-scaled Jacobian; also returns its singular values.
+pub(super) fn sandwich_std(jac: &Mat<f64>, r: &[f64], block: usize) -> (Vec<f64>, Vec<f64>) {
+    let p = jac.ncols();
+    let norms = col_norms(jac);
+    let (s, v) = scaled_svd(jac);
+    // A = V S⁻² Vᵀ in scaled coordinates.
+    let a = Mat::from_fn(p, p, |x, y| (0..p).map(|k| v[(x, k)] * v[(y, k)] / (s[k] * s[k])).sum::<f64>());
+    let parts: Vec<Mat<f64>> = (0..jac.nrows() / block)
+        .into_par_iter()
+        .fold(
+            || Mat::<f64>::zeros(p, p),
+            |mut meat, k| {
+                let jk = Mat::from_fn(block, p, |t, c| jac[(block * k + t, c)] / norms[c]);
+                let ja = &jk * &a;
+                let h = &ja * jk.transpose();
+                let i_h = Mat::from_fn(block, block, |x, y| f64::from(x == y) - h[(x, y)]);
+                let rk = Mat::from_fn(block, 1, |t, _| r[block * k + t]);
+                let e = i_h.partial_piv_lu().solve(&rk);
+                let g = jk.transpose() * &e;
+                for x in 0..p {
+                    for y in 0..p {
+                        meat[(x, y)] += g[(x, 0)] * g[(y, 0)];
+                    }
+                }
+                meat
+            },
+        )
+        .collect();
+    let mut meat = Mat::<f64>::zeros(p, p);
+    for m in &parts {
+        meat += m;
+    }
+    let cov = &a * &meat * &a;
+    ((0..p).map(|c| cov[(c, c)].sqrt() / norms[c]).collect(), s)
 }

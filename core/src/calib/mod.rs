@@ -31,8 +31,7 @@ pub mod plan;
 use crate::geometry::Geometry;
 use crate::pose::QUAT_NORM_TOL;
 use crate::status::Status;
-use faer::Mat;
-use lm::{LimbFit, col_norms, hold_unidentifiable, levenberg_marquardt, scaled_svd};
+use lm::{LimbFit, Lsq, hold_unidentifiable, levenberg_marquardt, sandwich_std};
 use model::{LIMB_PARAMS, PARAM_KEYS, is_angle, limb_params, with_limb_params};
 use noise::{normalised_residuals, phi_sensitivity};
 use std::fmt;
@@ -400,14 +399,15 @@ pub fn calibrate(nominal: &Geometry, meas: &[Measurement], opts: &CalOptions) ->
     let mut held: [Vec<usize>; 3] = Default::default();
     let mut combinations = Vec::new();
     for i in 0..3 {
-        let (h, c) = hold_unidentifiable(
+        let h = hold_unidentifiable(
             &LimbFit::new(&rows, i, modes[i], wts, None),
             &x_nom[i],
             &mut free[i],
             opts.min_singular,
+            &[],
         );
-        held[i] = h;
-        combinations.extend(c);
+        held[i] = h.held;
+        combinations.extend(h.combinations);
     }
 
     // Robust first pass: Cauchy-reweighted fits on every row, the first weights from the
@@ -437,12 +437,12 @@ pub fn calibrate(nominal: &Geometry, meas: &[Measurement], opts: &CalOptions) ->
     for _ in 0..3 {
         for i in 0..3 {
             let fit = LimbFit::new(&rows, i, modes[i], wts, Some(&weights));
-            let x = levenberg_marquardt(&fit, xs[i], &free[i], opts.max_iterations);
+            let x = levenberg_marquardt(&fit, &xs[i], &free[i], opts.max_iterations);
             if !x.converged {
                 return Err(diverged(i));
             }
             iterations[i] += x.iterations;
-            xs[i] = x.x;
+            xs[i] = model::nine(&x.x);
         }
         reweigh(&mut weights, &xs);
     }
@@ -459,18 +459,18 @@ pub fn calibrate(nominal: &Geometry, meas: &[Measurement], opts: &CalOptions) ->
     // solution shows to be undetermined are held too, and the limb fitted again.
     for i in 0..3 {
         let fit = LimbFit::new(&inliers, i, modes[i], wts, None);
-        let mut x = levenberg_marquardt(&fit, xs[i], &free[i], opts.max_iterations);
-        let (h, c) = hold_unidentifiable(&fit, &x.x, &mut free[i], opts.min_singular);
-        if !h.is_empty() {
-            held[i].extend(h);
-            combinations.extend(c);
-            x = levenberg_marquardt(&fit, x_nom[i], &free[i], opts.max_iterations);
+        let mut x = levenberg_marquardt(&fit, &xs[i], &free[i], opts.max_iterations);
+        let h = hold_unidentifiable(&fit, &x.x, &mut free[i], opts.min_singular, &[]);
+        if !h.held.is_empty() {
+            held[i].extend(h.held);
+            combinations.extend(h.combinations);
+            x = levenberg_marquardt(&fit, &x_nom[i], &free[i], opts.max_iterations);
         }
         if !x.converged {
             return Err(diverged(i));
         }
         iterations[i] += x.iterations;
-        xs[i] = x.x;
+        xs[i] = model::nine(&x.x);
     }
     let iterations = iterations.into_iter().max().unwrap_or(0);
     let mut gp = nominal.params().clone();
@@ -480,10 +480,7 @@ pub fn calibrate(nominal: &Geometry, meas: &[Measurement], opts: &CalOptions) ->
     let geometry =
         Geometry::new(gp).map_err(|e| CalError::Diverged(format!("the fitted values are no geometry: {e}")))?;
 
-    // Covariance per limb, the sandwich (JᵀJ)⁻¹ (Σ_k J_kᵀ r̃_k r̃_kᵀ J_k) (JᵀJ)⁻¹ over the rows
-    // k (each row's two residuals together, r̃_k = (I - H_kk)⁻¹ r_k): it holds when the noise
-    // differs from pose to pose and between the two readings of a row, as pose-measurement
-    // noise does. (JᵀJ)⁻¹ from the SVD of the column-scaled Jacobian.
+    // Covariance per limb, the sandwich over the rows (each row's two residuals together).
     let m_total = 6 * inliers.len();
     let p_total: usize = free.iter().map(Vec::len).sum();
     let fits: Vec<_> = (0..3).map(|i| LimbFit::new(&inliers, i, modes[i], wts, None)).collect();
@@ -497,32 +494,10 @@ pub fn calibrate(nominal: &Geometry, meas: &[Measurement], opts: &CalOptions) ->
             continue;
         }
         let (r, jac) = fits[i].linearise(&xs[i], &free[i]);
-        let norms = col_norms(&jac);
-        let (s, v) = scaled_svd(&jac);
+        let (sd, s) = sandwich_std(&jac, &r, 2);
         singular_values.extend(&s);
-        // A = V S⁻² Vᵀ in scaled coordinates.
-        let a = Mat::from_fn(p, p, |x, y| (0..p).map(|k| v[(x, k)] * v[(y, k)] / (s[k] * s[k])).sum::<f64>());
-        let mut meat = Mat::<f64>::zeros(p, p);
-        for k in 0..inliers.len() {
-            // The row's two scaled Jacobian rows, its 2 × 2 leverage H = J_k A J_kᵀ and the
-            // residuals inflated by (I - H)⁻¹ (the jackknife-like "HC3" correction).
-            let jr = |t: usize, c: usize| jac[(2 * k + t, c)] / norms[c];
-            let ja = |t: usize, y: usize| (0..p).map(|x| jr(t, x) * a[(x, y)]).sum::<f64>();
-            let h = |t: usize, u: usize| (0..p).map(|y| ja(t, y) * jr(u, y)).sum::<f64>();
-            let (h00, h01, h10, h11) = (1.0 - h(0, 0), -h(0, 1), -h(1, 0), 1.0 - h(1, 1));
-            let det = h00 * h11 - h01 * h10;
-            let (r0, r1) = (r[2 * k], r[2 * k + 1]);
-            let (e0, e1) = ((h11 * r0 - h01 * r1) / det, (-h10 * r0 + h00 * r1) / det);
-            let g: Vec<f64> = (0..p).map(|c| jr(0, c) * e0 + jr(1, c) * e1).collect();
-            for x in 0..p {
-                for y in 0..p {
-                    meat[(x, y)] += g[x] * g[y];
-                }
-            }
-        }
-        let cov = &a * &meat * &a;
         for (c, &j) in free[i].iter().enumerate() {
-            std[i][j] = cov[(c, c)].sqrt() / norms[c];
+            std[i][j] = sd[c];
         }
     }
     singular_values.sort_by(|a, b| b.total_cmp(a));

@@ -15,6 +15,11 @@ pub const LIMB_PARAMS: usize = 9;
 pub const PARAM_KEYS: [&str; LIMB_PARAMS] =
     ["L", "h", "eta1_deg", "eta2_deg", "alpha1_deg", "alpha2_deg", "beta2_deg", "l_offset", "phi_offset_deg"];
 
+/// The first nine values of a slice, as one limb's parameters.
+pub(crate) fn nine(x: &[f64]) -> [f64; LIMB_PARAMS] {
+    std::array::from_fn(|k| x[k])
+}
+
 /// Whether parameter `k` is an angle (radians inside, degrees in reports).
 pub fn is_angle(k: usize) -> bool {
     PARAM_KEYS[k].ends_with("_deg")
@@ -77,19 +82,18 @@ impl<S: Scalar> LimbModel<S> {
             psi_zero: S::c(0.0),
             sigma,
         };
-        let eye = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-        m.psi_zero = m.psi([0.0; 3], &eye).0 + k[8];
+        let eye = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]].map(|r: [f64; 3]| r.map(S::c));
+        m.psi_zero = m.psi([S::c(0.0); 3], &eye).0 + k[8];
         m
     }
 
     /// `(ψ, ρ)` at position `p` and rotation `r` (row-major); NaN `ψ` out of the limb's reach.
     #[inline(always)]
-    fn psi(&self, p: [f64; 3], r: &[[f64; 3]; 3]) -> (S, S) {
+    fn psi(&self, p: [S; 3], r: &[[S; 3]; 3]) -> (S, S) {
         let vp = self.vp;
-        let v: [S; 3] =
-            std::array::from_fn(|row| vp[0].scale(r[row][0]) + vp[1].scale(r[row][1]) + vp[2].scale(r[row][2]));
+        let v: [S; 3] = std::array::from_fn(|row| vp[0] * r[row][0] + vp[1] * r[row][1] + vp[2] * r[row][2]);
         let q = self.q;
-        let d = [S::c(p[0]) - q[0], S::c(p[1]) - q[1], S::c(p[2]) - q[2]];
+        let d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
         let rho = dot(d, d).sqrt();
         let u = d.map(|x| x / rho);
         let c = cross(self.a, u);
@@ -111,7 +115,14 @@ impl<S: Scalar> LimbModel<S> {
     /// value to compare).
     #[inline(always)]
     pub(crate) fn readings(&self, pose: &[f64; 7]) -> (S, S) {
-        let (psi, rho) = self.psi([pose[0], pose[1], pose[2]], &rotation(pose));
+        self.readings_at([pose[0], pose[1], pose[2]].map(S::c), &rotation(pose).map(|r| r.map(S::c)))
+    }
+
+    /// The readings at position `p` and rotation `r` (row-major) given in the number type:
+    /// the pose itself may carry derivatives (of frames, or of a pose perturbation).
+    #[inline(always)]
+    pub(crate) fn readings_at(&self, p: [S; 3], r: &[[S; 3]; 3]) -> (S, S) {
+        let (psi, rho) = self.psi(p, r);
         (rho - self.l_zero, psi - self.psi_zero)
     }
 }
