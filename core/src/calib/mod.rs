@@ -27,6 +27,7 @@ mod lm;
 pub mod model;
 mod noise;
 pub mod plan;
+pub mod tracker;
 
 use crate::geometry::Geometry;
 use crate::pose::QUAT_NORM_TOL;
@@ -255,22 +256,30 @@ pub enum CalError {
         usable: usize,
         /// Parameters chosen.
         params: usize,
+        /// Rows needed for them.
+        needed: usize,
         /// The rows refused, with reasons.
         rejected: Vec<(usize, String)>,
     },
     /// The fit did not converge, or converged to parameters that are not a geometry.
     Diverged(String),
+    /// The tracker's frame cannot be registered (too few points, points on a line).
+    Registration(String),
+    /// The targets cannot be used as given (a bad target list, or a residual they cannot take).
+    Targets(String),
 }
 
 impl fmt::Display for CalError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            CalError::TooFewRows { usable, params, rejected } => write!(
+            CalError::TooFewRows { usable, params, needed, rejected } => write!(
                 f,
-                "{usable} usable measurement rows for {params} parameters ({} rejected): at least {params} are needed",
+                "{usable} usable measurement rows for {params} parameters ({} rejected): at least {needed} are needed",
                 rejected.len()
             ),
             CalError::Diverged(why) => write!(f, "calibration diverged: {why}"),
+            CalError::Registration(why) => write!(f, "the tracker's frame cannot be registered: {why}"),
+            CalError::Targets(why) => write!(f, "targets: {why}"),
         }
     }
 }
@@ -292,6 +301,32 @@ pub const READING_MARGIN_MM: f64 = 10.0;
 /// The same for a rotary reading (degrees).
 pub const READING_MARGIN_DEG: f64 = 10.0;
 
+/// Refuses readings more than the margins beyond their limits (with the nominal offsets).
+pub(crate) fn check_readings(gp: &crate::GeometryParams, readings: &[f64; 6]) -> Result<(), String> {
+    for i in 0..3 {
+        let l = readings[i] + gp.l_offset[i];
+        if l < gp.l_min - READING_MARGIN_MM || l > gp.l_max + READING_MARGIN_MM {
+            return Err(format!(
+                "reading l{} = {} mm is outside the stroke [{}, {}] by more than {READING_MARGIN_MM} mm",
+                i + 1,
+                readings[i],
+                gp.l_min,
+                gp.l_max
+            ));
+        }
+        let ph = crate::math::wrap_angle(readings[3 + i] + gp.phi_offset[i]);
+        let margin = READING_MARGIN_DEG.to_radians();
+        if ph < gp.phi_min - margin || ph > gp.phi_max + margin {
+            return Err(format!(
+                "reading phi{} = {} rad is outside the rotary range by more than {READING_MARGIN_DEG}°",
+                i + 1,
+                readings[3 + i]
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Refuses rows that cannot be used, with the reason.
 fn screen(g: &Geometry, meas: &[Measurement]) -> (Vec<Row>, Vec<(usize, String)>) {
     let gp = g.params();
@@ -307,27 +342,7 @@ fn screen(g: &Geometry, meas: &[Measurement]) -> (Vec<Row>, Vec<(usize, String)>
             }
             let mut pose = m.pose;
             pose[3..].iter_mut().for_each(|x| *x /= qn);
-            for i in 0..3 {
-                let l = m.readings[i] + gp.l_offset[i];
-                if l < gp.l_min - READING_MARGIN_MM || l > gp.l_max + READING_MARGIN_MM {
-                    return Err(format!(
-                        "reading l{} = {} mm is outside the stroke [{}, {}] by more than {READING_MARGIN_MM} mm",
-                        i + 1,
-                        m.readings[i],
-                        gp.l_min,
-                        gp.l_max
-                    ));
-                }
-                let ph = crate::math::wrap_angle(m.readings[3 + i] + gp.phi_offset[i]);
-                let margin = READING_MARGIN_DEG.to_radians();
-                if ph < gp.phi_min - margin || ph > gp.phi_max + margin {
-                    return Err(format!(
-                        "reading phi{} = {} rad is outside the rotary range by more than {READING_MARGIN_DEG}°",
-                        i + 1,
-                        m.readings[3 + i]
-                    ));
-                }
-            }
+            check_readings(gp, &m.readings)?;
             let ik = g.ik_array(&pose);
             let bad = Status(Status::INVALID_INPUT.0 | Status::UNREACHABLE.0);
             if ik.status.intersects(bad) {
@@ -387,7 +402,7 @@ pub fn calibrate(nominal: &Geometry, meas: &[Measurement], opts: &CalOptions) ->
     let (rows, rejected) = screen(nominal, meas);
     let n_free: usize = opts.free.iter().flatten().filter(|b| **b).count();
     if rows.len() < n_free.max(1) {
-        return Err(CalError::TooFewRows { usable: rows.len(), params: n_free, rejected });
+        return Err(CalError::TooFewRows { usable: rows.len(), params: n_free, needed: n_free.max(1), rejected });
     }
     let modes = nominal.params().modes.map(|m| m as f64);
     let x_nom: [[f64; LIMB_PARAMS]; 3] = std::array::from_fn(|i| limb_params(nominal, i));
@@ -452,7 +467,7 @@ pub fn calibrate(nominal: &Geometry, meas: &[Measurement], opts: &CalOptions) ->
     let outliers: Vec<usize> = rows.iter().zip(&used).filter(|(_, u)| !**u).map(|(r, _)| r.row).collect();
     let inliers: Vec<Row> = rows.iter().zip(&used).filter(|(_, u)| **u).map(|(r, _)| *r).collect();
     if inliers.len() < n_free.max(1) {
-        return Err(CalError::TooFewRows { usable: inliers.len(), params: n_free, rejected });
+        return Err(CalError::TooFewRows { usable: inliers.len(), params: n_free, needed: n_free.max(1), rejected });
     }
 
     // Final unweighted fit on the inliers, from the robust solution; directions that the

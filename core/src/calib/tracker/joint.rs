@@ -1,0 +1,427 @@
+//! The joint least-squares problem of a tracker calibration: the 27 per-limb parameters, the
+//! base frame in the tracker's frame, and the probe's offset or the targets' positions, all
+//! fitted together ([`Joint`], an [`Lsq`]).
+//!
+//! Parameter vector: `27` limb parameters (limb by limb, [`PARAM_KEYS`] order, mm and rad),
+//! then the base frame `W` (position, then a Cayley vector `g` with `R_W = R_W0 · C(g)`), then
+//! the probe `T` in the same form, or the targets' positions on the platform (3 each, mm).
+//!
+//! - **Inverse residual** (6-DOF probe only): the readings that the IK of the platform pose
+//!   `P = W⁻¹ M T⁻¹` predicts, minus the readings. Exact gradients by dual numbers through the
+//!   frames and the limb model.
+//! - **Forward residual**: the measured quantity that the readings predict (targets at
+//!   `W · P · t_j`, or the pose `W · P · T`) minus the measured one, with `P` the platform pose
+//!   that tracking forward kinematics finds from the readings (Newton from the last solution).
+//!   `dP/dθ` by the implicit function theorem: `-A⁻¹ B` with `A = ∂readings/∂P` and `B =
+//!   ∂readings/∂θ`, both by dual numbers.
+
+use super::super::dual::{Dual, Scalar};
+use super::super::lm::Lsq;
+use super::super::model::{LIMB_PARAMS, LimbModel, PARAM_KEYS, limb_model_grad, nine};
+use super::super::param_name;
+use super::rot::{M3, apply, apply_t, cayley, lift, mul, mul_t, tmul, vee_error};
+use crate::math::wrap_angle;
+use faer::Mat;
+use nalgebra::{SMatrix, Vector6};
+use rayon::prelude::*;
+use std::sync::RwLock;
+
+/// The limb parameters' count: `W` starts here.
+pub(crate) const BASE: usize = 3 * LIMB_PARAMS;
+/// Where the probe (6) or the targets (3 each) start.
+pub(crate) const EXTRA: usize = BASE + 6;
+
+/// Which residual the fit minimises.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ResidualKind {
+    /// Predicted readings minus readings (6-DOF probe only).
+    Inverse,
+    /// Predicted measurement minus measurement.
+    Forward,
+}
+
+/// One usable tracker row.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct TRow {
+    /// The caller's row number.
+    pub row: usize,
+    /// `l1, l2, l3, φ1, φ2, φ3`.
+    pub readings: [f64; 6],
+    /// The measured position (probe), or the targets' positions, 3 each.
+    pub points: [[f64; 3]; 3],
+    /// The measured rotation (probe).
+    pub rot: M3<f64>,
+}
+
+/// A platform pose in the base frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Platform {
+    pub p: [f64; 3],
+    pub r: M3<f64>,
+}
+
+/// The joint problem over a set of rows.
+pub(crate) struct Joint<'a> {
+    pub rows: &'a [TRow],
+    /// 0 for a 6-DOF probe, else the number of targets.
+    pub targets: usize,
+    /// Names of the targets (report names `t1.x` …).
+    pub target_names: &'a [String],
+    pub residual: ResidualKind,
+    pub modes: [f64; 3],
+    /// `1/σ` of a length (mm⁻¹) and of an angle (rad⁻¹).
+    pub w_mm: f64,
+    pub w_rad: f64,
+    /// Reference rotations of the base frame and of the probe.
+    pub base_r0: M3<f64>,
+    pub tool_r0: M3<f64>,
+    /// Row weights (robust pass), or all 1.
+    pub weights: Option<&'a [f64]>,
+    /// The platform pose of every row at the last linearisation (forward residual).
+    pub hints: RwLock<Vec<Platform>>,
+}
+
+type A6 = SMatrix<f64, 6, 6>;
+
+/// `x` embedded at `at` in a wider gradient.
+fn embed<const A: usize, const B: usize>(x: Dual<A>, at: usize) -> Dual<B> {
+    let mut d = [0.0; B];
+    d[at..at + A].copy_from_slice(&x.d);
+    Dual { v: x.v, d }
+}
+
+/// A frame (rotation, position) of the parameters at `at`, over any number type.
+fn frame<S: Scalar>(x: &[S], at: usize, r0: &M3<f64>) -> (M3<S>, [S; 3]) {
+    (mul(&lift(r0), &cayley([x[at + 3], x[at + 4], x[at + 5]])), [x[at], x[at + 1], x[at + 2]])
+}
+
+/// The platform pose `P = W⁻¹ M T⁻¹` of a measured probe pose `M`.
+fn platform_of<S: Scalar>(w: &(M3<S>, [S; 3]), t: &(M3<S>, [S; 3]), m_r: &M3<f64>, m_p: [f64; 3]) -> (M3<S>, [S; 3]) {
+    let rmt = mul_t(&lift(m_r), &t.0);
+    let rp = tmul(&w.0, &rmt);
+    let off = apply(&rmt, t.1);
+    let d: [S; 3] = std::array::from_fn(|k| S::c(m_p[k]) - off[k] - w.1[k]);
+    (rp, apply_t(&w.0, d))
+}
+
+impl<'a> Joint<'a> {
+    /// The same problem over other rows, with their platform poses and weights.
+    pub(crate) fn with<'b>(&self, rows: &'b [TRow], at: Vec<Platform>, weights: Option<&'b [f64]>) -> Joint<'b>
+    where
+        'a: 'b,
+    {
+        Joint {
+            rows,
+            targets: self.targets,
+            target_names: self.target_names,
+            residual: self.residual,
+            modes: self.modes,
+            w_mm: self.w_mm,
+            w_rad: self.w_rad,
+            base_r0: self.base_r0,
+            tool_r0: self.tool_r0,
+            weights,
+            hints: RwLock::new(at),
+        }
+    }
+
+    /// The platform poses of the last linearisation.
+    pub(crate) fn hints(&self) -> Vec<Platform> {
+        self.hints.read().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+
+    /// Values per row: 6 for a probe, 3 per target.
+    pub(crate) fn block(&self) -> usize {
+        if self.targets == 0 { 6 } else { 3 * self.targets }
+    }
+
+    /// Length of the parameter vector.
+    pub(crate) fn params(&self) -> usize {
+        EXTRA + if self.targets == 0 { 6 } else { 3 * self.targets }
+    }
+
+    fn row_weight(&self, k: usize) -> f64 {
+        self.weights.map_or(1.0, |w| w[k].sqrt())
+    }
+
+    fn models(x: &[f64], modes: [f64; 3]) -> [LimbModel<f64>; 3] {
+        std::array::from_fn(|i| LimbModel::new(&nine(&x[LIMB_PARAMS * i..]), modes[i]))
+    }
+
+    /// The readings' misfit `g` (model minus reading, φ wrapped; mm and rad) at a platform
+    /// pose, and `A = ∂g/∂δ` for the perturbation `δ = (dp, dω)`, `R = C(dω) R`.
+    fn closure(models: &[LimbModel<Dual<6>>; 3], readings: &[f64; 6], at: &Platform) -> ([f64; 6], A6) {
+        let d: [Dual<6>; 6] = std::array::from_fn(|k| Dual::var(0.0, k));
+        let p: [Dual<6>; 3] = std::array::from_fn(|k| d[k] + Dual::c(at.p[k]));
+        let r = mul(&cayley([d[3], d[4], d[5]]), &lift(&at.r));
+        let (mut g, mut a) = ([0.0; 6], A6::zeros());
+        for (i, m) in models.iter().enumerate() {
+            let (l, phi) = m.readings_at(p, &r);
+            g[i] = l.v - readings[i];
+            g[3 + i] = wrap_angle(phi.v - readings[3 + i]);
+            for k in 0..6 {
+                a[(i, k)] = l.d[k];
+                a[(3 + i, k)] = phi.d[k];
+            }
+        }
+        (g, a)
+    }
+
+    /// Tracking forward kinematics with the limb models: Newton from `hint` on the six
+    /// readings. `None` when it does not converge (a singular or unreachable pose).
+    pub(crate) fn solve_platform(
+        models: &[LimbModel<Dual<6>>; 3],
+        readings: &[f64; 6],
+        hint: &Platform,
+    ) -> Option<(Platform, A6)> {
+        let mut at = *hint;
+        for _ in 0..20 {
+            let (g, a) = Self::closure(models, readings, &at);
+            let step = a.lu().solve(&-Vector6::from(g))?;
+            if !step.iter().all(|s| s.is_finite()) {
+                return None;
+            }
+            // Steps of a radian or more mean another branch: damp them.
+            let k = (0.5 / step.norm()).min(1.0);
+            for c in 0..3 {
+                at.p[c] += k * step[c];
+            }
+            at.r = mul(&cayley([k * step[3], k * step[4], k * step[5]]), &at.r);
+            if step.norm() < 1e-12 {
+                let (g, a) = Self::closure(models, readings, &at);
+                return (g.iter().all(|v| v.abs() < 1e-8)).then_some((at, a));
+            }
+        }
+        let (g, a) = Self::closure(models, readings, &at);
+        (g.iter().all(|v| v.abs() < 1e-8)).then_some((at, a))
+    }
+
+    /// The platform models as functions of a pose perturbation.
+    fn pose_models(x: &[f64], modes: [f64; 3]) -> [LimbModel<Dual<6>>; 3] {
+        std::array::from_fn(|i| {
+            let k: [Dual<6>; LIMB_PARAMS] = std::array::from_fn(|j| Dual::c(x[LIMB_PARAMS * i + j]));
+            LimbModel::new(&k, modes[i])
+        })
+    }
+
+    /// The unweighted residuals of row `row` at `x` with the platform pose `at` (forward), or
+    /// of the inverse sense: targets or probe position in mm, angles in rad.
+    fn forward_values<S: Scalar>(&self, x: &[S], at_p: [S; 3], at_r: &M3<S>, row: &TRow) -> Vec<S> {
+        let w = frame(x, BASE, &self.base_r0);
+        let world = |v: [S; 3]| -> [S; 3] {
+            let q = apply(&w.0, v);
+            std::array::from_fn(|k| q[k] + w.1[k])
+        };
+        let mut out = Vec::with_capacity(self.block());
+        if self.targets == 0 {
+            let t = frame(x, EXTRA, &self.tool_r0);
+            let off = apply(at_r, t.1);
+            let pos = world(std::array::from_fn(|k| off[k] + at_p[k]));
+            let r_pred = mul(&mul(&w.0, at_r), &t.0);
+            let e = vee_error(&tmul(&lift(&row.rot), &r_pred));
+            out.extend((0..3).map(|k| pos[k] - S::c(row.points[0][k])));
+            out.extend(e);
+        } else {
+            for j in 0..self.targets {
+                let tj = [x[EXTRA + 3 * j], x[EXTRA + 3 * j + 1], x[EXTRA + 3 * j + 2]];
+                let off = apply(at_r, tj);
+                let pos = world(std::array::from_fn(|k| off[k] + at_p[k]));
+                out.extend((0..3).map(|k| pos[k] - S::c(row.points[j][k])));
+            }
+        }
+        out
+    }
+
+    /// The weight of residual `c` of a row (mm or rad).
+    fn unit_weight(&self, c: usize) -> f64 {
+        if self.targets == 0 && c >= 3 { self.w_rad } else { self.w_mm }
+    }
+
+    /// Every row's unweighted residuals at `x` (`None` for a row that cannot be evaluated),
+    /// with the platform poses found (forward).
+    pub(crate) fn raw(&self, x: &[f64]) -> Vec<Option<(Vec<f64>, Platform)>> {
+        let models = Self::models(x, self.modes);
+        match self.residual {
+            ResidualKind::Inverse => {
+                let (w, t) = (frame(x, BASE, &self.base_r0), frame(x, EXTRA, &self.tool_r0));
+                self.rows
+                    .par_iter()
+                    .map(|row| {
+                        let (r, p) = platform_of(&w, &t, &row.rot, row.points[0]);
+                        let mut v = vec![0.0; 6];
+                        for (i, m) in models.iter().enumerate() {
+                            let (l, phi) = m.readings_at(p, &r);
+                            v[i] = l - row.readings[i];
+                            v[3 + i] = wrap_angle(phi - row.readings[3 + i]);
+                        }
+                        v.iter().all(|e| e.is_finite()).then_some((v, Platform { p, r }))
+                    })
+                    .collect()
+            }
+            ResidualKind::Forward => {
+                let pm = Self::pose_models(x, self.modes);
+                let hints = self.hints.read().unwrap_or_else(|e| e.into_inner());
+                self.rows
+                    .par_iter()
+                    .zip(hints.par_iter())
+                    .map(|(row, hint)| {
+                        let (at, _) = Self::solve_platform(&pm, &row.readings, hint)?;
+                        Some((self.forward_values(x, at.p, &at.r, row), at))
+                    })
+                    .collect()
+            }
+        }
+    }
+
+    /// Replaces the stored platform poses (after the fit moved).
+    pub(crate) fn set_hints(&self, poses: Vec<Platform>) {
+        *self.hints.write().unwrap_or_else(|e| e.into_inner()) = poses;
+    }
+
+    /// One row's weighted residuals and full Jacobian row block (`block × params`).
+    fn row_linear(
+        &self,
+        x: &[f64],
+        row: &TRow,
+        hint: &Platform,
+        pm: &[LimbModel<Dual<6>>; 3],
+    ) -> Option<(Vec<f64>, Vec<f64>, Platform)> {
+        let n = self.params();
+        let b = self.block();
+        let mut jac = vec![0.0; b * n];
+        let mut res = vec![0.0; b];
+        match self.residual {
+            ResidualKind::Inverse => {
+                // The pose through the frames, with their 12 derivatives.
+                let xd: Vec<Dual<12>> =
+                    (0..n).map(|j| if j >= BASE { Dual::var(x[j], j - BASE) } else { Dual::c(x[j]) }).collect();
+                let (w, t) = (frame(&xd, BASE, &self.base_r0), frame(&xd, EXTRA, &self.tool_r0));
+                let (r, p) = platform_of(&w, &t, &row.rot, row.points[0]);
+                let r21: M3<Dual<21>> = r.map(|a| a.map(|v| embed(v, LIMB_PARAMS)));
+                let p21: [Dual<21>; 3] = p.map(|v| embed(v, LIMB_PARAMS));
+                for i in 0..3 {
+                    let k: [Dual<21>; LIMB_PARAMS] = std::array::from_fn(|j| Dual::var(x[LIMB_PARAMS * i + j], j));
+                    let m = LimbModel::new(&k, self.modes[i]);
+                    let (l, phi) = m.readings_at(p21, &r21);
+                    for (c, v, reading) in [(i, l, row.readings[i]), (3 + i, phi, row.readings[3 + i])] {
+                        res[c] = if c < 3 { v.v - reading } else { wrap_angle(v.v - reading) };
+                        for j in 0..LIMB_PARAMS {
+                            jac[c * n + LIMB_PARAMS * i + j] = v.d[j];
+                        }
+                        for j in 0..12 {
+                            jac[c * n + BASE + j] = v.d[LIMB_PARAMS + j];
+                        }
+                    }
+                }
+                if !res.iter().all(|v| v.is_finite()) {
+                    return None;
+                }
+                let (res, jac) = self.weigh(res, jac);
+                Some((res, jac, Platform { p: p.map(|v| v.v), r: r.map(|a| a.map(|v| v.v)) }))
+            }
+            ResidualKind::Forward => {
+                let (at, a) = Self::solve_platform(pm, &row.readings, hint)?;
+                // B = ∂readings/∂θ (6 × 27) at the platform pose.
+                let mut bm = SMatrix::<f64, 6, BASE>::zeros();
+                for i in 0..3 {
+                    let m = limb_model_grad(&nine(&x[LIMB_PARAMS * i..]), self.modes[i]);
+                    let (l, phi) = m.readings_at(at.p.map(Dual::c), &lift(&at.r));
+                    for j in 0..LIMB_PARAMS {
+                        bm[(i, LIMB_PARAMS * i + j)] = l.d[j];
+                        bm[(3 + i, LIMB_PARAMS * i + j)] = phi.d[j];
+                    }
+                }
+                let jp = a.lu().solve(&(-bm))?;
+                // The prediction with derivatives in the pose perturbation (0..6), the base
+                // frame (6..12) and the probe or the targets (12..).
+                let xd: Vec<Dual<21>> =
+                    (0..n).map(|j| if j >= BASE { Dual::var(x[j], 6 + j - BASE) } else { Dual::c(x[j]) }).collect();
+                let d: [Dual<21>; 6] = std::array::from_fn(|k| Dual::var(0.0, k));
+                let p: [Dual<21>; 3] = std::array::from_fn(|k| d[k] + Dual::c(at.p[k]));
+                let r = mul(&cayley([d[3], d[4], d[5]]), &lift(&at.r));
+                let y = self.forward_values(&xd, p, &r, row);
+                for (c, v) in y.iter().enumerate() {
+                    res[c] = v.v;
+                    for col in 0..BASE {
+                        jac[c * n + col] = (0..6).map(|k| v.d[k] * jp[(k, col)]).sum();
+                    }
+                    for j in BASE..n {
+                        jac[c * n + j] = v.d[6 + j - BASE];
+                    }
+                }
+                let (res, jac) = self.weigh(res, jac);
+                Some((res, jac, at))
+            }
+        }
+    }
+
+    fn weigh(&self, mut res: Vec<f64>, mut jac: Vec<f64>) -> (Vec<f64>, Vec<f64>) {
+        let n = self.params();
+        for (c, r) in res.iter_mut().enumerate() {
+            let w = self.unit_weight(c);
+            *r *= w;
+            jac[c * n..(c + 1) * n].iter_mut().for_each(|j| *j *= w);
+        }
+        (res, jac)
+    }
+}
+
+impl Lsq for Joint<'_> {
+    fn cost(&self, x: &[f64]) -> f64 {
+        let b = self.block();
+        let raw = self.raw(x);
+        let mut s = 0.0;
+        for (k, r) in raw.iter().enumerate() {
+            let Some((v, _)) = r else { return f64::INFINITY };
+            let w = self.row_weight(k).powi(2);
+            s += w * (0..b).map(|c| (v[c] * self.unit_weight(c)).powi(2)).sum::<f64>();
+        }
+        if s.is_finite() { s } else { f64::INFINITY }
+    }
+
+    fn linearise(&self, x: &[f64], free: &[usize]) -> (Vec<f64>, Mat<f64>) {
+        let (n, b) = (self.params(), self.block());
+        let pm = Self::pose_models(x, self.modes);
+        let hints = self.hints.read().unwrap_or_else(|e| e.into_inner()).clone();
+        let rows: Vec<_> =
+            self.rows.par_iter().zip(hints.par_iter()).map(|(row, h)| self.row_linear(x, row, h, &pm)).collect();
+        let mut res = vec![0.0; b * rows.len()];
+        let mut jac = Mat::zeros(b * rows.len(), free.len());
+        let mut poses = hints;
+        for (k, r) in rows.into_iter().enumerate() {
+            // A row that cannot be evaluated here (not at an accepted point) weighs nothing.
+            let Some((rr, jj, at)) = r else { continue };
+            poses[k] = at;
+            let w = self.row_weight(k);
+            for c in 0..b {
+                res[b * k + c] = w * rr[c];
+                for (f, &j) in free.iter().enumerate() {
+                    jac[(b * k + c, f)] = w * jj[c * n + j];
+                }
+            }
+        }
+        if self.residual == ResidualKind::Forward {
+            self.set_hints(poses);
+        }
+        (res, jac)
+    }
+
+    fn name(&self, j: usize) -> String {
+        const AXES: [&str; 6] = ["x", "y", "z", "rx", "ry", "rz"];
+        if j < BASE {
+            param_name(j / LIMB_PARAMS, j % LIMB_PARAMS)
+        } else if j < EXTRA {
+            format!("base_in_world.{}", AXES[j - BASE])
+        } else if self.targets == 0 {
+            format!("tool.{}", AXES[j - EXTRA])
+        } else {
+            let t = (j - EXTRA) / 3;
+            format!("{}.{}", self.target_names.get(t).map_or("?", String::as_str), AXES[(j - EXTRA) % 3])
+        }
+    }
+}
+
+/// The names of the limb parameters in the joint vector, for the convention's priority list.
+pub(crate) fn limb_index(key: &str, limb: usize) -> usize {
+    LIMB_PARAMS * limb + PARAM_KEYS.iter().position(|k| *k == key).unwrap_or(0)
+}
