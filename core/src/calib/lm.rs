@@ -6,7 +6,7 @@
 use super::model::{LIMB_PARAMS, LimbModel, limb_model_grad, nine};
 use super::{Row, param_name};
 use faer::Mat;
-use faer::linalg::solvers::{Solve, SolveLstsq};
+use faer::linalg::solvers::Solve;
 use rayon::prelude::*;
 
 /// A weighted least-squares problem over a parameter vector.
@@ -101,6 +101,31 @@ impl Lsq for LimbFit<'_> {
     }
 }
 
+/// When a Levenberg–Marquardt fit stops, and how it starts.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Lm {
+    /// Most iterations.
+    pub max_iter: usize,
+    /// Step tolerance (standard deviations: the scaled parameters' unit).
+    pub step_tol: f64,
+    /// The first damping, relative to the scaled normal matrix's unit diagonal: 1e-3 from a
+    /// far start, much less from a start near the solution (a warm start), so that weakly
+    /// determined directions are not held back for iterations.
+    pub lambda0: f64,
+}
+
+impl Lm {
+    /// A final fit from a far start: steps to a millionth of a standard deviation.
+    pub(super) fn cold(max_iter: usize) -> Lm {
+        Lm { max_iter, step_tol: 1e-6, lambda0: 1e-3 }
+    }
+
+    /// The same from a start near the solution.
+    pub(super) fn warm(max_iter: usize) -> Lm {
+        Lm { lambda0: 1e-9, ..Lm::cold(max_iter) }
+    }
+}
+
 /// Result of one Levenberg–Marquardt fit.
 pub(super) struct LmOut {
     pub x: Vec<f64>,
@@ -112,72 +137,81 @@ pub(super) fn col_norms(j: &Mat<f64>) -> Vec<f64> {
     (0..j.ncols()).map(|c| (0..j.nrows()).map(|r| j[(r, c)] * j[(r, c)]).sum::<f64>().sqrt()).collect()
 }
 
-/// The triangular factor of the QR of `[J D⁻¹ | r]`: its first `p` columns are `R`, the top of
-/// its last column is `Qᵀ r`. Every damped step then costs a `2p × p` solve instead of a QR
-/// of the whole Jacobian.
-fn reduce(jac: &Mat<f64>, r: &[f64], scale: &[f64]) -> Mat<f64> {
-    let (m, p) = (jac.nrows(), jac.ncols());
-    let aug = Mat::from_fn(m, p + 1, |i, c| if c < p { jac[(i, c)] / scale[c] } else { r[i] });
-    let qr = aug.qr();
-    let t = qr.thin_R();
-    Mat::from_fn(t.nrows(), p + 1, |i, c| t[(i, c)])
+/// The damped step `(D⁻¹JᵀJD⁻¹ + λI) δ = -D⁻¹Jᵀr`, the normal equations of
+/// `[J D⁻¹; √λ I] δ = [-r; 0]`: `JᵀJ` and `Jᵀr` are formed once per linearisation (one
+/// matrix product), so a damped step costs a `p × p` solve however many rows there are.
+struct Normal {
+    jtj: Mat<f64>,
+    jtr: Vec<f64>,
+}
+
+impl Normal {
+    fn new(jac: &Mat<f64>, r: &[f64]) -> Normal {
+        let jtj = jac.transpose() * jac;
+        let rv = faer::ColRef::from_slice(r);
+        let jtr = jac.transpose() * rv;
+        Normal { jtj, jtr: (0..jac.ncols()).map(|c| jtr[c]).collect() }
+    }
+
+    /// The scaled step for damping `lambda`, or `None` when the system is singular.
+    fn step(&self, scale: &[f64], lambda: f64) -> Option<Vec<f64>> {
+        let p = scale.len();
+        let a = Mat::from_fn(p, p, |i, j| self.jtj[(i, j)] / (scale[i] * scale[j]) + if i == j { lambda } else { 0.0 });
+        let b = Mat::from_fn(p, 1, |i, _| -self.jtr[i] / scale[i]);
+        let x = a.llt(faer::Side::Lower).ok()?.solve(&b);
+        let v: Vec<f64> = (0..p).map(|i| x[(i, 0)]).collect();
+        v.iter().all(|x| x.is_finite()).then_some(v)
+    }
 }
 
 /// Levenberg–Marquardt on the `free` parameters of `fit` from `x0`, with column scaling
 /// (Moré's: the largest column norm seen) and each step the least-squares solution of
-/// `[J D⁻¹; √λ I] δ = [-r; 0]`, through one faer QR of `[J D⁻¹ | r]` per linearisation.
-pub(super) fn levenberg_marquardt(fit: &impl Lsq, x0: &[f64], free: &[usize], max_iter: usize) -> LmOut {
+/// `[J D⁻¹; √λ I] δ = [-r; 0]`, through its normal equations (scaled columns and the damping
+/// keep them well conditioned; the solution is where `Jᵀr = 0`, however a step is solved).
+/// Stops once a step is below `stop.step_tol` in the scaled parameters (standard
+/// deviations), or the cost falls by less than `1e-4 × step_tol²` relative.
+pub(super) fn levenberg_marquardt(fit: &impl Lsq, x0: &[f64], free: &[usize], stop: &Lm) -> LmOut {
+    let Lm { max_iter, step_tol, lambda0 } = *stop;
     let mut x = x0.to_vec();
     if free.is_empty() {
         return LmOut { x, iterations: 0, converged: true };
     }
-    let p = free.len();
     let (mut r, mut jac) = fit.linearise(&x, free);
     let mut cost: f64 = r.iter().map(|v| v * v).sum();
     let mut scale: Vec<f64> = col_norms(&jac).iter().map(|&n| if n > 0.0 { n } else { 1.0 }).collect();
-    let mut red = reduce(&jac, &r, &scale);
-    let mut lambda: f64 = 1e-3;
+    let mut normal = Normal::new(&jac, &r);
+    let mut lambda = lambda0;
     for it in 1..=max_iter {
         loop {
-            let k = red.nrows().min(p);
-            let a = Mat::from_fn(k + p, p, |i, c| {
-                if i < k {
-                    red[(i, c)]
-                } else if i - k == c {
-                    lambda.sqrt()
-                } else {
-                    0.0
-                }
-            });
-            let b = Mat::from_fn(k + p, 1, |i, _| if i < k { -red[(i, p)] } else { 0.0 });
-            let step = a.qr().solve_lstsq(&b);
+            let step = normal.step(&scale, lambda);
             let mut xn = x.clone();
             let mut step_norm: f64 = 0.0;
-            for (c, &j) in free.iter().enumerate() {
-                let ds = step[(c, 0)];
-                step_norm = step_norm.max(ds.abs());
-                xn[j] += ds / scale[c];
+            if let Some(step) = &step {
+                for (c, &j) in free.iter().enumerate() {
+                    step_norm = step_norm.max(step[c].abs());
+                    xn[j] += step[c] / scale[c];
+                }
             }
-            let cn = fit.cost(&xn);
+            let cn = if step.is_some() { fit.cost(&xn) } else { f64::INFINITY };
             if cn < cost {
                 let decrease = cost - cn;
                 x = xn;
+                // Converged once the step is below the tolerance (standard deviations: the
+                // scaled parameters' unit) or the cost has stopped falling.
+                if decrease <= 1e-4 * step_tol * step_tol * cn.max(1e-300) || step_norm <= step_tol {
+                    return LmOut { x, iterations: it, converged: true };
+                }
                 (r, jac) = fit.linearise(&x, free);
                 cost = r.iter().map(|v| v * v).sum();
                 for (s, n) in scale.iter_mut().zip(col_norms(&jac)) {
                     *s = s.max(n);
                 }
-                red = reduce(&jac, &r, &scale);
+                normal = Normal::new(&jac, &r);
                 lambda = (lambda / 3.0).max(1e-12);
-                // Converged once the step is a millionth of a standard deviation (the scaled
-                // parameters' unit) or the cost has stopped falling.
-                if decrease <= 1e-10 * cost.max(1e-300) || step_norm <= 1e-6 {
-                    return LmOut { x, iterations: it, converged: true };
-                }
                 break;
             }
             lambda *= 5.0;
-            if lambda > 1e12 || step_norm <= 1e-14 {
+            if lambda > 1e12 || (step.is_some() && step_norm <= 1e-14) {
                 // No step lowers the cost: a minimum (to the working precision).
                 return LmOut { x, iterations: it, converged: true };
             }
@@ -189,14 +223,31 @@ pub(super) fn levenberg_marquardt(fit: &impl Lsq, x0: &[f64], free: &[usize], ma
 /// Singular values and right singular vectors of the column-scaled Jacobian (columns of unit
 /// norm; a zero column stays zero).
 pub(super) fn scaled_svd(jac: &Mat<f64>) -> (Vec<f64>, Mat<f64>) {
-    let norms = col_norms(jac);
-    let js = Mat::from_fn(jac.nrows(), jac.ncols(), |i, c| if norms[c] > 0.0 { jac[(i, c)] / norms[c] } else { 0.0 });
+    svd_of_r(&triangular(jac))
+}
+
+/// The triangular factor `R` of the QR of `jac` (`min(m, p) × p`): `jac` and `R` have the same
+/// column norms, singular values and right singular vectors, and any subset of columns of
+/// `jac` has those of the same columns of `R`.
+pub(super) fn triangular(jac: &Mat<f64>) -> Mat<f64> {
+    let qr = jac.qr();
+    let t = qr.thin_R();
+    Mat::from_fn(t.nrows(), t.ncols(), |i, c| t[(i, c)])
+}
+
+/// [`scaled_svd`] of the matrix whose triangular factor is `r`.
+fn svd_of_r(r: &Mat<f64>) -> (Vec<f64>, Mat<f64>) {
+    let norms = col_norms(r);
+    let js = Mat::from_fn(r.nrows(), r.ncols(), |i, c| if norms[c] > 0.0 { r[(i, c)] / norms[c] } else { 0.0 });
     match js.thin_svd() {
         Ok(svd) => {
-            let s: Vec<f64> = (0..jac.ncols()).map(|k| svd.S().column_vector()[k]).collect();
-            (s, svd.V().to_owned())
+            let k = r.nrows().min(r.ncols());
+            let mut s: Vec<f64> = (0..k).map(|k| svd.S().column_vector()[k]).collect();
+            s.resize(r.ncols(), 0.0);
+            let v = svd.V();
+            (s, Mat::from_fn(r.ncols(), r.ncols(), |i, j| if j < v.ncols() { v[(i, j)] } else { 0.0 }))
         }
-        Err(_) => (vec![0.0; jac.ncols()], Mat::identity(jac.ncols(), jac.ncols())),
+        Err(_) => (vec![0.0; r.ncols()], Mat::identity(r.ncols(), r.ncols())),
     }
 }
 
@@ -222,10 +273,30 @@ pub(super) fn hold_unidentifiable(
     min_singular: f64,
     convention: &[usize],
 ) -> Holds {
+    if free.is_empty() {
+        return Holds::default();
+    }
+    // One linearisation: the columns of the parameters still free, of its triangular factor.
+    let all = free.clone();
+    let (_, jac) = fit.linearise(x, &all);
+    hold_in_factor(&triangular(&jac), &all, &|j| fit.name(j), free, min_singular, convention)
+}
+
+/// [`hold_unidentifiable`] on the triangular factor `r_all` of a Jacobian whose columns are
+/// the parameters `all` (a superset of `free`).
+pub(super) fn hold_in_factor(
+    r_all: &Mat<f64>,
+    all: &[usize],
+    name: &dyn Fn(usize) -> String,
+    free: &mut Vec<usize>,
+    min_singular: f64,
+    convention: &[usize],
+) -> Holds {
     let mut out = Holds::default();
     while !free.is_empty() {
-        let (_, jac) = fit.linearise(x, free);
-        let (s, v) = scaled_svd(&jac);
+        let cols: Vec<usize> = free.iter().map(|j| all.iter().position(|a| a == j).unwrap_or(0)).collect();
+        let sub = Mat::from_fn(r_all.nrows(), cols.len(), |i, c| r_all[(i, cols[c])]);
+        let (s, v) = svd_of_r(&sub);
         let smax = s.iter().cloned().fold(0.0, f64::max);
         let (kmin, smin) =
             s.iter().cloned().enumerate().fold((0, f64::INFINITY), |a, (k, x)| if x < a.1 { (k, x) } else { a });
@@ -247,7 +318,7 @@ pub(super) fn hold_unidentifiable(
             .iter()
             .enumerate()
             .map(|(n, (w, j))| {
-                let name = fit.name(*j);
+                let name = name(*j);
                 match (n, *w < 0.0) {
                     (0, _) => format!("{:.2} {name}", w),
                     (_, true) => format!("- {:.2} {name}", -w),
@@ -271,10 +342,14 @@ pub(super) fn hold_unidentifiable(
 /// `(I - H_kk)⁻¹` (the jackknife-like "HC3" leverage correction). It holds when the noise
 /// differs from pose to pose and between the residuals of a measurement. `(JᵀJ)⁻¹` from the
 /// SVD of the column-scaled Jacobian; also returns its singular values.
-pub(super) fn sandwich_std(jac: &Mat<f64>, r: &[f64], block: usize) -> (Vec<f64>, Vec<f64>) {
+/// `tri`, when given, is the triangular factor of `jac` (see [`triangular`]).
+pub(super) fn sandwich_std(jac: &Mat<f64>, r: &[f64], block: usize, tri: Option<&Mat<f64>>) -> (Vec<f64>, Vec<f64>) {
     let p = jac.ncols();
     let norms = col_norms(jac);
-    let (s, v) = scaled_svd(jac);
+    let (s, v) = match tri {
+        Some(t) => svd_of_r(t),
+        None => scaled_svd(jac),
+    };
     // A = V S⁻² Vᵀ in scaled coordinates.
     let a = Mat::from_fn(p, p, |x, y| (0..p).map(|k| v[(x, k)] * v[(y, k)] / (s[k] * s[k])).sum::<f64>());
     let parts: Vec<Mat<f64>> = (0..jac.nrows() / block)

@@ -32,7 +32,7 @@ pub mod tracker;
 use crate::geometry::Geometry;
 use crate::pose::QUAT_NORM_TOL;
 use crate::status::Status;
-use lm::{LimbFit, Lsq, hold_unidentifiable, levenberg_marquardt, sandwich_std};
+use lm::{LimbFit, Lm, Lsq, hold_unidentifiable, levenberg_marquardt, sandwich_std};
 use model::{LIMB_PARAMS, PARAM_KEYS, is_angle, limb_params, with_limb_params};
 use noise::{normalised_residuals, phi_sensitivity};
 use std::fmt;
@@ -452,7 +452,7 @@ pub fn calibrate(nominal: &Geometry, meas: &[Measurement], opts: &CalOptions) ->
     for _ in 0..3 {
         for i in 0..3 {
             let fit = LimbFit::new(&rows, i, modes[i], wts, Some(&weights));
-            let x = levenberg_marquardt(&fit, &xs[i], &free[i], opts.max_iterations);
+            let x = levenberg_marquardt(&fit, &xs[i], &free[i], &Lm::cold(opts.max_iterations));
             if !x.converged {
                 return Err(diverged(i));
             }
@@ -474,12 +474,12 @@ pub fn calibrate(nominal: &Geometry, meas: &[Measurement], opts: &CalOptions) ->
     // solution shows to be undetermined are held too, and the limb fitted again.
     for i in 0..3 {
         let fit = LimbFit::new(&inliers, i, modes[i], wts, None);
-        let mut x = levenberg_marquardt(&fit, &xs[i], &free[i], opts.max_iterations);
+        let mut x = levenberg_marquardt(&fit, &xs[i], &free[i], &Lm::cold(opts.max_iterations));
         let h = hold_unidentifiable(&fit, &x.x, &mut free[i], opts.min_singular, &[]);
         if !h.held.is_empty() {
             held[i].extend(h.held);
             combinations.extend(h.combinations);
-            x = levenberg_marquardt(&fit, &x_nom[i], &free[i], opts.max_iterations);
+            x = levenberg_marquardt(&fit, &x_nom[i], &free[i], &Lm::cold(opts.max_iterations));
         }
         if !x.converged {
             return Err(diverged(i));
@@ -509,7 +509,7 @@ pub fn calibrate(nominal: &Geometry, meas: &[Measurement], opts: &CalOptions) ->
             continue;
         }
         let (r, jac) = fits[i].linearise(&xs[i], &free[i]);
-        let (sd, s) = sandwich_std(&jac, &r, 2);
+        let (sd, s) = sandwich_std(&jac, &r, 2, None);
         singular_values.extend(&s);
         for (c, &j) in free[i].iter().enumerate() {
             std[i][j] = sd[c];

@@ -78,10 +78,65 @@ pub(crate) struct Joint<'a> {
     /// Row weights (robust pass), or all 1.
     pub weights: Option<&'a [f64]>,
     /// The platform pose of every row at the last linearisation (forward residual).
-    pub hints: RwLock<Vec<Platform>>,
+    pub hints: RwLock<Vec<Hint>>,
+}
+
+/// A row's platform pose at the last linearisation, with the inverse of `A = ∂readings/∂P`
+/// there: later evaluations near it converge by the chord method (`A` kept), in plain `f64`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Hint {
+    pub at: Platform,
+    pub a_inv: Option<A6>,
 }
 
 type A6 = SMatrix<f64, 6, 6>;
+
+/// The frames and targets at a parameter vector, in a number type.
+struct FramesAt<S> {
+    base: (M3<S>, [S; 3]),
+    tool: (M3<S>, [S; 3]),
+    targets: Vec<[S; 3]>,
+}
+
+/// What a linearisation computes once for all rows.
+struct Pre {
+    /// The frames with derivatives in slots 6.. (forward: after the pose perturbation's six).
+    fwd: FramesAt<Dual<21>>,
+    /// The frames with derivatives in slots 0..12 (inverse).
+    inv: FramesAt<Dual<12>>,
+    /// The limb models with derivatives in their nine parameters.
+    grad: [LimbModel<Dual<LIMB_PARAMS>>; 3],
+    /// The same in the first nine of 21 slots (inverse).
+    grad21: [LimbModel<Dual<21>>; 3],
+    /// The limb models over a pose perturbation.
+    pose: [LimbModel<Dual<6>>; 3],
+    /// The limb models' values.
+    plain: [LimbModel<f64>; 3],
+}
+
+/// `C(δ) r0` for a rotation perturbation `δ` in gradient slots `at..at + 3`, to first order
+/// (value and derivatives exact at `δ = 0`, which is all a linearisation uses):
+/// `r0 + [δ]× r0`.
+fn perturbed<const N: usize>(r0: &M3<f64>, at: usize) -> M3<Dual<N>> {
+    std::array::from_fn(|i| {
+        std::array::from_fn(|j| {
+            let mut d = [0.0; N];
+            // Row i of [δ]× is -δ_b at column a and +δ_a at column b (a = i+1, b = i+2 mod 3).
+            let (a, b) = ((i + 1) % 3, (i + 2) % 3);
+            d[at + b] = -r0[a][j];
+            d[at + a] = r0[b][j];
+            Dual { v: r0[i][j], d }
+        })
+    })
+}
+
+/// Moves a platform pose by `k` times the step `(dp, dω)`, `R = C(k dω) R`.
+fn apply_step(at: &mut Platform, step: &Vector6<f64>, k: f64) {
+    for c in 0..3 {
+        at.p[c] += k * step[c];
+    }
+    at.r = mul(&cayley([k * step[3], k * step[4], k * step[5]]), &at.r);
+}
 
 /// `x` embedded at `at` in a wider gradient.
 fn embed<const A: usize, const B: usize>(x: Dual<A>, at: usize) -> Dual<B> {
@@ -121,13 +176,13 @@ impl<'a> Joint<'a> {
             base_r0: self.base_r0,
             tool_r0: self.tool_r0,
             weights,
-            hints: RwLock::new(at),
+            hints: RwLock::new(at.into_iter().map(|at| Hint { at, a_inv: None }).collect()),
         }
     }
 
     /// The platform poses of the last linearisation.
     pub(crate) fn hints(&self) -> Vec<Platform> {
-        self.hints.read().unwrap_or_else(|e| e.into_inner()).clone()
+        self.hints.read().unwrap_or_else(|e| e.into_inner()).iter().map(|h| h.at).collect()
     }
 
     /// Values per row: 6 for a probe, 3 per target.
@@ -151,9 +206,8 @@ impl<'a> Joint<'a> {
     /// The readings' misfit `g` (model minus reading, φ wrapped; mm and rad) at a platform
     /// pose, and `A = ∂g/∂δ` for the perturbation `δ = (dp, dω)`, `R = C(dω) R`.
     fn closure(models: &[LimbModel<Dual<6>>; 3], readings: &[f64; 6], at: &Platform) -> ([f64; 6], A6) {
-        let d: [Dual<6>; 6] = std::array::from_fn(|k| Dual::var(0.0, k));
-        let p: [Dual<6>; 3] = std::array::from_fn(|k| d[k] + Dual::c(at.p[k]));
-        let r = mul(&cayley([d[3], d[4], d[5]]), &lift(&at.r));
+        let p: [Dual<6>; 3] = std::array::from_fn(|k| Dual::var(at.p[k], k));
+        let r = perturbed::<6>(&at.r, 3);
         let (mut g, mut a) = ([0.0; 6], A6::zeros());
         for (i, m) in models.iter().enumerate() {
             let (l, phi) = m.readings_at(p, &r);
@@ -167,9 +221,46 @@ impl<'a> Joint<'a> {
         (g, a)
     }
 
-    /// Tracking forward kinematics with the limb models: Newton from `hint` on the six
-    /// readings. `None` when it does not converge (a singular or unreachable pose).
-    pub(crate) fn solve_platform(
+    /// Tracking forward kinematics with the limb models: the platform pose whose readings
+    /// are `readings`, from `hint`. First the chord method with the hint's `A⁻¹` (plain `f64`
+    /// evaluations), then Newton where that does not converge. With `need_a`, also `A` at the
+    /// solution. `None` when it does not converge (a singular or unreachable pose).
+    pub(crate) fn track(
+        models: &[LimbModel<f64>; 3],
+        models6: &[LimbModel<Dual<6>>; 3],
+        readings: &[f64; 6],
+        hint: &Hint,
+        need_a: bool,
+    ) -> Option<(Platform, Option<A6>)> {
+        if let Some(a_inv) = hint.a_inv {
+            let mut at = hint.at;
+            for _ in 0..12 {
+                let mut g = Vector6::zeros();
+                for (i, m) in models.iter().enumerate() {
+                    let (l, phi) = m.readings_at(at.p, &at.r);
+                    g[i] = l - readings[i];
+                    g[3 + i] = wrap_angle(phi - readings[3 + i]);
+                }
+                let step = -(a_inv * g);
+                let norm = step.norm();
+                if !norm.is_finite() || norm > 0.1 {
+                    break;
+                }
+                apply_step(&mut at, &step, 1.0);
+                if norm < 1e-10 {
+                    if !need_a {
+                        return Some((at, None));
+                    }
+                    let (_, a) = Self::closure(models6, readings, &at);
+                    return Some((at, Some(a)));
+                }
+            }
+        }
+        Self::solve_platform(models6, readings, &hint.at).map(|(at, a)| (at, Some(a)))
+    }
+
+    /// Newton from `hint` on the six readings, with `A` by dual numbers at every step.
+    fn solve_platform(
         models: &[LimbModel<Dual<6>>; 3],
         readings: &[f64; 6],
         hint: &Platform,
@@ -177,23 +268,22 @@ impl<'a> Joint<'a> {
         let mut at = *hint;
         for _ in 0..20 {
             let (g, a) = Self::closure(models, readings, &at);
+            if g.iter().all(|v| v.abs() < 1e-11) {
+                return Some((at, a));
+            }
             let step = a.lu().solve(&-Vector6::from(g))?;
-            if !step.iter().all(|s| s.is_finite()) {
+            let norm = step.norm();
+            if !norm.is_finite() {
                 return None;
             }
             // Steps of a radian or more mean another branch: damp them.
-            let k = (0.5 / step.norm()).min(1.0);
-            for c in 0..3 {
-                at.p[c] += k * step[c];
-            }
-            at.r = mul(&cayley([k * step[3], k * step[4], k * step[5]]), &at.r);
-            if step.norm() < 1e-12 {
-                let (g, a) = Self::closure(models, readings, &at);
-                return (g.iter().all(|v| v.abs() < 1e-8)).then_some((at, a));
+            apply_step(&mut at, &step, (0.5 / norm).min(1.0));
+            // Quadratic convergence: after a step this small the error is below 1e-16.
+            if norm < 1e-8 {
+                return Some((at, a));
             }
         }
-        let (g, a) = Self::closure(models, readings, &at);
-        (g.iter().all(|v| v.abs() < 1e-8)).then_some((at, a))
+        None
     }
 
     /// The platform models as functions of a pose perturbation.
@@ -204,17 +294,33 @@ impl<'a> Joint<'a> {
         })
     }
 
-    /// The unweighted residuals of row `row` at `x` with the platform pose `at` (forward), or
-    /// of the inverse sense: targets or probe position in mm, angles in rad.
-    fn forward_values<S: Scalar>(&self, x: &[S], at_p: [S; 3], at_r: &M3<S>, row: &TRow) -> Vec<S> {
-        let w = frame(x, BASE, &self.base_r0);
+    /// The frames and targets of `x` in a number type: computed once per evaluation.
+    fn frames_of<S: Scalar>(&self, x: &[S]) -> FramesAt<S> {
+        let tool = if self.targets == 0 {
+            frame(x, EXTRA, &self.tool_r0)
+        } else {
+            (lift(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), [S::c(0.0); 3])
+        };
+        FramesAt {
+            base: frame(x, BASE, &self.base_r0),
+            tool,
+            targets: (0..self.targets)
+                .map(|j| [x[EXTRA + 3 * j], x[EXTRA + 3 * j + 1], x[EXTRA + 3 * j + 2]])
+                .collect(),
+        }
+    }
+
+    /// The forward residuals of `row` with the platform pose `(at_p, at_r)`: the predicted
+    /// targets or probe pose minus the measured ones (mm; the probe's orientation in rad).
+    fn forward_values<S: Scalar>(&self, f: &FramesAt<S>, at_p: [S; 3], at_r: &M3<S>, row: &TRow) -> Vec<S> {
+        let w = &f.base;
         let world = |v: [S; 3]| -> [S; 3] {
             let q = apply(&w.0, v);
             std::array::from_fn(|k| q[k] + w.1[k])
         };
         let mut out = Vec::with_capacity(self.block());
         if self.targets == 0 {
-            let t = frame(x, EXTRA, &self.tool_r0);
+            let t = &f.tool;
             let off = apply(at_r, t.1);
             let pos = world(std::array::from_fn(|k| off[k] + at_p[k]));
             let r_pred = mul(&mul(&w.0, at_r), &t.0);
@@ -222,9 +328,8 @@ impl<'a> Joint<'a> {
             out.extend((0..3).map(|k| pos[k] - S::c(row.points[0][k])));
             out.extend(e);
         } else {
-            for j in 0..self.targets {
-                let tj = [x[EXTRA + 3 * j], x[EXTRA + 3 * j + 1], x[EXTRA + 3 * j + 2]];
-                let off = apply(at_r, tj);
+            for (j, tj) in f.targets.iter().enumerate() {
+                let off = apply(at_r, *tj);
                 let pos = world(std::array::from_fn(|k| off[k] + at_p[k]));
                 out.extend((0..3).map(|k| pos[k] - S::c(row.points[j][k])));
             }
@@ -243,7 +348,8 @@ impl<'a> Joint<'a> {
         let models = Self::models(x, self.modes);
         match self.residual {
             ResidualKind::Inverse => {
-                let (w, t) = (frame(x, BASE, &self.base_r0), frame(x, EXTRA, &self.tool_r0));
+                let f = self.frames_of(x);
+                let (w, t) = (f.base, f.tool);
                 self.rows
                     .par_iter()
                     .map(|row| {
@@ -260,13 +366,14 @@ impl<'a> Joint<'a> {
             }
             ResidualKind::Forward => {
                 let pm = Self::pose_models(x, self.modes);
+                let f = self.frames_of(x);
                 let hints = self.hints.read().unwrap_or_else(|e| e.into_inner());
                 self.rows
                     .par_iter()
                     .zip(hints.par_iter())
                     .map(|(row, hint)| {
-                        let (at, _) = Self::solve_platform(&pm, &row.readings, hint)?;
-                        Some((self.forward_values(x, at.p, &at.r, row), at))
+                        let (at, _) = Self::track(&models, &pm, &row.readings, hint, false)?;
+                        Some((self.forward_values(&f, at.p, &at.r, row), at))
                     })
                     .collect()
             }
@@ -274,18 +381,33 @@ impl<'a> Joint<'a> {
     }
 
     /// Replaces the stored platform poses (after the fit moved).
-    pub(crate) fn set_hints(&self, poses: Vec<Platform>) {
+    pub(crate) fn set_hints(&self, poses: Vec<Hint>) {
         *self.hints.write().unwrap_or_else(|e| e.into_inner()) = poses;
     }
 
+    /// What a linearisation at `x` computes once for all rows.
+    fn pre(&self, x: &[f64]) -> Pre {
+        let n = self.params();
+        let fwd: Vec<Dual<21>> =
+            (0..n).map(|j| if j >= BASE { Dual::var(x[j], 6 + j - BASE) } else { Dual::c(x[j]) }).collect();
+        let inv: Vec<Dual<12>> = (0..n)
+            .map(|j| if j >= BASE && j < BASE + 12 { Dual::var(x[j], j - BASE) } else { Dual::c(x[j]) })
+            .collect();
+        Pre {
+            fwd: self.frames_of(&fwd),
+            inv: self.frames_of(&inv),
+            grad: std::array::from_fn(|i| limb_model_grad(&nine(&x[LIMB_PARAMS * i..]), self.modes[i])),
+            grad21: std::array::from_fn(|i| {
+                let k: [Dual<21>; LIMB_PARAMS] = std::array::from_fn(|j| Dual::var(x[LIMB_PARAMS * i + j], j));
+                LimbModel::new(&k, self.modes[i])
+            }),
+            pose: Self::pose_models(x, self.modes),
+            plain: Self::models(x, self.modes),
+        }
+    }
+
     /// One row's weighted residuals and full Jacobian row block (`block × params`).
-    fn row_linear(
-        &self,
-        x: &[f64],
-        row: &TRow,
-        hint: &Platform,
-        pm: &[LimbModel<Dual<6>>; 3],
-    ) -> Option<(Vec<f64>, Vec<f64>, Platform)> {
+    fn row_linear(&self, pre: &Pre, row: &TRow, hint: &Hint) -> Option<(Vec<f64>, Vec<f64>, Hint)> {
         let n = self.params();
         let b = self.block();
         let mut jac = vec![0.0; b * n];
@@ -293,15 +415,10 @@ impl<'a> Joint<'a> {
         match self.residual {
             ResidualKind::Inverse => {
                 // The pose through the frames, with their 12 derivatives.
-                let xd: Vec<Dual<12>> =
-                    (0..n).map(|j| if j >= BASE { Dual::var(x[j], j - BASE) } else { Dual::c(x[j]) }).collect();
-                let (w, t) = (frame(&xd, BASE, &self.base_r0), frame(&xd, EXTRA, &self.tool_r0));
-                let (r, p) = platform_of(&w, &t, &row.rot, row.points[0]);
+                let (r, p) = platform_of(&pre.inv.base, &pre.inv.tool, &row.rot, row.points[0]);
                 let r21: M3<Dual<21>> = r.map(|a| a.map(|v| embed(v, LIMB_PARAMS)));
                 let p21: [Dual<21>; 3] = p.map(|v| embed(v, LIMB_PARAMS));
-                for i in 0..3 {
-                    let k: [Dual<21>; LIMB_PARAMS] = std::array::from_fn(|j| Dual::var(x[LIMB_PARAMS * i + j], j));
-                    let m = LimbModel::new(&k, self.modes[i]);
+                for (i, m) in pre.grad21.iter().enumerate() {
                     let (l, phi) = m.readings_at(p21, &r21);
                     for (c, v, reading) in [(i, l, row.readings[i]), (3 + i, phi, row.readings[3 + i])] {
                         res[c] = if c < 3 { v.v - reading } else { wrap_angle(v.v - reading) };
@@ -317,15 +434,17 @@ impl<'a> Joint<'a> {
                     return None;
                 }
                 let (res, jac) = self.weigh(res, jac);
-                Some((res, jac, Platform { p: p.map(|v| v.v), r: r.map(|a| a.map(|v| v.v)) }))
+                let at = Platform { p: p.map(|v| v.v), r: r.map(|a| a.map(|v| v.v)) };
+                Some((res, jac, Hint { at, a_inv: None }))
             }
             ResidualKind::Forward => {
-                let (at, a) = Self::solve_platform(pm, &row.readings, hint)?;
+                let (at, a) = Self::track(&pre.plain, &pre.pose, &row.readings, hint, true)?;
+                let a = a?;
                 // B = ∂readings/∂θ (6 × 27) at the platform pose.
                 let mut bm = SMatrix::<f64, 6, BASE>::zeros();
-                for i in 0..3 {
-                    let m = limb_model_grad(&nine(&x[LIMB_PARAMS * i..]), self.modes[i]);
-                    let (l, phi) = m.readings_at(at.p.map(Dual::c), &lift(&at.r));
+                let (pc, rc) = (at.p.map(Dual::c), lift(&at.r));
+                for (i, m) in pre.grad.iter().enumerate() {
+                    let (l, phi) = m.readings_at(pc, &rc);
                     for j in 0..LIMB_PARAMS {
                         bm[(i, LIMB_PARAMS * i + j)] = l.d[j];
                         bm[(3 + i, LIMB_PARAMS * i + j)] = phi.d[j];
@@ -334,12 +453,9 @@ impl<'a> Joint<'a> {
                 let jp = a.lu().solve(&(-bm))?;
                 // The prediction with derivatives in the pose perturbation (0..6), the base
                 // frame (6..12) and the probe or the targets (12..).
-                let xd: Vec<Dual<21>> =
-                    (0..n).map(|j| if j >= BASE { Dual::var(x[j], 6 + j - BASE) } else { Dual::c(x[j]) }).collect();
-                let d: [Dual<21>; 6] = std::array::from_fn(|k| Dual::var(0.0, k));
-                let p: [Dual<21>; 3] = std::array::from_fn(|k| d[k] + Dual::c(at.p[k]));
-                let r = mul(&cayley([d[3], d[4], d[5]]), &lift(&at.r));
-                let y = self.forward_values(&xd, p, &r, row);
+                let p: [Dual<21>; 3] = std::array::from_fn(|k| Dual::var(at.p[k], k));
+                let r = perturbed::<21>(&at.r, 3);
+                let y = self.forward_values(&pre.fwd, p, &r, row);
                 for (c, v) in y.iter().enumerate() {
                     res[c] = v.v;
                     for col in 0..BASE {
@@ -350,7 +466,7 @@ impl<'a> Joint<'a> {
                     }
                 }
                 let (res, jac) = self.weigh(res, jac);
-                Some((res, jac, at))
+                Some((res, jac, Hint { at, a_inv: a.try_inverse() }))
             }
         }
     }
@@ -381,10 +497,10 @@ impl Lsq for Joint<'_> {
 
     fn linearise(&self, x: &[f64], free: &[usize]) -> (Vec<f64>, Mat<f64>) {
         let (n, b) = (self.params(), self.block());
-        let pm = Self::pose_models(x, self.modes);
+        let pre = self.pre(x);
         let hints = self.hints.read().unwrap_or_else(|e| e.into_inner()).clone();
         let rows: Vec<_> =
-            self.rows.par_iter().zip(hints.par_iter()).map(|(row, h)| self.row_linear(x, row, h, &pm)).collect();
+            self.rows.par_iter().zip(hints.par_iter()).map(|(row, h)| self.row_linear(&pre, row, h)).collect();
         let mut res = vec![0.0; b * rows.len()];
         let mut jac = Mat::zeros(b * rows.len(), free.len());
         let mut poses = hints;

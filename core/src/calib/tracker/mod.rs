@@ -25,7 +25,7 @@ pub(crate) mod rot;
 pub use joint::ResidualKind;
 pub use predict::{Validation, simulate_tracker, validate};
 
-use super::lm::{Lsq, hold_unidentifiable, levenberg_marquardt, sandwich_std};
+use super::lm::{Lm, Lsq, hold_in_factor, hold_unidentifiable, levenberg_marquardt, sandwich_std, triangular};
 use super::model::{LIMB_PARAMS, is_angle, limb_params, nine, with_limb_params};
 use super::noise::{normalised_residuals, phi_sensitivity};
 use super::{CalError, CalOptions, ParamReport, ParamStatus, Row, check_readings, param_name};
@@ -226,6 +226,12 @@ fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
 /// How far (mm) two targets' measured distance may differ from the drawing's before the row
 /// is refused (a target mixed up, or measured off its reflector).
 pub const TARGET_DISTANCE_TOL_MM: f64 = 2.0;
+
+/// Most rows the robust pass fits (spread over the file); the outlier test and the final fit
+/// take every row.
+const ROBUST_ROWS: usize = 2000;
+/// The robust pass's step tolerance (standard deviations): its solution only seeds the final fit.
+const ROBUST_STEP_TOL: f64 = 1e-3;
 
 /// The parameters the convention holds, in priority order (module docs).
 const CONVENTION: [(&str, usize); 5] = [("eta1_deg", 0), ("h", 0), ("eta2_deg", 0), ("beta2_deg", 0), ("eta2_deg", 1)];
@@ -503,7 +509,7 @@ pub fn calibrate_tracker(
         base_r0: w0.r,
         tool_r0: t0.r,
         weights: None,
-        hints: RwLock::new(at.clone()),
+        hints: RwLock::new(Vec::new()),
     };
     // Rows the limb models cannot solve at the start (forward) go too.
     let start = setting.with(&rows, at.clone(), None).raw(&x0);
@@ -528,7 +534,6 @@ pub fn calibrate_tracker(
         .chain(BASE..EXTRA + n_extra)
         .collect();
     let convention: Vec<usize> = CONVENTION.iter().map(|(k, i)| joint::limb_index(k, *i)).collect();
-    let mut holds = hold_unidentifiable(&base, &x0, &mut free, o.min_singular, &convention);
 
     // Robust scores of each row: the inverse residuals with the base-frame noise model, the
     // forward ones (measurement noise itself) against the pooled robust scale of each unit.
@@ -600,13 +605,22 @@ pub fn calibrate_tracker(
             o.max_iterations
         ))
     };
+    // The robust pass on at most ROBUST_ROWS rows spread over the file (every k-th): it only
+    // finds a start that outliers cannot lead away; the scores below are of every row.
+    let stride = rows.len().div_ceil(ROBUST_ROWS);
+    let sub: Vec<TRow> = rows.iter().step_by(stride).copied().collect();
     let mut x = x0.clone();
-    let mut weights = cauchy(&scores(&base, &x));
-    let mut hints = at.clone();
+    let mut hints: Vec<Platform> = at.iter().step_by(stride).copied().collect();
+    // The frames' duplicates (exact, whatever the data) and directions these rows leave
+    // undetermined, at the start.
+    let mut holds =
+        hold_unidentifiable(&base.with(&sub, hints.clone(), None), &x0, &mut free, o.min_singular, &convention);
+    let mut weights = cauchy(&scores(&base.with(&sub, hints.clone(), None), &x));
     let mut iterations = 0;
-    for _ in 0..3 {
-        let fit = base.with(&rows, hints, Some(&weights));
-        let out = levenberg_marquardt(&fit, &x, &free, o.max_iterations);
+    for round in 0..3 {
+        let fit = base.with(&sub, hints, Some(&weights));
+        let first = if round == 0 { Lm::cold(o.max_iterations) } else { Lm::warm(o.max_iterations) };
+        let out = levenberg_marquardt(&fit, &x, &free, &Lm { step_tol: ROBUST_STEP_TOL, ..first });
         if !out.converged {
             return Err(diverged());
         }
@@ -615,7 +629,9 @@ pub fn calibrate_tracker(
         hints = fit.hints();
         weights = cauchy(&scores(&fit, &x));
     }
-    let z = scores(&base.with(&rows, hints.clone(), None), &x);
+    let every = base.with(&rows, at.clone(), None);
+    let z = scores(&every, &x);
+    let hints = every.hints();
     let used: Vec<bool> = z.iter().map(|&e| e <= o.outlier_sigma).collect();
     let outliers: Vec<usize> = rows.iter().zip(&used).filter(|(_, u)| !**u).map(|(r, _)| r.row).collect();
     let keep: Vec<usize> = (0..rows.len()).filter(|&k| used[k]).collect();
@@ -624,23 +640,30 @@ pub fn calibrate_tracker(
         return Err(too_few(inliers.len(), rejected));
     }
     let fit = base.with(&inliers, keep.iter().map(|&k| hints[k]).collect(), None);
-    let mut out = levenberg_marquardt(&fit, &x, &free, o.max_iterations);
-    let more = hold_unidentifiable(&fit, &out.x, &mut free, o.min_singular, &convention);
-    if !more.held.is_empty() {
+    // The final fit; at its solution, directions the data leave undetermined are held too
+    // (and the fit repeated from the start), with the linearisation the covariance uses.
+    let mut out = levenberg_marquardt(&fit, &x, &free, &Lm::warm(o.max_iterations));
+    let (r, jac, tri) = loop {
+        if !out.converged {
+            return Err(diverged());
+        }
+        iterations += out.iterations;
+        let (r, jac) = fit.linearise(&out.x, &free);
+        let tri = triangular(&jac);
+        let all = free.clone();
+        let more = hold_in_factor(&tri, &all, &|j| fit.name(j), &mut free, o.min_singular, &convention);
+        if more.held.is_empty() {
+            break (r, jac, tri);
+        }
         holds.held.extend(more.held);
         holds.combinations.extend(more.combinations);
         holds.by_convention.extend(more.by_convention);
-        out = levenberg_marquardt(&fit, &x0, &free, o.max_iterations);
-    }
-    if !out.converged {
-        return Err(diverged());
-    }
-    iterations += out.iterations;
+        out = levenberg_marquardt(&fit, &x0, &free, &Lm::cold(o.max_iterations));
+    };
     let x = out.x;
 
     // Covariance, by rows (each row's residuals together).
-    let (r, jac) = fit.linearise(&x, &free);
-    let (sd, mut singular_values) = sandwich_std(&jac, &r, per_row);
+    let (sd, mut singular_values) = sandwich_std(&jac, &r, per_row, Some(&tri));
     let m_total = r.len();
     let ss: f64 = r.iter().map(|v| v * v).sum();
     let sigma_ratio = if m_total > free.len() { (ss / (m_total - free.len()) as f64).sqrt() } else { f64::NAN };
