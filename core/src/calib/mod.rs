@@ -60,23 +60,14 @@ pub struct Measurement {
 /// assert!(m[0].readings.iter().all(|r| r.abs() < 1e-12));
 /// ```
 pub fn simulate(truth: &Geometry, poses: &[crate::Pose], noise_mm: f64, noise_deg: f64, seed: u64) -> Vec<Measurement> {
-    use nalgebra::{UnitQuaternion, Vector3};
-    let mut rng = crate::sample::SplitMix(seed);
-    let mut out = Vec::with_capacity(poses.len());
-    for (k, p) in poses.iter().enumerate() {
-        let ik = truth.ik(p);
-        if !ik.status.is_ok() {
-            continue;
-        }
-        let dp = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * noise_mm;
-        let dr = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * noise_deg.to_radians();
-        let noisy = crate::Pose::new(p.position + dp, UnitQuaternion::from_scaled_axis(dr) * p.orientation);
-        let mut readings = [0.0; 6];
-        readings[..3].copy_from_slice(&ik.inputs.l);
-        readings[3..].copy_from_slice(&ik.inputs.phi);
-        out.push(Measurement { row: k + 1, readings, pose: noisy.to_array() });
-    }
-    out
+    // The base frame: the truth without its frames.
+    let mut p = truth.params().clone();
+    p.frames = crate::frame::Frames::default();
+    let base = Geometry::new(p).unwrap_or_else(|_| truth.clone());
+    tracker::simulate_tracker(&base, &tracker::Probe::Pose, poses, noise_mm, noise_deg, seed)
+        .into_iter()
+        .map(|m| Measurement { row: m.row, readings: m.readings, pose: std::array::from_fn(|k| m.measured[k]) })
+        .collect()
 }
 
 /// Which parameters to identify: `free[i][k]` for limb `i` and parameter `k` of

@@ -391,7 +391,7 @@ impl<'a> Joint<'a> {
         let fwd: Vec<Dual<21>> =
             (0..n).map(|j| if j >= BASE { Dual::var(x[j], 6 + j - BASE) } else { Dual::c(x[j]) }).collect();
         let inv: Vec<Dual<12>> = (0..n)
-            .map(|j| if j >= BASE && j < BASE + 12 { Dual::var(x[j], j - BASE) } else { Dual::c(x[j]) })
+            .map(|j| if (BASE..BASE + 12).contains(&j) { Dual::var(x[j], j - BASE) } else { Dual::c(x[j]) })
             .collect();
         Pre {
             fwd: self.frames_of(&fwd),

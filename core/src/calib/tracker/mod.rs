@@ -21,9 +21,11 @@ mod joint;
 mod predict;
 mod register;
 pub(crate) mod rot;
+mod targets;
 
 pub use joint::ResidualKind;
 pub use predict::{Validation, simulate_tracker, validate};
+pub use targets::{parse_targets, targets_to_toml};
 
 use super::lm::{Lm, Lsq, hold_in_factor, hold_unidentifiable, levenberg_marquardt, sandwich_std, triangular};
 use super::model::{LIMB_PARAMS, is_angle, limb_params, nine, with_limb_params};
@@ -84,10 +86,8 @@ impl Probe {
     /// apart).
     pub fn check(&self, sigma_mm: f64) -> Result<(), String> {
         let t = self.targets();
-        if let Probe::Targets(_) = self {
-            if t.is_empty() || t.len() > MAX_TARGETS {
-                return Err(format!("{} targets: 1 to {MAX_TARGETS} are supported", t.len()));
-            }
+        if matches!(self, Probe::Targets(_)) && (t.is_empty() || t.len() > MAX_TARGETS) {
+            return Err(format!("{} targets: 1 to {MAX_TARGETS} are supported", t.len()));
         }
         for (a, ta) in t.iter().enumerate() {
             if ta.name.is_empty() || !ta.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {

@@ -1,7 +1,12 @@
 //! `tlpm calibrate`: identifies a built robot's per-limb geometry and encoder offsets from
-//! measured poses and the joint readings at them ([`tlpm_core::calib`]), or plans where to
-//! measure (`--plan N`). In process: calibration is a computation over a file, not a service
-//! call. See `docs/calibration.md`.
+//! measurements and the joint readings at them ([`tlpm_core::calib`]): poses in the robot's
+//! base frame, or a laser tracker's data in its own frame (a 6-DOF probe, or reflector
+//! targets: [`tracker`]). Also plans where to measure (`--plan N`), simulates measurements
+//! (`--simulate`) and validates a calibrated geometry on fresh data (`--validate`). In
+//! process: calibration is a computation over a file, not a service call. See
+//! `docs/calibration.md`.
+
+mod tracker;
 
 use crate::csvio::CsvOut;
 use crate::error::CliError;
@@ -9,6 +14,7 @@ use serde_json::{Map, Value, json};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use tlpm_core::Geometry;
+use tlpm_core::calib::tracker::{Probe, ResidualKind, TrackerMeasurement};
 use tlpm_core::calib::{CalError, CalOptions, Calibration, Measurement, ParamStatus, calibrate, parse_params};
 
 /// The columns of a pose file (`--plan`'s output, `--simulate`'s `--poses`).
@@ -17,24 +23,58 @@ const POSE_COLUMNS: [&str; 7] = ["x", "y", "z", "qw", "qx", "qy", "qz"];
 /// The input columns, in the order a measurement holds them.
 pub const COLUMNS: [&str; 13] = ["l1", "l2", "l3", "phi1", "phi2", "phi3", "x", "y", "z", "qw", "qx", "qy", "qz"];
 
+/// The readings' columns, first in every measurement file.
+const READINGS: [&str; 6] = ["l1", "l2", "l3", "phi1", "phi2", "phi3"];
+
 /// Largest measurement file read (100 000 rows of 13 numbers are ≈ 30 MB).
 pub const MAX_INPUT_BYTES: u64 = 1 << 30;
 
 /// The options of `tlpm calibrate`.
 #[derive(clap::Args, Debug)]
 pub struct CalibrateArgs {
-    /// The measurements: CSV with columns l1,l2,l3,phi1,phi2,phi3,x,y,z,qw,qx,qy,qz (readings
-    /// in mm from home and radians; the measured pose in the fixed frame, mm and a unit
-    /// quaternion). Extra columns are ignored.
+    /// The measurements: CSV with the readings l1,l2,l3,phi1,phi2,phi3 (mm from home,
+    /// radians) and either the measured pose x,y,z,qw,qx,qy,qz (mm, unit quaternion; in the
+    /// base frame, or a tracker's frame) or, with --targets, each target's NAME_x,NAME_y,NAME_z
+    /// (mm, tracker frame). Extra columns are ignored.
     #[arg(long, value_name = "MEAS.csv", required_unless_present_any = ["plan", "simulate"])]
     input: Option<PathBuf>,
+    /// Reflector targets on the platform (TOML: [[target]] name = "t1", position = [x, y, z],
+    /// mm in the platform frame): the drawing's positions to calibrate from, the true ones to
+    /// --simulate, the identified ones to --validate. Without it the data are 6-DOF poses.
+    #[arg(long, value_name = "FILE")]
+    targets: Option<PathBuf>,
+    /// Write the identified targets here (the --targets format).
+    #[arg(long, value_name = "FILE")]
+    targets_out: Option<PathBuf>,
+    /// The residual minimised: inverse (predicted readings minus readings; poses only, the
+    /// default for them) or forward (predicted measurement minus measurement; the default and
+    /// the only one for targets).
+    #[arg(long, value_name = "KIND", value_parser = ["forward", "inverse"])]
+    residual: Option<String>,
+    /// Pose data: fit (the poses are in a tracker's frame: fit the base frame and the probe's
+    /// offset too), nominal (they are in the nominal geometry's world frame, of its tool), or
+    /// auto (default: fit when, through the nominal frames, the median row's poses need
+    /// strokes more than 5 mm off its readings, or with --params frame or --residual
+    /// forward). Targets always fit the frame.
+    #[arg(long, value_name = "MODE", default_value = "auto", value_parser = ["auto", "fit", "nominal"])]
+    frame: String,
+    /// Instead of calibrating: predict each row's measured quantity with --geometry (its
+    /// frames, and the --targets) from its readings and report the RMS and worst errors.
+    #[arg(long, conflicts_with_all = ["plan", "simulate"])]
+    validate: bool,
+    /// With --simulate: put the truth's base at a random pose within 2 m, at any orientation
+    /// (from --seed), as a tracker frame would be; it is printed on standard error.
+    #[arg(long)]
+    random_frame: bool,
     /// The nominal geometry the fit starts from and keeps for everything not identified
     /// (default: the embedded one).
     #[arg(long, value_name = "FILE")]
     geometry: Option<PathBuf>,
-    /// Parameters to identify: all (default), geometry, offsets, or a list of keys such as
+    /// Parameters to identify: all (default), geometry, offsets, frame (the frames and
+    /// targets alone, on the nominal geometry: a registration), or a list of keys such as
     /// `h,l_offset,phi_offset_deg[2]` (L, h, eta1_deg, eta2_deg, alpha1_deg, alpha2_deg,
-    /// beta2_deg, l_offset, phi_offset_deg; `KEY[i]` for limb i only).
+    /// beta2_deg, l_offset, phi_offset_deg; `KEY[i]` for limb i only). Tracker data fit
+    /// their frames with any set.
     #[arg(long, value_name = "SET", default_value = "all")]
     params: String,
     /// Write the identified geometry (a complete geometry file) here; with --plan the poses,
@@ -96,12 +136,25 @@ pub fn run(a: &CalibrateArgs) -> Result<(), CliError> {
     if let (Some(truth), Some(poses)) = (&a.simulate, &a.poses) {
         return simulate(a, truth, poses);
     }
-    let free = parse_params(&a.params).map_err(|e| CliError::Input(format!("--params: {e}")))?;
+    let probe = match &a.targets {
+        Some(path) => Probe::Targets(tracker::read_targets(path)?),
+        None => Probe::Pose,
+    };
+    probe.check(a.sigma_mm).map_err(|e| CliError::Input(format!("--targets: {e}")))?;
+    if a.validate {
+        return tracker::validate_cmd(a, &nominal, &probe);
+    }
+    let (free, frame_named) = parse_param_set(&a.params)?;
     if a.max_iterations == 0 {
         return Err(CliError::Input("--max-iterations must be at least 1".into()));
     }
     let path = a.input.as_deref().ok_or_else(|| CliError::Input("--input MEAS.csv is required".into()))?;
-    let (meas, unreadable) = read_measurements(path)?;
+    let (meas, unreadable) = read_rows(path, &probe)?;
+    let residual = match (a.residual.as_deref(), &probe) {
+        (Some("inverse"), _) => ResidualKind::Inverse,
+        (Some(_), _) | (None, Probe::Targets(_)) => ResidualKind::Forward,
+        (None, Probe::Pose) => ResidualKind::Inverse,
+    };
     let opts = CalOptions {
         free,
         sigma_mm: a.sigma_mm,
@@ -109,22 +162,38 @@ pub fn run(a: &CalibrateArgs) -> Result<(), CliError> {
         max_iterations: a.max_iterations,
         ..CalOptions::default()
     };
+    let fit_frames = match (&probe, a.frame.as_str()) {
+        (Probe::Targets(_), "nominal") => {
+            return Err(CliError::Input(
+                "--frame nominal: targets are measured in a tracker's frame, which is always fitted".into(),
+            ));
+        }
+        (Probe::Targets(_), _) | (Probe::Pose, "fit") => true,
+        (Probe::Pose, "nominal") => false,
+        _ => frame_named || residual == ResidualKind::Forward || in_another_frame(&nominal, &meas),
+    };
+    if fit_frames {
+        return tracker::calibrate_cmd(a, &nominal, &probe, &meas, unreadable, opts, residual, path);
+    }
+    if frame_named {
+        return Err(CliError::Input("--params frame fits the frames: not with --frame nominal".into()));
+    }
+    if residual == ResidualKind::Forward {
+        return Err(CliError::Input("--residual forward fits the frames: not with --frame nominal".into()));
+    }
+    // In the nominal geometry's world frame: the poses into its base frame, then the
+    // base-frame calibration.
+    let meas: Vec<Measurement> = meas
+        .iter()
+        .map(|m| {
+            let pose: [f64; 7] = std::array::from_fn(|k| m.measured[k]);
+            Measurement { row: m.row, readings: m.readings, pose: nominal.frames().platform_from_world(&pose) }
+        })
+        .collect();
     let mut cal = match calibrate(&nominal, &meas, &opts) {
         Ok(c) => c,
-        Err(CalError::TooFewRows { usable, params, mut rejected }) => {
-            rejected.extend(unreadable);
-            rejected.sort_by_key(|r| r.0);
-            let mut msg = format!(
-                "{}: {usable} usable measurement rows for {params} parameters; at least {params} are needed",
-                path.display()
-            );
-            for (row, why) in rejected.iter().take(10) {
-                msg.push_str(&format!("\n  row {row}: {why}"));
-            }
-            if rejected.len() > 10 {
-                msg.push_str(&format!("\n  … and {} more rejected rows", rejected.len() - 10));
-            }
-            return Err(CliError::Input(msg));
+        Err(CalError::TooFewRows { usable, params, needed, rejected }) => {
+            return Err(too_few(path, usable, params, needed, rejected, unreadable));
         }
         Err(e) => return Err(CliError::Input(e.to_string())),
     };
@@ -156,10 +225,73 @@ pub fn run(a: &CalibrateArgs) -> Result<(), CliError> {
 /// A row refused, with the reason.
 pub type Rejected = (usize, String);
 
-/// Reads the measurement CSV: a header naming the 13 columns is required (exit 1 without it);
-/// a data row that does not parse is returned as rejected with its reason, the rest read.
-/// Rows are numbered from 1 (the first data row, the file's line 2).
-pub fn read_measurements(path: &Path) -> Result<(Vec<Measurement>, Vec<Rejected>), CliError> {
+/// The exit-1 message of too few usable rows, with the first reasons.
+fn too_few(
+    path: &Path,
+    usable: usize,
+    params: usize,
+    needed: usize,
+    mut rejected: Vec<Rejected>,
+    unreadable: Vec<Rejected>,
+) -> CliError {
+    rejected.extend(unreadable);
+    rejected.sort_by_key(|r| r.0);
+    let mut msg = format!(
+        "{}: {usable} usable measurement rows for {params} parameters; at least {needed} are needed",
+        path.display()
+    );
+    for (row, why) in rejected.iter().take(10) {
+        msg.push_str(&format!("\n  row {row}: {why}"));
+    }
+    if rejected.len() > 10 {
+        msg.push_str(&format!("\n  … and {} more rejected rows", rejected.len() - 10));
+    }
+    CliError::Input(msg)
+}
+
+/// `--params`: the limb parameter set, and whether `frame` was named (the frames and targets
+/// are fitted; named alone, nothing else is).
+fn parse_param_set(spec: &str) -> Result<(tlpm_core::calib::ParamSet, bool), CliError> {
+    let items: Vec<&str> = spec.split(',').map(str::trim).filter(|s| !s.is_empty()).collect();
+    let frame = items.contains(&"frame");
+    let rest: Vec<&str> = items.into_iter().filter(|s| *s != "frame").collect();
+    if frame && rest.is_empty() {
+        return Ok(([[false; 9]; 3], true));
+    }
+    let set = parse_params(&rest.join(",")).map_err(|e| CliError::Input(format!("--params: {e}")))?;
+    Ok((set, frame))
+}
+
+/// Whether pose data lie in another frame than the nominal geometry's world frame: taken
+/// through its frames, the median row's poses would need strokes more than 5 mm away from its
+/// readings (or are out of reach). Data in the base frame of a robot off its drawing by
+/// millimetres stay well within that; a tracker's frame is almost never within it.
+fn in_another_frame(nominal: &Geometry, meas: &[TrackerMeasurement]) -> bool {
+    let mut misfit: Vec<f64> = meas
+        .iter()
+        .map(|m| {
+            let pose: [f64; 7] = std::array::from_fn(|k| m.measured[k]);
+            let ik = nominal.ik_array(&nominal.frames().platform_from_world(&pose));
+            let bad = tlpm_core::Status(tlpm_core::Status::INVALID_INPUT.0 | tlpm_core::Status::UNREACHABLE.0);
+            if ik.status.intersects(bad) {
+                return f64::INFINITY;
+            }
+            (0..3).map(|i| (ik.inputs.l[i] - m.readings[i]).abs()).fold(0.0, f64::max)
+        })
+        .filter(|x| !x.is_nan())
+        .collect();
+    if misfit.is_empty() {
+        return false;
+    }
+    misfit.sort_by(f64::total_cmp);
+    misfit[misfit.len() / 2] > 5.0
+}
+
+/// Reads a measurement CSV: the readings and `probe`'s columns, found by a header that must
+/// name them all (exit 1 without one); a data row that does not parse is returned as rejected
+/// with its reason, the rest read. Rows are numbered from 1 (the first data row, the file's
+/// line 2).
+pub fn read_rows(path: &Path, probe: &Probe) -> Result<(Vec<TrackerMeasurement>, Vec<Rejected>), CliError> {
     let meta = std::fs::metadata(path).map_err(|e| CliError::Input(format!("cannot read {}: {e}", path.display())))?;
     if !meta.is_file() {
         return Err(CliError::Input(format!("{} is not a regular file", path.display())));
@@ -175,14 +307,15 @@ pub fn read_measurements(path: &Path) -> Result<(Vec<Measurement>, Vec<Rejected>
         .map_err(|e| CliError::Input(format!("cannot read {}: {e}", path.display())))?;
     let header =
         rdr.headers().map_err(|e| CliError::Input(format!("{}: cannot read the header: {e}", path.display())))?;
-    let index: Vec<usize> = COLUMNS
+    let columns: Vec<String> = READINGS.iter().map(|c| c.to_string()).chain(probe.columns()).collect();
+    let index: Vec<usize> = columns
         .iter()
         .map(|c| {
             header.iter().position(|h| h.eq_ignore_ascii_case(c)).ok_or_else(|| {
                 CliError::Input(format!(
                     "{}: the header lacks column `{c}` (expected {})",
                     path.display(),
-                    COLUMNS.join(",")
+                    columns.join(",")
                 ))
             })
         })
@@ -197,27 +330,33 @@ pub fn read_measurements(path: &Path) -> Result<(Vec<Measurement>, Vec<Rejected>
                 continue;
             }
         };
-        let mut v = [0.0; 13];
+        let mut v = vec![0.0; columns.len()];
         let mut why = None;
         for (c, &i) in index.iter().enumerate() {
-            match rec.get(i).map(crate::csvio::parse_f64) {
-                Some(Some(x)) => v[c] = x,
-                Some(None) => {
-                    why = Some(format!("`{}` is not a number (column `{}`)", &rec[i], COLUMNS[c]));
+            match rec.get(i) {
+                Some("") => {
+                    why = Some(format!("column `{}` is empty", columns[c]));
                     break;
                 }
+                Some(text) => match crate::csvio::parse_f64(text) {
+                    Some(x) => v[c] = x,
+                    None => {
+                        why = Some(format!("`{text}` is not a number (column `{}`)", columns[c]));
+                        break;
+                    }
+                },
                 None => {
-                    why = Some(format!("{} fields, column `{}` is missing", rec.len(), COLUMNS[c]));
+                    why = Some(format!("{} fields, column `{}` is missing", rec.len(), columns[c]));
                     break;
                 }
             }
         }
         match why {
             Some(w) => bad.push((row, w)),
-            None => meas.push(Measurement {
+            None => meas.push(TrackerMeasurement {
                 row,
-                readings: [v[0], v[1], v[2], v[3], v[4], v[5]],
-                pose: [v[6], v[7], v[8], v[9], v[10], v[11], v[12]],
+                readings: std::array::from_fn(|k| v[k]),
+                measured: v[6..].to_vec(),
             }),
         }
     }
@@ -262,6 +401,15 @@ pub fn to_json(c: &Calibration) -> Value {
         "rows_rejected": c.rows_rejected.iter().map(|(row, reason)| json!({"row": row, "reason": reason})).collect::<Vec<_>>(),
         "sigma_ratio": num(c.sigma_ratio),
         "fingerprint": format!("{:016x}", c.geometry.fingerprint()),
+        "residual": "inverse",
+        "frame": {
+            "fitted": false,
+            "base_in_world": tracker::frame_json(&c.geometry.params().frames.base_in_world),
+            "base_in_world_std": Value::Null,
+            "tool": tracker::frame_json(&c.geometry.params().frames.tool),
+            "tool_std": Value::Null,
+        },
+        "targets": Vec::<Value>::new(),
     })
 }
 
@@ -398,20 +546,36 @@ fn simulate(a: &CalibrateArgs, truth: &Path, poses: &Path) -> Result<(), CliErro
                 .ok_or_else(|| CliError::Input(format!("{} row {}: not a pose", poses.display(), r + 1)))?,
         );
     }
-    let meas = tlpm_core::calib::simulate(&g, &list, a.noise_mm, a.noise_deg, a.seed);
+    let mut g = g;
+    if a.random_frame {
+        let mut p = g.params().clone();
+        p.frames.base_in_world = tlpm_core::sample::sample_frames(a.seed).base_in_world;
+        g = Geometry::new(p).map_err(|e| CliError::Input(format!("{}: {e}", truth.display())))?;
+        eprintln!("tracker frame (base_in_world): {:?}", g.params().frames.base_in_world);
+    }
+    let probe = match &a.targets {
+        Some(path) => Probe::Targets(tracker::read_targets(path)?),
+        None => Probe::Pose,
+    };
+    probe.check(a.noise_mm.max(1e-6)).map_err(|e| CliError::Input(format!("--targets: {e}")))?;
+    let meas = tlpm_core::calib::tracker::simulate_tracker(&g, &probe, &list, a.noise_mm, a.noise_deg, a.seed);
     let skipped = n - meas.len();
-    let mut w = CsvOut::new(super::batch::open_output(&a.output)?, &COLUMNS)?;
+    let columns: Vec<String> = READINGS.iter().map(|c| c.to_string()).chain(probe.columns()).collect();
+    let header: Vec<&str> = columns.iter().map(String::as_str).collect();
+    let mut w = CsvOut::new(super::batch::open_output(&a.output)?, &header)?;
     for m in &meas {
-        let row: Vec<f64> = m.readings.iter().chain(&m.pose).copied().collect();
+        let row: Vec<f64> = m.readings.iter().chain(&m.measured).copied().collect();
         w.row(&row, &[])?;
     }
     w.finish()?;
+    let what = match &probe {
+        Probe::Pose => format!("pose noise {} mm, {} deg", a.noise_mm, a.noise_deg),
+        Probe::Targets(t) => format!("{} targets, noise {} mm a coordinate", t.len(), a.noise_mm),
+    };
     eprintln!(
-        "simulated {} measurements of {} ({skipped} poses skipped: not reachable cleanly by that robot); pose noise {} mm, {} deg",
+        "simulated {} measurements of {} ({skipped} poses skipped: not reachable cleanly by that robot); {what}",
         meas.len(),
         truth.display(),
-        a.noise_mm,
-        a.noise_deg
     );
     Ok(())
 }
