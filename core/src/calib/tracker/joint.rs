@@ -98,10 +98,23 @@ struct FramesAt<S> {
     targets: Vec<[S; 3]>,
 }
 
+/// The frames at a parameter vector for the forward linearisation: the base rotation `R_W`
+/// and its derivatives in its Cayley vector, its position, the probe's the same way, the
+/// targets.
+struct FrameLin {
+    rw: M3<f64>,
+    drw: [M3<f64>; 3],
+    w: [f64; 3],
+    rt: M3<f64>,
+    drt: [M3<f64>; 3],
+    t: [f64; 3],
+    targets: Vec<[f64; 3]>,
+}
+
 /// What a linearisation computes once for all rows.
 struct Pre {
-    /// The frames with derivatives in slots 6.. (forward: after the pose perturbation's six).
-    fwd: FramesAt<Dual<21>>,
+    /// The frames' values and rotation derivatives (forward).
+    lin: FrameLin,
     /// The frames with derivatives in slots 0..12 (inverse).
     inv: FramesAt<Dual<12>>,
     /// The limb models with derivatives in their nine parameters.
@@ -388,13 +401,34 @@ impl<'a> Joint<'a> {
     /// What a linearisation at `x` computes once for all rows.
     fn pre(&self, x: &[f64]) -> Pre {
         let n = self.params();
-        let fwd: Vec<Dual<21>> =
-            (0..n).map(|j| if j >= BASE { Dual::var(x[j], 6 + j - BASE) } else { Dual::c(x[j]) }).collect();
+        let rot3 = |at: usize| -> (M3<f64>, [M3<f64>; 3]) {
+            let g: [Dual<3>; 3] = std::array::from_fn(|k| Dual::var(x[at + 3 + k], k));
+            let r0 = if at == BASE { &self.base_r0 } else { &self.tool_r0 };
+            let r = mul(&lift(r0), &cayley(g));
+            (r.map(|a| a.map(|v| v.v)), std::array::from_fn(|m| r.map(|a| a.map(|v| v.d[m]))))
+        };
+        let (rw, drw) = rot3(BASE);
+        let (rt, drt) = if self.targets == 0 {
+            rot3(EXTRA)
+        } else {
+            (lift(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), [[[0.0; 3]; 3]; 3])
+        };
+        let lin = FrameLin {
+            rw,
+            drw,
+            w: [x[BASE], x[BASE + 1], x[BASE + 2]],
+            rt,
+            drt,
+            t: if self.targets == 0 { [x[EXTRA], x[EXTRA + 1], x[EXTRA + 2]] } else { [0.0; 3] },
+            targets: (0..self.targets)
+                .map(|j| [x[EXTRA + 3 * j], x[EXTRA + 3 * j + 1], x[EXTRA + 3 * j + 2]])
+                .collect(),
+        };
         let inv: Vec<Dual<12>> = (0..n)
             .map(|j| if (BASE..BASE + 12).contains(&j) { Dual::var(x[j], j - BASE) } else { Dual::c(x[j]) })
             .collect();
         Pre {
-            fwd: self.frames_of(&fwd),
+            lin,
             inv: self.frames_of(&inv),
             grad: std::array::from_fn(|i| limb_model_grad(&nine(&x[LIMB_PARAMS * i..]), self.modes[i])),
             grad21: std::array::from_fn(|i| {
@@ -451,18 +485,66 @@ impl<'a> Joint<'a> {
                     }
                 }
                 let jp = a.lu().solve(&(-bm))?;
-                // The prediction with derivatives in the pose perturbation (0..6), the base
-                // frame (6..12) and the probe or the targets (12..).
-                let p: [Dual<21>; 3] = std::array::from_fn(|k| Dual::var(at.p[k], k));
-                let r = perturbed::<21>(&at.r, 3);
-                let y = self.forward_values(&pre.fwd, p, &r, row);
-                for (c, v) in y.iter().enumerate() {
-                    res[c] = v.v;
-                    for col in 0..BASE {
-                        jac[c * n + col] = (0..6).map(|k| v.d[k] * jp[(k, col)]).sum();
+                // The prediction's derivatives: in the pose perturbation δ (dyd, chained through
+                // dP/dθ below) and, directly, in the frames and the probe or targets.
+                let lin = &pre.lin;
+                let mut dyd = vec![[0.0; 6]; b];
+                let world_point = |u: [f64; 3]| -> [f64; 3] {
+                    let v = apply(&lin.rw, [u[0] + at.p[0], u[1] + at.p[1], u[2] + at.p[2]]);
+                    [v[0] + lin.w[0], v[1] + lin.w[1], v[2] + lin.w[2]]
+                };
+                let rw_rp = mul(&lin.rw, &at.r);
+                // One point on the platform (u = R_P t from p): rows c0..c0+3, its own
+                // position's columns at `tcol`.
+                let mut point =
+                    |c0: usize, t: [f64; 3], tcol: usize, meas: [f64; 3], res: &mut [f64], jac: &mut [f64]| {
+                        let u = apply(&at.r, t);
+                        let y = world_point(u);
+                        let v = [u[0] + at.p[0], u[1] + at.p[1], u[2] + at.p[2]];
+                        // ∂(R u)/∂δω = -[u]×: row k of R_W (-[u]×).
+                        let ux = [[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]];
+                        let rw_ux = mul(&lin.rw, &ux);
+                        for k in 0..3 {
+                            let c = c0 + k;
+                            res[c] = y[k] - meas[k];
+                            for m in 0..3 {
+                                dyd[c][m] = lin.rw[k][m];
+                                dyd[c][3 + m] = -rw_ux[k][m];
+                                jac[c * n + BASE + 3 + m] = apply(&lin.drw[m], v)[k];
+                                jac[c * n + tcol + m] = rw_rp[k][m];
+                            }
+                            jac[c * n + BASE + k] = 1.0;
+                        }
+                    };
+                if self.targets == 0 {
+                    point(0, lin.t, EXTRA, row.points[0], &mut res, &mut jac);
+                    // The orientation error e = vee(R_measᵀ R_W R_P R_T).
+                    let rm_rw = tmul(&row.rot, &lin.rw);
+                    let rp_rt = mul(&at.r, &lin.rt);
+                    let e = vee_error(&mul(&rm_rw, &rp_rt));
+                    for m in 0..3 {
+                        let mut em = [[0.0; 3]; 3];
+                        let (a1, a2) = ((m + 1) % 3, (m + 2) % 3);
+                        em[a2][a1] = 1.0;
+                        em[a1][a2] = -1.0;
+                        let d_om = vee_error(&mul(&mul(&rm_rw, &em), &rp_rt));
+                        let d_gw = vee_error(&mul(&mul(&tmul(&row.rot, &lin.drw[m]), &at.r), &lin.rt));
+                        let d_gt = vee_error(&mul(&mul(&rm_rw, &at.r), &lin.drt[m]));
+                        for k in 0..3 {
+                            dyd[3 + k][3 + m] = d_om[k];
+                            jac[(3 + k) * n + BASE + 3 + m] = d_gw[k];
+                            jac[(3 + k) * n + EXTRA + 3 + m] = d_gt[k];
+                        }
                     }
-                    for j in BASE..n {
-                        jac[c * n + j] = v.d[6 + j - BASE];
+                    res[3..6].copy_from_slice(&e);
+                } else {
+                    for (j, t) in lin.targets.iter().enumerate() {
+                        point(3 * j, *t, EXTRA + 3 * j, row.points[j], &mut res, &mut jac);
+                    }
+                }
+                for c in 0..b {
+                    for col in 0..BASE {
+                        jac[c * n + col] = (0..6).map(|k| dyd[c][k] * jp[(k, col)]).sum();
                     }
                 }
                 let (res, jac) = self.weigh(res, jac);

@@ -229,7 +229,7 @@ pub const TARGET_DISTANCE_TOL_MM: f64 = 2.0;
 
 /// Most rows the robust pass fits (spread over the file); the outlier test and the final fit
 /// take every row.
-const ROBUST_ROWS: usize = 2000;
+const ROBUST_ROWS: usize = 1000;
 /// The robust pass's step tolerance (standard deviations): its solution only seeds the final fit.
 const ROBUST_STEP_TOL: f64 = 1e-3;
 
@@ -788,4 +788,104 @@ pub fn calibrate_tracker(
         residual_columns: residual_columns(probe, opts.residual),
         residuals,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The joint problem's Jacobian (dual numbers, the implicit function theorem, the
+    /// analytic frame derivatives) against central differences of its residuals, for targets
+    /// and a probe, forward and inverse.
+    #[test]
+    fn the_joint_jacobian_matches_central_differences() {
+        let truth = {
+            let mut p = Geometry::from_toml_str(include_str!("../../../../examples/calibration/truth.toml"))
+                .unwrap()
+                .params()
+                .clone();
+            p.frames = crate::sample::sample_frames(3);
+            Geometry::new(p).unwrap()
+        };
+        let nominal = Geometry::default();
+        let poses = super::super::plan::random_usable_poses(&truth, 12, 0.5, 4);
+        let drawing: Vec<Target> = [("t1", [80.0, 0.0, 25.0]), ("t2", [-40.0, 69.3, 25.0])]
+            .map(|(n, p)| Target { name: n.into(), position: p })
+            .to_vec();
+        for (probe, residual) in [
+            (Probe::Targets(drawing.clone()), ResidualKind::Forward),
+            (Probe::Pose, ResidualKind::Forward),
+            (Probe::Pose, ResidualKind::Inverse),
+        ] {
+            let meas = simulate_tracker(&truth, &probe, &poses, 0.0, 0.0, 5);
+            let (mut rows, mut at) = (Vec::new(), Vec::new());
+            for m in &meas {
+                let (r, p) = screen_row(&nominal, &probe, m, 0.01).unwrap();
+                rows.push(r);
+                at.push(p);
+            }
+            let (w0, t0) = registration(&probe, &rows, &at, rigid_of(&nominal.params().frames.tool)).unwrap();
+            let names: Vec<String> = probe.targets().iter().map(|t| t.name.clone()).collect();
+            let joint = Joint {
+                rows: &rows,
+                targets: names.len(),
+                target_names: &names,
+                residual,
+                modes: [1.0; 3],
+                w_mm: 1.0,
+                w_rad: 1.0,
+                base_r0: w0.r,
+                tool_r0: t0.r,
+                weights: None,
+                hints: RwLock::new(Vec::new()),
+            }
+            .with(&rows, at.clone(), None);
+            let n = joint.params();
+            let mut x = vec![0.0; n];
+            for i in 0..3 {
+                x[LIMB_PARAMS * i..LIMB_PARAMS * (i + 1)].copy_from_slice(&limb_params(&truth, i));
+            }
+            x[BASE..BASE + 3].copy_from_slice(&w0.t);
+            // Away from zero in the frames' Cayley vectors, where their derivatives are general.
+            for k in 0..3 {
+                x[BASE + 3 + k] = 0.01 * (k as f64 + 1.0);
+            }
+            match &probe {
+                Probe::Pose => {
+                    x[EXTRA..EXTRA + 3].copy_from_slice(&t0.t);
+                    x[EXTRA + 3..EXTRA + 6].copy_from_slice(&[-0.02, 0.01, 0.03]);
+                }
+                Probe::Targets(t) => {
+                    for (j, t) in t.iter().enumerate() {
+                        x[EXTRA + 3 * j..EXTRA + 3 * j + 3].copy_from_slice(&t.position);
+                    }
+                }
+            }
+            let all: Vec<usize> = (0..n).collect();
+            let (r0, jac) = joint.linearise(&x, &all);
+            let flat = |x: &[f64]| -> Vec<f64> {
+                joint.raw(x).into_iter().flat_map(|v| v.expect("evaluable").0).collect::<Vec<f64>>()
+            };
+            let r_raw = flat(&x);
+            for (a, b) in r0.iter().zip(&r_raw) {
+                assert!((a - b).abs() < 1e-7, "{residual:?}: residual {a} vs {b}");
+            }
+            for j in 0..n {
+                let h = if j < BASE && is_angle(j % LIMB_PARAMS) || (j >= BASE + 3 && j < EXTRA) { 1e-6 } else { 1e-4 };
+                let (mut xp, mut xm) = (x.clone(), x.clone());
+                xp[j] += h;
+                xm[j] -= h;
+                let (rp, rm) = (flat(&xp), flat(&xm));
+                for c in 0..rp.len() {
+                    let fd = (rp[c] - rm[c]) / (2.0 * h);
+                    let an = jac[(c, j)];
+                    assert!(
+                        (fd - an).abs() < 1e-5 * (1.0 + fd.abs()),
+                        "{probe:?} {residual:?}: d r{c} / d {}: {an} vs {fd}",
+                        joint.name(j)
+                    );
+                }
+            }
+        }
+    }
 }
