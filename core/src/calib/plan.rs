@@ -155,3 +155,95 @@ pub fn plan(g: &Geometry, n: usize, candidates: usize, sigma_ratio: f64, seed: u
         candidates: cands.len(),
     }
 }
+
+/// Chooses `n` poses for measuring `targets` (their positions on the platform, mm) with a
+/// tracker: greedy D-optimal on the information about the 27 limb parameters that the
+/// targets' positions carry (forward sense: `∂y/∂θ = ∂y/∂P · dP/dθ`, the platform pose moving
+/// with the parameters at fixed readings). The frames and the targets' own positions are
+/// left out of the criterion: every plan determines them far better than the limbs.
+///
+/// ```
+/// let g = tlpm_core::Geometry::default();
+/// let plan = tlpm_core::calib::plan::plan_targets(&g, 30, 600, &[[80.0, 0.0, 25.0], [-40.0, 69.3, 25.0]], 7);
+/// assert_eq!(plan.poses.len(), 30);
+/// assert!(plan.index > plan.random_index);
+/// ```
+pub fn plan_targets(g: &Geometry, n: usize, candidates: usize, targets: &[[f64; 3]], seed: u64) -> Plan {
+    use super::tracker::{PlatformPose, pose_sensitivity};
+    use rayon::prelude::*;
+    type M27 = SMatrix<f64, 27, 27>;
+    type J9 = SMatrix<f64, 9, 27>;
+    let cands = random_usable_poses(g, candidates.max(n), 0.5, seed);
+    let modes = g.params().modes.map(|m| m as f64);
+    let x: Vec<f64> = (0..3).flat_map(|i| limb_params(g, i)).collect();
+    // Each candidate's rows: 3 per target (unused rows zero).
+    let jacs: Vec<(usize, J9)> = cands
+        .par_iter()
+        .enumerate()
+        .filter_map(|(k, p)| {
+            let a = p.to_array();
+            let r = super::tracker::rot::quat_matrix([a[3], a[4], a[5], a[6]]);
+            let jp = pose_sensitivity(&x, modes, &PlatformPose { p: [a[0], a[1], a[2]], r })?;
+            let mut j = J9::zeros();
+            for (t, tp) in targets.iter().take(3).enumerate() {
+                let u = super::tracker::rot::apply(&r, *tp);
+                // ∂y/∂(dp, dω) = [I, -[u]×].
+                let d: [[f64; 6]; 3] = [
+                    [1.0, 0.0, 0.0, 0.0, u[2], -u[1]],
+                    [0.0, 1.0, 0.0, -u[2], 0.0, u[0]],
+                    [0.0, 0.0, 1.0, u[1], -u[0], 0.0],
+                ];
+                for (row, dr) in d.iter().enumerate() {
+                    for c in 0..27 {
+                        j[(3 * t + row, c)] = (0..6).map(|m| dr[m] * jp[(m, c)]).sum();
+                    }
+                }
+            }
+            Some((k, j))
+        })
+        .collect();
+    let scale: Vec<f64> = (0..27)
+        .map(|c| {
+            let s: f64 = jacs.iter().map(|(_, j)| j.column(c).norm_squared()).sum::<f64>();
+            let s = (s / jacs.len().max(1) as f64).sqrt();
+            if s > 0.0 { 1.0 / s } else { 1.0 }
+        })
+        .collect();
+    let jacs: Vec<(usize, J9)> = jacs.into_iter().map(|(k, j)| (k, J9::from_fn(|r, c| j[(r, c)] * scale[c]))).collect();
+    let info = |picked: &[usize]| picked.iter().fold(M27::zeros(), |m, &k| m + jacs[k].1.transpose() * jacs[k].1);
+    let index = |m: &M27, count: usize| (m.determinant().max(1e-300).ln() / 27.0).exp() / count.max(1) as f64;
+    let n = n.min(jacs.len());
+    let random: Vec<usize> = (0..n).collect();
+    let random_index = index(&info(&random), n);
+    let mut m = M27::identity() * 1e-6;
+    let mut taken = vec![false; jacs.len()];
+    let mut picked = Vec::with_capacity(n);
+    for _ in 0..n {
+        let inv = m.try_inverse().unwrap_or_else(M27::identity);
+        let best = jacs
+            .par_iter()
+            .enumerate()
+            .filter(|(k, _)| !taken[*k])
+            .map(|(k, (_, j))| {
+                let s = SMatrix::<f64, 9, 9>::identity() + j * inv * j.transpose();
+                (s.determinant().max(1e-300).ln(), k)
+            })
+            .reduce(
+                || (f64::NEG_INFINITY, usize::MAX),
+                |a, b| if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) { b } else { a },
+            );
+        let k = best.1;
+        if k == usize::MAX {
+            break;
+        }
+        taken[k] = true;
+        picked.push(k);
+        m += jacs[k].1.transpose() * jacs[k].1;
+    }
+    Plan {
+        poses: picked.iter().map(|&k| cands[jacs[k].0].to_array()).collect(),
+        index: index(&info(&picked), picked.len()),
+        random_index,
+        candidates: cands.len(),
+    }
+}

@@ -97,7 +97,8 @@ pub struct CalibrateArgs {
     #[arg(long, default_value_t = 100)]
     max_iterations: usize,
     /// Instead of calibrating: choose N measurement poses (D-optimal) and write them
-    /// (x,y,z,qw,qx,qy,qz) to --output or standard output.
+    /// (x,y,z,qw,qx,qy,qz) to --output or standard output; with --targets, for measuring
+    /// those targets with a tracker.
     #[arg(long, value_name = "N")]
     plan: Option<usize>,
     /// Random usable candidate poses the plan is chosen from (default 20 N, at least 500).
@@ -494,7 +495,17 @@ fn plan(a: &CalibrateArgs, g: &Geometry, n: usize) -> Result<(), CliError> {
         return Err(CliError::Input(format!("--candidates {cands} is fewer than the {n} poses asked for")));
     }
     let ratio = a.sigma_mm / a.sigma_deg.to_radians();
-    let p = tlpm_core::calib::plan::plan(g, n, cands, ratio, a.seed);
+    let p = match &a.targets {
+        // Targets: the information their positions carry (forward), not the readings'.
+        Some(path) => {
+            let t: Vec<[f64; 3]> = tracker::read_targets(path)?.iter().map(|t| t.position).collect();
+            Probe::Targets(tracker::read_targets(path)?)
+                .check(a.sigma_mm)
+                .map_err(|e| CliError::Input(format!("--targets: {e}")))?;
+            tlpm_core::calib::plan::plan_targets(g, n, cands, &t, a.seed)
+        }
+        None => tlpm_core::calib::plan::plan(g, n, cands, ratio, a.seed),
+    };
     if p.poses.len() < n {
         return Err(CliError::Input(format!(
             "only {} usable poses were found in the workspace (of {n} asked for)",

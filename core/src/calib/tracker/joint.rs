@@ -143,6 +143,30 @@ fn perturbed<const N: usize>(r0: &M3<f64>, at: usize) -> M3<Dual<N>> {
     })
 }
 
+/// `dP/dθ = -A⁻¹ B` (6 × 27): how the platform pose that given readings put the robot in moves
+/// with the limb parameters, by the implicit function theorem (`A = ∂readings/∂P` at `at`,
+/// `B = ∂readings/∂θ` from the models with their parameters' gradients).
+fn sensitivity(grad: &[LimbModel<Dual<LIMB_PARAMS>>; 3], a: &A6, at: &Platform) -> Option<SMatrix<f64, 6, BASE>> {
+    let mut bm = SMatrix::<f64, 6, BASE>::zeros();
+    let (pc, rc) = (at.p.map(Dual::c), lift(&at.r));
+    for (i, m) in grad.iter().enumerate() {
+        let (l, phi) = m.readings_at(pc, &rc);
+        for j in 0..LIMB_PARAMS {
+            bm[(i, LIMB_PARAMS * i + j)] = l.d[j];
+            bm[(3 + i, LIMB_PARAMS * i + j)] = phi.d[j];
+        }
+    }
+    a.lu().solve(&(-bm))
+}
+
+/// `dP/dθ` (see [`sensitivity`]) at the platform pose `at` of the robot with limb parameters
+/// `x` (27) and working modes `modes`: for planning measurements of the forward kind.
+pub(crate) fn pose_sensitivity(x: &[f64], modes: [f64; 3], at: &Platform) -> Option<SMatrix<f64, 6, BASE>> {
+    let grad = std::array::from_fn(|i| limb_model_grad(&nine(&x[LIMB_PARAMS * i..]), modes[i]));
+    let (_, a) = Joint::closure(&Joint::pose_models(x, modes), &[0.0; 6], at);
+    sensitivity(&grad, &a, at)
+}
+
 /// Moves a platform pose by `k` times the step `(dp, dω)`, `R = C(k dω) R`.
 fn apply_step(at: &mut Platform, step: &Vector6<f64>, k: f64) {
     for c in 0..3 {
@@ -474,17 +498,7 @@ impl<'a> Joint<'a> {
             ResidualKind::Forward => {
                 let (at, a) = Self::track(&pre.plain, &pre.pose, &row.readings, hint, true)?;
                 let a = a?;
-                // B = ∂readings/∂θ (6 × 27) at the platform pose.
-                let mut bm = SMatrix::<f64, 6, BASE>::zeros();
-                let (pc, rc) = (at.p.map(Dual::c), lift(&at.r));
-                for (i, m) in pre.grad.iter().enumerate() {
-                    let (l, phi) = m.readings_at(pc, &rc);
-                    for j in 0..LIMB_PARAMS {
-                        bm[(i, LIMB_PARAMS * i + j)] = l.d[j];
-                        bm[(3 + i, LIMB_PARAMS * i + j)] = phi.d[j];
-                    }
-                }
-                let jp = a.lu().solve(&(-bm))?;
+                let jp = sensitivity(&pre.grad, &a, &at)?;
                 // The prediction's derivatives: in the pose perturbation δ (dyd, chained through
                 // dP/dθ below) and, directly, in the frames and the probe or targets.
                 let lin = &pre.lin;

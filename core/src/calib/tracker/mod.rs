@@ -18,6 +18,7 @@
 //! and, with limb 2, the platform frame. Predictions do not depend on the convention.
 
 mod joint;
+pub(crate) use joint::{Platform as PlatformPose, pose_sensitivity};
 mod predict;
 mod register;
 pub(crate) mod rot;
