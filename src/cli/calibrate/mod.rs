@@ -1,7 +1,7 @@
 //! `tlpm calibrate`: identifies a built robot's per-limb geometry and encoder offsets from
 //! measurements and the joint readings at them ([`tlpm_core::calib`]): poses in the robot's
 //! base frame, or a laser tracker's data in its own frame (a 6-DOF probe, or reflector
-//! targets: [`tracker`]). Also plans where to measure (`--plan N`), simulates measurements
+//! targets: [`tlpm_core::calib::tracker`]). Also plans where to measure (`--plan N`), simulates measurements
 //! (`--simulate`) and validates a calibrated geometry on fresh data (`--validate`). In
 //! process: calibration is a computation over a file, not a service call. See
 //! `docs/calibration.md`.

@@ -872,7 +872,8 @@ mod tests {
                 assert!((a - b).abs() < 1e-7, "{residual:?}: residual {a} vs {b}");
             }
             for j in 0..n {
-                let h = if j < BASE && is_angle(j % LIMB_PARAMS) || (j >= BASE + 3 && j < EXTRA) { 1e-6 } else { 1e-4 };
+                let h =
+                    if j < BASE && is_angle(j % LIMB_PARAMS) || (BASE + 3..EXTRA).contains(&j) { 1e-6 } else { 1e-4 };
                 let (mut xp, mut xm) = (x.clone(), x.clone());
                 xp[j] += h;
                 xm[j] -= h;
