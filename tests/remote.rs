@@ -325,7 +325,20 @@ fn bench_remote_reports_the_gateway_next_to_its_baselines() {
     let _server = Server::start(&service, None);
     let gw = Gateway::start(&service, &[]);
     let (code, out, err) = tlpm(
-        &["bench", "--remote", &gw.endpoint, "--service", &service, "--sizes", "1,64", "--scale", "0.02", "--json"],
+        &[
+            "bench",
+            "--remote",
+            &gw.endpoint,
+            "--service",
+            &service,
+            "--sizes",
+            "1,64",
+            "--scale",
+            "0.02",
+            "--calls",
+            "200",
+            "--json",
+        ],
         "",
     );
     assert_eq!(code, Some(0), "{err}");
@@ -337,6 +350,11 @@ fn bench_remote_reports_the_gateway_next_to_its_baselines() {
             assert!(c["p50_ns"].as_u64().unwrap() > 0 && c["poses_per_s"].as_f64().unwrap() > 0.0, "{c}");
         }
     }
+    // The 100 Hz remote caller: `--calls / 10` calls, one pose every 10 ms.
+    let p =
+        cases.iter().find(|c| c["name"] == "remote-ik-periodic").unwrap_or_else(|| panic!("no periodic case: {out}"));
+    assert_eq!(p["period_us"], 10_000, "{p}");
+    assert!(p["p50_ns"].as_u64().unwrap() > 0 && p["p99_ns"].as_u64().unwrap() >= p["p50_ns"].as_u64().unwrap(), "{p}");
 }
 
 /// World and tool frames go everywhere the geometry goes: a server serving a geometry file

@@ -50,7 +50,8 @@ pub struct Case {
     /// to back at once), `raw-iceoryx2`, `raw-iceoryx2-periodic` (the periodic calls against an
     /// echo server that never sleeps: the machine's floor), `unix-socket`, `in-process-ik`;
     /// with `--remote`: `remote-ik` (through the gateway), `tcp-echo` (the same bytes over
-    /// loopback TCP) and `zenoh-echo` (the same bytes through a bare Zenoh queryable).
+    /// loopback TCP), `zenoh-echo` (the same bytes through a bare Zenoh queryable) and
+    /// `remote-ik-periodic` (one pose every 10 ms through the gateway, `calls / 10` times).
     pub name: &'static str,
     /// Poses per request.
     pub batch: usize,
@@ -149,10 +150,32 @@ impl CpuMeter {
 pub fn periodic_case(client: &mut Client, period: Duration, calls: usize) -> Result<Case, BenchError> {
     let pose = [10.0, -20.0, 30.0, 1.0, 0.0, 0.0, 0.0];
     let pid = server_pid(client.service_name());
-    // Let the server learn the rhythm first (it needs a few periods).
-    let warm = 50;
-    let mut times = Vec::with_capacity(calls);
     let mut meter = None;
+    let times = periodic_times(
+        period,
+        50,
+        calls,
+        || meter = Some(CpuMeter::start(pid)),
+        || client.call(Op::Ik, 1, &pose).map(|_| ()).map_err(BenchError::from),
+    )?;
+    let mut case = Case::from_times("server-ik-periodic", 1, times);
+    case.period_us = period.as_micros() as u64;
+    case.poses_per_s = 1.0 / period.as_secs_f64();
+    case.server_cpu_pct = meter.and_then(|m| m.pct());
+    Ok(case)
+}
+
+/// The round trips (ns) of `calls` calls made every `period` to absolute deadlines (so the
+/// rhythm does not drift), after `warm` calls that let the server learn the rhythm;
+/// `at_warm` runs once, just before the first timed call.
+fn periodic_times(
+    period: Duration,
+    warm: usize,
+    calls: usize,
+    mut at_warm: impl FnMut(),
+    mut call: impl FnMut() -> Result<(), BenchError>,
+) -> Result<Vec<u64>, BenchError> {
+    let mut times = Vec::with_capacity(calls);
     let start = Instant::now();
     for k in 0..warm + calls {
         let due = start + period * k as u32;
@@ -160,19 +183,15 @@ pub fn periodic_case(client: &mut Client, period: Duration, calls: usize) -> Res
             std::thread::sleep(wait);
         }
         if k == warm {
-            meter = Some(CpuMeter::start(pid));
+            at_warm();
         }
         let t0 = Instant::now();
-        client.call(Op::Ik, 1, &pose)?;
+        call()?;
         if k >= warm {
             times.push(t0.elapsed().as_nanos() as u64);
         }
     }
-    let mut case = Case::from_times("server-ik-periodic", 1, times);
-    case.period_us = period.as_micros() as u64;
-    case.poses_per_s = 1.0 / period.as_secs_f64();
-    case.server_cpu_pct = meter.and_then(|m| m.pct());
-    Ok(case)
+    Ok(times)
 }
 
 /// Rows of each bulk request in the loaded cases.
@@ -669,6 +688,7 @@ pub fn run_remote(
     mut local: Option<&mut Client>,
     sizes: &[usize],
     scale: f64,
+    calls: usize,
 ) -> Result<Vec<Case>, BenchError> {
     let mut cases = Vec::new();
     for &batch in sizes {
@@ -699,6 +719,21 @@ pub fn run_remote(
             cases.push(Case::from_times("server-ik", batch, t));
         }
     }
+    // `remote-ik-periodic`: one pose every 10 ms, as a remote cell controller at 100 Hz calls
+    // (sparse traffic is much slower than back to back in Zenoh).
+    let period = Duration::from_millis(10);
+    let pose = [10.0, -20.0, 30.0, 1.0, 0.0, 0.0, 0.0];
+    let t = periodic_times(
+        period,
+        20,
+        (calls / 10).max(20),
+        || {},
+        || remote.call(Op::Ik, 1, &pose).map(|_| ()).map_err(BenchError::from),
+    )?;
+    let mut case = Case::from_times("remote-ik-periodic", 1, t);
+    case.period_us = period.as_micros() as u64;
+    case.poses_per_s = 1.0 / period.as_secs_f64();
+    cases.push(case);
     Ok(cases)
 }
 

@@ -349,7 +349,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
                 let mut r = tlpm_remote::RemoteClient::connect(&endpoint, name)?;
                 // The local path to the same server, when it runs on this machine.
                 let mut local = Client::connect(name).ok();
-                let cases = bench::run_remote(&mut r, local.as_mut(), &sizes, scale)?;
+                let cases = bench::run_remote(&mut r, local.as_mut(), &sizes, scale, calls)?;
                 bench::print(&cases, json);
                 return Ok(());
             }
