@@ -15,7 +15,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use tlpm_core::Geometry;
 use tlpm_core::calib::tracker::{Probe, ResidualKind, TrackerMeasurement};
-use tlpm_core::calib::{CalError, CalOptions, Calibration, Measurement, ParamStatus, calibrate, parse_params};
+use tlpm_core::calib::{
+    CalError, CalOptions, Calibration, Measurement, ParamReport, ParamStatus, calibrate, parse_params,
+};
 
 /// The columns of a pose file (`--plan`'s output, `--simulate`'s `--poses`).
 const POSE_COLUMNS: [&str; 7] = ["x", "y", "z", "qw", "qx", "qy", "qz"];
@@ -368,22 +370,36 @@ fn num(x: f64) -> Value {
     if x.is_finite() { json!(x) } else { Value::Null }
 }
 
-/// The `--json` form (docs/calibration.md).
-pub fn to_json(c: &Calibration) -> Value {
-    let mut params = Map::new();
-    let mut std = Map::new();
-    let mut nominal = Map::new();
-    let (mut held, mut fixed) = (vec![], vec![]);
-    for p in &c.params {
-        params.insert(p.name.clone(), num(p.value));
-        std.insert(p.name.clone(), num(p.std));
-        nominal.insert(p.name.clone(), num(p.nominal));
-        match p.status {
-            ParamStatus::Held => held.push(p.name.clone()),
-            ParamStatus::Fixed => fixed.push(p.name.clone()),
-            ParamStatus::Estimated => {}
+/// The parameters' part of a `--json` report: name → value maps and the fixed names.
+pub(super) struct ParamsJson {
+    pub params: Map<String, Value>,
+    pub std: Map<String, Value>,
+    pub nominal: Map<String, Value>,
+    pub fixed: Vec<String>,
+}
+
+/// [`ParamsJson`] of a report's parameters.
+pub(super) fn params_json(params: &[ParamReport]) -> ParamsJson {
+    let mut j = ParamsJson { params: Map::new(), std: Map::new(), nominal: Map::new(), fixed: vec![] };
+    for p in params {
+        j.params.insert(p.name.clone(), num(p.value));
+        j.std.insert(p.name.clone(), num(p.std));
+        j.nominal.insert(p.name.clone(), num(p.nominal));
+        if p.status == ParamStatus::Fixed {
+            j.fixed.push(p.name.clone());
         }
     }
+    j
+}
+
+/// Rows refused, as JSON: `[{row, reason}]`.
+pub(super) fn rejected_json(rows: &[Rejected]) -> Value {
+    rows.iter().map(|(row, reason)| json!({"row": row, "reason": reason})).collect()
+}
+
+/// The `--json` form (docs/calibration.md).
+pub fn to_json(c: &Calibration) -> Value {
+    let ParamsJson { params, std, nominal, fixed } = params_json(&c.params);
     let rms = |r: &tlpm_core::calib::Rms| json!({"l_mm": num(r.l_mm), "phi_deg": num(r.phi_deg)});
     json!({
         "params": params,
@@ -399,7 +415,7 @@ pub fn to_json(c: &Calibration) -> Value {
         "fixed": fixed,
         "outliers": c.outliers,
         "rows_used": c.rows_used,
-        "rows_rejected": c.rows_rejected.iter().map(|(row, reason)| json!({"row": row, "reason": reason})).collect::<Vec<_>>(),
+        "rows_rejected": rejected_json(&c.rows_rejected),
         "sigma_ratio": num(c.sigma_ratio),
         "fingerprint": format!("{:016x}", c.geometry.fingerprint()),
         "residual": "inverse",
@@ -439,10 +455,28 @@ fn print_table(so: &mut impl Write, c: &Calibration, a: &CalibrateArgs) -> std::
     )?;
     let sv: Vec<String> = c.singular_values.iter().map(|s| format!("{s:.3e}")).collect();
     writeln!(so, "scaled Jacobian: condition {:.3e}, singular values {}", c.condition, sv.join(" "))?;
+    print_params(so, &c.params, &[], &c.combinations, &c.outliers, &c.rows_rejected)?;
+    if let Some(out) = &a.output {
+        writeln!(so, "wrote {} (fingerprint {:016x})", out.display(), c.geometry.fingerprint())?;
+    }
+    Ok(())
+}
+
+/// The parameter table of a report and what follows it: the undetermined directions, the
+/// outliers and the rejected rows. Names in `convention` are marked as held by it.
+pub(super) fn print_params(
+    so: &mut impl Write,
+    params: &[ParamReport],
+    convention: &[String],
+    combinations: &[String],
+    outliers: &[usize],
+    rejected: &[Rejected],
+) -> std::io::Result<()> {
     writeln!(so, "{:<18} {:>14} {:>14} {:>11} {:>11}  status", "parameter", "nominal", "identified", "std", "change")?;
-    for p in &c.params {
+    for p in params {
         let status = match p.status {
             ParamStatus::Estimated => "estimated",
+            ParamStatus::Held if convention.contains(&p.name) => "held by the frame convention",
             ParamStatus::Held => "held: not determined by the data",
             ParamStatus::Fixed => "fixed (--params)",
         };
@@ -456,31 +490,38 @@ fn print_table(so: &mut impl Write, c: &Calibration, a: &CalibrateArgs) -> std::
             p.value - p.nominal
         )?;
     }
-    for comb in &c.combinations {
+    for comb in combinations {
         writeln!(so, "undetermined direction: {comb}")?;
     }
-    if !c.outliers.is_empty() {
-        let rows: Vec<String> = c.outliers.iter().map(|r| r.to_string()).collect();
+    if !outliers.is_empty() {
+        let rows: Vec<String> = outliers.iter().map(|r| r.to_string()).collect();
         writeln!(so, "outliers (left out): rows {}", rows.join(", "))?;
     }
-    for (row, why) in &c.rows_rejected {
+    for (row, why) in rejected {
         writeln!(so, "rejected row {row}: {why}")?;
-    }
-    if let Some(out) = &a.output {
-        writeln!(so, "wrote {} (fingerprint {:016x})", out.display(), c.geometry.fingerprint())?;
     }
     Ok(())
 }
 
 fn write_residuals(path: &Path, c: &Calibration) -> Result<(), CliError> {
     let names = ["l1_mm", "l2_mm", "l3_mm", "phi1_deg", "phi2_deg", "phi3_deg"];
+    write_residual_rows(path, &names, c.residuals.iter().map(|r| (r.row, r.used, &r.before[..], &r.after[..])))
+}
+
+/// `--residuals`: `row,used`, then each of `names` before and after, a line per row
+/// (`used` is `outlier` for rows left out of the final fit).
+pub(super) fn write_residual_rows<'a>(
+    path: &Path,
+    names: &[impl AsRef<str>],
+    rows: impl Iterator<Item = (usize, bool, &'a [f64], &'a [f64])>,
+) -> Result<(), CliError> {
     let cols: Vec<String> =
-        ["before", "after"].iter().flat_map(|w| names.iter().map(move |n| format!("{w}_{n}"))).collect();
+        ["before", "after"].iter().flat_map(|w| names.iter().map(move |n| format!("{w}_{}", n.as_ref()))).collect();
     let header: Vec<&str> = ["row", "used"].into_iter().chain(cols.iter().map(String::as_str)).collect();
     let mut w = CsvOut::new(super::batch::open_output(&Some(path.to_path_buf()))?, &header)?;
-    for r in &c.residuals {
-        let values: Vec<f64> = r.before.iter().chain(&r.after).copied().collect();
-        w.row_prefixed(&[&r.row.to_string(), if r.used { "true" } else { "outlier" }], &values, &[])?;
+    for (row, used, before, after) in rows {
+        let values: Vec<f64> = before.iter().chain(after).copied().collect();
+        w.row_prefixed(&[&row.to_string(), if used { "true" } else { "outlier" }], &values, &[])?;
     }
     w.finish()?;
     Ok(())
@@ -498,10 +539,9 @@ fn plan(a: &CalibrateArgs, g: &Geometry, n: usize) -> Result<(), CliError> {
     let p = match &a.targets {
         // Targets: the information their positions carry (forward), not the readings'.
         Some(path) => {
-            let t: Vec<[f64; 3]> = tracker::read_targets(path)?.iter().map(|t| t.position).collect();
-            Probe::Targets(tracker::read_targets(path)?)
-                .check(a.sigma_mm)
-                .map_err(|e| CliError::Input(format!("--targets: {e}")))?;
+            let targets = tracker::read_targets(path)?;
+            let t: Vec<[f64; 3]> = targets.iter().map(|t| t.position).collect();
+            Probe::Targets(targets).check(a.sigma_mm).map_err(|e| CliError::Input(format!("--targets: {e}")))?;
             tlpm_core::calib::plan::plan_targets(g, n, cands, &t, a.seed)
         }
         None => tlpm_core::calib::plan::plan(g, n, cands, ratio, a.seed),

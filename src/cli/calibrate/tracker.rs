@@ -2,7 +2,7 @@
 //! targets: [`tlpm_core::calib::tracker`]), and `--validate`: the reports, the targets file,
 //! the residual files.
 
-use super::{CalibrateArgs, Rejected, num, too_few};
+use super::{CalibrateArgs, Rejected, num, params_json, print_params, rejected_json, too_few, write_residual_rows};
 use crate::csvio::CsvOut;
 use crate::error::CliError;
 use serde_json::{Map, Value, json};
@@ -45,18 +45,7 @@ fn figures_json(f: &[(String, f64)]) -> Value {
 
 /// The `--json` report of a tracker calibration (docs/calibration.md).
 pub(super) fn to_json(c: &TrackerCalibration) -> Value {
-    let mut params = Map::new();
-    let mut std = Map::new();
-    let mut nominal = Map::new();
-    let mut fixed = vec![];
-    for p in &c.params {
-        params.insert(p.name.clone(), num(p.value));
-        std.insert(p.name.clone(), num(p.std));
-        nominal.insert(p.name.clone(), num(p.nominal));
-        if p.status == ParamStatus::Fixed {
-            fixed.push(p.name.clone());
-        }
-    }
+    let super::ParamsJson { params, std, nominal, fixed } = params_json(&c.params);
     let (tool, tool_std) = match &c.frame.tool {
         Some((t, s)) => (frame_json(t), std_json(s)),
         None => (frame_json(&c.geometry.params().frames.tool), Value::Null),
@@ -77,7 +66,7 @@ pub(super) fn to_json(c: &TrackerCalibration) -> Value {
         "fixed": fixed,
         "outliers": c.outliers,
         "rows_used": c.rows_used,
-        "rows_rejected": c.rows_rejected.iter().map(|(row, reason)| json!({"row": row, "reason": reason})).collect::<Vec<_>>(),
+        "rows_rejected": rejected_json(&c.rows_rejected),
         "sigma_ratio": num(c.sigma_ratio),
         "fingerprint": format!("{:016x}", c.geometry.fingerprint()),
         "frame": {
@@ -161,34 +150,7 @@ fn print_table(so: &mut impl Write, c: &TrackerCalibration, a: &CalibrateArgs) -
             t.drawing[2]
         )?;
     }
-    writeln!(so, "{:<18} {:>14} {:>14} {:>11} {:>11}  status", "parameter", "nominal", "identified", "std", "change")?;
-    for p in &c.params {
-        let status = match p.status {
-            ParamStatus::Estimated => "estimated",
-            ParamStatus::Held if c.convention.contains(&p.name) => "held by the frame convention",
-            ParamStatus::Held => "held: not determined by the data",
-            ParamStatus::Fixed => "fixed (--params)",
-        };
-        writeln!(
-            so,
-            "{:<18} {:>14.6} {:>14.6} {:>11.2e} {:>+11.6}  {status}",
-            p.name,
-            p.nominal,
-            p.value,
-            p.std,
-            p.value - p.nominal
-        )?;
-    }
-    for comb in &c.combinations {
-        writeln!(so, "duplicated direction: {comb}")?;
-    }
-    if !c.outliers.is_empty() {
-        let rows: Vec<String> = c.outliers.iter().map(|r| r.to_string()).collect();
-        writeln!(so, "outliers (left out): rows {}", rows.join(", "))?;
-    }
-    for (row, why) in &c.rows_rejected {
-        writeln!(so, "rejected row {row}: {why}")?;
-    }
+    print_params(so, &c.params, &c.convention, &c.combinations, &c.outliers, &c.rows_rejected)?;
     if let Some(out) = &a.output {
         writeln!(so, "wrote {} (fingerprint {:016x})", out.display(), c.geometry.fingerprint())?;
     }
@@ -252,17 +214,8 @@ pub(super) fn calibrate_cmd(
         std::fs::write(out, text).map_err(|e| CliError::Input(format!("cannot write {}: {e}", out.display())))?;
     }
     if let Some(res) = &a.residuals {
-        let cols: Vec<String> = ["before", "after"]
-            .iter()
-            .flat_map(|w| c.residual_columns.iter().map(move |n| format!("{w}_{n}")))
-            .collect();
-        let header: Vec<&str> = ["row", "used"].into_iter().chain(cols.iter().map(String::as_str)).collect();
-        let mut w = CsvOut::new(crate::cli::batch::open_output(&Some(res.to_path_buf()))?, &header)?;
-        for r in &c.residuals {
-            let values: Vec<f64> = r.before.iter().chain(&r.after).copied().collect();
-            w.row_prefixed(&[&r.row.to_string(), if r.used { "true" } else { "outlier" }], &values, &[])?;
-        }
-        w.finish()?;
+        let rows = c.residuals.iter().map(|r| (r.row, r.used, &r.before[..], &r.after[..]));
+        write_residual_rows(res, &c.residual_columns, rows)?;
     }
     let mut so = std::io::stdout().lock();
     if a.json {
@@ -296,10 +249,7 @@ pub(super) fn validate_cmd(a: &CalibrateArgs, g: &Geometry, probe: &Probe) -> Re
     if a.json {
         let mut m = Map::new();
         m.insert("rows_used".into(), json!(v.rows_used));
-        m.insert(
-            "rows_rejected".into(),
-            v.rows_rejected.iter().map(|(row, reason)| json!({"row": row, "reason": reason})).collect(),
-        );
+        m.insert("rows_rejected".into(), rejected_json(&v.rows_rejected));
         for (k, x) in &v.figures {
             m.insert(k.clone(), num(*x));
         }

@@ -188,7 +188,12 @@ fn frame<S: Scalar>(x: &[S], at: usize, r0: &M3<f64>) -> (M3<S>, [S; 3]) {
 }
 
 /// The platform pose `P = W⁻¹ M T⁻¹` of a measured probe pose `M`.
-fn platform_of<S: Scalar>(w: &(M3<S>, [S; 3]), t: &(M3<S>, [S; 3]), m_r: &M3<f64>, m_p: [f64; 3]) -> (M3<S>, [S; 3]) {
+pub(crate) fn platform_of<S: Scalar>(
+    w: &(M3<S>, [S; 3]),
+    t: &(M3<S>, [S; 3]),
+    m_r: &M3<f64>,
+    m_p: [f64; 3],
+) -> (M3<S>, [S; 3]) {
     let rmt = mul_t(&lift(m_r), &t.0);
     let rp = tmul(&w.0, &rmt);
     let off = apply(&rmt, t.1);

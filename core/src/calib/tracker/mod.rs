@@ -39,7 +39,7 @@ use crate::status::Status;
 use crate::{Inputs, Pose, TrackParams};
 use joint::{BASE, EXTRA, Joint, Platform, TRow};
 use register::Rigid;
-use rot::{M3, apply, cayley, matrix_quat, mul, quat_matrix, tmul};
+use rot::{M3, apply, cayley, matrix_quat, mul, quat_matrix};
 use std::sync::RwLock;
 
 /// Most targets a row may carry.
@@ -457,9 +457,7 @@ pub fn calibrate_tracker(
     if opts.residual == ResidualKind::Inverse {
         let (mut keep_r, mut keep_a) = (Vec::new(), Vec::new());
         for (r, a) in rows.into_iter().zip(at) {
-            let rp = tmul(&w0.r, &rot::mul_t(&r.rot, &t0.r));
-            let off = apply(&rot::mul_t(&r.rot, &t0.r), t0.t);
-            let p = rot::apply_t(&w0.r, std::array::from_fn(|k| r.points[0][k] - off[k] - w0.t[k]));
+            let (rp, p) = joint::platform_of(&(w0.r, w0.t), &(t0.r, t0.t), &r.rot, r.points[0]);
             let pose = frame_of(&rp, p);
             let ik = nominal.ik_array(&pose);
             let bad = Status(

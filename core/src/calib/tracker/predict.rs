@@ -136,7 +136,7 @@ pub fn validate(g: &Geometry, probe: &Probe, meas: &[TrackerMeasurement]) -> Val
                     let rp = quat_matrix([pred[3], pred[4], pred[5], pred[6]]);
                     let ang = angle(&tmul(&rm, &rp)).to_degrees();
                     let ik = g.ik_array(&platform);
-                    let mut out = vec![dist(pred[..3].try_into().unwrap_or([0.0; 3]), [v[0], v[1], v[2]]), ang];
+                    let mut out = vec![dist([pred[0], pred[1], pred[2]], [v[0], v[1], v[2]]), ang];
                     out.extend(dp);
                     if ik.status.intersects(Status(Status::INVALID_INPUT.0 | Status::UNREACHABLE.0)) {
                         out.extend([f64::NAN; 6]);
@@ -198,21 +198,21 @@ pub fn validate(g: &Geometry, probe: &Probe, meas: &[TrackerMeasurement]) -> Val
         ((v.iter().map(|x| x * x).sum::<f64>() / n).sqrt(), v.iter().fold(0.0f64, |a, x| a.max(x.abs())))
     };
     let mut figures = Figures::new();
-    let mut push = |name: &str, cols: &[usize], per: f64| {
+    let mut push = |name: &str, cols: &[usize]| {
         let (rms, worst) = stat(cols);
-        figures.push((format!("rms_{name}"), rms * per.sqrt()));
+        figures.push((format!("rms_{name}"), rms));
         figures.push((format!("worst_{name}"), worst));
     };
     match probe {
         Probe::Pose => {
-            push("position_mm", &[0], 1.0);
-            push("orientation_deg", &[1], 1.0);
-            push("stroke_mm", &[5, 6, 7], 1.0);
-            push("rotary_deg", &[8, 9, 10], 1.0);
+            push("position_mm", &[0]);
+            push("orientation_deg", &[1]);
+            push("stroke_mm", &[5, 6, 7]);
+            push("rotary_deg", &[8, 9, 10]);
         }
         Probe::Targets(t) => {
             let cols: Vec<usize> = (0..t.len()).map(|j| 4 * j).collect();
-            push("target_mm", &cols, 1.0);
+            push("target_mm", &cols);
         }
     }
     Validation { figures, rows_used: rows.len(), rows_rejected: rejected, columns, rows }
