@@ -342,3 +342,28 @@ fn iceoryx2_logs_obey_iox2_log_level_and_never_warn_of_a_missing_config() {
         }
     }
 }
+
+/// A reader that goes away (`tlpm info | head -1`) is no crash: every command that prints
+/// to a closed pipe exits 0 without a panic.
+#[test]
+fn a_closed_standard_output_is_not_a_crash() {
+    let set = vectors_dir("default");
+    let set = set.to_str().unwrap();
+    for args in [&["info", "--local"][..], &["info", "--local", "--json"], &["verify", "--print-geometry", set]] {
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        let mut child = tlpm().args(args).stdout(writer).stderr(std::process::Stdio::piped()).spawn().unwrap();
+        let t0 = std::time::Instant::now();
+        while child.try_wait().unwrap().is_none() {
+            if t0.elapsed() > std::time::Duration::from_secs(20) {
+                let _ = child.kill();
+                panic!("{args:?} hung");
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}

@@ -4,6 +4,7 @@
 //! mid-call, malformed and oversized queries, a full queue, a refused public listener, a
 //! clean stop, and four remote soak clients.
 
+use std::process::Command;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -33,26 +34,39 @@ fn vectors_and_every_command_through_a_gateway_equal_the_local_core() {
     let _server = Server::start(&service, None);
     let gw = Gateway::start(&service, &[]);
     let remote = ["--service", service.as_str(), "--remote", gw.endpoint.as_str()];
+    commands_through_equal_local(&remote);
+    // The library: typed calls equal the core's per-pose results; chunked calls of any size.
+    library_calls_equal_the_core(&gw.endpoint, &service);
+}
+
+/// `ik`, `jacobian`, `check`, `fk` and `info` with `remote` (`--service S --remote E`) print
+/// byte for byte what `--local` prints; another geometry than the server's is a mismatch.
+fn commands_through_equal_local(remote: &[&str]) {
+    let dir = tempdir("remote-commands");
     for cmd in ["ik", "jacobian", "check"] {
         let l = tlpm(&[cmd, "--local"], POSES);
-        let r = tlpm(&[&[cmd][..], &remote[..]].concat(), POSES);
+        let r = tlpm(&[&[cmd][..], remote].concat(), POSES);
         assert_eq!((l.0, r.0), (Some(0), Some(0)), "{cmd}: {}{}", l.2, r.2);
         assert_eq!(l.1, r.1, "{cmd}: output differs byte for byte");
     }
     let fk_in = "l1,l2,l3,phi1,phi2,phi3\n0,0,0,0,0,0\n10,20,-5,0.1,-0.2,0.05\n-500,0,0,0,0,0\n";
-    let (l, r) = (tlpm(&["fk", "--local"], fk_in), tlpm(&[&["fk"][..], &remote[..]].concat(), fk_in));
+    let (l, r) = (tlpm(&["fk", "--local"], fk_in), tlpm(&[&["fk"][..], remote].concat(), fk_in));
     assert_eq!(l.1, r.1);
     assert!(l.1.lines().count() > 10);
-    let (li, ri) = (tlpm(&["info", "--local"], ""), tlpm(&[&["info"][..], &remote[..]].concat(), ""));
+    let (li, ri) = (tlpm(&["info", "--local"], ""), tlpm(&[&["info"][..], remote].concat(), ""));
     assert_eq!(li.1, ri.1);
     // A geometry other than the server's is a mismatch, as locally (exit 2).
     let other = dir.join("other.toml");
     std::fs::write(&other, "L = 301\n").unwrap();
-    let (code, _, err) = tlpm(&[&["ik"][..], &remote[..], &["--geometry", other.to_str().unwrap()]].concat(), POSES);
+    let (code, _, err) = tlpm(&[&["ik"][..], remote, &["--geometry", other.to_str().unwrap()]].concat(), POSES);
     assert_eq!(code, Some(2));
     assert!(err.contains("serves geometry"), "{err}");
-    // The library: typed calls equal the core's per-pose results; chunked calls of any size.
-    let mut c = RemoteClient::connect(&gw.endpoint, &service).unwrap();
+}
+
+/// [`RemoteClient`] at `endpoint`: a typed call equals the core's per-pose result, and a
+/// chunked call of more than a batch equals the core's batch bit for bit.
+fn library_calls_equal_the_core(endpoint: &str, service: &str) {
+    let mut c = RemoteClient::connect(endpoint, service).unwrap();
     let pose = [5.0, -3.0, 20.0, 1.0, 0.0, 0.0, 0.0];
     let out = c.call(Op::Ik, 1, &pose).unwrap();
     let one = tlpm_core::Geometry::default().ik_array(&pose);
@@ -169,6 +183,86 @@ fn killed_gateway_or_server_mid_call_is_an_error_within_a_second_and_a_restart_s
         std::thread::sleep(Duration::from_millis(50));
     }
     stop.store(true, Ordering::Relaxed);
+}
+
+/// A gateway on a Unix socket (`--listen unixsock-stream/PATH`) serves as over TCP: every
+/// command equal to `--local`, the library's chunked calls bit for bit, named errors for a
+/// missing socket and a killed gateway (within a second), a restart on the socket file it left
+/// behind. The socket is owner-only whatever the umask: another user (uid 65534 via `setpriv`)
+/// is refused with "permission denied" unless `--socket-mode 666`; SIGTERM removes the file.
+#[test]
+fn a_unix_socket_gateway_serves_like_tcp_owner_only_and_restarts() {
+    use std::os::unix::fs::PermissionsExt;
+    let _exclusive = exclusive();
+    let dir = tempdir("unixsock");
+    let sock = dir.join("gw.sock");
+    let endpoint = format!("unixsock-stream/{}", sock.display());
+    // No socket yet: a named error, at once.
+    let (code, _, err) = tlpm(&["info", "--remote", &endpoint], "");
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("no tlpm-gateway") && err.contains("no socket file"), "{err}");
+    let service = unique("runix");
+    let _server = Server::start(&service, None);
+    let mut gw = Gateway::start_on(&service, &endpoint, &[]);
+    let mode = std::fs::metadata(&sock).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode, 0o600, "socket mode {mode:o}");
+    commands_through_equal_local(&["--service", &service, "--remote", &endpoint]);
+    library_calls_equal_the_core(&endpoint, &service);
+    // Another user: refused by the socket's mode, then let in by --socket-mode 666.
+    let able = current_uid() == 0 && Command::new("setpriv").arg("--version").output().is_ok();
+    if prerequisite("root and `setpriv` (to run a remote caller as another user)", able) {
+        let exe = std::env::temp_dir().join(format!("tlpm-unixsock-{}", std::process::id()));
+        std::fs::copy(env!("CARGO_BIN_EXE_tlpm"), &exe).unwrap();
+        std::fs::set_permissions(&exe, std::fs::Permissions::from_mode(0o755)).unwrap();
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o755)).unwrap();
+        let as_other = |endpoint: &str| {
+            let mut cmd = Command::new("setpriv");
+            cmd.args(["--reuid", "65534", "--regid", "65534", "--clear-groups"]).arg(&exe);
+            cmd.args(["info", "--service", &service, "--remote", endpoint]);
+            run(cmd, "")
+        };
+        let o = as_other(&endpoint);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains("permission denied") && err.contains(&*sock.to_string_lossy()), "{err}");
+        let open_sock = dir.join("open.sock");
+        let open = format!("unixsock-stream/{}", open_sock.display());
+        let _open_gw = Gateway::start_on(&service, &open, &["--socket-mode", "666"]);
+        assert_eq!(std::fs::metadata(&open_sock).unwrap().permissions().mode() & 0o777, 0o666);
+        let o = as_other(&open);
+        assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+        let _ = std::fs::remove_file(&exe);
+    }
+    // kill -9 of the gateway mid-call: an error within a second; the socket file stays behind.
+    let stop = AtomicBool::new(false);
+    let mut c = RemoteClient::connect(&endpoint, &service).unwrap();
+    let caller = std::thread::scope(|s| {
+        let h = s.spawn(|| call_until_error(&mut c, &stop));
+        std::thread::sleep(Duration::from_millis(300));
+        let killed = Instant::now();
+        gw.process.kill9();
+        (killed, h.join().unwrap())
+    });
+    let (killed, r) = caller;
+    let (at, e) = r.expect("a call failed after the kill");
+    assert!(at.saturating_duration_since(killed) < Duration::from_secs(1), "{e}");
+    assert!(matches!(e, RemoteCallError::GatewayGone { .. } | RemoteCallError::Call(CallError::Timeout)), "{e}");
+    assert!(sock.exists());
+    let (code, _, err) = tlpm(&["info", "--service", &service, "--remote", &endpoint], "");
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("nothing listens"), "{err}");
+    // A new gateway on the same path serves; SIGTERM stops it and removes the socket file.
+    let mut gw2 = Gateway::start_on(&service, &endpoint, &[]);
+    let mut c = RemoteClient::connect(&endpoint, &service).unwrap();
+    c.call(Op::Ik, 1, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]).unwrap();
+    drop(c);
+    assert_eq!(gw2.process.terminate(), Some(0));
+    assert!(!sock.exists() && !dir.join("gw.sock.lock").exists());
+    // A mode that is not octal is a usage error.
+    let mut bad = Command::new(env!("CARGO_BIN_EXE_tlpm-gateway"));
+    bad.args(["--socket-mode", "999"]);
+    let o = run(bad, "");
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 #[test]

@@ -528,13 +528,6 @@ fn the_services_shared_memory_and_sockets_are_owner_only() {
     assert!(checked >= 5, "found only {checked} iceoryx2 files of this service");
 }
 
-/// The uid of this process (from /proc, without libc).
-fn current_uid() -> u32 {
-    let status = std::fs::read_to_string("/proc/self/status").unwrap();
-    let line = status.lines().find(|l| l.starts_with("Uid:")).unwrap();
-    line.split_whitespace().nth(1).unwrap().parse().unwrap()
-}
-
 /// A client running as another user (uid 65534 via `setpriv`) cannot reach the service: exit 2
 /// with a message that says why. Needs root and `setpriv` to switch users: without them it
 /// fails, unless `TLPM_ALLOW_SKIP=1` lets it skip (loudly).

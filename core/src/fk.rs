@@ -11,7 +11,7 @@
 
 use crate::geometry::Geometry;
 use crate::ik::{SINGULAR_EPS, pose_matrix};
-use crate::lanes::Real;
+use crate::lanes::{Real, kept};
 use crate::limb::{Derived, limb_frame, r1_axis};
 use crate::math::{self, V, V3, cross, dot};
 use crate::pose::{Inputs, Pose};
@@ -114,8 +114,7 @@ pub(crate) fn position_lanes<T: Real>(d: &Derived, l: [T; 3], up: T::Mask) -> (V
     let ok = rho[0].gt(zero) & rho[1].gt(zero) & rho[2].gt(zero) & rad.ge(zero);
     let mut st = T::bits_if(!ok, Status::NO_ASSEMBLY.0);
     st = st | T::bits_if(root.lt(c(SINGULAR_EPS) * rho[0]), Status::POSITION_SINGULAR.0);
-    let nan = c(f64::NAN);
-    ([T::select(ok, x, nan), T::select(ok, y, nan), T::select(ok, z, nan)], st)
+    ([kept(ok, x), kept(ok, y), kept(ok, z)], st)
 }
 
 /// Position FK of one branch for one input: `(p, status)`.
@@ -285,15 +284,14 @@ pub(crate) fn track_lanes<T: Real>(g: &Geometry, inp: &[T; 6], hint: &[T; 7], tp
     st = st | T::bits_if(assembled & !converged, Status::NOT_CONVERGED.0);
     let good = valid & assembled & converged;
     let s = T::select(q[0].lt(c(0.0)), c(-1.0), c(1.0));
-    let nan = c(f64::NAN);
     let pose = [
-        T::select(good, p[0], nan),
-        T::select(good, p[1], nan),
-        T::select(good, p[2], nan),
-        T::select(good, s * q[0], nan),
-        T::select(good, s * q[1], nan),
-        T::select(good, s * q[2], nan),
-        T::select(good, s * q[3], nan),
+        kept(good, p[0]),
+        kept(good, p[1]),
+        kept(good, p[2]),
+        kept(good, s * q[0]),
+        kept(good, s * q[1]),
+        kept(good, s * q[2]),
+        kept(good, s * q[3]),
     ];
     let status = T::select_bits(valid, st, T::bits_if(inp[0].true_mask(), Status::INVALID_INPUT.0));
     (pose, status)

@@ -1,7 +1,7 @@
 //! Inverse kinematics (model.md §3–§4): pose → six inputs.
 
 use crate::geometry::Geometry;
-use crate::lanes::{Real, fused};
+use crate::lanes::{Real, fused, kept};
 use crate::limb::{Derived, LimbIk, limb_ik_mode, sigma_of};
 use crate::math::{self, V, V3, atan2, atan2_nonzero, cross, dot};
 use crate::pose::{Inputs, Pose, QUAT_NORM_TOL};
@@ -141,7 +141,6 @@ pub(crate) fn ik_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> ([
     ) -> (T, T, [T::Mask; 6]) {
         let (d, gp) = (g.derived(), g.params());
         let c = |v: f64| p[0].k(v);
-        let nan = c(f64::NAN);
         let (rho, psi, reachable, ua_bad, inv_bad) = limb_ik_lean(d, i, p, r, sigma);
         let li = rho - c(d.l0[i]);
         // ψ ∈ [-π, π] and ψ_home ∈ (-π, π]: their difference wraps with two selects.
@@ -156,7 +155,7 @@ pub(crate) fn ik_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) -> ([
             reachable & inv_bad,
             rho.le(c(0.0)),
         ];
-        (T::select(valid, d.l_reading(i, li), nan), T::select(valid & reachable, d.phi_reading(i, ph), nan), flags)
+        (kept(valid, d.l_reading(i, li)), kept(valid & reachable, d.phi_reading(i, ph)), flags)
     }
     let (l0, phi0, f0) = limb(g, p, &r, valid, sigma[0], 0);
     let (l1, phi1, f1) = limb(g, p, &r, valid, sigma[1], 1);

@@ -2,7 +2,7 @@
 
 use crate::geometry::Geometry;
 use crate::ik::ik_full;
-use crate::lanes::Real;
+use crate::lanes::{Real, kept};
 use crate::math::{self, angle_about, segment_distance};
 use crate::pose::Pose;
 use crate::status::Status;
@@ -70,11 +70,10 @@ pub(crate) fn check_lanes<T: Real>(g: &Geometry, x: &[T; 7], sigma: [f64; 3]) ->
         distance_ok = distance_ok & dz[k].gt(a) & ds[k].gt(a) & c1.gt(a) & c2.gt(a);
     }
     let st = ik_status | T::bits_if(!(angle_ok & distance_ok), Status::INTERFERENCE.0);
-    let nan = c(f64::NAN);
     let mut v = [theta1, theta2, dz, ds, dzs];
     for row in v.iter_mut() {
         for e in row.iter_mut() {
-            *e = T::select(valid, *e, nan);
+            *e = kept(valid, *e);
         }
     }
     let status = T::select_bits(valid, st, T::bits_if(valid | !valid, Status::INVALID_INPUT.0));

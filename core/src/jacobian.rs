@@ -2,7 +2,7 @@
 
 use crate::geometry::Geometry;
 use crate::ik::{SINGULAR_EPS, limb_status, pose_matrix};
-use crate::lanes::Real;
+use crate::lanes::{Real, kept};
 use crate::limb::{Derived, LimbIk, limb_ik_mode};
 use crate::math::{self, V, cross, dot};
 use crate::pose::Pose;
@@ -185,18 +185,17 @@ pub(crate) fn jacobian_lanes<T: Real, const FULL: bool>(g: &Geometry, x: &[T; 7]
     // J is written only where A is regular; J⁻¹ only where B is regular too.
     let a_ok = valid & jdir_ok & d_ok;
     let b_ok = valid & det_b.abs().ge(c(SINGULAR_EPS * SINGULAR_EPS * SINGULAR_EPS)) & reachable;
-    let nan = c(f64::NAN);
     for k in 0..36 {
-        j[k] = T::select(a_ok, j[k], nan);
+        j[k] = kept(a_ok, j[k]);
         if FULL {
-            j_inv[k] = T::select(b_ok, j_inv[k], nan);
-            a[k] = T::select(valid, a[k], nan);
+            j_inv[k] = kept(b_ok, j_inv[k]);
+            a[k] = kept(valid, a[k]);
         }
     }
     let one = c(1.0);
     let mut bd = [one, one, one, b[0], b[1], b[2]];
     for v in bd.iter_mut() {
-        *v = T::select(valid, *v, nan);
+        *v = kept(valid, *v);
     }
     let status = T::select_bits(valid, st, T::bits_if(valid | !valid, Status::INVALID_INPUT.0));
     JacobianRaw {
@@ -204,11 +203,11 @@ pub(crate) fn jacobian_lanes<T: Real, const FULL: bool>(g: &Geometry, x: &[T; 7]
         j_inv,
         a,
         b: bd,
-        det_jdir: T::select(valid, det_jdir, nan),
-        det_d: T::select(valid, det_d, nan),
-        det_b: T::select(valid, det_b, nan),
-        cond_jdir: T::select(valid, cond_jdir, nan),
-        cond_orient: T::select(valid, cond_orient, nan),
+        det_jdir: kept(valid, det_jdir),
+        det_d: kept(valid, det_d),
+        det_b: kept(valid, det_b),
+        cond_jdir: kept(valid, cond_jdir),
+        cond_orient: kept(valid, cond_orient),
         status,
     }
 }

@@ -168,6 +168,16 @@ impl Real for f64 {
     }
 }
 
+/// `v` where `m` holds and `v` is a number, else the quiet NaN `f64::NAN`: how every kernel
+/// writes its outputs. The sign and payload of a NaN that arithmetic produces are unspecified
+/// (the x86 default NaN has its sign bit set, a NaN that the compiler folds has not, and which
+/// of the two a build gives changes with inlining), so a NaN output is always this one, and the
+/// batch and per-pose paths agree bit for bit in every build.
+#[inline(always)]
+pub(crate) fn kept<T: Real>(m: T::Mask, v: T) -> T {
+    T::select(m & !v.is_nan(), v, v.k(f64::NAN))
+}
+
 /// Runs `f` inside a [`pulp::Arch::dispatch`], so that the [`f64::mul_add`]s it inlines are
 /// FMA instructions rather than calls into libm. The per-pose entry points run their `f64`
 /// kernel through it: same instructions, and so the same bits, as the batch.

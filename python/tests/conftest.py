@@ -102,10 +102,11 @@ def free_port():
 
 
 class Gateway:
-    """A running `tlpm-gateway` for `service` on a loopback port; stopped with SIGTERM."""
+    """A running `tlpm-gateway` for `service` on a loopback port (or on `endpoint`, a
+    `unixsock-stream/PATH` say); stopped with SIGTERM."""
 
-    def __init__(self, service, extra=()):
-        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+    def __init__(self, service, extra=(), endpoint=None):
+        self.endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
         exe = BIN_DIR / "tlpm-gateway"
         cmd = [str(exe), "--service", service, "--listen", self.endpoint, *extra]
         self.proc = spawn_ready(cmd, "tlpm-gateway")
@@ -116,11 +117,12 @@ class Gateway:
 
 @pytest.fixture
 def make_gateway():
-    """`make_gateway(service, extra=())` starts a gateway; all are stopped afterwards."""
+    """`make_gateway(service, extra=(), endpoint=None)` starts a gateway; all are stopped
+    afterwards."""
     gateways = []
 
-    def make(service, extra=()):
-        g = Gateway(service, extra)
+    def make(service, extra=(), endpoint=None):
+        g = Gateway(service, extra, endpoint)
         gateways.append(g)
         return g
 

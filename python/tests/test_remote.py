@@ -15,10 +15,12 @@ from tlpm._protocol import MAGIC, PROTOCOL_VERSION
 from conftest import VECTORS, free_port
 
 
-def test_remote_answers_equal_the_local_client_bit_for_bit(make_server, make_gateway):
+@pytest.mark.parametrize("transport", ["tcp", "unixsock-stream"])
+def test_remote_answers_equal_the_local_client_bit_for_bit(make_server, make_gateway, transport, tmp_path):
     vec = json.loads((VECTORS / "default" / "ik.json").read_text())
     srv = make_server(vec["geometry"])
-    gw = make_gateway(srv.service)
+    endpoint = f"unixsock-stream/{tmp_path}/gw.sock" if transport == "unixsock-stream" else None
+    gw = make_gateway(srv.service, endpoint=endpoint)
     poses = np.array([k["pose"] for k in vec["cases"]] + [[np.nan, 0, 0, 1, 0, 0, 0]])
     with tlpm.Client(srv.service) as local, tlpm.RemoteClient(gw.endpoint, srv.service) as remote:
         assert remote.info()["fingerprint"] == local.info()["fingerprint"]
@@ -41,6 +43,8 @@ def test_remote_answers_equal_the_local_client_bit_for_bit(make_server, make_gat
 def test_no_gateway_and_no_server_are_clear_errors(make_gateway):
     with pytest.raises(tlpm.NoGateway, match="no tlpm-gateway answers"):
         tlpm.RemoteClient(f"tcp/127.0.0.1:{free_port()}")
+    with pytest.raises(tlpm.NoGateway, match="no tlpm-gateway answers"):
+        tlpm.RemoteClient("unixsock-stream//nonexistent/tlpm/gw.sock")
     gw = make_gateway("pytest-nobody-here")
     with pytest.raises(tlpm.NoServer, match="reaches no tlpm-server"):
         tlpm.RemoteClient(gw.endpoint, "pytest-nobody-here")

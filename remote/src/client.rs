@@ -1,7 +1,7 @@
 //! [`RemoteClient`]: a connection to a tlpm service through a `tlpm-gateway`, with the calls
 //! and errors of the local [`Client`](tlpm_client::Client).
 
-use crate::config::{Role, call_key, session_config, zenoh_message};
+use crate::config::{Role, call_key, session_config, unix_socket_path, zenoh_message};
 use crate::error::{NetError, RemoteCallError, RemoteConnectError};
 use std::time::{Duration, Instant};
 use tlpm_client::transport::{Transport, input_of, run_pipelined};
@@ -100,8 +100,10 @@ impl RemoteClient {
         let no_gateway = |detail: String| no_gateway(endpoint, service, detail);
         let cfg = session_config(Role::Caller, &[], &[endpoint.to_string()], config)
             .map_err(|e| RemoteConnectError::Net(NetError::new("configure", e)))?;
-        let session =
-            zenoh::open(cfg).wait().map_err(|e| no_gateway(format!("cannot connect ({})", zenoh_message(&*e))))?;
+        let session = zenoh::open(cfg).wait().map_err(|e| match unix_socket_path(endpoint) {
+            Some(path) => unix_socket_refusal(endpoint, service, path),
+            None => no_gateway(format!("cannot connect ({})", zenoh_message(&*e))),
+        })?;
         let key = zenoh::key_expr::KeyExpr::new(call_key(service))
             .map_err(|e| RemoteConnectError::Net(NetError::new("key expression", e)))?;
         Ok(RemoteClient {
@@ -339,6 +341,26 @@ impl Connection for RemoteClient {
 
     fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), RemoteCallError> {
         run_pipelined(self, kernel, n, input, out)
+    }
+}
+
+/// Why a session to the Unix socket `path` could not open, as the socket itself tells (Zenoh
+/// only logs it): permission denied, no socket file, or a file nobody listens on.
+fn unix_socket_refusal(endpoint: &str, service: &str, path: &str) -> RemoteConnectError {
+    match std::os::unix::net::UnixStream::connect(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
+            RemoteConnectError::PermissionDenied { path: path.to_string(), source: std::sync::Arc::new(e) }
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            no_gateway(endpoint, service, format!("no socket file {path}"))
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
+            no_gateway(endpoint, service, format!("nothing listens on {path} (a socket file left behind)"))
+        }
+        Err(e) => no_gateway(endpoint, service, format!("cannot connect to {path} ({e})")),
+        Ok(_) => {
+            no_gateway(endpoint, service, format!("{path} accepts connections but the Zenoh session did not open"))
+        }
     }
 }
 

@@ -121,9 +121,19 @@ pub fn zenoh_message(e: &dyn std::fmt::Display) -> String {
     out.trim_end().trim_end_matches(['!', '.']).to_string()
 }
 
-/// Whether `endpoint` (`proto/host:port`, metadata after `?` or `#` ignored) listens on the
-/// loopback interface only: a loopback IP address, or `localhost`.
+/// The socket file of a `unixsock-stream/PATH` endpoint (metadata after `?` or `#` ignored).
+pub fn unix_socket_path(endpoint: &str) -> Option<&str> {
+    let address = endpoint.split(['?', '#']).next().unwrap_or_default();
+    address.strip_prefix("unixsock-stream/").filter(|p| !p.is_empty())
+}
+
+/// Whether `endpoint` (`proto/host:port`, metadata after `?` or `#` ignored) is reachable from
+/// this host only: a loopback IP address, `localhost`, or a Unix socket
+/// (`unixsock-stream/PATH`, guarded by its file permissions).
 pub fn is_loopback(endpoint: &str) -> bool {
+    if unix_socket_path(endpoint).is_some() {
+        return true;
+    }
     let address = endpoint.split(['?', '#']).next().unwrap_or_default();
     let Some((_, host_port)) = address.split_once('/') else { return false };
     let host = match host_port.strip_prefix('[') {
@@ -164,14 +174,29 @@ mod tests {
 
     #[test]
     fn loopback_endpoints_are_told_apart() {
-        for e in
-            ["tcp/127.0.0.1:7447", "tcp/127.3.4.5:1", "tcp/[::1]:7447", "tcp/localhost:7447", "tcp/[::1]:7447#iface=lo"]
-        {
+        for e in [
+            "tcp/127.0.0.1:7447",
+            "tcp/127.3.4.5:1",
+            "tcp/[::1]:7447",
+            "tcp/localhost:7447",
+            "tcp/[::1]:7447#iface=lo",
+            "unixsock-stream//run/tlpm/gw.sock",
+        ] {
             assert!(is_loopback(e), "{e}");
         }
-        for e in ["tcp/0.0.0.0:7447", "tcp/[::]:7447", "tcp/192.168.1.10:7447", "tcp/robot.local:7447", "tcp7447", ""] {
+        for e in [
+            "tcp/0.0.0.0:7447",
+            "tcp/[::]:7447",
+            "tcp/192.168.1.10:7447",
+            "tcp/robot.local:7447",
+            "tcp7447",
+            "",
+            "unixsock-stream/",
+        ] {
             assert!(!is_loopback(e), "{e}");
         }
+        assert_eq!(unix_socket_path("unixsock-stream//tmp/a b.sock?x=1"), Some("/tmp/a b.sock"));
+        assert_eq!(unix_socket_path("tcp/127.0.0.1:7447"), None);
     }
 
     #[test]

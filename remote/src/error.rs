@@ -40,6 +40,18 @@ pub enum RemoteConnectError {
         /// What happened.
         detail: String,
     },
+    /// The gateway's Unix socket (`unixsock-stream/PATH`) exists and is listened on, but this
+    /// user may not connect to it (its mode is the gateway's `--socket-mode`).
+    #[error(
+        "permission denied: this user may not connect to the tlpm-gateway socket {path} (tlpm-gateway --socket-mode sets who may)"
+    )]
+    PermissionDenied {
+        /// The socket file.
+        path: String,
+        /// The operating system's refusal.
+        #[source]
+        source: Arc<std::io::Error>,
+    },
     /// The network layer failed otherwise.
     #[error(transparent)]
     Net(NetError),

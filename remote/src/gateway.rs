@@ -10,7 +10,9 @@
 //! queries from the queue, so that several are in flight. A worker without a server replies
 //! [`ErrorCode::NoServer`] and tries to connect again on its next query.
 
-use crate::config::{ConfigError, Role, call_key, check_exposure, listen_endpoints, session_config, zenoh_message};
+use crate::config::{
+    ConfigError, Role, call_key, check_exposure, listen_endpoints, session_config, unix_socket_path, zenoh_message,
+};
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -44,6 +46,10 @@ pub struct GatewayParams {
     pub queue: usize,
     /// Most bytes of queries waiting for a worker; more are answered [`ErrorCode::Busy`].
     pub queue_bytes: usize,
+    /// The permission bits of each `unixsock-stream/PATH` socket file it listens on (the
+    /// socket is created owner-only, then set to these): `0o600` lets only the gateway's user
+    /// connect, `0o660` its group too (callers in other containers sharing the group).
+    pub socket_mode: u32,
 }
 
 impl Default for GatewayParams {
@@ -57,6 +63,7 @@ impl Default for GatewayParams {
             workers: 2,
             queue: 64,
             queue_bytes: 128 << 20,
+            socket_mode: 0o600,
         }
     }
 }
@@ -70,6 +77,13 @@ pub enum GatewayError {
     Config(ConfigError),
     /// Zenoh could not open the session (an endpoint in use, say) or declare the queryable.
     Zenoh(String),
+    /// The permissions of a Unix socket it listens on could not be set.
+    Socket {
+        /// The socket file.
+        path: PathBuf,
+        /// What failed.
+        source: std::io::Error,
+    },
     /// iceoryx2 failed (the node that receives SIGINT/SIGTERM).
     Ipc(tlpm_wire::IpcError),
 }
@@ -81,6 +95,7 @@ impl std::fmt::Display for GatewayError {
             GatewayError::Config(e) => e.fmt(f),
             GatewayError::Zenoh(e) => write!(f, "zenoh: {e}"),
             GatewayError::Ipc(e) => e.fmt(f),
+            GatewayError::Socket { path, .. } => write!(f, "cannot set the permissions of {}", path.display()),
         }
     }
 }
@@ -91,6 +106,7 @@ impl std::error::Error for GatewayError {
             GatewayError::BadName(e) => Some(e),
             GatewayError::Config(e) => Some(e),
             GatewayError::Ipc(e) => Some(e),
+            GatewayError::Socket { source, .. } => Some(source),
             GatewayError::Zenoh(_) => None,
         }
     }
@@ -145,8 +161,20 @@ pub fn run(params: &GatewayParams, on_ready: impl FnOnce(&Ready)) -> Result<(), 
         return Ok(());
     }
     let listening = listen_endpoints(&cfg);
-    let session =
-        zenoh::open(cfg).wait().map_err(|e| GatewayError::Zenoh(format!("open session: {}", zenoh_message(&*e))))?;
+    let sockets: Vec<PathBuf> = listening.iter().filter_map(|e| unix_socket_path(e)).map(PathBuf::from).collect();
+    // A Unix socket takes the process umask when Zenoh binds it: owner-only from the start,
+    // then the mode asked for.
+    let umask = (!sockets.is_empty()).then(|| nix::sys::stat::umask(nix::sys::stat::Mode::from_bits_truncate(0o077)));
+    let session = zenoh::open(cfg).wait();
+    if let Some(m) = umask {
+        nix::sys::stat::umask(m);
+    }
+    let session = session.map_err(|e| GatewayError::Zenoh(format!("open session: {}", zenoh_message(&*e))))?;
+    for path in &sockets {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(path, std::fs::Permissions::from_mode(params.socket_mode & 0o777))
+            .map_err(|source| GatewayError::Socket { path: path.clone(), source })?;
+    }
     let key = call_key(&params.service);
     let (tx, rx) = sync_channel::<Query>(params.queue.max(1));
     let shared = Arc::new(Shared {
@@ -194,6 +222,11 @@ pub fn run(params: &GatewayParams, on_ready: impl FnOnce(&Ready)) -> Result<(), 
         let _ = w.join();
     }
     let _ = session.close().wait();
+    // Zenoh leaves the socket files and their locks behind; nobody listens on them now.
+    for path in &sockets {
+        let _ = std::fs::remove_file(path);
+        let _ = std::fs::remove_file(format!("{}.lock", path.display()));
+    }
     Ok(())
 }
 

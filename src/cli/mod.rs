@@ -408,18 +408,20 @@ fn run(cli: Cli) -> Result<(), CliError> {
         }
         Command::Info { conn, json: true } => {
             let b = conn.backend()?;
-            println!("{}", info_json(b.geometry()));
-            Ok(())
+            crate::text::print(&format!("{}\n", info_json(b.geometry())))
         }
         Command::Info { conn, json: false } => {
             let b = conn.backend()?;
             let g = b.geometry();
-            println!("# tlpm geometry, fingerprint {:016x}", g.fingerprint());
-            println!("# kernels: {}", tlpm_core::batch::instruction_set());
+            let mut text = format!(
+                "# tlpm geometry, fingerprint {:016x}\n# kernels: {}\n",
+                g.fingerprint(),
+                tlpm_core::batch::instruction_set()
+            );
             for op in tlpm_wire::Op::ALL {
                 if let Some(k) = op.kernel() {
-                    println!(
-                        "# op {} = {}: {} input values, {} output values per row",
+                    text += &format!(
+                        "# op {} = {}: {} input values, {} output values per row\n",
                         k.name(),
                         op as u32,
                         k.input_cols(),
@@ -427,8 +429,8 @@ fn run(cli: Cli) -> Result<(), CliError> {
                     );
                 }
             }
-            print!("{}", g.to_toml());
-            Ok(())
+            text += &g.to_toml();
+            crate::text::print(&text)
         }
     }
 }

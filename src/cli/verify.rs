@@ -303,8 +303,7 @@ pub fn run(dir: &Path, conn: &ConnArgs, ops: &[String], print_geometry: bool) ->
         let vec = read_vectors(&dir.join(file))?;
         let toml = geometry_toml(&vec["geometry"])?;
         if print_geometry {
-            print!("{toml}");
-            return Ok(());
+            return crate::text::print(&toml);
         }
         let g = Geometry::from_toml_str(&toml)
             .map_err(|e| CliError::Input(format!("{}: {e}", dir.join(file).display())))?;

@@ -16,9 +16,9 @@ struct Args {
     /// The local service to relay to (remote callers use `--service NAME` too).
     #[arg(long, default_value_t = D.service.clone())]
     service: String,
-    /// Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable; default:
-    /// tcp/127.0.0.1:7447, or the --config file's). Beyond loopback it needs authentication
-    /// in --config, or --insecure.
+    /// Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 or unixsock-stream/PATH
+    /// (repeatable; default: tcp/127.0.0.1:7447, or the --config file's). Beyond loopback it
+    /// needs authentication in --config, or --insecure.
     #[arg(long, value_name = "ENDPOINT")]
     listen: Vec<String>,
     /// Zenoh endpoint to connect to, e.g. a router (repeatable).
@@ -40,6 +40,28 @@ struct Args {
     /// Most MiB of queries waiting for a worker; more are answered "busy".
     #[arg(long, default_value_t = D.queue_bytes >> 20)]
     queue_mib: usize,
+    /// Permission bits (octal) of each unixsock-stream socket file: 600 lets only this user
+    /// connect, 660 its group too.
+    #[arg(long, value_name = "OCTAL", default_value_t = Octal(D.socket_mode), value_parser = octal_mode)]
+    socket_mode: Octal,
+}
+
+/// A permission mode, written in octal.
+#[derive(Clone, Copy, Debug)]
+struct Octal(u32);
+
+impl std::fmt::Display for Octal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:o}", self.0)
+    }
+}
+
+/// A permission mode in octal (`600`, `0660`), at most `777`.
+fn octal_mode(s: &str) -> Result<Octal, String> {
+    match u32::from_str_radix(s, 8) {
+        Ok(m) if m <= 0o777 => Ok(Octal(m)),
+        _ => Err(format!("`{s}` is not an octal permission mode (600, 660 …)")),
+    }
 }
 
 /// `tlpm-gateway`'s command line: parses `args` (program name first), serves, and returns the
@@ -59,6 +81,7 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
         workers: args.workers,
         queue: args.queue,
         queue_bytes: args.queue_mib.saturating_mul(1 << 20),
+        socket_mode: args.socket_mode.0,
     };
     let ready = |r: &Ready| {
         println!("ready service={} key={} listen={}", params.service, r.key, r.listening.join(","));

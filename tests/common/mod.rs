@@ -232,6 +232,13 @@ pub fn shared() -> std::sync::RwLockReadGuard<'static, ()> {
     MACHINE.read().unwrap_or_else(|e| e.into_inner())
 }
 
+/// The uid of this process (from /proc, without libc).
+pub fn current_uid() -> u32 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    let line = status.lines().find(|l| l.starts_with("Uid:")).unwrap();
+    line.split_whitespace().nth(1).unwrap().parse().unwrap()
+}
+
 /// Whether a test whose prerequisite `what` is missing (`present` false) may skip: only when
 /// `TLPM_ALLOW_SKIP=1` is set, and then it says so on stderr; otherwise the test fails, so
 /// that a suite never passes without checking (CI runs as root, with `script` and `setpriv`).
