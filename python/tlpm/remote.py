@@ -46,7 +46,8 @@ def _zenoh():
 
 
 class RemoteClient(_Calls):
-    """A connection to one tlpm service through the gateway at `endpoint` (`tcp/HOST:PORT`).
+    """A connection to one tlpm service through the gateway at `endpoint` (`tcp/HOST:PORT`, or
+    `unixsock-stream/PATH` for a gateway on a Unix socket of this host).
 
     The same calls as `tlpm.Client` (`ik`, `fk`, `jacobian`, `check`, `info`), the same
     errors, plus `NoGateway` and `GatewayGone`.

@@ -45,8 +45,8 @@ impl std::fmt::Debug for RemoteClient {
 }
 
 impl RemoteClient {
-    /// Connects to the gateway at `endpoint` (`tcp/HOST:PORT`) that serves `service`, and asks
-    /// the server behind it for its geometry.
+    /// Connects to the gateway at `endpoint` (`tcp/HOST:PORT`, or `unixsock-stream/PATH` on this
+    /// host) that serves `service`, and asks the server behind it for its geometry.
     pub fn connect(endpoint: &str, service: &str) -> Result<RemoteClient, RemoteConnectError> {
         RemoteClient::connect_with(endpoint, service, None)
     }
