@@ -6,25 +6,29 @@
 //! interference and workspace sampling. Float64 throughout, math only (no I/O).
 //!
 //! # Layout
-//! - [`geometry`]: parameters (§2), TOML form, derived constants.
-//! - [`frame`]: world and tool frames (§2): the TCP pose in the world frame of every operation.
-//! - [`ik`]: pose → inputs (§3–§4).
-//! - [`fk`]: inputs → all assembly modes, and tracking FK (§5).
-//! - [`jacobian`]: A, B, J, J⁻¹, determinants, condition numbers (§6).
-//! - [`interference`]: joint angles, link distances (§7).
-//! - [`workspace`]: reachable / usable workspace sampling (§8).
-//! - [`batch`]: structure-of-arrays kernels over faer views, vectorised with runtime CPU
-//!   dispatch (pulp); results equal the per-pose path exactly.
-//! - [`ops`]: each service operation named once (its input and output columns) and run over
-//!   flat SoA buffers, on one thread or split over a rayon pool; [`ops::view`] names the
-//!   columns of each output.
+//! The source is in folders by the model's parts; the modules keep their short paths
+//! (`tlpm_core::ik`, `tlpm_core::ops` …), re-exported at the root.
+//! - `geometry/`: [`geometry`] (parameters §2, TOML form, derived constants), [`frame`] (world
+//!   and tool frames: the TCP pose in the world frame of every operation), `params` (the free
+//!   parameters, internal).
+//! - `kinematics/`, the per-pose model: [`pose`], [`ik`] (pose → inputs, §3–§4), [`fk`] (inputs
+//!   → all assembly modes, and tracking FK, §5), [`jacobian`] (A, B, J, J⁻¹, determinants,
+//!   condition numbers, §6), [`interference`] (joint angles, link distances, §7); internal:
+//!   `limb` (one limb's frame and IK, the derived constants), `orient` and `resultant` (the
+//!   orientation solutions of all-solution FK).
+//! - `batch/`: [`batch`] (structure-of-arrays kernels over faer views, vectorised with runtime
+//!   CPU dispatch (pulp); results equal the per-pose path exactly), [`ops`] (each service
+//!   operation named once, its input and output columns, run over flat SoA buffers on one
+//!   thread or split over a rayon pool; [`ops::view`] names the columns of each output), `lanes`
+//!   (the branch-free arithmetic both paths share, internal).
+//! - `analysis/`: [`workspace`] (reachable / usable workspace sampling, §8), [`sample`] (seeded
+//!   random poses for benchmarks, load runs, tests).
+//! - `calib/`: [`calib`], calibration of a built robot from measured poses (per-limb geometry
+//!   and encoder offsets by Levenberg–Marquardt on faer least squares, in the robot's or a laser
+//!   tracker's frame) and measurement planning.
 //! - [`conn`]: [`conn::Connection`], the one way to run the operations (in process with
-//!   [`conn::Local`], or through a server with the client crates).
-//! - [`sample`]: seeded random poses (benchmarks, load runs, tests).
-//! - [`calib`]: calibration of a built robot from measured poses (per-limb geometry and encoder
-//!   offsets by Levenberg–Marquardt on faer least squares) and measurement planning.
-//! - internal: `params` (the free parameters), `limb` (one limb's frame and IK, the derived
-//!   constants), `lanes` and `math` (the branch-free arithmetic both paths share).
+//!   [`conn::Local`], or through a server with the client crates); [`status`]: the per-row
+//!   flags; `math` (internal): vectors and angles over lanes.
 //!
 //! ```
 //! use tlpm_core::{Geometry, Pose};
@@ -38,26 +42,22 @@
 
 #![forbid(unsafe_code)]
 
+pub mod analysis;
 pub mod batch;
 pub mod calib;
 pub mod conn;
-pub mod fk;
-pub mod frame;
 pub mod geometry;
-pub mod ik;
-pub mod interference;
-pub mod jacobian;
-mod lanes;
-mod limb;
+pub mod kinematics;
 mod math;
-pub mod ops;
-mod orient;
-mod params;
-pub mod pose;
-mod resultant;
-pub mod sample;
 pub mod status;
-pub mod workspace;
+
+pub use analysis::{sample, workspace};
+use batch::lanes;
+pub use batch::ops;
+pub use geometry::frame;
+use geometry::params;
+pub use kinematics::{fk, ik, interference, jacobian, pose};
+use kinematics::{limb, orient, resultant};
 
 pub use fk::{AssemblyMode, Branch, FkSolutions, TrackParams};
 pub use geometry::{Geometry, GeometryError, GeometryParams};

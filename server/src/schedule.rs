@@ -212,8 +212,12 @@ impl Schedule {
             return Heard { on_time: false, learned: None };
         }
         let r = self.clients.entry(wake_id).or_default();
+        let known = r.period.is_some();
         let learned = r.request(t, self.lead);
         r.cpu = cpu;
+        // A rhythm that turned irregular loses its period here, not by missed bursts: it is
+        // forgotten all the same (and said so).
+        self.forgotten += u32::from(known && r.period.is_none());
         Heard { on_time: r.period.is_some() && r.on_time, learned }
     }
 
@@ -331,6 +335,41 @@ mod tests {
         assert_eq!(s.avoid_cpu(), None);
         assert_eq!(s.periodic_clients(), 0);
         assert_eq!(s.take_forgotten(), 1);
+        assert_eq!(s.take_forgotten(), 0);
+    }
+
+    /// A learned client whose gaps turn irregular loses its period as it calls, and that
+    /// counts as forgotten (the server logs every rhythm it drops); a new regular rhythm is
+    /// learned again.
+    #[test]
+    fn a_rhythm_that_turns_irregular_is_forgotten_and_a_new_one_learned() {
+        let t0 = Instant::now();
+        let mut s = Schedule::new(us(100));
+        let mut t = t0;
+        for _ in 0..MIN_BURSTS {
+            t += us(5000);
+            s.request(3, t, 0);
+        }
+        assert!(s.period_of(3).is_some());
+        let mut lost_at = None;
+        for k in 0..KEEP as u64 {
+            t += us(700 + (k * 7919) % 3000);
+            s.request(3, t, 0);
+            if s.period_of(3).is_none() {
+                lost_at = Some(k);
+                break;
+            }
+        }
+        assert!(lost_at.is_some(), "the period survived irregular gaps");
+        assert_eq!(s.periodic_clients(), 0);
+        assert_eq!(s.take_forgotten(), 1);
+        let mut relearned = None;
+        for k in 0..2 * KEEP {
+            t += us(1100);
+            relearned = relearned.or(s.request(3, t, 0).learned.map(|p| (k, p)));
+        }
+        let (_, p) = relearned.expect("the new rhythm is learned");
+        assert!(p.abs_diff(us(1100)) <= us(5), "{p:?}");
         assert_eq!(s.take_forgotten(), 0);
     }
 

@@ -22,6 +22,9 @@
 //! - [`check`] → `theta1_1..3, theta2_1..3, dz_12, dz_23, dz_31, ds_…, dzs_…, angle_ok,
 //!   distance_ok` (the two booleans as 1.0 / 0.0).
 
+pub(crate) mod lanes;
+pub mod ops;
+
 use crate::fk::{TrackParams, position_raw, track_raw};
 use crate::geometry::Geometry;
 use crate::interference::check_lanes;

@@ -1,5 +1,8 @@
 //! Robot geometry (model.md §2) and its TOML form (cli-contract.md).
 
+pub mod frame;
+pub(crate) mod params;
+
 use crate::frame::{FRAME_KEYS, FRAME_QUAT_TOL, FrameMap, Frames};
 use crate::limb::{Derived, derive};
 use crate::math::V3;
