@@ -209,18 +209,9 @@ fn a_unix_socket_gateway_serves_like_tcp_owner_only_and_restarts() {
     commands_through_equal_local(&["--service", &service, "--remote", &endpoint]);
     library_calls_equal_the_core(&endpoint, &service);
     // Another user: refused by the socket's mode, then let in by --socket-mode 666.
-    let able = current_uid() == 0 && Command::new("setpriv").arg("--version").output().is_ok();
-    if prerequisite("root and `setpriv` (to run a remote caller as another user)", able) {
-        let exe = std::env::temp_dir().join(format!("tlpm-unixsock-{}", std::process::id()));
-        std::fs::copy(env!("CARGO_BIN_EXE_tlpm"), &exe).unwrap();
-        std::fs::set_permissions(&exe, std::fs::Permissions::from_mode(0o755)).unwrap();
+    if let Some(other) = OtherUser::new("to run a remote caller as another user") {
         std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o755)).unwrap();
-        let as_other = |endpoint: &str| {
-            let mut cmd = Command::new("setpriv");
-            cmd.args(["--reuid", "65534", "--regid", "65534", "--clear-groups"]).arg(&exe);
-            cmd.args(["info", "--service", &service, "--remote", endpoint]);
-            run(cmd, "")
-        };
+        let as_other = |endpoint: &str| other.tlpm(&["info", "--service", &service, "--remote", endpoint]);
         let o = as_other(&endpoint);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{err}");
@@ -231,7 +222,6 @@ fn a_unix_socket_gateway_serves_like_tcp_owner_only_and_restarts() {
         assert_eq!(std::fs::metadata(&open_sock).unwrap().permissions().mode() & 0o777, 0o666);
         let o = as_other(&open);
         assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
-        let _ = std::fs::remove_file(&exe);
     }
     // kill -9 of the gateway mid-call: an error within a second; the socket file stays behind.
     let stop = AtomicBool::new(false);

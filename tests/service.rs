@@ -534,27 +534,13 @@ fn the_services_shared_memory_and_sockets_are_owner_only() {
 #[test]
 fn a_client_of_another_user_cannot_connect() {
     let _shared = shared();
-    let able = current_uid() == 0 && Command::new("setpriv").arg("--version").output().is_ok();
-    if !prerequisite("root and `setpriv` (to run a client as another user)", able) {
-        return;
-    }
+    let Some(other) = OtherUser::new("to run a client as another user") else { return };
     let service = unique("other-user");
     let _server = Server::start(&service, None);
     // The same user connects (the service is up) ...
     assert_eq!(tlpm(&["info", "--service", &service], "").0, Some(0));
     // ... another one does not.
-    // A copy in /tmp, so that the other user can reach the binary whatever the checkout's path.
-    let exe = std::env::temp_dir().join(format!("tlpm-other-user-{}", std::process::id()));
-    std::fs::copy(env!("CARGO_BIN_EXE_tlpm"), &exe).unwrap();
-    use std::os::unix::fs::PermissionsExt;
-    std::fs::set_permissions(&exe, std::fs::Permissions::from_mode(0o755)).unwrap();
-    let o = Command::new("setpriv")
-        .args(["--reuid", "65534", "--regid", "65534", "--clear-groups"])
-        .arg(&exe)
-        .args(["info", "--service", &service])
-        .output()
-        .unwrap();
-    let _ = std::fs::remove_file(&exe);
+    let o = other.tlpm(&["info", "--service", &service]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("another user") || err.contains("no tlpm-server"), "{err}");

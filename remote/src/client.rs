@@ -347,21 +347,19 @@ impl Connection for RemoteClient {
 /// Why a session to the Unix socket `path` could not open, as the socket itself tells (Zenoh
 /// only logs it): permission denied, no socket file, or a file nobody listens on.
 fn unix_socket_refusal(endpoint: &str, service: &str, path: &str) -> RemoteConnectError {
-    match std::os::unix::net::UnixStream::connect(path) {
-        Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
-            RemoteConnectError::PermissionDenied { path: path.to_string(), source: std::sync::Arc::new(e) }
+    use std::io::ErrorKind;
+    let detail = match std::os::unix::net::UnixStream::connect(path) {
+        Err(e) if e.kind() == ErrorKind::PermissionDenied => {
+            return RemoteConnectError::PermissionDenied { path: path.to_string(), source: std::sync::Arc::new(e) };
         }
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            no_gateway(endpoint, service, format!("no socket file {path}"))
-        }
-        Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
-            no_gateway(endpoint, service, format!("nothing listens on {path} (a socket file left behind)"))
-        }
-        Err(e) => no_gateway(endpoint, service, format!("cannot connect to {path} ({e})")),
-        Ok(_) => {
-            no_gateway(endpoint, service, format!("{path} accepts connections but the Zenoh session did not open"))
-        }
-    }
+        Err(e) => match e.kind() {
+            ErrorKind::NotFound => format!("no socket file {path}"),
+            ErrorKind::ConnectionRefused => format!("nothing listens on {path} (a socket file left behind)"),
+            _ => format!("cannot connect to {path} ({e})"),
+        },
+        Ok(_) => format!("{path} accepts connections but the Zenoh session did not open"),
+    };
+    no_gateway(endpoint, service, detail)
 }
 
 /// [`RemoteConnectError::NoGateway`] for `service` at `endpoint`.

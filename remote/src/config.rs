@@ -121,10 +121,14 @@ pub fn zenoh_message(e: &dyn std::fmt::Display) -> String {
     out.trim_end().trim_end_matches(['!', '.']).to_string()
 }
 
+/// An endpoint without its metadata (after `?` or `#`).
+fn address(endpoint: &str) -> &str {
+    endpoint.split(['?', '#']).next().unwrap_or_default()
+}
+
 /// The socket file of a `unixsock-stream/PATH` endpoint (metadata after `?` or `#` ignored).
 pub fn unix_socket_path(endpoint: &str) -> Option<&str> {
-    let address = endpoint.split(['?', '#']).next().unwrap_or_default();
-    address.strip_prefix("unixsock-stream/").filter(|p| !p.is_empty())
+    address(endpoint).strip_prefix("unixsock-stream/").filter(|p| !p.is_empty())
 }
 
 /// Whether `endpoint` (`proto/host:port`, metadata after `?` or `#` ignored) is reachable from
@@ -134,8 +138,7 @@ pub fn is_loopback(endpoint: &str) -> bool {
     if unix_socket_path(endpoint).is_some() {
         return true;
     }
-    let address = endpoint.split(['?', '#']).next().unwrap_or_default();
-    let Some((_, host_port)) = address.split_once('/') else { return false };
+    let Some((_, host_port)) = address(endpoint).split_once('/') else { return false };
     let host = match host_port.strip_prefix('[') {
         Some(rest) => rest.split(']').next().unwrap_or_default(),
         None => host_port.rsplit_once(':').map_or(host_port, |(h, _)| h),

@@ -239,6 +239,42 @@ pub fn current_uid() -> u32 {
     line.split_whitespace().nth(1).unwrap().parse().unwrap()
 }
 
+/// `tlpm` run as another user (uid and gid 65534, through `setpriv`), from a copy of the binary
+/// in the temporary directory, which that user can reach whatever the checkout's path. The copy
+/// is removed on drop.
+pub struct OtherUser {
+    exe: std::path::PathBuf,
+}
+
+impl OtherUser {
+    /// The other user for a test that needs one: `None` only when root or `setpriv` is missing
+    /// and [`prerequisite`] lets the test skip (`why` says what for).
+    pub fn new(why: &str) -> Option<OtherUser> {
+        let able = current_uid() == 0 && Command::new("setpriv").arg("--version").output().is_ok();
+        if !prerequisite(&format!("root and `setpriv` ({why})"), able) {
+            return None;
+        }
+        let exe = std::env::temp_dir().join(format!("tlpm-other-user-{}-{}", std::process::id(), unique("u")));
+        std::fs::copy(env!("CARGO_BIN_EXE_tlpm"), &exe).unwrap();
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&exe, std::fs::Permissions::from_mode(0o755)).unwrap();
+        Some(OtherUser { exe })
+    }
+
+    /// Runs `tlpm args` as that user (see [`run`]: with a time limit).
+    pub fn tlpm(&self, args: &[&str]) -> std::process::Output {
+        let mut cmd = Command::new("setpriv");
+        cmd.args(["--reuid", "65534", "--regid", "65534", "--clear-groups"]).arg(&self.exe).args(args);
+        run(cmd, "")
+    }
+}
+
+impl Drop for OtherUser {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.exe);
+    }
+}
+
 /// Whether a test whose prerequisite `what` is missing (`present` false) may skip: only when
 /// `TLPM_ALLOW_SKIP=1` is set, and then it says so on stderr; otherwise the test fails, so
 /// that a suite never passes without checking (CI runs as root, with `script` and `setpriv`).
