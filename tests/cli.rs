@@ -367,3 +367,41 @@ fn a_closed_standard_output_is_not_a_crash() {
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
 }
+
+/// Each binary's help describes that binary, not the application package (the clap `about`
+/// attribute without a value took the package's description: issue 41).
+#[test]
+fn every_binary_describes_itself_in_its_help() {
+    for (bin, words) in [
+        (env!("CARGO_BIN_EXE_tlpm"), "kinematics of the TLPM parallel robot"),
+        (env!("CARGO_BIN_EXE_tlpm-server"), "Shared-memory kinematics server"),
+        (env!("CARGO_BIN_EXE_tlpm-gateway"), "Zenoh gateway to a tlpm-server"),
+        (env!("CARGO_BIN_EXE_tlpm-rogue"), "hostile"),
+    ] {
+        let mut cmd = Command::new(bin);
+        cmd.arg("--help");
+        let o = run(cmd, "");
+        let text = stdout(&o);
+        assert_eq!(o.status.code(), Some(0), "{bin}: {}", String::from_utf8_lossy(&o.stderr));
+        let first = text.lines().next().unwrap_or_default();
+        assert!(first.contains(words), "{bin} --help opens with {first:?}");
+        assert!(!text.contains("The tlpm application"), "{bin} --help: {text}");
+    }
+}
+
+/// `ik --modes` takes the three working modes in each documented spelling, and refuses a
+/// wrong count or value with exit 1.
+#[test]
+fn ik_modes_take_every_spelling_and_refuse_bad_ones() {
+    let pose = "x,y,z,qw,qx,qy,qz\n20,-10,30,1,0,0,0\n";
+    let want = common::tlpm(&["ik", "--local", "--modes=1,-1,1"], pose);
+    assert_eq!(want.0, Some(0), "{}", want.2);
+    for spelling in [&["--modes", "1,-1,1"][..], &["--modes", "1", "-1", "1"][..]] {
+        let got = common::tlpm(&[&["ik", "--local"][..], spelling].concat(), pose);
+        assert_eq!((got.0, &got.1), (Some(0), &want.1), "{spelling:?}: {}", got.2);
+    }
+    for (bad, says) in [("--modes=1,1", "three values"), ("--modes=1,0,1", "1 or -1"), ("--modes=1,1,1,1", "")] {
+        let got = common::tlpm(&["ik", "--local", bad], pose);
+        assert!(matches!(got.0, Some(1) | Some(2)) && got.2.contains(says), "{bad}: {got:?}");
+    }
+}

@@ -78,6 +78,7 @@ fn library_calls_equal_the_core(endpoint: &str, service: &str) {
     let mut want = vec![0.0; got.len()];
     tlpm_core::ops::Kernel::Ik.run_split(
         &tlpm_core::Geometry::default(),
+        &tlpm_core::ops::Options::NONE,
         n,
         &poses,
         &mut want,
@@ -486,6 +487,24 @@ fn frames_reach_the_server_the_gateway_and_every_client() {
             assert!(l.1.contains("[frame]") && l.1.contains("base_in_world = {"), "{}", l.1);
         }
     }
+    // Working modes go on the same road (issue 41): the geometry's own modes give plain IK's
+    // bytes in the world frame, in every spelling of the flag, and other modes are answered
+    // alike in process, through the server and through the gateway.
+    let plain_ik = tlpm(&[&["ik"][..], &local[..]].concat(), &csv);
+    assert!(plain_ik.1.lines().skip(1).any(|l| l.ends_with(",ok")), "{}", plain_ik.1);
+    for spelling in [&["--modes", "1", "1", "1"][..], &["--modes=1,1,1"][..], &["--modes", "1,1,1"][..]] {
+        let m = tlpm(&[&["ik"][..], &local[..], spelling].concat(), &csv);
+        assert_eq!((m.0, &m.1), (Some(0), &plain_ik.1), "{spelling:?}: {}", m.2);
+    }
+    let other = tlpm(&[&["ik", "--modes=1,-1,1"][..], &local[..]].concat(), &csv);
+    assert_eq!(other.0, Some(0), "{}", other.2);
+    assert_ne!(other.1, plain_ik.1, "other modes, other inputs");
+    for mode in [&served[..], &remote[..]] {
+        let r = tlpm(&[&["ik", "--modes", "1,-1,1"][..], mode].concat(), &csv);
+        assert_eq!((r.0, &r.1), (Some(0), &other.1), "--modes {mode:?}: {}", r.2);
+    }
+    let bad = tlpm(&[&["ik", "--modes=1,2,1"][..], &local[..]].concat(), &csv);
+    assert!(bad.0 == Some(1) && bad.2.contains("1 or -1"), "{bad:?}");
     // Both clients hold the served frames; typed calls equal the in-process kernels.
     let mut c = tlpm_client::Client::connect(&service).unwrap();
     let mut rc = RemoteClient::connect(&gw.endpoint, &service).unwrap();

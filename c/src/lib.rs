@@ -391,6 +391,7 @@ fn run_client(c: &mut tlpm_client, layout: &Layout<'_>, n: usize) -> Result<(), 
     ::tlpm_client::run_rows(
         &mut c.client,
         op,
+        &tlpm_core::ops::Options::NONE,
         n,
         |r0, r1, buf| layout.fill(r0, r1, buf),
         |r0, r1, resp| layout.read(r0, r1, resp),

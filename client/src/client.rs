@@ -9,7 +9,7 @@ use iceoryx2::service::builder::request_response::RequestResponseOpenError;
 use std::time::{Duration, Instant};
 use tlpm_core::Geometry;
 use tlpm_core::conn::Connection;
-use tlpm_core::ops::Kernel;
+use tlpm_core::ops::{Kernel, Options};
 use tlpm_wire::names::{
     check_service_name, client_node_name, request_event_name, service_name, wake_listener_name, wake_service_name,
 };
@@ -169,7 +169,7 @@ impl Client {
         self.wake_id
     }
 
-    fn header(&mut self, op: Op, count: usize) -> RequestHeader {
+    fn header(&mut self, op: Op, opts: &Options, count: usize) -> RequestHeader {
         self.sequence += 1;
         RequestHeader {
             magic: MAGIC,
@@ -180,7 +180,7 @@ impl Client {
             fingerprint: self.fingerprint,
             wake_id: self.wake_id,
             cpu: current_cpu(),
-            reserved: 0,
+            options: opts.to_bits(),
         }
     }
 
@@ -218,10 +218,21 @@ impl Client {
         count: usize,
         fill: impl FnOnce(&mut [f64]),
     ) -> Result<Ticket, CallError> {
+        self.submit_in_place_with(op, &Options::NONE, count, fill)
+    }
+
+    /// [`Client::submit_in_place`] with the options `opts` (IK's working modes, say).
+    pub fn submit_in_place_with(
+        &mut self,
+        op: Op,
+        opts: &Options,
+        count: usize,
+        fill: impl FnOnce(&mut [f64]),
+    ) -> Result<Ticket, CallError> {
         if count > MAX_BATCH {
             return Err(CallError::TooLarge(count));
         }
-        let header = self.header(op, count);
+        let header = self.header(op, opts, count);
         let mut req = loan_uncleared(&self.port, op.input_len(count))?;
         fill(req.payload_mut());
         *req.user_header_mut() = header;
@@ -469,8 +480,14 @@ impl Transport for Client {
     type Ticket = Ticket;
     type Error = CallError;
 
-    fn submit(&mut self, op: Op, count: usize, fill: impl FnOnce(&mut [f64])) -> Result<Ticket, CallError> {
-        self.submit_in_place(op, count, fill)
+    fn submit(
+        &mut self,
+        op: Op,
+        opts: &Options,
+        count: usize,
+        fill: impl FnOnce(&mut [f64]),
+    ) -> Result<Ticket, CallError> {
+        self.submit_in_place_with(op, opts, count, fill)
     }
 
     fn collect<R>(&mut self, ticket: Ticket, read: impl FnOnce(&[f64]) -> R) -> Result<R, CallError> {
@@ -491,8 +508,15 @@ impl Connection for Client {
         format!("through service `{}`", self.name)
     }
 
-    fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), CallError> {
-        run_pipelined(self, kernel, n, input, out)
+    fn run_with(
+        &mut self,
+        kernel: Kernel,
+        opts: &Options,
+        n: usize,
+        input: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), CallError> {
+        run_pipelined(self, kernel, opts, n, input, out)
     }
 }
 

@@ -137,6 +137,9 @@ pub enum CallError {
         /// Values per row of the op.
         cols: usize,
     },
+    /// The call's options are not the op's (checked before anything is sent).
+    #[error("bad options")]
+    BadOptions(#[source] tlpm_core::ops::OptionsError),
     /// The server refused the request.
     #[error("the server refused the request: {0}")]
     Refused(ErrorCode),

@@ -9,7 +9,7 @@
 //! [`run_pipelined`].
 
 use crate::error::CallError;
-use tlpm_core::ops::{Kernel, gather_rows_into, scatter_rows};
+use tlpm_core::ops::{Kernel, Options, gather_rows_into, scatter_rows};
 use tlpm_wire::{MAX_BATCH, Op};
 
 /// One request out, its answer back.
@@ -19,10 +19,16 @@ pub trait Transport {
     /// The transport's error: the common [`CallError`]s and its own.
     type Error: From<CallError>;
 
-    /// Sends `count ≤ MAX_BATCH` rows of `op`: `fill` writes every value of the
-    /// `op.input_len(count)` SoA input (the slice is not cleared: it may hold an earlier
-    /// request's values). Returns once the request is out.
-    fn submit(&mut self, op: Op, count: usize, fill: impl FnOnce(&mut [f64])) -> Result<Self::Ticket, Self::Error>;
+    /// Sends `count ≤ MAX_BATCH` rows of `op` with the options `opts` (in the request header):
+    /// `fill` writes every value of the `op.input_len(count)` SoA input (the slice is not
+    /// cleared: it may hold an earlier request's values). Returns once the request is out.
+    fn submit(
+        &mut self,
+        op: Op,
+        opts: &Options,
+        count: usize,
+        fill: impl FnOnce(&mut [f64]),
+    ) -> Result<Self::Ticket, Self::Error>;
 
     /// Waits for the answer to `ticket`, checks it and hands its payload
     /// (`op.output_len(count)` values, the layout of [`tlpm_core::ops`]) to `read`.
@@ -37,7 +43,7 @@ pub trait Transport {
         read: impl FnOnce(&[f64]) -> R,
     ) -> Result<R, Self::Error> {
         let input = input_of(op, count, input)?;
-        let ticket = self.submit(op, count, |buf| buf.copy_from_slice(input))?;
+        let ticket = self.submit(op, &Options::NONE, count, |buf| buf.copy_from_slice(input))?;
         self.collect(ticket, read)
     }
 
@@ -58,7 +64,8 @@ pub fn input_of(op: Op, count: usize, input: &[f64]) -> Result<&[f64], CallError
     }
 }
 
-/// Runs `n` rows of `kernel` through `t`, any `n`: `input` holds `n × kernel.input_cols()`
+/// Runs `n` rows of `kernel` with the options `opts` through `t`, any `n` (options that are not
+/// the kernel's are refused before anything is sent): `input` holds `n × kernel.input_cols()`
 /// SoA values, `out` gets `kernel.output_len(n)`. The rows go out in chunks of at most
 /// [`MAX_BATCH`], two in flight: the next chunk is gathered straight into its request while
 /// the other side computes the last, and each answer is scattered into its rows of `out`
@@ -67,11 +74,13 @@ pub fn input_of(op: Op, count: usize, input: &[f64]) -> Result<&[f64], CallError
 pub fn run_pipelined<T: Transport + ?Sized>(
     t: &mut T,
     kernel: Kernel,
+    opts: &Options,
     n: usize,
     input: &[f64],
     out: &mut [f64],
 ) -> Result<(), T::Error> {
     let op = Op::of(kernel);
+    kernel.check(opts).map_err(CallError::BadOptions)?;
     if input.len() != kernel.input_cols() * n {
         return Err(CallError::BadInput { len: input.len(), count: n, cols: kernel.input_cols() }.into());
     }
@@ -81,6 +90,7 @@ pub fn run_pipelined<T: Transport + ?Sized>(
     run_rows(
         t,
         op,
+        opts,
         n,
         |r0, r1, buf| gather_rows_into(input, n, r0, r1, kernel.input_blocks(), buf),
         |r0, r1, resp| scatter_rows(resp, out, n, r0, r1, kernel.output_blocks()),
@@ -94,6 +104,7 @@ pub fn run_pipelined<T: Transport + ?Sized>(
 pub fn run_rows<T: Transport + ?Sized>(
     t: &mut T,
     op: Op,
+    opts: &Options,
     n: usize,
     mut fill: impl FnMut(usize, usize, &mut [f64]),
     mut read: impl FnMut(usize, usize, &[f64]),
@@ -101,7 +112,7 @@ pub fn run_rows<T: Transport + ?Sized>(
     let mut open: Option<(T::Ticket, usize, usize)> = None;
     for r0 in (0..n).step_by(MAX_BATCH) {
         let r1 = (r0 + MAX_BATCH).min(n);
-        let next = t.submit(op, r1 - r0, |buf| fill(r0, r1, buf))?;
+        let next = t.submit(op, opts, r1 - r0, |buf| fill(r0, r1, buf))?;
         if let Some((ticket, a, b)) = open.replace((next, r0, r1)) {
             t.collect(ticket, |resp| read(a, b, resp))?;
         }

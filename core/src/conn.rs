@@ -19,7 +19,7 @@
 
 use crate::geometry::Geometry;
 use crate::ops::view::{CheckOut, FkAllOut, FkTrackOut, IkOut, JacobianOut};
-use crate::ops::{Kernel, Scratch};
+use crate::ops::{Kernel, Options, Scratch};
 
 /// A way to run the batch operations of one geometry.
 ///
@@ -35,30 +35,66 @@ pub trait Connection {
     /// Where the operations run: `in process`, `through service `NAME``, ….
     fn describe(&self) -> String;
 
-    /// Whether the operations run in this process (options that only the per-pose code has,
-    /// such as IK with chosen modes, need it).
+    /// Whether the operations run in this process.
     fn in_process(&self) -> bool {
         false
     }
 
-    /// Runs `n` rows of `kernel`: `input` holds `n × kernel.input_cols()` SoA values, `out`
-    /// gets `kernel.output_len(n)` values in the layout of [`crate::ops`]. Any `n`, zero
-    /// included. On an error the rows not yet answered keep what `out` held.
+    /// Runs `n` rows of `kernel` with the options `opts` (the geometry's defaults where
+    /// [`Options::NONE`]): `input` holds `n × kernel.input_cols()` SoA values, `out` gets
+    /// `kernel.output_len(n)` values in the layout of [`crate::ops`]. Any `n`, zero included.
+    /// On an error the rows not yet answered keep what `out` held.
     ///
     /// # Panics
-    /// In-process implementations panic if a length is wrong; transports return an error.
-    fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), Self::Error>;
+    /// In-process implementations panic if a length is wrong or `opts` are not the kernel's
+    /// ([`Kernel::check`]); transports return an error.
+    fn run_with(
+        &mut self,
+        kernel: Kernel,
+        opts: &Options,
+        n: usize,
+        input: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), Self::Error>;
+
+    /// [`Connection::run_with`] without options.
+    fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), Self::Error> {
+        self.run_with(kernel, &Options::NONE, n, input, out)
+    }
 
     /// [`Connection::run`] into `out`, resized to `kernel.output_len(n)` (its allocation is
     /// kept between calls).
     fn run_vec(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut Vec<f64>) -> Result<(), Self::Error> {
+        self.run_vec_with(kernel, &Options::NONE, n, input, out)
+    }
+
+    /// [`Connection::run_vec`] with options.
+    fn run_vec_with(
+        &mut self,
+        kernel: Kernel,
+        opts: &Options,
+        n: usize,
+        input: &[f64],
+        out: &mut Vec<f64>,
+    ) -> Result<(), Self::Error> {
         out.resize(kernel.output_len(n), 0.0);
-        self.run(kernel, n, input, out)
+        self.run_with(kernel, opts, n, input, out)
     }
 
     /// Inverse kinematics of `n` SoA poses (`x, y, z, qw, qx, qy, qz` columns).
     fn ik<'o>(&mut self, poses: &[f64], n: usize, out: &'o mut Vec<f64>) -> Result<IkOut<'o>, Self::Error> {
-        self.run_vec(Kernel::Ik, n, poses, out)?;
+        self.ik_with(poses, n, &Options::NONE, out)
+    }
+
+    /// [`Connection::ik`] with options (other working modes: [`Options::with_modes`]).
+    fn ik_with<'o>(
+        &mut self,
+        poses: &[f64],
+        n: usize,
+        opts: &Options,
+        out: &'o mut Vec<f64>,
+    ) -> Result<IkOut<'o>, Self::Error> {
+        self.run_vec_with(Kernel::Ik, opts, n, poses, out)?;
         Ok(IkOut::new(out, n))
     }
 
@@ -122,8 +158,15 @@ impl Connection for Local {
         true
     }
 
-    fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), Self::Error> {
-        kernel.run_split(&self.geometry, n, input, out, &mut self.scratch);
+    fn run_with(
+        &mut self,
+        kernel: Kernel,
+        opts: &Options,
+        n: usize,
+        input: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), Self::Error> {
+        kernel.run_split(&self.geometry, opts, n, input, out, &mut self.scratch);
         Ok(())
     }
 }
@@ -143,8 +186,15 @@ impl<C: Connection + ?Sized> Connection for Box<C> {
         (**self).in_process()
     }
 
-    fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), Self::Error> {
-        (**self).run(kernel, n, input, out)
+    fn run_with(
+        &mut self,
+        kernel: Kernel,
+        opts: &Options,
+        n: usize,
+        input: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), Self::Error> {
+        (**self).run_with(kernel, opts, n, input, out)
     }
 }
 
@@ -183,7 +233,7 @@ impl<C: Connection, E: From<C::Error> + std::error::Error + 'static> Connection 
         self.inner.in_process()
     }
 
-    fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), E> {
-        Ok(self.inner.run(kernel, n, input, out)?)
+    fn run_with(&mut self, kernel: Kernel, opts: &Options, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), E> {
+        Ok(self.inner.run_with(kernel, opts, n, input, out)?)
     }
 }

@@ -2,8 +2,9 @@
 //! against the base-frame computation, the Jacobian against differences of tracking FK, and the
 //! geometry file's `[frame]` table.
 
+use tlpm_core::conn::{Connection, Local};
 use tlpm_core::frame::{FrameMap, Frames, IDENTITY};
-use tlpm_core::ops::{Kernel, Scratch};
+use tlpm_core::ops::{Kernel, Options, Scratch};
 use tlpm_core::sample::{pose_columns, sample_frames, sample_poses};
 use tlpm_core::{Geometry, GeometryParams, Pose};
 
@@ -211,5 +212,75 @@ fn the_workspace_stays_in_the_base_frame() {
         let framed = sample(&framed(seed), &params);
         assert_eq!(framed.reachable_volume_m3, plain.reachable_volume_m3, "seed {seed}");
         assert_eq!(framed.usable_volume_m3, plain.usable_volume_m3, "seed {seed}");
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 24, ..Default::default() })]
+
+    /// The class of the `--modes` bug (a path that reached a kernel around the frames): every
+    /// op with every option it takes, through [`Connection::run_with`] (the road every caller
+    /// uses), on random frames, equals the same op and option in the base frame: the same
+    /// inputs, statuses and mechanism measures to rounding, and poses mapped by the frames.
+    #[test]
+    fn every_op_and_option_honours_random_frames(seed in 1u64..1_000_000, pose_seed in 1u64..1_000) {
+        let g = framed(seed);
+        let plain = Geometry::default();
+        let p = sample_poses(N, pose_seed, 120.0, 0.3);
+        let world: Vec<Pose> = p.iter().map(|p| g.frames().world_tcp_pose(p)).collect();
+        let (w, base) = (pose_columns(&world), pose_columns(&p));
+        let (mut in_world, mut in_base) = (Local::new(g.clone()), Local::new(plain.clone()));
+        let close = |x: f64, y: f64| (x.is_nan() && y.is_nan()) || (x - y).abs() <= 1e-7 * (1.0 + y.abs());
+        let mut ik = Vec::new();
+        in_base.run_vec(Kernel::Ik, N, &base, &mut ik).unwrap();
+        let inputs = ik[..6 * N].to_vec();
+        for k in Kernel::ALL {
+            for opts in Options::each().filter(|o| k.accepts(o)) {
+                let (wi, bi) = match k {
+                    Kernel::Ik | Kernel::Jacobian | Kernel::Check => (w.clone(), base.clone()),
+                    Kernel::FkAll => (inputs.clone(), inputs.clone()),
+                    Kernel::FkTrack => ([&inputs[..], &w].concat(), [&inputs[..], &base].concat()),
+                };
+                let (mut a, mut b) = (Vec::new(), Vec::new());
+                in_world.run_vec_with(k, &opts, N, &wi, &mut a).unwrap();
+                in_base.run_vec_with(k, &opts, N, &bi, &mut b).unwrap();
+                // The base frame's poses taken to the world frame, the rest as it is.
+                let (pose_rows, first_other) = match k {
+                    Kernel::FkAll => (16 * N, 7 * 16 * N),
+                    Kernel::FkTrack => (N, 7 * N),
+                    _ => (0, 0),
+                };
+                for r in 0..pose_rows {
+                    let bp: [f64; 7] = std::array::from_fn(|c| b[c * pose_rows + r]);
+                    if bp.iter().all(|v| v.is_finite()) {
+                        let wp = g.frames().world_from_platform(&bp);
+                        for c in 0..7 {
+                            b[c * pose_rows + r] = wp[c];
+                        }
+                    }
+                }
+                // The Jacobian's matrix is frame-dependent (its own test checks it).
+                let from = if k == Kernel::Jacobian { 36 * N } else { 0 };
+                for i in from..a.len() {
+                    let (x, y) = (a[i], b[i]);
+                    if i < first_other && pose_rows > 0 {
+                        // Quaternion signs: compare poses up to q ~ -q below.
+                        continue;
+                    }
+                    proptest::prop_assert!(close(x, y), "{:?} {:?} value {}: {} vs {}", k, opts, i, x, y);
+                }
+                for r in 0..pose_rows {
+                    let pa: Vec<f64> = (0..7).map(|c| a[c * pose_rows + r]).collect();
+                    let pb: Vec<f64> = (0..7).map(|c| b[c * pose_rows + r]).collect();
+                    if pa.iter().chain(&pb).any(|v| !v.is_finite()) {
+                        proptest::prop_assert_eq!(pa.iter().all(|v| v.is_finite()), pb.iter().all(|v| v.is_finite()));
+                        continue;
+                    }
+                    let dot: f64 = (3..7).map(|c| pa[c] * pb[c]).sum();
+                    proptest::prop_assert!((0..3).all(|c| close(pa[c], pb[c])) && 1.0 - dot.abs() < 1e-10,
+                        "{:?} pose row {}: {:?} vs {:?}", k, r, pa, pb);
+                }
+            }
+        }
     }
 }

@@ -8,7 +8,7 @@ use tlpm_client::transport::{Transport, input_of, run_pipelined};
 use tlpm_client::{CallError, ConnectError, ProtocolError};
 use tlpm_core::Geometry;
 use tlpm_core::conn::Connection;
-use tlpm_core::ops::Kernel;
+use tlpm_core::ops::{Kernel, Options};
 use tlpm_wire::bytes::{encode_request, f64_at, f64s};
 use tlpm_wire::names::check_service_name;
 use tlpm_wire::{ErrorCode, MAGIC, MAX_BATCH, Op, RESPONSE_HEADER_BYTES, RequestHeader, ResponseHeader};
@@ -255,14 +255,20 @@ impl Transport for RemoteClient {
     type Error = RemoteCallError;
 
     /// Fills the request into a reused buffer, encodes it and sends it as a query.
-    fn submit(&mut self, op: Op, count: usize, fill: impl FnOnce(&mut [f64])) -> Result<Sent, RemoteCallError> {
+    fn submit(
+        &mut self,
+        op: Op,
+        opts: &Options,
+        count: usize,
+        fill: impl FnOnce(&mut [f64]),
+    ) -> Result<Sent, RemoteCallError> {
         if count > MAX_BATCH {
             return Err(CallError::TooLarge(count).into());
         }
         let mut chunk = std::mem::take(&mut self.chunk);
         chunk.resize(op.input_len(count), 0.0);
         fill(&mut chunk);
-        let sent = self.send(op, count, &chunk);
+        let sent = self.send(op, opts, count, &chunk);
         self.chunk = chunk;
         sent
     }
@@ -276,7 +282,7 @@ impl Transport for RemoteClient {
         input: &[f64],
         read: impl FnOnce(&[f64]) -> R,
     ) -> Result<R, RemoteCallError> {
-        let sent = self.send(op, count, input)?;
+        let sent = self.send(op, &Options::NONE, count, input)?;
         self.collect(sent, read)
     }
 
@@ -312,13 +318,13 @@ impl Transport for RemoteClient {
 
 impl RemoteClient {
     /// Encodes `count` rows of `op` from `input` and sends them as a query.
-    fn send(&mut self, op: Op, count: usize, input: &[f64]) -> Result<Sent, RemoteCallError> {
+    fn send(&mut self, op: Op, opts: &Options, count: usize, input: &[f64]) -> Result<Sent, RemoteCallError> {
         let input = input_of(op, count, input)?;
         self.sequence += 1;
         let header = RequestHeader {
             sequence: self.sequence,
             fingerprint: self.fingerprint,
-            ..RequestHeader::new(op, count as u32)
+            ..RequestHeader::with_options(op, count as u32, opts)
         };
         let budget = op.service_time(count);
         let replies = self.ask(encode_request(&header, input), budget)?;
@@ -339,8 +345,15 @@ impl Connection for RemoteClient {
         format!("through service `{}` at {}", self.name, self.endpoint)
     }
 
-    fn run(&mut self, kernel: Kernel, n: usize, input: &[f64], out: &mut [f64]) -> Result<(), RemoteCallError> {
-        run_pipelined(self, kernel, n, input, out)
+    fn run_with(
+        &mut self,
+        kernel: Kernel,
+        opts: &Options,
+        n: usize,
+        input: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), RemoteCallError> {
+        run_pipelined(self, kernel, opts, n, input, out)
     }
 }
 

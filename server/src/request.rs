@@ -7,17 +7,24 @@ use tlpm_core::Geometry;
 use tlpm_core::batch::{FK_SLOTS, POSE_COLS};
 use tlpm_core::ops::{Join, Scratch};
 use tlpm_wire::header::REQUEST_HEADER_BYTES;
-use tlpm_wire::{ErrorCode, MAGIC, MAX_BATCH, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader, info_payload};
+use tlpm_wire::{
+    ErrorCode, MAGIC, MAX_BATCH, MIN_PROTOCOL_VERSION, Op, PROTOCOL_VERSION, RequestHeader, ResponseHeader,
+    info_payload,
+};
 
 /// Why a request is refused; the error code goes back in the response header.
 pub fn validate(h: &RequestHeader, payload_len: usize, fingerprint: u64) -> Result<Op, ErrorCode> {
     if h.magic != MAGIC {
         return Err(ErrorCode::BadMagic);
     }
-    if h.version != PROTOCOL_VERSION {
+    if !(MIN_PROTOCOL_VERSION..=PROTOCOL_VERSION).contains(&h.version) {
         return Err(ErrorCode::BadVersion);
     }
     let op = Op::from_u32(h.op).ok_or(ErrorCode::UnknownOp)?;
+    let opts = h.options().map_err(|_| ErrorCode::BadOptions)?;
+    if !op.kernel().map_or(opts.is_none(), |k| k.accepts(&opts)) {
+        return Err(ErrorCode::BadOptions);
+    }
     if h.fingerprint != 0 && h.fingerprint != fingerprint {
         return Err(ErrorCode::GeometryMismatch);
     }
@@ -64,7 +71,7 @@ pub fn respond(
             match op.kernel() {
                 Some(k) => {
                     let min = crate::helpers::min_half_rows(k);
-                    k.run_split_with(g, h.count as usize, payload, out, scratch, min, join);
+                    k.run_split_with(g, &options_of(h), h.count as usize, payload, out, scratch, min, join);
                 }
                 None => out.copy_from_slice(&info_payload(g)),
             }
@@ -80,12 +87,18 @@ pub fn respond(
     response_header(h, fingerprint, err)
 }
 
+/// The options of a request that [`validate`] accepted.
+fn options_of(h: &RequestHeader) -> tlpm_core::ops::Options {
+    h.options().unwrap_or_default()
+}
+
 /// The header answering `h` with `err`: `count` echoes the request's when it was answered, 0
-/// when it was refused.
+/// when it was refused; the version is the request's when this server speaks it, else its own.
 fn response_header(h: &RequestHeader, fingerprint: u64, err: ErrorCode) -> ResponseHeader {
+    let known = (MIN_PROTOCOL_VERSION..=PROTOCOL_VERSION).contains(&h.version);
     ResponseHeader {
         magic: MAGIC,
-        version: PROTOCOL_VERSION,
+        version: if known { h.version } else { PROTOCOL_VERSION },
         op: h.op,
         error: err as u32,
         count: if err == ErrorCode::Ok { h.count } else { 0 },
@@ -128,10 +141,11 @@ pub fn respond_in_ranges(
         .filter(|&k| n >= 2 * range_rows(k) && out.len() == k.output_len(n) && payload.len() == k.input_cols() * n);
     let Some(k) = ranged else { return respond(g, fingerprint, h, verdict, payload, out, scratch, join) };
     let (step, min) = (range_rows(k), crate::helpers::min_half_rows(k));
+    let opts = options_of(h);
     let mut r0 = 0;
     while r0 < n {
         let r1 = (r0 + step).min(n);
-        k.run_rows_with(g, n, r0..r1, payload, out, scratch, min, join);
+        k.run_rows_with(g, &opts, n, r0..r1, payload, out, scratch, min, join);
         r0 = r1;
         if r0 < n {
             between();
@@ -215,6 +229,54 @@ mod tests {
         );
         assert_eq!(validate(&header(6, 0), 0, fp), Ok(Op::Info));
         assert_eq!(validate(&header(6, 0), 3, fp), Err(ErrorCode::BadLength));
+        // Version 5's options: working modes on IK only, no unknown bits; version 4 has none.
+        let modes = tlpm_core::ops::Options::with_modes([1, -1, 1]).unwrap().to_bits();
+        assert_eq!(validate(&RequestHeader { options: modes, ..header(1, 2) }, 14, fp), Ok(Op::Ik));
+        assert_eq!(validate(&RequestHeader { options: modes, ..header(4, 2) }, 14, fp), Err(ErrorCode::BadOptions));
+        assert_eq!(validate(&RequestHeader { options: modes, ..header(6, 0) }, 0, fp), Err(ErrorCode::BadOptions));
+        assert_eq!(validate(&RequestHeader { options: 0x10, ..header(1, 2) }, 14, fp), Err(ErrorCode::BadOptions));
+        assert_eq!(validate(&RequestHeader { options: 0x10, version: 4, ..header(1, 2) }, 14, fp), Ok(Op::Ik));
+        assert_eq!(validate(&RequestHeader { version: 3, ..header(1, 2) }, 14, fp), Err(ErrorCode::BadVersion));
+    }
+
+    /// A request with working modes is answered as the in-process kernel with those modes, and
+    /// a version-4 request's leftover `reserved` word is not read as options.
+    #[test]
+    fn requests_honour_their_options_and_version_4_has_none() {
+        let g = Geometry::default();
+        let pose = [10.0, -20.0, 30.0, 1.0, 0.0, 0.0, 0.0];
+        let opts = tlpm_core::ops::Options::with_modes([-1, 1, -1]).unwrap();
+        let answer = |h: RequestHeader| {
+            let mut out = vec![0.0; 7];
+            let r = respond(
+                &g,
+                g.fingerprint(),
+                &h,
+                validate(&h, 7, g.fingerprint()),
+                &pose,
+                &mut out,
+                &mut Scratch::default(),
+                &tlpm_core::ops::Serial,
+            );
+            (r, out)
+        };
+        let (r5, with_modes) = answer(RequestHeader { options: opts.to_bits(), ..header(1, 1) });
+        let mut want = vec![0.0; 7];
+        Kernel::Ik.run_split(&g, &opts, 1, &pose, &mut want, &mut Scratch::default());
+        assert_eq!((r5.error, r5.version), (0, PROTOCOL_VERSION));
+        assert_eq!(
+            with_modes.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            want.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+        let (r4, old) = answer(RequestHeader { options: opts.to_bits(), version: 4, ..header(1, 1) });
+        let mut plain = vec![0.0; 7];
+        Kernel::Ik.run(&g, 1, &pose, &mut plain, &mut Scratch::default());
+        assert_eq!((r4.error, r4.version), (0, 4));
+        assert_eq!(
+            old.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            plain.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+        assert_ne!(old[..6], with_modes[..6], "the modes change the answer");
     }
 
     /// Little-endian bytes of a header and payload, as [`decode_raw`] reads them.
@@ -252,6 +314,7 @@ mod tests {
             count in proptest::prop_oneof![0u32..70, proptest::prelude::any::<u32>()],
             fingerprint in proptest::prop_oneof![proptest::strategy::Just(0u64), proptest::strategy::Just(1u64), proptest::prelude::any::<u64>()],
             extra in -3i64..4,
+            options in proptest::prop_oneof![proptest::strategy::Just(0u32), 0u32..40, proptest::prelude::any::<u32>()],
             bits in proptest::collection::vec(proptest::prelude::any::<u64>(), 0..64),
         ) {
             let g = Geometry::default();
@@ -262,6 +325,7 @@ mod tests {
                 op,
                 count,
                 fingerprint: match fingerprint { 0 => 0, 1 => fp, other => other },
+                options,
                 ..Default::default()
             };
             let cols = Op::from_u32(op).map_or(7, |o| o.input_cols()) as i64;
@@ -290,7 +354,7 @@ mod tests {
         let g = Geometry::default();
         let input = [0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
         let mut out = vec![0.0; Op::Ik.output_len(2)];
-        Kernel::Ik.run_split(&g, 2, &input, &mut out, &mut Scratch::default());
+        Kernel::Ik.run_split(&g, &tlpm_core::ops::Options::NONE, 2, &input, &mut out, &mut Scratch::default());
         assert!(out[0].abs() < 1e-12);
         assert_eq!(out[12], 0.0);
         assert_eq!(out[13], tlpm_core::Status::INVALID_INPUT.0 as f64);

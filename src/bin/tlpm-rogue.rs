@@ -161,8 +161,21 @@ fn hold(service: &str, n: usize) -> Result<(), String> {
     }
 }
 
+/// `--help`: what this binary is and its flags.
+const HELP: &str =
+    "tlpm-rogue: a hostile same-user iceoryx2 client of a tlpm-server, for reliability tests and benchmarks
+(garbage requests, unread responses, abrupt disconnects; raw ports, not the client library).
+
+Usage: tlpm-rogue --service NAME [--seconds 5] [--rounds N] [--rate 0] [--until-eof] [--burn]
+                  [--nodes-only] [--hold N]
+";
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
+    if args.iter().any(|a| a == "--help" || a == "-h") {
+        print!("{HELP}");
+        return;
+    }
     let Some(service) = arg(&args, "--service") else {
         eprintln!("usage: tlpm-rogue --service NAME [--seconds 5] [--rate 0]");
         std::process::exit(1);

@@ -6,11 +6,10 @@ use super::args::BatchArgs;
 use crate::backend::Backend;
 use crate::csvio::{ColumnReader, CsvOut};
 use crate::error::CliError;
-use faer::{MatMut, MatRef};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use tlpm_core::ops::view::{CheckOut, FkAllOut, FkTrackOut, IkOut, JacobianOut, PoseCols};
-use tlpm_core::ops::{Kernel, statuses_to_f64};
+use tlpm_core::ops::{Kernel, Options};
 use tlpm_core::{Status, batch};
 
 /// Rows per chunk (one server request each); all-solution FK answers 16 slots a row, so its
@@ -106,8 +105,9 @@ fn stream_with(
     }
 }
 
-/// `tlpm ik [--modes=…]`.
-pub fn ik(b: &mut Backend, io: &BatchArgs, modes: Option<[i8; 3]>) -> Result<(), CliError> {
+/// `tlpm ik [--modes=…]`: the options go with every chunk, on the same road as plain IK (in
+/// process, or in the request to the server or gateway).
+pub fn ik(b: &mut Backend, io: &BatchArgs, opts: &Options) -> Result<(), CliError> {
     let mut w = CsvOut::new(open_output(&io.output)?, &["l1", "l2", "l3", "phi1", "phi2", "phi3", "status"])?;
     let rows = |_, n: usize, out: &[f64]| -> Result<(), CliError> {
         let ik = IkOut::new(out, n);
@@ -116,33 +116,8 @@ pub fn ik(b: &mut Backend, io: &BatchArgs, modes: Option<[i8; 3]>) -> Result<(),
         }
         Ok(())
     };
-    match modes {
-        None => stream(b, io, &POSE_HEADER, Kernel::Ik, rows)?,
-        Some(m) => {
-            if !b.in_process() {
-                return Err(CliError::Input(
-                    "--modes needs --local (the service answers with its configured modes)".into(),
-                ));
-            }
-            let g = b.geometry();
-            let mut st = Vec::new();
-            let run = |n: usize, data: &[f64], out: &mut [f64]| {
-                st.resize(n, 0u32);
-                let (cols_out, status) = out.split_at_mut(6 * n);
-                batch::ik_with_modes(
-                    g,
-                    MatRef::from_column_major_slice(data, n, 7),
-                    MatMut::from_column_major_slice_mut(cols_out, n, 6),
-                    &mut st,
-                    m,
-                )
-                .map_err(|e| CliError::Input(e.to_string()))?;
-                statuses_to_f64(&st, status);
-                Ok(())
-            };
-            stream_with(io, &POSE_HEADER, Kernel::Ik, run, rows)?;
-        }
-    }
+    let run = |n: usize, input: &[f64], out: &mut [f64]| b.run_with(Kernel::Ik, opts, n, input, out);
+    stream_with(io, &POSE_HEADER, Kernel::Ik, run, rows)?;
     Ok(w.finish()?)
 }
 

@@ -25,7 +25,7 @@ use tlpm_wire::MAX_BATCH;
 /// `tlpm`: kinematics of the TLPM parallel robot, in process (`--local`) or through a
 /// `tlpm-server`. (`tlpm serve …` runs a server: see `tlpm serve --help`.)
 #[derive(Parser, Debug)]
-#[command(name = "tlpm", version, about, long_about = None)]
+#[command(name = "tlpm", version)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -40,8 +40,9 @@ enum Command {
     Ik {
         #[command(flatten)]
         io: BatchArgs,
-        /// Working modes σ_i (IK branches), e.g. `--modes=1,-1,1`; default: the geometry's.
-        #[arg(long, value_delimiter = ',', num_args = 3, allow_negative_numbers = true)]
+        /// Working modes σ_i (IK branches), e.g. `--modes=1,-1,1` (or `--modes 1,-1,1`, `--modes 1
+        /// -1 1`); default: the geometry's.
+        #[arg(long, value_delimiter = ',', num_args = 1..=3, allow_negative_numbers = true)]
         modes: Option<Vec<i8>>,
     },
     /// Forward kinematics: CSV l1,l2,l3,phi1,phi2,phi3 → row,branch,x,y,z,qw,qx,qy,qz,status.
@@ -305,17 +306,16 @@ fn run(cli: Cli) -> Result<(), CliError> {
         },
         Command::Ik { io, modes } => {
             let mut b = io.conn.backend()?;
-            let modes = match modes {
-                None => None,
+            let opts = match modes {
+                None => tlpm_core::ops::Options::NONE,
                 Some(m) => {
-                    let m: [i8; 3] = m.try_into().map_err(|_| CliError::Input("--modes takes three values".into()))?;
-                    if m.iter().any(|&x| x != 1 && x != -1) {
-                        return Err(CliError::Input(format!("--modes: each mode must be 1 or -1, found {m:?}")));
-                    }
-                    Some(m)
+                    let m: [i8; 3] = m.try_into().map_err(|m: Vec<i8>| {
+                        CliError::Input(format!("--modes takes three values (1 or -1), found {}", m.len()))
+                    })?;
+                    tlpm_core::ops::Options::with_modes(m).map_err(|e| CliError::Input(format!("--modes: {e}")))?
                 }
             };
-            batch::ik(&mut b, &io, modes)
+            batch::ik(&mut b, &io, &opts)
         }
         Command::Fk { io, hint, .. } => {
             let mut b = io.conn.backend()?;

@@ -121,7 +121,14 @@ where
                 let mut same = got.len() == op.output_len(n);
                 if check {
                     let mut want = vec![0.0; op.output_len(n)];
-                    op.kernel().expect("a kernel op").run_split(&g, n, &input, &mut want, &mut scratch);
+                    op.kernel().expect("a kernel op").run_split(
+                        &g,
+                        &tlpm_core::ops::Options::NONE,
+                        n,
+                        &input,
+                        &mut want,
+                        &mut scratch,
+                    );
                     same &=
                         got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()));
                     rep.checked += 1;

@@ -132,7 +132,7 @@ fn run_op(b: &mut Backend, dir: &Path, op: &str, header: &[&str], rows: &[Vec<f6
         output: Some(output.clone()),
     };
     match op {
-        "ik" => super::batch::ik(b, &io, None)?,
+        "ik" => super::batch::ik(b, &io, &tlpm_core::ops::Options::NONE)?,
         "fk" => super::batch::fk_all(b, &io)?,
         "jacobian" => super::batch::jacobian(b, &io)?,
         _ => super::batch::check(b, &io)?,

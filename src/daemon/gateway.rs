@@ -11,7 +11,7 @@ static D: LazyLock<GatewayParams> = LazyLock::new(GatewayParams::default);
 
 /// Zenoh gateway to a tlpm-server: remote callers reach the local service through it.
 #[derive(Parser, Debug)]
-#[command(name = "tlpm-gateway", version, about)]
+#[command(name = "tlpm-gateway", version)]
 struct Args {
     /// The local service to relay to (remote callers use `--service NAME` too).
     #[arg(long, default_value_t = D.service.clone())]

@@ -61,7 +61,7 @@ pub struct ServerArgs {
 
 /// Shared-memory kinematics server for the TLPM parallel robot.
 #[derive(Parser, Debug)]
-#[command(name = "tlpm-server", version, about)]
+#[command(name = "tlpm-server", version)]
 struct Cli {
     #[command(flatten)]
     args: ServerArgs,

@@ -2,10 +2,19 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-/// Protocol version; a request of another version gets
-/// [`ErrorCode::BadVersion`](crate::ErrorCode::BadVersion). Version 4 added the world and
-/// tool frames to the INFO payload (and poses in the world frame to every op).
-pub const PROTOCOL_VERSION: u32 = 4;
+/// Protocol version of the requests this build sends. Version 4 added the world and tool
+/// frames to the INFO payload (and poses in the world frame to every op); version 5 the
+/// request's [`RequestHeader::options`] word (IK's working modes), which version 4 called
+/// `reserved` and sent as zero.
+///
+/// The compatibility rule: a server answers every version from [`MIN_PROTOCOL_VERSION`] to
+/// [`PROTOCOL_VERSION`], each in its own terms (a version-4 request has no options, whatever
+/// its `reserved` word holds) and with the request's version in the response header; any other
+/// version gets [`ErrorCode::BadVersion`](crate::ErrorCode::BadVersion). A client of version
+/// 5 talking to a version-4 server gets `BadVersion` when it connects.
+pub const PROTOCOL_VERSION: u32 = 5;
+/// The oldest request version a server of this build answers (see [`PROTOCOL_VERSION`]).
+pub const MIN_PROTOCOL_VERSION: u32 = 4;
 /// `"TLPM"` little-endian: the first field of every header.
 pub const MAGIC: u32 = u32::from_le_bytes(*b"TLPM");
 /// Largest batch a request may carry.
@@ -37,8 +46,9 @@ pub struct RequestHeader {
     /// sleeps and wakes there; the server keeps its polling windows for that caller off this
     /// CPU, so that the woken caller does not wait behind the polling server.
     pub cpu: u32,
-    /// Zero.
-    pub reserved: u32,
+    /// The call's options ([`tlpm_core::ops::Options::to_bits`]; 0: none). Version 4 called
+    /// it `reserved`, and a server ignores it in a version-4 request.
+    pub options: u32,
 }
 
 /// Bytes of a [`RequestHeader`].
@@ -48,6 +58,20 @@ impl RequestHeader {
     /// A header of the current protocol for `count` rows of `op`.
     pub fn new(op: crate::Op, count: u32) -> RequestHeader {
         RequestHeader { magic: MAGIC, version: PROTOCOL_VERSION, op: op as u32, count, ..Default::default() }
+    }
+
+    /// [`RequestHeader::new`] with the options `opts`.
+    pub fn with_options(op: crate::Op, count: u32, opts: &tlpm_core::ops::Options) -> RequestHeader {
+        RequestHeader { options: opts.to_bits(), ..RequestHeader::new(op, count) }
+    }
+
+    /// The options the request asks for: none in a version-4 request, else its `options`
+    /// word decoded (an error for bits that no option uses).
+    pub fn options(&self) -> Result<tlpm_core::ops::Options, tlpm_core::ops::OptionsError> {
+        if self.version < 5 {
+            return Ok(tlpm_core::ops::Options::NONE);
+        }
+        tlpm_core::ops::Options::from_bits(self.options)
     }
 
     /// The header's little-endian byte form (the `#[repr(C)]` layout on a little-endian
@@ -61,7 +85,7 @@ impl RequestHeader {
             b[16 + 8 * k..24 + 8 * k].copy_from_slice(&v.to_le_bytes());
         }
         b[40..44].copy_from_slice(&self.cpu.to_le_bytes());
-        b[44..48].copy_from_slice(&self.reserved.to_le_bytes());
+        b[44..48].copy_from_slice(&self.options.to_le_bytes());
         b
     }
 
@@ -79,7 +103,7 @@ impl RequestHeader {
             fingerprint: u64_at(24),
             wake_id: u64_at(32),
             cpu: u32_at(40),
-            reserved: u32_at(44),
+            options: u32_at(44),
         })
     }
 }
@@ -173,7 +197,7 @@ mod tests {
             wake_id: 5,
             fingerprint: u64::MAX - 3,
             cpu: 3,
-            reserved: 0xdead_beef,
+            options: 0xdead_beef,
             ..RequestHeader::new(crate::Op::Jacobian, 1)
         };
         assert_eq!(RequestHeader::from_le_bytes(&h.to_le_bytes()), Some(h));

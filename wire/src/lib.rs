@@ -39,8 +39,8 @@ pub mod op;
 
 pub use error::IpcError;
 pub use header::{
-    MAGIC, MAX_BATCH, PROTOCOL_VERSION, REQUEST_HEADER_BYTES, RESPONSE_HEADER_BYTES, RequestHeader, ResponseHeader,
-    ServiceFactory,
+    MAGIC, MAX_BATCH, MIN_PROTOCOL_VERSION, PROTOCOL_VERSION, REQUEST_HEADER_BYTES, RESPONSE_HEADER_BYTES,
+    RequestHeader, ResponseHeader, ServiceFactory,
 };
 pub use info::{INFO_LEN, geometry_from_info, info_payload};
 pub use names::NameError;

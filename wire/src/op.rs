@@ -104,11 +104,14 @@ pub enum ErrorCode {
     /// Sent by a `tlpm-gateway`, never by a server: no `tlpm-server` serves the gateway's
     /// service (none started, or it went away during the call).
     NoServer = 9,
+    /// The request's options are not valid for its op (unknown bits, or working modes on an op
+    /// other than IK). Version 5.
+    BadOptions = 10,
 }
 
 impl ErrorCode {
     /// Every code.
-    pub const ALL: [ErrorCode; 10] = [
+    pub const ALL: [ErrorCode; 11] = [
         ErrorCode::Ok,
         ErrorCode::BadMagic,
         ErrorCode::BadVersion,
@@ -119,6 +122,7 @@ impl ErrorCode {
         ErrorCode::Internal,
         ErrorCode::Busy,
         ErrorCode::NoServer,
+        ErrorCode::BadOptions,
     ];
 
     /// From the wire value (an unknown value reads as [`ErrorCode::Internal`]).
@@ -140,6 +144,7 @@ impl std::fmt::Display for ErrorCode {
             ErrorCode::Internal => "internal server error",
             ErrorCode::Busy => "the gateway is busy (its queue is full)",
             ErrorCode::NoServer => "the gateway reaches no tlpm-server",
+            ErrorCode::BadOptions => "the options are not valid for this op",
         })
     }
 }

@@ -46,6 +46,92 @@ pub struct Block {
     pub cols: usize,
 }
 
+/// What a caller may choose for one call beyond its rows, on every road (in process, through
+/// the server and the gateway, from C and Python): today the working modes of IK. The default
+/// asks for nothing (the geometry's configured behaviour). A value is valid by construction:
+/// [`Options::with_modes`] and [`Options::from_bits`] check what they are given.
+///
+/// ```
+/// use tlpm_core::ops::{Kernel, Options};
+/// let o = Options::with_modes([1, -1, 1]).unwrap();
+/// assert_eq!(Options::from_bits(o.to_bits()), Ok(o));
+/// assert!(Options::with_modes([1, 2, 1]).is_err());
+/// assert!(Kernel::Ik.accepts(&o) && !Kernel::Jacobian.accepts(&o));
+/// ```
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub struct Options {
+    modes: Option<[i8; 3]>,
+}
+
+/// Why [`Options`] could not be made, or do not fit a kernel.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum OptionsError {
+    /// A working mode other than +1 or −1.
+    #[error("each working mode must be 1 or -1, found {0:?}")]
+    BadModes([i8; 3]),
+    /// Bits that no option uses (a newer client, or a corrupted request).
+    #[error("unknown option bits {0:#x}")]
+    UnknownBits(u32),
+    /// The option is not one of the kernel's (working modes are IK's only).
+    #[error("{kernel} takes no option `{option}`")]
+    NotForKernel {
+        /// The kernel's name.
+        kernel: &'static str,
+        /// The option's name.
+        option: &'static str,
+    },
+}
+
+impl Options {
+    /// No option: every kernel as the geometry configures it.
+    pub const NONE: Options = Options { modes: None };
+
+    /// IK in the working modes `σ_i = modes[i]` (each +1 or −1) instead of the geometry's; φ is
+    /// still measured from the configured modes' home angles.
+    pub fn with_modes(modes: [i8; 3]) -> Result<Options, OptionsError> {
+        if modes.iter().any(|m| m.abs() != 1) {
+            return Err(OptionsError::BadModes(modes));
+        }
+        Ok(Options { modes: Some(modes) })
+    }
+
+    /// Every valid option set: none, and each of the eight working-mode choices (for tests
+    /// that run every op with every option).
+    pub fn each() -> impl Iterator<Item = Options> {
+        std::iter::once(Options::NONE).chain((0..8).map(|b| Options::from_bits(1 | b << 1).expect("valid bits")))
+    }
+
+    /// The working modes asked for, if any.
+    pub fn modes(&self) -> Option<[i8; 3]> {
+        self.modes
+    }
+
+    /// Whether nothing is asked for.
+    pub fn is_none(&self) -> bool {
+        self.modes.is_none()
+    }
+
+    /// The wire form (the request header's `options` word, `docs/protocol.md`): bit 0 set when
+    /// working modes are given, bit `1 + i` set when limb `i`'s mode is −1; the other bits 0.
+    pub fn to_bits(&self) -> u32 {
+        match self.modes {
+            None => 0,
+            Some(m) => (0..3).fold(1, |b, i| if m[i] < 0 { b | 1 << (1 + i) } else { b }),
+        }
+    }
+
+    /// The options of a wire word ([`Options::to_bits`]); a bit that no option uses is an error.
+    pub fn from_bits(bits: u32) -> Result<Options, OptionsError> {
+        if bits & !0xf != 0 || (bits & 1 == 0 && bits != 0) {
+            return Err(OptionsError::UnknownBits(bits));
+        }
+        if bits == 0 {
+            return Ok(Options::NONE);
+        }
+        Ok(Options { modes: Some(std::array::from_fn(|i| if bits & 1 << (1 + i) != 0 { -1 } else { 1 })) })
+    }
+}
+
 /// One batch operation of the model in the service layout.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Kernel {
@@ -93,6 +179,19 @@ impl Kernel {
             Kernel::FkTrack => &[Block { rows: 1, cols: POSE_COLS + 1 }],
             Kernel::Jacobian => &[Block { rows: 1, cols: JACOBIAN_COLS + 1 }],
             Kernel::Check => &[Block { rows: 1, cols: CHECK_COLS + 1 }],
+        }
+    }
+
+    /// Whether `opts` are options of this kernel (working modes are IK's only).
+    pub fn accepts(self, opts: &Options) -> bool {
+        self.check(opts).is_ok()
+    }
+
+    /// [`Kernel::accepts`], with the reason.
+    pub fn check(self, opts: &Options) -> Result<(), OptionsError> {
+        match (self, opts.modes) {
+            (Kernel::Ik, _) | (_, None) => Ok(()),
+            (k, Some(_)) => Err(OptionsError::NotForKernel { kernel: k.name(), option: "modes" }),
         }
     }
 
@@ -144,16 +243,24 @@ impl Kernel {
     /// # Panics
     /// If `input` or `out` has another length.
     pub fn run(self, g: &Geometry, n: usize, input: &[f64], out: &mut [f64], scratch: &mut Scratch) {
-        self.run_split_with(g, n, input, out, scratch, usize::MAX, &Serial);
+        self.run_split_with(g, &Options::NONE, n, input, out, scratch, usize::MAX, &Serial);
     }
 
     /// [`Kernel::run`], with batches above [`Kernel::min_split_rows`] halved by rows with
     /// `rayon::join` on the current rayon pool (when it has more than one thread). Each row is
     /// computed by the same kernel code whichever half it falls in, so the result equals
     /// [`Kernel::run`] bit for bit.
-    pub fn run_split(self, g: &Geometry, n: usize, input: &[f64], out: &mut [f64], scratch: &mut Scratch) {
+    pub fn run_split(
+        self,
+        g: &Geometry,
+        opts: &Options,
+        n: usize,
+        input: &[f64],
+        out: &mut [f64],
+        scratch: &mut Scratch,
+    ) {
         let split = if rayon::current_num_threads() > 1 { self.min_split_rows() } else { usize::MAX };
-        self.run_split_with(g, n, input, out, scratch, split, &RayonJoin);
+        self.run_split_with(g, opts, n, input, out, scratch, split, &RayonJoin);
     }
 
     /// [`Kernel::run`], with batches of at least `2 * min_rows` rows halved by rows (again and
@@ -164,6 +271,7 @@ impl Kernel {
     pub fn run_split_with(
         self,
         g: &Geometry,
+        opts: &Options,
         n: usize,
         input: &[f64],
         out: &mut [f64],
@@ -171,7 +279,7 @@ impl Kernel {
         min_rows: usize,
         join: &dyn Join,
     ) {
-        self.run_rows_with(g, n, 0..n, input, out, scratch, min_rows, join);
+        self.run_rows_with(g, opts, n, 0..n, input, out, scratch, min_rows, join);
     }
 
     /// [`Kernel::run_split_with`] on the rows `rows` of an `n`-row batch only: writes those rows
@@ -181,12 +289,17 @@ impl Kernel {
     /// The server answers a large batch so, a range at a time, and serves small requests
     /// between the ranges.
     ///
+    /// This is the one road of every call, whoever makes it: the frames are applied here, and
+    /// the options (`opts`) are honoured here, so no caller reaches a kernel around them.
+    ///
     /// # Panics
-    /// If `input` or `out` has another length than `n` rows need, or `rows` is not within `n`.
+    /// If `input` or `out` has another length than `n` rows need, `rows` is not within `n`, or
+    /// `opts` are not this kernel's ([`Kernel::check`]).
     #[allow(clippy::too_many_arguments)]
     pub fn run_rows_with(
         self,
         g: &Geometry,
+        opts: &Options,
         n: usize,
         rows: std::ops::Range<usize>,
         input: &[f64],
@@ -200,6 +313,9 @@ impl Kernel {
         assert_eq!(input.len(), n * self.input_cols(), "{} input length", self.name());
         assert_eq!(out.len(), self.output_len(n), "{} output length", self.name());
         assert!(rows.start <= rows.end && rows.end <= n, "{} rows {rows:?} of {n}", self.name());
+        if let Err(e) = self.check(opts) {
+            panic!("{e}");
+        }
         let frames = g.frames();
         if !frames.is_identity() {
             // World TCP poses in, platform poses in the base frame to the kernel; the kernel's
@@ -208,12 +324,12 @@ impl Kernel {
             let mut moved = std::mem::take(&mut scratch.frame_input);
             moved.resize(input.len(), 0.0);
             self.poses_to_platform(g, n, rows.clone(), input, &mut moved);
-            self.run_base_frame(g, n, rows.clone(), &moved, out, scratch, split, join);
+            self.run_base_frame(g, opts, n, rows.clone(), &moved, out, scratch, split, join);
             self.results_to_world(g, n, rows, &moved, out);
             scratch.frame_input = moved;
             return;
         }
-        self.run_base_frame(g, n, rows, input, out, scratch, split, join);
+        self.run_base_frame(g, opts, n, rows, input, out, scratch, split, join);
     }
 
     /// Rows `rows` of `input` into the same rows of `moved` (of the same length), their pose
@@ -263,6 +379,7 @@ impl Kernel {
     fn run_base_frame(
         self,
         g: &Geometry,
+        opts: &Options,
         n: usize,
         rows: std::ops::Range<usize>,
         input: &[f64],
@@ -282,9 +399,10 @@ impl Kernel {
                 let pm = MatRef::from_column_major_slice(input, n, POSE_COLS).subrows(r0, m);
                 let om = MatMut::from_column_major_slice_mut(cols, n, k).subrows_mut(r0, m);
                 split_rows(pm, None, om, 1, st, None, split, join, &|x, _, o, _, s| {
-                    match self {
-                        Kernel::Ik => batch::ik(g, x, o, s),
-                        Kernel::Jacobian => batch::jacobian(g, x, o, s),
+                    match (self, opts.modes) {
+                        (Kernel::Ik, None) => batch::ik(g, x, o, s),
+                        (Kernel::Ik, Some(m)) => batch::ik_with_modes(g, x, o, s, m),
+                        (Kernel::Jacobian, _) => batch::jacobian(g, x, o, s),
                         _ => batch::check(g, x, o, s),
                     }
                     .expect(shapes);
@@ -537,7 +655,7 @@ mod tests {
                 let run = |fill: f64, split: bool| {
                     let mut out = vec![fill; k.output_len(n)];
                     if split {
-                        two.install(|| k.run_split(&g, n, &input, &mut out, &mut Scratch::default()));
+                        two.install(|| k.run_split(&g, &Options::NONE, n, &input, &mut out, &mut Scratch::default()));
                     } else {
                         k.run(&g, n, &input, &mut out, &mut Scratch::default());
                     }
@@ -578,7 +696,7 @@ mod tests {
             };
             let run = |pool: &rayon::ThreadPool| {
                 let mut out = vec![0.0; k.output_len(n)];
-                pool.install(|| k.run_split(&g, n, &input, &mut out, &mut Scratch::default()));
+                pool.install(|| k.run_split(&g, &Options::NONE, n, &input, &mut out, &mut Scratch::default()));
                 out
             };
             let (a, b) = (run(&one), run(&two));
@@ -610,7 +728,7 @@ mod tests {
             for (i, len) in [8usize, 96, 400, 16, 480].into_iter().cycle().enumerate() {
                 let r1 = (r0 + len).min(n);
                 let min = if i % 2 == 0 { 64 } else { usize::MAX };
-                k.run_rows_with(&g, n, r0..r1, &input, &mut ranged, &mut scratch, min, &RayonJoin);
+                k.run_rows_with(&g, &Options::NONE, n, r0..r1, &input, &mut ranged, &mut scratch, min, &RayonJoin);
                 r0 = r1;
                 if r0 == n {
                     break;
