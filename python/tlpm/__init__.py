@@ -1,25 +1,22 @@
-"""numpy client for `tlpm-server`, the shared-memory kinematics server of the TLPM robot.
+"""tlpm: kinematics of the TLPM parallel robot, in this process (`tlpm.Local`, the native
+module) or through a `tlpm-server` (`tlpm.Client`, shared memory) or its gateway
+(`tlpm.RemoteClient`, Zenoh), with the same calls and the same answers, bit for bit.
 
 >>> import numpy as np, tlpm
->>> with tlpm.Client("tlpm") as c:                       # doctest: +SKIP
+>>> with tlpm.Local(tlpm.Geometry.default()) as c:
 ...     l, phi, status = c.ik(np.array([[0, 0, 0, 1, 0, 0, 0.0]]))
->>> with tlpm.RemoteClient("tcp/127.0.0.1:7447") as c:   # doctest: +SKIP
+>>> int(status[0])
+0
+>>> with tlpm.Client("tlpm") as c:                       # doctest: +SKIP
 ...     l, phi, status = c.ik(np.array([[0, 0, 0, 1, 0, 0, 0.0]]))
 """
 
+from ._native import Geometry, GeometryError, TlpmError
 from ._protocol import MAX_BATCH, PROTOCOL_VERSION, ErrorCode, Op, Status
-from .client import (
-    CheckResult,
-    Client,
-    FkSolutions,
-    JacobianResult,
-    NoServer,
-    ProtocolError,
-    Refused,
-    ServerGone,
-    Timeout,
-    TlpmError,
-)
+from ._types import CheckResult, FkSolutions, JacobianResult
+from .analysis import PlaneMap, WorkspaceReport, map_plane, workspace
+from .client import Client, NoServer, ProtocolError, Refused, ServerGone, Timeout
+from .local import Local
 from .remote import GatewayGone, NoGateway, RemoteClient
 
 __all__ = [
@@ -30,10 +27,14 @@ __all__ = [
     "ErrorCode",
     "FkSolutions",
     "GatewayGone",
+    "Geometry",
+    "GeometryError",
     "JacobianResult",
+    "Local",
     "NoGateway",
     "NoServer",
     "Op",
+    "PlaneMap",
     "ProtocolError",
     "Refused",
     "RemoteClient",
@@ -41,4 +42,7 @@ __all__ = [
     "Status",
     "Timeout",
     "TlpmError",
+    "WorkspaceReport",
+    "map_plane",
+    "workspace",
 ]

@@ -1,17 +1,31 @@
-"""The tlpm wire protocol (docs/protocol.md): headers, ops, error codes, INFO layout."""
+"""The tlpm wire protocol (docs/protocol.md): headers, ops, error codes, INFO layout.
+
+The tables (op numbers, columns, per-row costs, error codes, status flags, limits) are read
+from the native module, which takes them from the Rust crates (`tlpm info --json` prints the
+same): nothing here is a copy that could drift.
+"""
 
 import ctypes
 import enum
+import json
 
-MAGIC = int.from_bytes(b"TLPM", "little")
-PROTOCOL_VERSION = 4
-MAX_BATCH = 65_536
-FK_SLOTS = 16
+from . import _native
+
+_TABLES = json.loads(_native.info_json())["protocol"]
+
+MAGIC = _TABLES["magic"]
+PROTOCOL_VERSION = _TABLES["version"]
+MAX_BATCH = _TABLES["max_batch"]
+FK_SLOTS = _TABLES["fk_slots"]
+INFO_LEN = _TABLES["info_len"]
+YIELD_EARLY_NS = _TABLES["yield_early_ns"]
 
 
 class RequestHeader(ctypes.Structure):
     """`TlpmRequestHeader`: 48 bytes, little-endian, no padding. `cpu`: the sender's CPU
-    plus one (0: unknown), so that the server polls for a periodic caller on another CPU."""
+    plus one (0: unknown), so that the server polls for a periodic caller on another CPU;
+    `options`: the call's options (protocol 5: bit 0 working modes given, bit 1 + i limb i's
+    mode is -1)."""
 
     _fields_ = [
         ("magic", ctypes.c_uint32),
@@ -22,7 +36,7 @@ class RequestHeader(ctypes.Structure):
         ("fingerprint", ctypes.c_uint64),
         ("wake_id", ctypes.c_uint64),
         ("cpu", ctypes.c_uint32),
-        ("reserved", ctypes.c_uint32),
+        ("options", ctypes.c_uint32),
     ]
 
     @staticmethod
@@ -51,72 +65,61 @@ class ResponseHeader(ctypes.Structure):
         return "TlpmResponseHeader"
 
 
-assert ctypes.sizeof(RequestHeader) == 48 and ctypes.sizeof(ResponseHeader) == 40
+assert ctypes.sizeof(RequestHeader) == _TABLES["request_header_bytes"]
+assert ctypes.sizeof(ResponseHeader) == _TABLES["response_header_bytes"]
+
+_OPS = {o["value"]: o for o in _TABLES["ops"]}
 
 
-class Op(enum.IntEnum):
-    """Operations, with their wire values."""
-
-    IK = 1
-    FK_ALL = 2
-    FK_TRACK = 3
-    JACOBIAN = 4
-    CHECK = 5
-    INFO = 6
-
+class _OpBase(enum.IntEnum):
     @property
     def input_cols(self) -> int:
         """Input columns per row."""
-        return {Op.IK: 7, Op.JACOBIAN: 7, Op.CHECK: 7, Op.FK_ALL: 6, Op.FK_TRACK: 13, Op.INFO: 0}[self]
+        return _OPS[self.value]["input_cols"]
+
+    @property
+    def ns_per_row(self) -> int:
+        """A rough service time per row on one core (ns)."""
+        return _OPS[self.value]["ns_per_row"]
 
     def output_len(self, n: int) -> int:
         """Response payload length (f64 values) for `n` rows."""
-        if self is Op.INFO:
-            return INFO_LEN
-        per_row = {Op.IK: 7, Op.FK_TRACK: 8, Op.JACOBIAN: 42, Op.CHECK: 18}
-        if self is Op.FK_ALL:
-            return FK_SLOTS * n * 8 + n
-        return per_row[self] * n
+        o = _OPS[self.value]
+        return o["output_per_row"] * n if o["output_per_row"] else o["output_len_1"]
 
 
-class ErrorCode(enum.IntEnum):
-    """Request-level outcome in the response header."""
+#: Operations, with their wire values (IK = 1 …, INFO).
+Op = _OpBase("Op", [(o["name"].upper(), o["value"]) for o in _TABLES["ops"]], module=__name__)
 
-    OK = 0
-    BAD_MAGIC = 1
-    BAD_VERSION = 2
-    UNKNOWN_OP = 3
-    BAD_LENGTH = 4
-    TOO_LARGE = 5
-    GEOMETRY_MISMATCH = 6
-    INTERNAL = 7
-    BUSY = 8  # from a tlpm-gateway: its queue is full
-    NO_SERVER = 9  # from a tlpm-gateway: no tlpm-server behind it
+#: Request-level outcome in the response header (OK = 0, BAD_MAGIC …).
+ErrorCode = enum.IntEnum("ErrorCode", [(c["name"].upper(), c["value"]) for c in _TABLES["error_codes"]], module=__name__)
 
 
-class Status(enum.IntFlag):
-    """Per-row flags of the status column (names as in cli-contract.md)."""
-
-    OK = 0
-    INVALID_INPUT = 1 << 0
-    OUT_OF_STROKE = 1 << 1
-    ANGLE_OUT_OF_RANGE = 1 << 2
-    UNREACHABLE = 1 << 3
-    U_JOINT_SINGULAR = 1 << 4
-    POSITION_SINGULAR = 1 << 5
-    ORIENTATION_SINGULAR = 1 << 6
-    INVERSE_SINGULAR = 1 << 7
-    NO_ASSEMBLY = 1 << 8
-    NOT_CONVERGED = 1 << 9
-    INTERFERENCE = 1 << 10
-
+class _StatusBase(enum.IntFlag):
     def __str__(self) -> str:
         """The contract's spelling: `ok`, or the set flags' names joined by `|`."""
-        names = [m.name.lower() for m in Status if m.value and self.value & m.value == m.value]
-        unknown = self.value & ~((1 << 11) - 1)
+        names = [m.name.lower() for m in type(self) if m.value and self.value & m.value == m.value]
+        known = sum(m.value for m in type(self))
+        unknown = self.value & ~known
         if unknown:
             names.append(f"unknown_0x{unknown:x}")
         return "|".join(names) or "ok"
+
+
+#: Per-row flags of the status column (names as in docs/cli.md).
+Status = _StatusBase(
+    "Status", [("OK", 0)] + [(f["name"].upper(), f["value"]) for f in _TABLES["status_flags"]], module=__name__
+)
+
+
+def modes_options(modes) -> int:
+    """The request header's options word for `modes=` (None: no options)."""
+    if modes is None:
+        return 0
+    m = tuple(modes)
+    if len(m) != 3 or any(not isinstance(x, int) or x not in (1, -1) for x in m):
+        raise ValueError(f"modes: give three working modes, each 1 or -1, got {modes!r}")
+    return 1 | sum(1 << (1 + i) for i, x in enumerate(m) if x == -1)
 
 
 # The INFO payload: the 56 geometry values in the TOML contract's key order, every per-limb
@@ -130,8 +133,7 @@ GEOMETRY_KEYS = [
     ("l_offset", 3), ("phi_offset", 3), ("base_in_world", 7), ("tool", 7),
 ]
 PARAM_VALUES = sum(k for _, k in GEOMETRY_KEYS)
-INFO_LEN = PARAM_VALUES + 3
-assert PARAM_VALUES == 56
+assert PARAM_VALUES == 56 and INFO_LEN == PARAM_VALUES + 3
 
 
 MAX_SERVICE_NAME = 64

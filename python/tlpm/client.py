@@ -6,11 +6,13 @@ import ctypes
 import os
 import secrets
 import time
-from typing import NamedTuple, Optional, Tuple
+from typing import Optional, Tuple
 
 import iceoryx2 as iox2
 import numpy as np
 
+from ._types import CheckResult, FkSolutions, JacobianResult
+from ._native import TlpmError
 from ._protocol import (
     check_service_name,
     FK_SLOTS,
@@ -22,8 +24,10 @@ from ._protocol import (
     PROTOCOL_VERSION,
     ErrorCode,
     Op,
+    modes_options,
     RequestHeader,
     ResponseHeader,
+    YIELD_EARLY_NS,
     request_event_name,
     service_name,
     wake_listener_name,
@@ -40,10 +44,6 @@ def _cpu_plus_one() -> int:
         return 0
     c = _sched_getcpu()
     return c + 1 if c >= 0 else 0
-
-
-class TlpmError(Exception):
-    """Base class of the client's errors."""
 
 
 class NoServer(TlpmError):
@@ -68,39 +68,6 @@ class Refused(TlpmError):
 
 class ProtocolError(TlpmError):
     """The response does not match the request."""
-
-
-class FkSolutions(NamedTuple):
-    """All assembly modes of each input: slot `k < 8` is the up branch, `k >= 8` the down."""
-
-    poses: np.ndarray  # (n, 16, 7): x y z qw qx qy qz per slot
-    slot_status: np.ndarray  # (n, 16) uint32; NO_ASSEMBLY marks an unused slot
-    status: np.ndarray  # (n,) uint32
-
-
-class JacobianResult(NamedTuple):
-    """The Jacobian `J` (row-major 6×6 per pose), determinants and condition numbers."""
-
-    J: np.ndarray  # (n, 6, 6)
-    det_jdir: np.ndarray
-    det_d: np.ndarray
-    det_b: np.ndarray
-    cond_jdir: np.ndarray
-    cond_orient: np.ndarray
-    status: np.ndarray
-
-
-class CheckResult(NamedTuple):
-    """Interference measures of each pose (pairs ordered 12, 23, 31)."""
-
-    theta1: np.ndarray  # (n, 3)
-    theta2: np.ndarray  # (n, 3)
-    dz: np.ndarray  # (n, 3)
-    ds: np.ndarray  # (n, 3)
-    dzs: np.ndarray  # (n, 3)
-    angle_ok: np.ndarray  # (n,) bool
-    distance_ok: np.ndarray  # (n,) bool
-    status: np.ndarray
 
 
 def _rows(name: str, a, cols: int) -> np.ndarray:
@@ -143,13 +110,14 @@ def _doubles(ptr: int, n: int) -> np.ndarray:
     return np.frombuffer(t.from_address(ptr))
 
 
-# Per-op constants keyed by the plain int wire value (hashing an IntEnum member is slower).
+# Per-op constants keyed by the plain int wire value (hashing an IntEnum member is slower),
+# from the native module's tables (the Rust crates' own).
 _IN_COLS = {int(op): op.input_cols for op in Op}
 _OUT_PER_ROW = {int(op): (op.output_len(1) if op != Op.INFO else 0) for op in Op}
-_SPIN_NS_PER_ROW = {1: 30, 2: 4_000, 3: 100, 4: 150, 5: 120, 6: 0}
+_SPIN_NS_PER_ROW = {int(op): op.ns_per_row for op in Op}
 # Expected service time (ns) from which a wait yields its core (the Rust client's
 # `YIELD_EARLY_FROM`).
-_YIELD_EARLY_NS = 20_000
+_YIELD_EARLY_NS = YIELD_EARLY_NS
 
 
 def _raw_method(obj, name: str, public: str):
@@ -194,8 +162,10 @@ class _Calls:
             "service": self.name,
         }
 
-    def ik(self, poses: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Inverse kinematics of (n, 7) poses `x y z qw qx qy qz` → `(l, phi, status)`."""
+    def ik(self, poses: np.ndarray, modes: Optional[Tuple[int, int, int]] = None) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Inverse kinematics of (n, 7) poses `x y z qw qx qy qz` → `(l, phi, status)`.
+        `modes=(1, -1, 1)` asks for other working modes than the served geometry's."""
+        options = modes_options(modes)
         p = _rows("poses", poses, 7)
         n = len(p)
         # One copy out: the (n, 6) joint values, `l` and `phi` are views of it.
@@ -206,7 +176,7 @@ class _Calls:
             np.copyto(joints[lo:hi], out[: 6 * m].reshape(6, m).T)
             st[lo:hi] = out[6 * m :]
 
-        self._batched(Op.IK, n, _soa_fill(p), read)
+        self._batched(Op.IK, n, _soa_fill(p), read, options)
         return joints[:, :3], joints[:, 3:], st
 
     def fk(self, inputs: np.ndarray, hint: Optional[np.ndarray] = None):
@@ -289,14 +259,14 @@ class _Calls:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _batched(self, op: Op, n: int, fill, read) -> None:
+    def _batched(self, op: Op, n: int, fill, read, options: int = 0) -> None:
         """Sends rows [lo, hi) in chunks of at most the server's batch limit."""
         step = self._max_batch
         for lo in range(0, n, step):
             hi = min(n, lo + step)
-            self._call(op, hi - lo, fill, read, lo)
+            self._call(op, hi - lo, fill, read, lo, options)
 
-    def _call(self, op: Op, count: int, fill, read=None, lo: int = 0):
+    def _call(self, op: Op, count: int, fill, read=None, lo: int = 0, options: int = 0):
         raise NotImplementedError
 
 
@@ -411,7 +381,7 @@ class Client(_Calls):
 
     # -- the request path -----------------------------------------------------------------
 
-    def _call(self, op: Op, count: int, fill, read=None, lo: int = 0):
+    def _call(self, op: Op, count: int, fill, read=None, lo: int = 0, options: int = 0):
         """One request for rows [lo, lo + count): loans it, `fill(lo, hi, payload)`s its SoA
         payload in shared memory (the one copy in), sends, notifies the server, waits, and
         hands the response payload to `read(lo, hi, payload)` (the one copy out). Without
@@ -437,7 +407,7 @@ class Client(_Calls):
         h.fingerprint = self._fingerprint
         h.wake_id = self.wake_id
         h.cpu = _cpu_plus_one()
-        h.reserved = 0
+        h.options = options
         pending = _raw_method(req, "__assume_init", "assume_init")().send()
         self._notifier.notify()
         resp = pending.receive()

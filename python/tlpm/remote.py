@@ -111,13 +111,13 @@ class RemoteClient(_Calls):
             raise Timeout(f"no answer from the gateway at {self.endpoint} within {t} s")
         raise GatewayGone(f"the tlpm-gateway at {self.endpoint} went away before answering")
 
-    def _call(self, op: Op, count: int, fill, read=None, lo: int = 0):
+    def _call(self, op: Op, count: int, fill, read=None, lo: int = 0, options: int = 0):
         if count > MAX_BATCH:
             raise ValueError(f"batch of {count} rows is larger than the limit of {MAX_BATCH}")
         op = int(op)
         n_in = count * _IN_COLS[op]
         self._sequence = seq = self._sequence + 1
-        h = RequestHeader(MAGIC, PROTOCOL_VERSION, op, count, seq, self._fingerprint, 0, 0, 0)
+        h = RequestHeader(MAGIC, PROTOCOL_VERSION, op, count, seq, self._fingerprint, 0, 0, options)
         buf = bytearray(_REQ + 8 * n_in)
         buf[:_REQ] = bytes(h)
         if n_in:

@@ -21,13 +21,13 @@ use tlpm_core::{Geometry, Status};
 pub struct OrientationArgs {
     /// Platform orientation as a unit quaternion `qw,qx,qy,qz` (default: the identity).
     #[arg(long, value_delimiter = ',', allow_negative_numbers = true, conflicts_with = "rpy_deg")]
-    orientation: Option<Vec<f64>>,
+    pub orientation: Option<Vec<f64>>,
     /// Platform orientation as roll, pitch, yaw in degrees (rotations about x, y, z).
     #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
-    rpy_deg: Option<Vec<f64>>,
+    pub rpy_deg: Option<Vec<f64>>,
     /// Largest condition number (of J_dir and of the orientation block) that counts as usable.
     #[arg(long, default_value_t = 100.0)]
-    kappa_max: f64,
+    pub kappa_max: f64,
 }
 
 impl OrientationArgs {
@@ -58,7 +58,8 @@ impl OrientationArgs {
         Ok(UnitQuaternion::identity())
     }
 
-    fn kappa_max(&self) -> Result<f64, CliError> {
+    /// The stated `--kappa-max`, validated.
+    pub fn kappa_max(&self) -> Result<f64, CliError> {
         if !(self.kappa_max >= 1.0) {
             return Err(CliError::Input(format!("--kappa-max {} must be at least 1", self.kappa_max)));
         }
@@ -70,17 +71,18 @@ impl OrientationArgs {
 #[derive(Args, Debug, Clone)]
 pub struct SampleArgs {
     #[command(flatten)]
-    orient: OrientationArgs,
+    /// The orientation and the usable criterion.
+    pub orient: OrientationArgs,
     /// Grid cells per axis over the reachable set's bounding box.
     #[arg(long, default_value_t = workspace::DEFAULT_RESOLUTION)]
-    resolution: usize,
+    pub resolution: usize,
     /// Also require every tilt of this many degrees from the stated orientation (an
     /// orientation set: usable means usable at all of them).
     #[arg(long, default_value_t = 0.0)]
-    tilt_deg: f64,
+    pub tilt_deg: f64,
     /// Directions of the tilts, evenly spaced in azimuth.
     #[arg(long, default_value_t = 8)]
-    tilt_dirs: usize,
+    pub tilt_dirs: usize,
 }
 
 impl SampleArgs {
@@ -371,6 +373,53 @@ pub fn parse_index(s: &str) -> Result<MapIndex, String> {
     })
 }
 
+/// The numbers of `tlpm map --json` (the plane's map, the workspace sample its GCI comes
+/// from, and the report), validated as the command validates them: the command and the Python
+/// package's `tlpm.map_plane` call this one function.
+pub fn map_report(
+    ev: &mut Backend,
+    orient: &OrientationArgs,
+    plane: Plane,
+    resolution: usize,
+    index: MapIndex,
+    gci_resolution: usize,
+) -> Result<(PlaneMap, WorkspaceReport, Value), CliError> {
+    if !(2..=2000).contains(&resolution) {
+        return Err(CliError::Input(format!("--resolution {resolution} is outside 2..=2000")));
+    }
+    if !(1..=400).contains(&gci_resolution) {
+        return Err(CliError::Input(format!("--gci-resolution {gci_resolution} is outside 1..=400")));
+    }
+    let q = orient.orientation()?;
+    let kappa_max = orient.kappa_max()?;
+    let map = workspace::map_plane(ev, plane, resolution, &q, kappa_max)?;
+    let ws_params = WorkspaceParams { resolution: gci_resolution, orientations: vec![q], kappa_max, keep_cells: false };
+    let ws = workspace::sample_with(ev, &ws_params, &mut |_, _| ())?;
+    let (orient_cells, inverse_cells) = map.singular_cells();
+    let vals = map.values_of(index);
+    let reach: Vec<f64> =
+        (0..vals.len()).filter(|&k| map.reachable[k] && vals[k].is_finite()).map(|k| vals[k]).collect();
+    let (lo, hi) = reach.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    let usable = map.usable.iter().filter(|&&u| u).count();
+    let reachable = map.reachable.iter().filter(|&&u| u).count();
+    let report = json!({
+        "plane": format!("{}={}", ["x", "y", "z"][plane.axis], plane.value),
+        "index": index.name(),
+        "resolution": resolution,
+        "reachable_cells": reachable,
+        "usable_cells": usable,
+        "index_min": Value::from(lo),
+        "index_max": Value::from(hi),
+        "plane_gci": Value::from(map.gci),
+        "gci": Value::from(ws.gci),
+        "gci_resolution": gci_resolution,
+        "orientation_singular_cells": orient_cells.len(),
+        "inverse_singular_cells": inverse_cells.len(),
+    });
+    Ok((map, ws, report))
+}
+
+
 /// `tlpm map`.
 #[allow(clippy::too_many_arguments)]
 pub fn cmd_map(
@@ -388,23 +437,13 @@ pub fn cmd_map(
     if let Some(p) = out {
         check_png(p)?;
     }
-    if !(2..=2000).contains(&resolution) {
-        return Err(CliError::Input(format!("--resolution {resolution} is outside 2..=2000")));
-    }
-    if !(1..=400).contains(&gci_resolution) {
-        return Err(CliError::Input(format!("--gci-resolution {gci_resolution} is outside 1..=400")));
-    }
-    let q = orient.orientation()?;
+    let (map, ws, report) = map_report(ev, orient, plane, resolution, index, gci_resolution)?;
     let kappa_max = orient.kappa_max()?;
-    let map = workspace::map_plane(ev, plane, resolution, &q, kappa_max)?;
-    let ws_params = WorkspaceParams { resolution: gci_resolution, orientations: vec![q], kappa_max, keep_cells: false };
-    let ws = workspace::sample_with(ev, &ws_params, &mut |_, _| ())?;
+    let q = orient.orientation()?;
     let g = ev.geometry().clone();
     let (orient_cells, inverse_cells) = map.singular_cells();
-    let vals = map.values_of(index);
-    let reach: Vec<f64> =
-        (0..vals.len()).filter(|&k| map.reachable[k] && vals[k].is_finite()).map(|k| vals[k]).collect();
-    let (lo, hi) = reach.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    let lo = report["index_min"].as_f64().unwrap_or(f64::NAN);
+    let hi = report["index_max"].as_f64().unwrap_or(f64::NAN);
     let plane_name = format!("{}={}", ["x", "y", "z"][plane.axis], plane.value);
     if let Some(p) = csv {
         write_map_csv(p, &map)?;
@@ -426,20 +465,7 @@ pub fn cmd_map(
     let usable = map.usable.iter().filter(|&&u| u).count();
     let reachable = map.reachable.iter().filter(|&&u| u).count();
     if json {
-        let v = json!({
-            "plane": plane_name,
-            "index": index.name(),
-            "resolution": resolution,
-            "reachable_cells": reachable,
-            "usable_cells": usable,
-            "index_min": Value::from(lo),
-            "index_max": Value::from(hi),
-            "plane_gci": Value::from(map.gci),
-            "gci": Value::from(ws.gci),
-            "gci_resolution": gci_resolution,
-            "orientation_singular_cells": orient_cells.len(),
-            "inverse_singular_cells": inverse_cells.len(),
-        });
+        let v = &report;
         writeln!(so, "{v}")?;
         return Ok(());
     }

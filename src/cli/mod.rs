@@ -435,8 +435,9 @@ fn run(cli: Cli) -> Result<(), CliError> {
     }
 }
 
-/// `tlpm info --json`: the geometry and the protocol's tables, from the wire crate.
-fn info_json(g: &tlpm_core::Geometry) -> serde_json::Value {
+/// `tlpm info --json`: the geometry and the protocol's tables, from the wire crate (the Python
+/// package reads its tables from the same function, through its native module).
+pub fn info_json(g: &tlpm_core::Geometry) -> serde_json::Value {
     use serde_json::json;
     let ops: Vec<serde_json::Value> = tlpm_wire::Op::ALL
         .iter()

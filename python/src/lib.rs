@@ -1,0 +1,48 @@
+//! `tlpm._native`: the TLPM model in the Python process. The kernels, the workspace analysis,
+//! the plane maps and calibration of the Rust crates, called with numpy arrays; the Python
+//! package `tlpm` wraps it (`tlpm.Local`, `tlpm.Geometry`, `tlpm.workspace`, …) beside its
+//! shared-memory and Zenoh clients. Every call releases the GIL while it computes.
+//!
+//! - `Geometry`: a robot's geometry (the embedded default, a TOML file or text).
+//! - `Local`: the clients' calls (`ik`, `fk`, `jacobian`, `check`) on the kernels in process,
+//!   through the one road of every call (`Kernel::run_split_with`), bit for bit the answers of
+//!   a server of the same geometry.
+//! - `workspace_report`, `map_report`: the analysis commands' numbers (their `--json` reports,
+//!   from the same functions).
+//! - `info_json`: the geometry and protocol tables of `tlpm info --json` (the package's op
+//!   numbers, row layouts and costs come from it).
+
+mod arrays;
+mod geometry;
+mod local;
+mod rows;
+
+use pyo3::prelude::*;
+
+pyo3::create_exception!(
+    tlpm,
+    TlpmError,
+    pyo3::exceptions::PyException,
+    "Base class of tlpm's errors (the clients', the geometry's, calibration's)."
+);
+pyo3::create_exception!(
+    tlpm,
+    GeometryError,
+    TlpmError,
+    "A geometry that cannot be loaded: `key` names the TOML key at fault (empty for the whole file)."
+);
+
+/// The module.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("TlpmError", py.get_type::<TlpmError>())?;
+    m.add("GeometryError", py.get_type::<GeometryError>())?;
+    m.add_class::<geometry::Geometry>()?;
+    m.add_class::<local::Local>()?;
+    m.add_function(wrap_pyfunction!(geometry::info_json, m)?)?;
+    m.add_function(wrap_pyfunction!(local::workspace_report, m)?)?;
+    m.add_function(wrap_pyfunction!(local::map_report, m)?)?;
+    m.add_function(wrap_pyfunction!(local::kernel_seconds, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,352 @@
+//! `tlpm.Local`: the clients' calls on the kernels in this process, and the analysis reports.
+
+use crate::arrays::{result, rows_in};
+use crate::geometry::Geometry;
+use crate::rows::{self, Kind, Sink, Source};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyTuple, PyType};
+use std::sync::Arc;
+use tlpm_core::ops::{Kernel, Options};
+
+/// The calls of `tlpm.Client` (`ik`, `fk`, `jacobian`, `check`) on the batch kernels in this
+/// process: the same arguments and the same results, bit for bit, with no server. Inputs are
+/// `(n, k)` float64 C-contiguous arrays (else `TypeError` or `ValueError`); a bad row gets its
+/// status flags and the rest are answered. Each call releases the GIL while it computes, so
+/// threads calling one `Local` (or several) run at once; `out=` takes the result of an earlier
+/// call of the same size and writes into its arrays instead of allocating.
+#[pyclass(module = "tlpm._native", frozen, subclass)]
+pub struct Local {
+    g: Arc<tlpm_core::Geometry>,
+}
+
+/// The named result types of the package (`tlpm._types`), looked up once.
+static FK_SOLUTIONS: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+static JACOBIAN_RESULT: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+static CHECK_RESULT: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+
+fn result_type<'py>(py: Python<'py>, cell: &'static PyOnceLock<Py<PyType>>, name: &str) -> PyResult<Bound<'py, PyType>> {
+    cell.import(py, "tlpm._types", name).cloned()
+}
+
+/// One result array to make (or reuse): its name, shape and element type, and the output
+/// columns it receives.
+struct Want {
+    name: &'static str,
+    shape: Vec<usize>,
+    kind: Kind,
+    block: usize,
+    first: usize,
+    cols: usize,
+}
+
+fn want(name: &'static str, shape: Vec<usize>, kind: Kind, block: usize, first: usize, cols: usize) -> Want {
+    Want { name, shape, kind, block, first, cols }
+}
+
+/// The arrays handed to the kernels' threads.
+struct Job {
+    sources: Vec<Source>,
+    sinks: Vec<Sink>,
+}
+
+// SAFETY: the pointers address numpy buffers kept alive by the call's references to their
+// arrays for as long as the job runs (see `rows::run`).
+#[allow(unsafe_code)]
+unsafe impl Send for Job {}
+
+impl Local {
+    /// Runs `n` rows of `k` from `sources` into new (or `out`'s) arrays described by `wants`,
+    /// the GIL released; returns the arrays.
+    fn call<'py>(
+        &self,
+        py: Python<'py>,
+        k: Kernel,
+        opts: &Options,
+        n: usize,
+        sources: Vec<Source>,
+        wants: &[Want],
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Vec<Bound<'py, PyAny>>> {
+        let reuse: Option<Vec<Bound<'py, PyAny>>> = match out {
+            None => None,
+            Some(o) => {
+                let items: Vec<Bound<'py, PyAny>> = o
+                    .try_iter()
+                    .map_err(|_| PyTypeError::new_err("out must be the result of an earlier call (a tuple of arrays)"))?
+                    .collect::<PyResult<_>>()?;
+                if items.len() != wants.len() {
+                    return Err(PyValueError::new_err(format!(
+                        "out must hold {} arrays (the result of an earlier call), got {}",
+                        wants.len(),
+                        items.len()
+                    )));
+                }
+                Some(items)
+            }
+        };
+        let mut arrays = Vec::with_capacity(wants.len());
+        let mut sinks = Vec::with_capacity(wants.len());
+        for (i, w) in wants.iter().enumerate() {
+            let given = reuse.as_ref().map(|r| &r[i]);
+            let (a, ptr) = match w.kind {
+                Kind::F64 => result::<f64>(py, w.name, &w.shape, given)?,
+                Kind::U32 => result::<u32>(py, w.name, &w.shape, given)?,
+                Kind::Bool => result::<bool>(py, w.name, &w.shape, given)?,
+            };
+            if let Some(r) = &reuse
+                && r[..i].iter().any(|b| b.is(&a))
+            {
+                return Err(PyValueError::new_err("out: the same array twice"));
+            }
+            arrays.push(a);
+            sinks.push(Sink { block: w.block, first: w.first, cols: w.cols, kind: w.kind, ptr });
+        }
+        let job = Job { sources, sinks };
+        let g = &*self.g;
+        py.detach(move || {
+            let job = job;
+            // SAFETY: the sources were checked to hold n rows of their columns, the sinks were
+            // made or checked with their shapes; `arrays` and the inputs' references keep
+            // them alive until this returns.
+            #[allow(unsafe_code)]
+            unsafe {
+                rows::run(g, k, opts, n, &job.sources, &job.sinks)
+            };
+        });
+        Ok(arrays)
+    }
+}
+
+/// `modes=` as options (three values of ±1).
+fn modes_options(modes: Option<[i8; 3]>) -> PyResult<Options> {
+    match modes {
+        None => Ok(Options::NONE),
+        Some(m) => Options::with_modes(m).map_err(|e| PyValueError::new_err(format!("modes: {e}"))),
+    }
+}
+
+#[pymethods]
+impl Local {
+    /// The kernels of `geometry` (default: the embedded one).
+    #[new]
+    #[pyo3(signature = (geometry=None))]
+    fn new(geometry: Option<PyRef<'_, Geometry>>) -> Local {
+        let g = geometry.map_or_else(|| Arc::new(tlpm_core::Geometry::default()), |g| g.inner.clone());
+        Local { g }
+    }
+
+    /// The geometry the calls use.
+    #[getter]
+    fn geometry(&self) -> Geometry {
+        Geometry { inner: self.g.clone() }
+    }
+
+    /// Inverse kinematics of (n, 7) poses `x y z qw qx qy qz` (the TCP in the world frame) →
+    /// `(l (n, 3), phi (n, 3), status (n,) uint32)`. `modes=(1, -1, 1)` computes other working
+    /// modes than the geometry's.
+    #[pyo3(signature = (poses, modes=None, out=None))]
+    fn ik<'py>(
+        &self,
+        py: Python<'py>,
+        poses: &Bound<'py, PyAny>,
+        modes: Option<[i8; 3]>,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let opts = modes_options(modes)?;
+        let (p, n) = rows_in("poses", poses, 7, None)?;
+        let wants = [
+            want("l", vec![n, 3], Kind::F64, 0, 0, 3),
+            want("phi", vec![n, 3], Kind::F64, 0, 3, 3),
+            want("status", vec![n], Kind::U32, 0, 6, 1),
+        ];
+        let r = self.call(py, Kernel::Ik, &opts, n, vec![Source { ptr: p, cols: 7 }], &wants, out)?;
+        PyTuple::new(py, r)
+    }
+
+    /// Forward kinematics of (n, 6) joint values `l1 l2 l3 phi1 phi2 phi3`. Without `hint`:
+    /// every assembly mode, as `FkSolutions` (poses (n, 16, 7), slot_status (n, 16), status
+    /// (n,)). With an (n, 7) `hint` pose per row: tracking FK from it, `(poses (n, 7), status
+    /// (n,))`.
+    #[pyo3(signature = (inputs, hint=None, out=None))]
+    fn fk<'py>(
+        &self,
+        py: Python<'py>,
+        inputs: &Bound<'py, PyAny>,
+        hint: Option<&Bound<'py, PyAny>>,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let (x, n) = rows_in("inputs", inputs, 6, None)?;
+        let opts = Options::NONE;
+        match hint {
+            None => {
+                let slots = tlpm_core::batch::FK_SLOTS;
+                let wants = [
+                    want("poses", vec![n, slots, 7], Kind::F64, 0, 0, 7),
+                    want("slot_status", vec![n, slots], Kind::U32, 0, 7, 1),
+                    want("status", vec![n], Kind::U32, 1, 0, 1),
+                ];
+                let r = self.call(py, Kernel::FkAll, &opts, n, vec![Source { ptr: x, cols: 6 }], &wants, out)?;
+                result_type(py, &FK_SOLUTIONS, "FkSolutions")?.call1(PyTuple::new(py, r)?)
+            }
+            Some(h) => {
+                let (hp, _) = rows_in("hint", h, 7, Some(n))?;
+                let wants =
+                    [want("poses", vec![n, 7], Kind::F64, 0, 0, 7), want("status", vec![n], Kind::U32, 0, 7, 1)];
+                let sources = vec![Source { ptr: x, cols: 6 }, Source { ptr: hp, cols: 7 }];
+                let r = self.call(py, Kernel::FkTrack, &opts, n, sources, &wants, out)?;
+                Ok(PyTuple::new(py, r)?.into_any())
+            }
+        }
+    }
+
+    /// The Jacobian and singularity measures of (n, 7) poses, as `JacobianResult` (J (n, 6,
+    /// 6), det_jdir, det_d, det_b, cond_jdir, cond_orient (n,), status (n,)).
+    #[pyo3(signature = (poses, out=None))]
+    fn jacobian<'py>(
+        &self,
+        py: Python<'py>,
+        poses: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let (p, n) = rows_in("poses", poses, 7, None)?;
+        let names = ["det_jdir", "det_d", "det_b", "cond_jdir", "cond_orient"];
+        let mut wants = vec![want("J", vec![n, 6, 6], Kind::F64, 0, 0, 36)];
+        wants.extend(names.iter().enumerate().map(|(k, name)| want(name, vec![n], Kind::F64, 0, 36 + k, 1)));
+        wants.push(want("status", vec![n], Kind::U32, 0, 41, 1));
+        let r = self.call(py, Kernel::Jacobian, &Options::NONE, n, vec![Source { ptr: p, cols: 7 }], &wants, out)?;
+        result_type(py, &JACOBIAN_RESULT, "JacobianResult")?.call1(PyTuple::new(py, r)?)
+    }
+
+    /// Link interference of (n, 7) poses, as `CheckResult` (theta1, theta2, dz, ds, dzs (n,
+    /// 3), angle_ok, distance_ok (n,) bool, status (n,)).
+    #[pyo3(signature = (poses, out=None))]
+    fn check<'py>(
+        &self,
+        py: Python<'py>,
+        poses: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let (p, n) = rows_in("poses", poses, 7, None)?;
+        let names = ["theta1", "theta2", "dz", "ds", "dzs"];
+        let mut wants: Vec<Want> =
+            names.iter().enumerate().map(|(k, name)| want(name, vec![n, 3], Kind::F64, 0, 3 * k, 3)).collect();
+        wants.push(want("angle_ok", vec![n], Kind::Bool, 0, 15, 1));
+        wants.push(want("distance_ok", vec![n], Kind::Bool, 0, 16, 1));
+        wants.push(want("status", vec![n], Kind::U32, 0, 17, 1));
+        let r = self.call(py, Kernel::Check, &Options::NONE, n, vec![Source { ptr: p, cols: 7 }], &wants, out)?;
+        result_type(py, &CHECK_RESULT, "CheckResult")?.call1(PyTuple::new(py, r)?)
+    }
+}
+
+/// The error of an analysis, as the command line words it.
+fn cli_error(e: tlpm::error::CliError) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// `tlpm workspace --local --json`'s report of `geometry`, as a JSON string, and the cells
+/// (`class` bits, `kappa_jdir`, `kappa_orient`, each (nz, ny, nx)) when `cells` is true. The
+/// options are the command's (validated by the same code).
+#[pyfunction]
+#[pyo3(signature = (geometry, resolution, orientation, rpy_deg, tilt_deg, tilt_dirs, kappa_max, cells))]
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+pub fn workspace_report(
+    py: Python<'_>,
+    geometry: PyRef<'_, Geometry>,
+    resolution: usize,
+    orientation: Option<Vec<f64>>,
+    rpy_deg: Option<Vec<f64>>,
+    tilt_deg: f64,
+    tilt_dirs: usize,
+    kappa_max: f64,
+    cells: bool,
+) -> PyResult<(String, [usize; 3], [[f64; 2]; 3], Option<(Vec<u8>, Vec<f64>, Vec<f64>)>)> {
+    use tlpm::cli::analysis::{OrientationArgs, SampleArgs};
+    let args = SampleArgs {
+        orient: OrientationArgs { orientation, rpy_deg, kappa_max },
+        resolution,
+        tilt_deg,
+        tilt_dirs,
+    };
+    let params = args.params(cells).map_err(cli_error)?;
+    let g = (*geometry.inner).clone();
+    let rep = py.detach(move || {
+        let mut local = tlpm_core::conn::Local::new(g);
+        tlpm_core::workspace::sample_with(&mut local, &params, &mut |_, _| ()).map(|r| (r, params))
+    });
+    let (rep, params) = match rep {
+        Ok(x) => x,
+        Err(never) => match never {},
+    };
+    let json = tlpm::cli::analysis::report_json(&rep, &params).to_string();
+    let kept = rep.cells.map(|c| (c.class, c.kappa_jdir, c.kappa_orient));
+    Ok((json, rep.grid.n, rep.grid.bounds, kept))
+}
+
+/// `tlpm map --local --json`'s report of `geometry` on `plane` (as a JSON string), and the
+/// map's cells: the plane's in-plane bounds, `reachable`, `usable`, the chosen index's values,
+/// `det_d`, `det_b` and `status`, each n × n (horizontal index fastest).
+#[pyfunction]
+#[pyo3(signature = (geometry, plane, index, resolution, gci_resolution, orientation, rpy_deg, kappa_max))]
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+pub fn map_report(
+    py: Python<'_>,
+    geometry: PyRef<'_, Geometry>,
+    plane: &str,
+    index: &str,
+    resolution: usize,
+    gci_resolution: usize,
+    orientation: Option<Vec<f64>>,
+    rpy_deg: Option<Vec<f64>>,
+    kappa_max: f64,
+) -> PyResult<(String, [[f64; 2]; 2], Vec<bool>, Vec<bool>, Vec<f64>, Vec<f64>, Vec<f64>, Vec<u32>)> {
+    use tlpm::cli::analysis::{OrientationArgs, map_report, parse_index, parse_plane};
+    let plane = parse_plane(plane).map_err(PyValueError::new_err)?;
+    let index = parse_index(index).map_err(PyValueError::new_err)?;
+    let orient = OrientationArgs { orientation, rpy_deg, kappa_max };
+    let g = (*geometry.inner).clone();
+    let (map, _, report) = py
+        .detach(move || {
+            let mut b = tlpm::backend::local(g);
+            map_report(&mut b, &orient, plane, resolution, index, gci_resolution)
+        })
+        .map_err(cli_error)?;
+    let values = map.values_of(index).to_vec();
+    Ok((report.to_string(), map.bounds, map.reachable, map.usable, values, map.det_d, map.det_b, map.status))
+}
+
+/// Seconds per call of the Rust in-process kernel (`Kernel::run` on SoA columns, one thread),
+/// the median of `repeats` timings of `calls` calls each, on `n` sample poses (IK, Jacobian,
+/// check) or their IK's inputs (FK): the baseline of `python/bench_local.py`.
+#[pyfunction]
+pub fn kernel_seconds(py: Python<'_>, op: &str, n: usize, calls: usize, repeats: usize) -> PyResult<f64> {
+    let k = tlpm_core::ops::Kernel::ALL
+        .into_iter()
+        .find(|k| k.name() == op)
+        .ok_or_else(|| PyValueError::new_err(format!("unknown op {op:?}")))?;
+    Ok(py.detach(move || {
+        let g = tlpm_core::Geometry::default();
+        let poses = tlpm_core::sample::pose_columns(&tlpm_core::sample::sample_poses(n, 7, 120.0, 0.3));
+        let mut scratch = tlpm_core::ops::Scratch::default();
+        let mut ik = vec![0.0; Kernel::Ik.output_len(n)];
+        Kernel::Ik.run(&g, n, &poses, &mut ik, &mut scratch);
+        let input: Vec<f64> = match k {
+            Kernel::Ik | Kernel::Jacobian | Kernel::Check => poses.clone(),
+            Kernel::FkAll => ik[..6 * n].to_vec(),
+            Kernel::FkTrack => ik[..6 * n].iter().chain(&poses).copied().collect(),
+        };
+        let mut out = vec![0.0; k.output_len(n)];
+        let mut times: Vec<f64> = (0..repeats.max(1))
+            .map(|_| {
+                let t = std::time::Instant::now();
+                for _ in 0..calls.max(1) {
+                    k.run(&g, n, std::hint::black_box(&input), &mut out, &mut scratch);
+                }
+                t.elapsed().as_secs_f64() / calls.max(1) as f64
+            })
+            .collect();
+        times.sort_by(f64::total_cmp);
+        times[times.len() / 2]
+    }))
+}
