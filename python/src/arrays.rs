@@ -67,9 +67,15 @@ pub fn result<'py, T: Element>(
         let ptr = numpy::PyArrayMethods::data(&a) as *mut u8;
         return Ok((a.into_any(), ptr));
     };
-    let arr = given.cast::<PyUntypedArray>().map_err(|_| PyTypeError::new_err(format!("out: {what} must be a numpy array")))?;
+    let arr = given
+        .cast::<PyUntypedArray>()
+        .map_err(|_| PyTypeError::new_err(format!("out: {what} must be a numpy array")))?;
     if !arr.dtype().is_equiv_to(&dtype::<T>(py)) {
-        return Err(PyTypeError::new_err(format!("out: {what} must have dtype {}, got {}", dtype::<T>(py), arr.dtype())));
+        return Err(PyTypeError::new_err(format!(
+            "out: {what} must have dtype {}, got {}",
+            dtype::<T>(py),
+            arr.dtype()
+        )));
     }
     if arr.shape() != shape {
         return Err(PyValueError::new_err(format!(

@@ -26,7 +26,11 @@ static FK_SOLUTIONS: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static JACOBIAN_RESULT: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static CHECK_RESULT: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 
-fn result_type<'py>(py: Python<'py>, cell: &'static PyOnceLock<Py<PyType>>, name: &str) -> PyResult<Bound<'py, PyType>> {
+fn result_type<'py>(
+    py: Python<'py>,
+    cell: &'static PyOnceLock<Py<PyType>>,
+    name: &str,
+) -> PyResult<Bound<'py, PyType>> {
     cell.import(py, "tlpm._types", name).cloned()
 }
 
@@ -59,6 +63,7 @@ unsafe impl Send for Job {}
 impl Local {
     /// Runs `n` rows of `k` from `sources` into new (or `out`'s) arrays described by `wants`,
     /// the GIL released; returns the arrays.
+    #[allow(clippy::too_many_arguments)]
     fn call<'py>(
         &self,
         py: Python<'py>,
@@ -263,12 +268,8 @@ pub fn workspace_report(
     cells: bool,
 ) -> PyResult<(String, [usize; 3], [[f64; 2]; 3], Option<(Vec<u8>, Vec<f64>, Vec<f64>)>)> {
     use tlpm::cli::analysis::{OrientationArgs, SampleArgs};
-    let args = SampleArgs {
-        orient: OrientationArgs { orientation, rpy_deg, kappa_max },
-        resolution,
-        tilt_deg,
-        tilt_dirs,
-    };
+    let args =
+        SampleArgs { orient: OrientationArgs { orientation, rpy_deg, kappa_max }, resolution, tilt_deg, tilt_dirs };
     let params = args.params(cells).map_err(cli_error)?;
     let g = (*geometry.inner).clone();
     let rep = py.detach(move || {

@@ -119,7 +119,7 @@ def test_info_states_the_servers_geometry(make_server, vset):
         for key, want in vec["geometry"].items():
             # A scalar in the vector file is every limb's value; INFO lists all three.
             assert np.allclose(g[key], want, rtol=1e-12, atol=1e-12), key
-        assert info["max_batch"] == tlpm.MAX_BATCH and info["protocol_version"] == 4
+        assert info["max_batch"] == tlpm.MAX_BATCH and info["protocol_version"] == 5
         assert info["fingerprint"] != 0
         if vset == "perlimb":
             assert g["L"] == [300.0, 310.0, 295.0] and g["l_offset"] == [1.5, -2.0, 0.5]

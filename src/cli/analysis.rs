@@ -419,7 +419,6 @@ pub fn map_report(
     Ok((map, ws, report))
 }
 
-
 /// `tlpm map`.
 #[allow(clippy::too_many_arguments)]
 pub fn cmd_map(

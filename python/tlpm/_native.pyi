@@ -1,0 +1,89 @@
+"""Type stubs of `tlpm._native`, the native module (python/src in the repository)."""
+
+from typing import Any, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from ._types import CheckResult, FkSolutions, JacobianResult
+
+class TlpmError(Exception):
+    """Base class of tlpm's errors."""
+
+class GeometryError(TlpmError):
+    """A geometry that cannot be loaded; `key` names the TOML key at fault ('' for the file)."""
+
+    key: str
+
+class Geometry:
+    """A robot's geometry (immutable; pickles as its geometry file)."""
+
+    @staticmethod
+    def default() -> "Geometry":
+        """The embedded default geometry."""
+    @staticmethod
+    def load(path: str) -> "Geometry":
+        """The geometry file at `path` (GeometryError if missing or invalid)."""
+    @staticmethod
+    def from_toml(text: str) -> "Geometry":
+        """The geometry of a geometry file's text."""
+    @property
+    def fingerprint(self) -> str:
+        """16 hex digits, as `tlpm info` prints them."""
+    def to_toml(self) -> str:
+        """A complete geometry file (loads back to the same fingerprint)."""
+    def _info_payload(self) -> List[float]: ...
+    def __eq__(self, other: object) -> bool: ...
+    def __hash__(self) -> int: ...
+
+class Local:
+    """The clients' calls on the kernels in this process (see tlpm.Local)."""
+
+    def __init__(self, geometry: Optional[Geometry] = None) -> None: ...
+    @property
+    def geometry(self) -> Geometry:
+        """The geometry the calls use."""
+    def ik(
+        self,
+        poses: np.ndarray,
+        modes: Optional[Sequence[int]] = None,
+        out: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None,
+    ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(n, 7) poses -> (l (n, 3), phi (n, 3), status (n,) uint32)."""
+    def fk(self, inputs: np.ndarray, hint: Optional[np.ndarray] = None, out: Optional[Any] = None) -> Any:
+        """(n, 6) inputs -> FkSolutions; with an (n, 7) hint: (poses (n, 7), status (n,))."""
+    def jacobian(self, poses: np.ndarray, out: Optional[JacobianResult] = None) -> JacobianResult:
+        """(n, 7) poses -> JacobianResult."""
+    def check(self, poses: np.ndarray, out: Optional[CheckResult] = None) -> CheckResult:
+        """(n, 7) poses -> CheckResult."""
+
+def info_json(geometry: Optional[Geometry] = None) -> str:
+    """`tlpm info --json` of `geometry` (default: the embedded one)."""
+
+def workspace_report(
+    geometry: Geometry,
+    resolution: int,
+    orientation: Optional[List[float]],
+    rpy_deg: Optional[List[float]],
+    tilt_deg: float,
+    tilt_dirs: int,
+    kappa_max: float,
+    cells: bool,
+) -> Tuple[str, List[int], List[List[float]], Optional[Tuple[List[int], List[float], List[float]]]]:
+    """The `tlpm workspace --json` report (a JSON string), the grid, and the cells."""
+
+def map_report(
+    geometry: Geometry,
+    plane: str,
+    index: str,
+    resolution: int,
+    gci_resolution: int,
+    orientation: Optional[List[float]],
+    rpy_deg: Optional[List[float]],
+    kappa_max: float,
+) -> Tuple[str, List[List[float]], List[bool], List[bool], List[float], List[float], List[float], List[int]]:
+    """The `tlpm map --json` report (a JSON string) and the map's cells."""
+
+def kernel_seconds(op: str, n: int, calls: int, repeats: int) -> float:
+    """Seconds per call of the Rust in-process kernel (the benchmark's baseline)."""
+
+_unused: FkSolutions
