@@ -21,7 +21,9 @@ pub struct Local {
     g: Arc<tlpm_core::Geometry>,
 }
 
-/// The named result types of the package (`tlpm._types`), looked up once.
+/// The named result types of the package, handed over once by the package (its `_types`
+/// module calls [`set_result_types`] when it is imported), so that this module imports nothing
+/// of the package.
 static FK_SOLUTIONS: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static JACOBIAN_RESULT: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static CHECK_RESULT: PyOnceLock<Py<PyType>> = PyOnceLock::new();
@@ -31,7 +33,23 @@ fn result_type<'py>(
     cell: &'static PyOnceLock<Py<PyType>>,
     name: &str,
 ) -> PyResult<Bound<'py, PyType>> {
-    cell.import(py, "tlpm._types", name).cloned()
+    cell.get(py)
+        .map(|t| t.bind(py).clone())
+        .ok_or_else(|| pyo3::exceptions::PyRuntimeError::new_err(format!("{name} is not set: import tlpm first")))
+}
+
+/// Sets the named result types (`FkSolutions`, `JacobianResult`, `CheckResult`) that `fk`,
+/// `jacobian` and `check` return; the first call wins.
+#[pyfunction]
+pub fn set_result_types(
+    py: Python<'_>,
+    fk_solutions: Bound<'_, PyType>,
+    jacobian_result: Bound<'_, PyType>,
+    check_result: Bound<'_, PyType>,
+) {
+    let _ = FK_SOLUTIONS.set(py, fk_solutions.unbind());
+    let _ = JACOBIAN_RESULT.set(py, jacobian_result.unbind());
+    let _ = CHECK_RESULT.set(py, check_result.unbind());
 }
 
 /// One result array to make (or reuse): its name, shape and element type, and the output

@@ -4,7 +4,7 @@ from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ._types import CheckResult, FkSolutions, JacobianResult
+from ._types import CheckResult, JacobianResult
 
 class TlpmError(Exception):
     """Base class of tlpm's errors."""
@@ -86,4 +86,5 @@ def map_report(
 def kernel_seconds(op: str, n: int, calls: int, repeats: int) -> float:
     """Seconds per call of the Rust in-process kernel (the benchmark's baseline)."""
 
-_unused: FkSolutions
+def set_result_types(fk_solutions: type, jacobian_result: type, check_result: type) -> None:
+    """Sets the named result types (the package's `_types` module does, on import)."""

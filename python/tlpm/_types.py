@@ -4,6 +4,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import _native
+
 
 class FkSolutions(NamedTuple):
     """All assembly modes of each input: slot `k < 8` is the up branch, `k >= 8` the down."""
@@ -36,3 +38,6 @@ class CheckResult(NamedTuple):
     angle_ok: np.ndarray  # (n,) bool
     distance_ok: np.ndarray  # (n,) bool
     status: np.ndarray
+
+
+_native.set_result_types(FkSolutions, JacobianResult, CheckResult)
