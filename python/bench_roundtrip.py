@@ -70,7 +70,7 @@ def raw_call(c):
     h = RequestHeader.from_address(req.user_header_ptr)
     h.magic, h.version, h.op, h.count = MAGIC, PROTOCOL_VERSION, 1, 1
     h.sequence, h.fingerprint, h.wake_id = c._sequence, 0, c.wake_id
-    h.cpu, h.reserved = 0, 0
+    h.cpu, h.options = 0, 0
     pending = getattr(req, "__assume_init")().send()
     c._notifier.notify()
     while (resp := pending.receive()) is None:

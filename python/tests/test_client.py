@@ -248,7 +248,7 @@ def test_the_iceoryx2_python_slice_traps_exist_and_the_client_avoids_them(server
     req = port.loan_slice_uninit(7 * n)
     h = req.user_header().contents
     h.magic, h.version, h.op, h.count, h.sequence, h.fingerprint, h.wake_id = MAGIC, PROTOCOL_VERSION, 1, n, 1, 0, 0
-    h.cpu, h.reserved = 0, 0
+    h.cpu, h.options = 0, 0
     cols = np.frombuffer((ctypes.c_double * (7 * n)).from_address(req.payload_ptr))
     cols[:] = 0.0
     cols[3 * n : 4 * n] = 1.0  # qw = 1
