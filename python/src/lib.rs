@@ -45,5 +45,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(local::map_report, m)?)?;
     m.add_function(wrap_pyfunction!(local::kernel_seconds, m)?)?;
     m.add_function(wrap_pyfunction!(local::set_result_types, m)?)?;
+    m.add_function(wrap_pyfunction!(local::options_bits, m)?)?;
     Ok(())
 }

@@ -142,12 +142,29 @@ impl Local {
     }
 }
 
-/// `modes=` as options (three values of ±1).
-fn modes_options(modes: Option<[i8; 3]>) -> PyResult<Options> {
-    match modes {
-        None => Ok(Options::NONE),
-        Some(m) => Options::with_modes(m).map_err(|e| PyValueError::new_err(format!("modes: {e}"))),
-    }
+/// `modes=` as options: `None`, or a sequence of three ints each 1 or -1 (anything else is a
+/// `ValueError`), for `Local` and the clients alike.
+fn modes_options(modes: Option<&Bound<'_, PyAny>>) -> PyResult<Options> {
+    let Some(m) = modes else { return Ok(Options::NONE) };
+    let bad = || {
+        let shown = m.repr().map(|r| r.to_string()).unwrap_or_default();
+        PyValueError::new_err(format!("modes: give three working modes, each 1 or -1, got {shown}"))
+    };
+    let values: Vec<i8> = m
+        .try_iter()
+        .map_err(|_| bad())?
+        .map(|v| v.and_then(|v| v.extract::<i64>()).ok().and_then(|v| i8::try_from(v).ok()).ok_or_else(bad))
+        .collect::<PyResult<_>>()?;
+    let three: [i8; 3] = values.try_into().map_err(|_| bad())?;
+    Options::with_modes(three).map_err(|_| bad())
+}
+
+/// The request header's options word of `modes=` (0: none), checked as `Local.ik` checks it:
+/// the clients send what the Rust encoding gives (`Options::to_bits`).
+#[pyfunction]
+#[pyo3(signature = (modes=None))]
+pub fn options_bits(modes: Option<&Bound<'_, PyAny>>) -> PyResult<u32> {
+    Ok(modes_options(modes)?.to_bits())
 }
 
 #[pymethods]
@@ -174,7 +191,7 @@ impl Local {
         &self,
         py: Python<'py>,
         poses: &Bound<'py, PyAny>,
-        modes: Option<[i8; 3]>,
+        modes: Option<&Bound<'py, PyAny>>,
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyTuple>> {
         let opts = modes_options(modes)?;

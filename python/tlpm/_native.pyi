@@ -86,5 +86,8 @@ def map_report(
 def kernel_seconds(op: str, n: int, calls: int, repeats: int) -> float:
     """Seconds per call of the Rust in-process kernel (the benchmark's baseline)."""
 
+def options_bits(modes: Optional[Sequence[int]] = None) -> int:
+    """The request header's options word of `modes=` (0: none; ValueError unless three ±1)."""
+
 def set_result_types(fk_solutions: type, jacobian_result: type, check_result: type) -> None:
     """Sets the named result types (the package's `_types` module does, on import)."""

@@ -112,14 +112,9 @@ Status = _StatusBase(
 )
 
 
-def modes_options(modes) -> int:
-    """The request header's options word for `modes=` (None: no options)."""
-    if modes is None:
-        return 0
-    m = tuple(modes)
-    if len(m) != 3 or any(not isinstance(x, int) or x not in (1, -1) for x in m):
-        raise ValueError(f"modes: give three working modes, each 1 or -1, got {modes!r}")
-    return 1 | sum(1 << (1 + i) for i, x in enumerate(m) if x == -1)
+#: The request header's options word for `modes=` (None: no options; else three values of
+#: ±1, `ValueError` otherwise), from the Rust encoding through the native module.
+modes_options = _native.options_bits
 
 
 # The INFO payload: the 56 geometry values in the TOML contract's key order, every per-limb

@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import Optional
 
 from . import _native
-from ._protocol import MAX_BATCH, PROTOCOL_VERSION
 from .client import _Calls
 
 
@@ -30,13 +29,7 @@ class Local(_native.Local):
     def info(self) -> dict:
         """The geometry (mm, radians), fingerprint, largest batch and protocol version, as
         `Client.info()` describes a server's (`service` is None: no service)."""
-        return {
-            "geometry": dict(self._info._geometry),
-            "fingerprint": self._info._fingerprint,
-            "max_batch": MAX_BATCH,
-            "protocol_version": PROTOCOL_VERSION,
-            "service": None,
-        }
+        return self._info.info()
 
     def close(self) -> None:
         """Nothing to release (for symmetry with the clients)."""

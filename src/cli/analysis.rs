@@ -440,9 +440,11 @@ pub fn cmd_map(
     let kappa_max = orient.kappa_max()?;
     let q = orient.orientation()?;
     let g = ev.geometry().clone();
-    let (orient_cells, inverse_cells) = map.singular_cells();
-    let lo = report["index_min"].as_f64().unwrap_or(f64::NAN);
-    let hi = report["index_max"].as_f64().unwrap_or(f64::NAN);
+    // The report's figures (JSON writes a non-finite number as null: an index with no finite
+    // value over the reachable cells, whose min and max stay ±∞).
+    let lo = report["index_min"].as_f64().unwrap_or(f64::INFINITY);
+    let hi = report["index_max"].as_f64().unwrap_or(f64::NEG_INFINITY);
+    let count = |key: &str| report[key].as_u64().unwrap_or_default();
     let plane_name = format!("{}={}", ["x", "y", "z"][plane.axis], plane.value);
     if let Some(p) = csv {
         write_map_csv(p, &map)?;
@@ -473,8 +475,8 @@ pub fn cmd_map(
     writeln!(
         so,
         "singular curves: {} cells along det D = 0 (orientation), {} along the b_i = 0 edge (inverse); base plane z = {}",
-        orient_cells.len(),
-        inverse_cells.len(),
+        count("orientation_singular_cells"),
+        count("inverse_singular_cells"),
         g.base_top()
     )?;
     writeln!(so, "GCI of this plane (mean 1/κ(J_dir) over its usable cells): {:.4}", map.gci)?;
