@@ -426,3 +426,56 @@ fn fk_all_batches_of_every_tail_length_equal_the_per_pose_path() {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    /// A geometry file written by `to_toml` loads back to the same values bit for bit (the
+    /// same fingerprint), whatever the angles' radians: a calibrated or optimised geometry
+    /// written to a file is the geometry a server of that file serves. (Before, angles went
+    /// through degrees and back, an ulp off about one time in twenty: `cal.toml` had another
+    /// fingerprint than the calibration's report.)
+    #[test]
+    fn to_toml_loads_back_bit_for_bit(nudges in prop::array::uniform32(-1e-3..1e-3f64), offsets in any::<bool>()) {
+        let mut v = Geometry::default().params().to_values();
+        for (k, key) in tlpm_core::geometry::KEYS.iter().enumerate().filter(|(_, k)| k.degrees) {
+            for j in 0..key.len() {
+                let n = nudges[(k * 3 + j) % 32];
+                // Joint limits move inwards (the default's lie at ±180°).
+                let n = if key.name.ends_with("_max_deg") { -n.abs() } else if key.name.ends_with("_min_deg") { n.abs() } else { n };
+                if key.design || offsets {
+                    v[key.at + j] += n;
+                }
+            }
+        }
+        let g = Geometry::new(tlpm_core::geometry::GeometryParams::from_values(&v));
+        prop_assume!(g.is_ok());
+        let g = g.unwrap();
+        let text = g.to_toml();
+        let back = Geometry::from_toml_str(&text).unwrap();
+        let (a, b) = (g.params().to_values(), back.params().to_values());
+        prop_assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "{text}");
+        prop_assert_eq!(back.fingerprint(), g.fingerprint());
+        prop_assert_eq!(Geometry::from_toml_str(&back.to_toml()).unwrap().to_toml(), text);
+    }
+}
+
+/// Angle keys in radians (`NAME_rad`) load as the degrees would; both spellings of one key are
+/// refused.
+#[test]
+fn angle_keys_load_in_radians_and_not_twice() {
+    let deg = Geometry::from_toml_str("alpha1_deg = 50\nphi_max_deg = 80").unwrap();
+    let rad = Geometry::from_toml_str(&format!(
+        "alpha1_rad = {:?}\nphi_max_rad = {:?}",
+        50f64.to_radians(),
+        80f64.to_radians()
+    ))
+    .unwrap();
+    assert_eq!(deg.fingerprint(), rad.fingerprint());
+    let e = Geometry::from_toml_str("alpha1_deg = 50\nalpha1_rad = 0.87").unwrap_err();
+    assert!(e.key.starts_with("alpha1_") && e.message.contains("twice"), "{e}");
+    let e = Geometry::from_toml_str("L_rad = 3").unwrap_err();
+    assert_eq!(e.key, "L_rad");
+    // The default geometry's file keeps its round degrees.
+    assert!(Geometry::default().to_toml().contains("alpha1_deg"));
+}

@@ -9,10 +9,13 @@
 //!   a server of the same geometry.
 //! - `workspace_report`, `map_report`: the analysis commands' numbers (their `--json` reports,
 //!   from the same functions).
+//! - `calibrate`, `validate`: `tlpm calibrate` and its `--validate` on arrays (the command's
+//!   own pipeline and `--json` report).
 //! - `info_json`: the geometry and protocol tables of `tlpm info --json` (the package's op
 //!   numbers, row layouts and costs come from it).
 
 mod arrays;
+mod calib;
 mod geometry;
 mod local;
 mod rows;
@@ -32,12 +35,48 @@ pyo3::create_exception!(
     "A geometry that cannot be loaded: `key` names the TOML key at fault (empty for the whole file)."
 );
 
+pyo3::create_exception!(
+    tlpm,
+    CalibrationError,
+    TlpmError,
+    "A calibration that gave no geometry (the base of the calibration errors below)."
+);
+pyo3::create_exception!(
+    tlpm,
+    TooFewRowsError,
+    CalibrationError,
+    "Too few usable measurement rows for the parameters: `usable`, `params`, `needed`, and `rejected` (a list of (row, reason))."
+);
+pyo3::create_exception!(
+    tlpm,
+    DivergedError,
+    CalibrationError,
+    "The fit did not converge, or converged to parameters that are not a geometry."
+);
+pyo3::create_exception!(
+    tlpm,
+    RegistrationError,
+    CalibrationError,
+    "The tracker's frame cannot be registered (too few points, points on a line)."
+);
+pyo3::create_exception!(
+    tlpm,
+    TargetsError,
+    CalibrationError,
+    "Reflector targets that cannot be used (a bad target list or file, or a residual they cannot take)."
+);
+
 /// The module.
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add("TlpmError", py.get_type::<TlpmError>())?;
     m.add("GeometryError", py.get_type::<GeometryError>())?;
+    m.add("CalibrationError", py.get_type::<CalibrationError>())?;
+    m.add("TooFewRowsError", py.get_type::<TooFewRowsError>())?;
+    m.add("DivergedError", py.get_type::<DivergedError>())?;
+    m.add("RegistrationError", py.get_type::<RegistrationError>())?;
+    m.add("TargetsError", py.get_type::<TargetsError>())?;
     m.add_class::<geometry::Geometry>()?;
     m.add_class::<local::Local>()?;
     m.add_function(wrap_pyfunction!(geometry::info_json, m)?)?;
@@ -46,5 +85,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(local::kernel_seconds, m)?)?;
     m.add_function(wrap_pyfunction!(local::set_result_types, m)?)?;
     m.add_function(wrap_pyfunction!(local::options_bits, m)?)?;
+    m.add_function(wrap_pyfunction!(calib::calibrate, m)?)?;
+    m.add_function(wrap_pyfunction!(calib::validate, m)?)?;
+    m.add_function(wrap_pyfunction!(calib::read_targets, m)?)?;
     Ok(())
 }

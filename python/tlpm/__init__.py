@@ -11,10 +11,20 @@ module) or through a `tlpm-server` (`tlpm.Client`, shared memory) or its gateway
 ...     l, phi, status = c.ik(np.array([[0, 0, 0, 1, 0, 0, 0.0]]))
 """
 
-from ._native import Geometry, GeometryError, TlpmError
+from ._native import (
+    CalibrationError,
+    DivergedError,
+    Geometry,
+    GeometryError,
+    RegistrationError,
+    TargetsError,
+    TlpmError,
+    TooFewRowsError,
+)
 from ._protocol import MAX_BATCH, PROTOCOL_VERSION, ErrorCode, Op, Status
 from ._types import CheckResult, FkSolutions, JacobianResult
 from .analysis import PlaneMap, WorkspaceReport, map_plane, workspace
+from .calibration import CalibrationResult, Residuals, ValidationResult, calibrate, validate
 from .client import Client, NoServer, ProtocolError, Refused, ServerGone, Timeout
 from .local import Local
 from .remote import GatewayGone, NoGateway, RemoteClient
@@ -22,8 +32,11 @@ from .remote import GatewayGone, NoGateway, RemoteClient
 __all__ = [
     "MAX_BATCH",
     "PROTOCOL_VERSION",
+    "CalibrationError",
+    "CalibrationResult",
     "CheckResult",
     "Client",
+    "DivergedError",
     "ErrorCode",
     "FkSolutions",
     "GatewayGone",
@@ -37,12 +50,19 @@ __all__ = [
     "PlaneMap",
     "ProtocolError",
     "Refused",
+    "RegistrationError",
     "RemoteClient",
+    "Residuals",
     "ServerGone",
     "Status",
+    "TargetsError",
     "Timeout",
     "TlpmError",
+    "TooFewRowsError",
+    "ValidationResult",
     "WorkspaceReport",
+    "calibrate",
     "map_plane",
+    "validate",
     "workspace",
 ]

@@ -352,11 +352,16 @@ pub(super) fn sandwich_std(jac: &Mat<f64>, r: &[f64], block: usize, tri: Option<
     };
     // A = V S⁻² Vᵀ in scaled coordinates.
     let a = Mat::from_fn(p, p, |x, y| (0..p).map(|k| v[(x, k)] * v[(y, k)] / (s[k] * s[k])).sum::<f64>());
-    let parts: Vec<Mat<f64>> = (0..jac.nrows() / block)
+    // The rows' terms are summed in chunks of a fixed size, in parallel, and the chunks' sums
+    // in order: the same figures (bit for bit) whatever the number of threads and however
+    // rayon schedules them (a work-stealing fold would sum in a different order each run).
+    const CHUNK: usize = 32;
+    let blocks = jac.nrows() / block;
+    let parts: Vec<Mat<f64>> = (0..blocks.div_ceil(CHUNK))
         .into_par_iter()
-        .fold(
-            || Mat::<f64>::zeros(p, p),
-            |mut meat, k| {
+        .map(|c| {
+            let mut meat = Mat::<f64>::zeros(p, p);
+            for k in CHUNK * c..(CHUNK * (c + 1)).min(blocks) {
                 let jk = Mat::from_fn(block, p, |t, c| jac[(block * k + t, c)] / norms[c]);
                 let ja = &jk * &a;
                 let h = &ja * jk.transpose();
@@ -369,9 +374,9 @@ pub(super) fn sandwich_std(jac: &Mat<f64>, r: &[f64], block: usize, tri: Option<
                         meat[(x, y)] += g[(x, 0)] * g[(y, 0)];
                     }
                 }
-                meat
-            },
-        )
+            }
+            meat
+        })
         .collect();
     let mut meat = Mat::<f64>::zeros(p, p);
     for m in &parts {

@@ -69,23 +69,38 @@ impl Geometry {
         let table: toml::Table =
             text.parse().map_err(|e: toml::de::Error| err("", format!("not valid TOML: {}", e.message().trim())))?;
         let mut v = GeometryParams::default().to_values();
+        let mut seen = std::collections::HashSet::new();
         for (name, value) in &table {
             if name == "frame" {
                 let f = frames(value)?;
                 v[KEY_VALUES..].copy_from_slice(&f.to_values());
                 continue;
             }
-            let Some(k) = key_named(name) else {
+            // An angle key in radians (`eta1_rad` for `eta1_deg`): what `to_toml` writes for an
+            // angle that no decimal number of degrees converts to exactly.
+            let radians_of = name.strip_suffix("_rad").and_then(|stem| key_named(&format!("{stem}_deg")));
+            let Some(k) = key_named(name).or(radians_of) else {
                 let names: Vec<&str> = KEYS.iter().map(|k| k.name).chain(["[frame]"]).collect();
-                return Err(err(name, format!("unknown key (known keys: {})", names.join(", "))));
+                return Err(err(
+                    name,
+                    format!(
+                        "unknown key (known keys: {}; an angle key may be given in radians as NAME_rad)",
+                        names.join(", ")
+                    ),
+                ));
             };
+            let in_radians = radians_of.is_some();
+            if !seen.insert(k.name) {
+                let stem = k.name.trim_end_matches("_deg");
+                return Err(err(name, format!("given twice (as {stem}_deg and {stem}_rad)")));
+            }
             let xs = match k.shape {
                 Shape::Scalar => [number(name, value)?; 3],
                 Shape::PerLimb => per_limb(name, value)?,
                 Shape::Triple => triple(name, value)?,
                 Shape::Modes => modes(name, value)?.map(f64::from),
             };
-            let conv = |x: f64| if k.degrees { x.to_radians() } else { x };
+            let conv = |x: f64| if k.degrees && !in_radians { x.to_radians() } else { x };
             for (slot, x) in v[k.at..k.at + k.len()].iter_mut().zip(xs) {
                 *slot = conv(x);
             }
@@ -114,9 +129,11 @@ impl Geometry {
         })
     }
 
-    /// The TOML form of this geometry (reads back to the same values, angles to within an ulp
-    /// of the degree conversion). A per-limb key whose three values are equal is written as
-    /// one number; the encoder offsets only when some is set.
+    /// The TOML form of this geometry: it reads back to the same values, bit for bit (the
+    /// same fingerprint). Angles are in degrees (the shortest decimal that converts back
+    /// exactly), or, for the rare angle that no number of degrees converts to exactly, the key
+    /// in radians (`eta1_rad` for `eta1_deg`). A per-limb key whose three values are equal is
+    /// written as one number; the encoder offsets only when some is set.
     ///
     /// ```
     /// use tlpm_core::Geometry;
@@ -131,15 +148,31 @@ impl Geometry {
         let offsets_set = KEYS.iter().filter(|k| !k.design).any(|k| v[k.at..k.at + k.len()].iter().any(|&x| x != 0.0));
         let mut out = String::new();
         for k in KEYS.iter().filter(|k| k.design || offsets_set) {
-            let xs: Vec<f64> =
-                v[k.at..k.at + k.len()].iter().map(|&x| if k.degrees { x.to_degrees() } else { x }).collect();
+            let raw = &v[k.at..k.at + k.len()];
+            // Angles in degrees when every value has a decimal number of degrees that loads
+            // back to it exactly, else in radians (`NAME_rad`): the file always loads back to
+            // the same values, bit for bit, and so to the same fingerprint.
+            let degrees: Option<Vec<f64>> =
+                if k.degrees { raw.iter().map(|&x| exact_degrees(x)).collect() } else { Some(raw.to_vec()) };
+            let (name, xs, note) = match degrees {
+                Some(xs) => (k.name.to_string(), xs, String::new()),
+                None => {
+                    // The degrees beside, for the reader (rounded: the radians are the value).
+                    let deg: Vec<String> = raw.iter().map(|x| format!("{:.9}", x.to_degrees())).collect();
+                    let note = format!(
+                        "  # {} deg",
+                        if raw.len() == 1 { deg[0].clone() } else { format!("[{}]", deg.join(", ")) }
+                    );
+                    (format!("{}_rad", k.name.trim_end_matches("_deg")), raw.to_vec(), note)
+                }
+            };
             let text = match k.shape {
                 Shape::Scalar => format!("{:?}", xs[0]),
                 Shape::PerLimb if k.design && xs[0] == xs[1] && xs[1] == xs[2] => format!("{:?}", xs[0]),
                 Shape::PerLimb | Shape::Triple => arr(&xs),
                 Shape::Modes => format!("[{}, {}, {}]", xs[0] as i8, xs[1] as i8, xs[2] as i8),
             };
-            out.push_str(&format!("{} = {text}\n", k.name));
+            out.push_str(&format!("{name} = {text}{note}\n"));
         }
         let f = &self.params.frames;
         if !f.is_identity() {
@@ -302,6 +335,31 @@ fn validate_frames(f: &Frames) -> Result<(), GeometryError> {
         }
     }
     Ok(())
+}
+
+/// The decimal number of degrees that converts (`f64::to_radians`) to exactly `x` radians,
+/// the shortest of those within a few ulps of `x.to_degrees()`; `None` when there is none
+/// (the conversion skips some values: about one angle in twenty).
+fn exact_degrees(x: f64) -> Option<f64> {
+    let d0 = x.to_degrees();
+    let (mut up, mut down) = (d0, d0);
+    let mut best: Option<(usize, f64)> = None;
+    let mut consider = |d: f64| {
+        if d.to_radians() == x {
+            let len = format!("{d:?}").len();
+            if best.is_none_or(|(l, _)| len < l) {
+                best = Some((len, d));
+            }
+        }
+    };
+    consider(d0);
+    for _ in 0..16 {
+        up = up.next_up();
+        down = down.next_down();
+        consider(up);
+        consider(down);
+    }
+    best.map(|(_, d)| d)
 }
 
 fn number(key: &str, v: &toml::Value) -> Result<f64, GeometryError> {

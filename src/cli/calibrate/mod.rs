@@ -6,18 +6,18 @@
 //! process: calibration is a computation over a file, not a service call. See
 //! `docs/calibration.md`.
 
+pub mod fit;
 mod tracker;
 
 use crate::csvio::CsvOut;
 use crate::error::CliError;
-use serde_json::{Map, Value, json};
+use fit::{Fit, FitError, Fitted, num};
+use serde_json::json;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use tlpm_core::Geometry;
-use tlpm_core::calib::tracker::{Probe, ResidualKind, TrackerMeasurement};
-use tlpm_core::calib::{
-    CalError, CalOptions, Calibration, Measurement, ParamReport, ParamStatus, calibrate, parse_params,
-};
+use tlpm_core::calib::tracker::{Probe, TrackerMeasurement};
+use tlpm_core::calib::{Calibration, ParamReport, ParamStatus};
 
 /// The columns of a pose file (`--plan`'s output, `--simulate`'s `--poses`).
 const POSE_COLUMNS: [&str; 7] = ["x", "y", "z", "qw", "qx", "qy", "qz"];
@@ -128,11 +128,7 @@ pub struct CalibrateArgs {
 /// Runs `tlpm calibrate`.
 pub fn run(a: &CalibrateArgs) -> Result<(), CliError> {
     let nominal = crate::backend::load_geometry(a.geometry.as_deref())?;
-    for (name, v) in [("--sigma-mm", a.sigma_mm), ("--sigma-deg", a.sigma_deg)] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(CliError::Input(format!("{name} must be a positive number, found {v}")));
-        }
-    }
+    fit::check_sigmas(a.sigma_mm, a.sigma_deg).map_err(input)?;
     if let Some(n) = a.plan {
         return plan(a, &nominal, n);
     }
@@ -147,98 +143,71 @@ pub fn run(a: &CalibrateArgs) -> Result<(), CliError> {
     if a.validate {
         return tracker::validate_cmd(a, &nominal, &probe);
     }
-    let (free, frame_named) = parse_param_set(&a.params)?;
-    if a.max_iterations == 0 {
-        return Err(CliError::Input("--max-iterations must be at least 1".into()));
-    }
+    let residual = a.residual.as_deref().map(fit::parse_residual).transpose().map_err(input)?;
+    let frame = fit::FrameMode::parse(&a.frame).map_err(input)?;
+    let request = Fit::new(&nominal, &probe, &a.params, residual, frame, a.sigma_mm, a.sigma_deg, a.max_iterations)
+        .map_err(input)?;
     let path = a.input.as_deref().ok_or_else(|| CliError::Input("--input MEAS.csv is required".into()))?;
     let (meas, unreadable) = read_rows(path, &probe)?;
-    let residual = match (a.residual.as_deref(), &probe) {
-        (Some("inverse"), _) => ResidualKind::Inverse,
-        (Some(_), _) | (None, Probe::Targets(_)) => ResidualKind::Forward,
-        (None, Probe::Pose) => ResidualKind::Inverse,
-    };
-    let opts = CalOptions {
-        free,
-        sigma_mm: a.sigma_mm,
-        sigma_deg: a.sigma_deg,
-        max_iterations: a.max_iterations,
-        ..CalOptions::default()
-    };
-    let fit_frames = match (&probe, a.frame.as_str()) {
-        (Probe::Targets(_), "nominal") => {
-            return Err(CliError::Input(
-                "--frame nominal: targets are measured in a tracker's frame, which is always fitted".into(),
-            ));
-        }
-        (Probe::Targets(_), _) | (Probe::Pose, "fit") => true,
-        (Probe::Pose, "nominal") => false,
-        _ => frame_named || residual == ResidualKind::Forward || in_another_frame(&nominal, &meas),
-    };
-    if fit_frames {
-        return tracker::calibrate_cmd(a, &nominal, &probe, &meas, unreadable, opts, residual, path);
-    }
-    if frame_named {
-        return Err(CliError::Input("--params frame fits the frames: not with --frame nominal".into()));
-    }
-    if residual == ResidualKind::Forward {
-        return Err(CliError::Input("--residual forward fits the frames: not with --frame nominal".into()));
-    }
-    // In the nominal geometry's world frame: the poses into its base frame, then the
-    // base-frame calibration.
-    let meas: Vec<Measurement> = meas
-        .iter()
-        .map(|m| {
-            let pose: [f64; 7] = std::array::from_fn(|k| m.measured[k]);
-            Measurement { row: m.row, readings: m.readings, pose: nominal.frames().platform_from_world(&pose) }
-        })
-        .collect();
-    let mut cal = match calibrate(&nominal, &meas, &opts) {
-        Ok(c) => c,
-        Err(CalError::TooFewRows { usable, params, needed, rejected }) => {
-            return Err(too_few(path, usable, params, needed, rejected, unreadable));
-        }
-        Err(e) => return Err(CliError::Input(e.to_string())),
-    };
-    cal.rows_rejected.extend(unreadable);
-    cal.rows_rejected.sort_by_key(|r| r.0);
+    let fitted = request.run(&meas, unreadable).map_err(|e| match e {
+        FitError::TooFewRows { usable, params, needed, rejected } => too_few(path, usable, params, needed, rejected),
+        FitError::Options(m) => CliError::Input(m),
+        e => CliError::Input(format!("{}: {e}", path.display())),
+    })?;
     if let Some(out) = &a.output {
-        let text = format!(
-            "# tlpm calibrate: identified from {} ({} rows used; RMS {:.4} mm, {:.5} deg after)\n{}",
-            path.display(),
-            cal.rows_used,
-            cal.rms_after.l_mm,
-            cal.rms_after.phi_deg,
-            cal.geometry.to_toml()
-        );
+        let text = match &fitted {
+            Fitted::Base(c) => format!(
+                "# tlpm calibrate: identified from {} ({} rows used; RMS {:.4} mm, {:.5} deg after)\n{}",
+                path.display(),
+                c.rows_used,
+                c.rms_after.l_mm,
+                c.rms_after.phi_deg,
+                c.geometry.to_toml()
+            ),
+            Fitted::Tracker(c) => {
+                let fig: Vec<String> = c.rms_after.iter().map(|(k, v)| format!("{k} {v:.5}")).collect();
+                format!(
+                    "# tlpm calibrate: identified from {} in the tracker's frame ({} rows used; RMS after: {})\n{}",
+                    path.display(),
+                    c.rows_used,
+                    fig.join(", "),
+                    c.geometry.to_toml()
+                )
+            }
+        };
         std::fs::write(out, text).map_err(|e| CliError::Input(format!("cannot write {}: {e}", out.display())))?;
     }
+    if let Fitted::Tracker(c) = &fitted {
+        tracker::write_targets_out(a, c, path)?;
+    } else if a.targets_out.is_some() {
+        return Err(CliError::Input("--targets-out: the data have no targets (use --targets)".into()));
+    }
     if let Some(res) = &a.residuals {
-        write_residuals(res, &cal)?;
+        let (names, rows) = fitted.residuals();
+        write_residual_rows(res, &names, rows.into_iter())?;
     }
     let mut so = std::io::stdout().lock();
     if a.json {
-        writeln!(so, "{}", serde_json::to_string_pretty(&to_json(&cal)).unwrap_or_default())?;
+        writeln!(so, "{}", serde_json::to_string_pretty(&fitted.to_json()).unwrap_or_default())?;
     } else {
-        print_table(&mut so, &cal, a)?;
+        match &fitted {
+            Fitted::Base(c) => print_table(&mut so, c, a)?,
+            Fitted::Tracker(c) => tracker::print_table(&mut so, c, a)?,
+        }
     }
     Ok(())
+}
+
+/// A request error as the command's exit-1 error.
+fn input(e: FitError) -> CliError {
+    CliError::Input(e.to_string())
 }
 
 /// A row refused, with the reason.
 pub type Rejected = (usize, String);
 
 /// The exit-1 message of too few usable rows, with the first reasons.
-fn too_few(
-    path: &Path,
-    usable: usize,
-    params: usize,
-    needed: usize,
-    mut rejected: Vec<Rejected>,
-    unreadable: Vec<Rejected>,
-) -> CliError {
-    rejected.extend(unreadable);
-    rejected.sort_by_key(|r| r.0);
+fn too_few(path: &Path, usable: usize, params: usize, needed: usize, rejected: Vec<Rejected>) -> CliError {
     let mut msg = format!(
         "{}: {usable} usable measurement rows for {params} parameters; at least {needed} are needed",
         path.display()
@@ -250,44 +219,6 @@ fn too_few(
         msg.push_str(&format!("\n  … and {} more rejected rows", rejected.len() - 10));
     }
     CliError::Input(msg)
-}
-
-/// `--params`: the limb parameter set, and whether `frame` was named (the frames and targets
-/// are fitted; named alone, nothing else is).
-fn parse_param_set(spec: &str) -> Result<(tlpm_core::calib::ParamSet, bool), CliError> {
-    let items: Vec<&str> = spec.split(',').map(str::trim).filter(|s| !s.is_empty()).collect();
-    let frame = items.contains(&"frame");
-    let rest: Vec<&str> = items.into_iter().filter(|s| *s != "frame").collect();
-    if frame && rest.is_empty() {
-        return Ok(([[false; 9]; 3], true));
-    }
-    let set = parse_params(&rest.join(",")).map_err(|e| CliError::Input(format!("--params: {e}")))?;
-    Ok((set, frame))
-}
-
-/// Whether pose data lie in another frame than the nominal geometry's world frame: taken
-/// through its frames, the median row's poses would need strokes more than 5 mm away from its
-/// readings (or are out of reach). Data in the base frame of a robot off its drawing by
-/// millimetres stay well within that; a tracker's frame is almost never within it.
-fn in_another_frame(nominal: &Geometry, meas: &[TrackerMeasurement]) -> bool {
-    let mut misfit: Vec<f64> = meas
-        .iter()
-        .map(|m| {
-            let pose: [f64; 7] = std::array::from_fn(|k| m.measured[k]);
-            let ik = nominal.ik_array(&nominal.frames().platform_from_world(&pose));
-            let bad = tlpm_core::Status(tlpm_core::Status::INVALID_INPUT.0 | tlpm_core::Status::UNREACHABLE.0);
-            if ik.status.intersects(bad) {
-                return f64::INFINITY;
-            }
-            (0..3).map(|i| (ik.inputs.l[i] - m.readings[i]).abs()).fold(0.0, f64::max)
-        })
-        .filter(|x| !x.is_nan())
-        .collect();
-    if misfit.is_empty() {
-        return false;
-    }
-    misfit.sort_by(f64::total_cmp);
-    misfit[misfit.len() / 2] > 5.0
 }
 
 /// Reads a measurement CSV: the readings and `probe`'s columns, found by a header that must
@@ -366,70 +297,6 @@ pub fn read_rows(path: &Path, probe: &Probe) -> Result<(Vec<TrackerMeasurement>,
     Ok((meas, bad))
 }
 
-fn num(x: f64) -> Value {
-    if x.is_finite() { json!(x) } else { Value::Null }
-}
-
-/// The parameters' part of a `--json` report: name → value maps and the fixed names.
-pub(super) struct ParamsJson {
-    pub params: Map<String, Value>,
-    pub std: Map<String, Value>,
-    pub nominal: Map<String, Value>,
-    pub fixed: Vec<String>,
-}
-
-/// [`ParamsJson`] of a report's parameters.
-pub(super) fn params_json(params: &[ParamReport]) -> ParamsJson {
-    let mut j = ParamsJson { params: Map::new(), std: Map::new(), nominal: Map::new(), fixed: vec![] };
-    for p in params {
-        j.params.insert(p.name.clone(), num(p.value));
-        j.std.insert(p.name.clone(), num(p.std));
-        j.nominal.insert(p.name.clone(), num(p.nominal));
-        if p.status == ParamStatus::Fixed {
-            j.fixed.push(p.name.clone());
-        }
-    }
-    j
-}
-
-/// Rows refused, as JSON: `[{row, reason}]`.
-pub(super) fn rejected_json(rows: &[Rejected]) -> Value {
-    rows.iter().map(|(row, reason)| json!({"row": row, "reason": reason})).collect()
-}
-
-/// The `--json` form (docs/calibration.md).
-pub fn to_json(c: &Calibration) -> Value {
-    let ParamsJson { params, std, nominal, fixed } = params_json(&c.params);
-    let rms = |r: &tlpm_core::calib::Rms| json!({"l_mm": num(r.l_mm), "phi_deg": num(r.phi_deg)});
-    json!({
-        "params": params,
-        "std": std,
-        "nominal": nominal,
-        "rms_before": rms(&c.rms_before),
-        "rms_after": rms(&c.rms_after),
-        "iterations": c.iterations,
-        "singular_values": c.singular_values.iter().map(|&s| num(s)).collect::<Vec<_>>(),
-        "condition": num(c.condition),
-        "unidentifiable": c.unidentifiable,
-        "combinations": c.combinations,
-        "fixed": fixed,
-        "outliers": c.outliers,
-        "rows_used": c.rows_used,
-        "rows_rejected": rejected_json(&c.rows_rejected),
-        "sigma_ratio": num(c.sigma_ratio),
-        "fingerprint": format!("{:016x}", c.geometry.fingerprint()),
-        "residual": "inverse",
-        "frame": {
-            "fitted": false,
-            "base_in_world": tracker::frame_json(&c.geometry.params().frames.base_in_world),
-            "base_in_world_std": Value::Null,
-            "tool": tracker::frame_json(&c.geometry.params().frames.tool),
-            "tool_std": Value::Null,
-        },
-        "targets": Vec::<Value>::new(),
-    })
-}
-
 fn print_table(so: &mut impl Write, c: &Calibration, a: &CalibrateArgs) -> std::io::Result<()> {
     let est = c.params.iter().filter(|p| p.status == ParamStatus::Estimated).count();
     writeln!(
@@ -501,11 +368,6 @@ pub(super) fn print_params(
         writeln!(so, "rejected row {row}: {why}")?;
     }
     Ok(())
-}
-
-fn write_residuals(path: &Path, c: &Calibration) -> Result<(), CliError> {
-    let names = ["l1_mm", "l2_mm", "l3_mm", "phi1_deg", "phi2_deg", "phi3_deg"];
-    write_residual_rows(path, &names, c.residuals.iter().map(|r| (r.row, r.used, &r.before[..], &r.after[..])))
 }
 
 /// `--residuals`: `row,used`, then each of `names` before and after, a line per row

@@ -1,19 +1,16 @@
 //! `tlpm calibrate` with a laser tracker's data in its own frame (a 6-DOF probe or reflector
-//! targets: [`tlpm_core::calib::tracker`]), and `--validate`: the reports, the targets file,
-//! the residual files.
+//! targets: [`tlpm_core::calib::tracker`]), and `--validate`: the tables, the targets file,
+//! the validation's residual file.
 
-use super::{CalibrateArgs, Rejected, num, params_json, print_params, rejected_json, too_few, write_residual_rows};
+use super::fit::{FitError, residual_name, validate_rows, validation_json};
+use super::{CalibrateArgs, print_params};
 use crate::csvio::CsvOut;
 use crate::error::CliError;
-use serde_json::{Map, Value, json};
 use std::io::Write;
 use std::path::Path;
 use tlpm_core::Geometry;
-use tlpm_core::calib::tracker::{
-    Probe, ResidualKind, Target, TrackerCalibration, TrackerMeasurement, TrackerOptions, calibrate_tracker,
-    parse_targets, targets_to_toml, validate,
-};
-use tlpm_core::calib::{CalError, CalOptions, ParamStatus};
+use tlpm_core::calib::ParamStatus;
+use tlpm_core::calib::tracker::{Probe, Target, TrackerCalibration, parse_targets, targets_to_toml};
 
 /// Reads a `--targets` file (exit 1 with the reason when it cannot be used).
 pub(super) fn read_targets(path: &Path) -> Result<Vec<Target>, CliError> {
@@ -22,70 +19,7 @@ pub(super) fn read_targets(path: &Path) -> Result<Vec<Target>, CliError> {
     parse_targets(&text).map_err(|e| CliError::Input(format!("{}: {e}", path.display())))
 }
 
-/// A frame as JSON: `{position: [x, y, z], orientation: [qw, qx, qy, qz]}`.
-pub(super) fn frame_json(f: &[f64; 7]) -> Value {
-    json!({"position": [num(f[0]), num(f[1]), num(f[2])], "orientation": [num(f[3]), num(f[4]), num(f[5]), num(f[6])]})
-}
-
-/// Standard deviations of a frame: `{position_mm: [..], orientation_deg: [..]}`.
-fn std_json(s: &[f64; 6]) -> Value {
-    json!({"position_mm": [num(s[0]), num(s[1]), num(s[2])], "orientation_deg": [num(s[3]), num(s[4]), num(s[5])]})
-}
-
-fn residual_name(r: ResidualKind) -> &'static str {
-    match r {
-        ResidualKind::Inverse => "inverse",
-        ResidualKind::Forward => "forward",
-    }
-}
-
-fn figures_json(f: &[(String, f64)]) -> Value {
-    Value::Object(f.iter().map(|(k, v)| (k.clone(), num(*v))).collect())
-}
-
-/// The `--json` report of a tracker calibration (docs/calibration.md).
-pub(super) fn to_json(c: &TrackerCalibration) -> Value {
-    let super::ParamsJson { params, std, nominal, fixed } = params_json(&c.params);
-    let (tool, tool_std) = match &c.frame.tool {
-        Some((t, s)) => (frame_json(t), std_json(s)),
-        None => (frame_json(&c.geometry.params().frames.tool), Value::Null),
-    };
-    json!({
-        "params": params,
-        "std": std,
-        "nominal": nominal,
-        "residual": residual_name(c.residual),
-        "rms_before": figures_json(&c.rms_before),
-        "rms_after": figures_json(&c.rms_after),
-        "iterations": c.iterations,
-        "singular_values": c.singular_values.iter().map(|&s| num(s)).collect::<Vec<_>>(),
-        "condition": num(c.condition),
-        "unidentifiable": c.unidentifiable,
-        "convention": c.convention,
-        "combinations": c.combinations,
-        "fixed": fixed,
-        "outliers": c.outliers,
-        "rows_used": c.rows_used,
-        "rows_rejected": rejected_json(&c.rows_rejected),
-        "sigma_ratio": num(c.sigma_ratio),
-        "fingerprint": format!("{:016x}", c.geometry.fingerprint()),
-        "frame": {
-            "fitted": true,
-            "base_in_world": frame_json(&c.frame.base_in_world),
-            "base_in_world_std": std_json(&c.frame.base_std),
-            "tool": tool,
-            "tool_std": tool_std,
-        },
-        "targets": c.targets.iter().map(|t| json!({
-            "name": t.name,
-            "position": t.position.map(num),
-            "std": t.std.map(num),
-            "drawing": t.drawing.map(num),
-        })).collect::<Vec<_>>(),
-    })
-}
-
-fn print_table(so: &mut impl Write, c: &TrackerCalibration, a: &CalibrateArgs) -> std::io::Result<()> {
+pub(super) fn print_table(so: &mut impl Write, c: &TrackerCalibration, a: &CalibrateArgs) -> std::io::Result<()> {
     let est = c.params.iter().filter(|p| p.status == ParamStatus::Estimated).count();
     let held = c.params.iter().filter(|p| p.status == ParamStatus::Held).count();
     writeln!(
@@ -157,86 +91,41 @@ fn print_table(so: &mut impl Write, c: &TrackerCalibration, a: &CalibrateArgs) -
     Ok(())
 }
 
-/// Calibration of tracker data: the frames (and targets or probe) fitted with the limbs.
-#[allow(clippy::too_many_arguments)]
-pub(super) fn calibrate_cmd(
-    a: &CalibrateArgs,
-    nominal: &Geometry,
-    probe: &Probe,
-    meas: &[TrackerMeasurement],
-    unreadable: Vec<Rejected>,
-    cal: CalOptions,
-    residual: ResidualKind,
-    path: &Path,
-) -> Result<(), CliError> {
-    let opts = TrackerOptions { cal, residual };
-    let mut c = match calibrate_tracker(nominal, probe, meas, &opts) {
-        Ok(c) => c,
-        Err(CalError::TooFewRows { usable, params, needed, rejected }) => {
-            return Err(too_few(path, usable, params, needed, rejected, unreadable));
-        }
-        Err(e) => return Err(CliError::Input(format!("{}: {e}", path.display()))),
-    };
-    c.rows_rejected.extend(unreadable);
-    c.rows_rejected.sort_by_key(|r| r.0);
-    if let Some(out) = &a.output {
-        let fig: Vec<String> = c.rms_after.iter().map(|(k, v)| format!("{k} {v:.5}")).collect();
-        let text = format!(
-            "# tlpm calibrate: identified from {} in the tracker's frame ({} rows used; RMS after: {})\n{}",
-            path.display(),
-            c.rows_used,
-            fig.join(", "),
-            c.geometry.to_toml()
-        );
-        std::fs::write(out, text).map_err(|e| CliError::Input(format!("cannot write {}: {e}", out.display())))?;
+/// `--targets-out`: the identified targets (the `--targets` format), when asked for.
+pub(super) fn write_targets_out(a: &CalibrateArgs, c: &TrackerCalibration, path: &Path) -> Result<(), CliError> {
+    let Some(out) = &a.targets_out else { return Ok(()) };
+    if c.targets.is_empty() {
+        return Err(CliError::Input("--targets-out: the data have no targets (use --targets)".into()));
     }
-    if let Some(out) = &a.targets_out {
-        if c.targets.is_empty() {
-            return Err(CliError::Input("--targets-out: the data have no targets (use --targets)".into()));
-        }
-        let targets: Vec<Target> =
-            c.targets.iter().map(|t| Target { name: t.name.clone(), position: t.position }).collect();
-        let notes: Vec<String> = c
-            .targets
-            .iter()
-            .map(|t| {
-                format!(
-                    "identified; std [{:.2e}, {:.2e}, {:.2e}] mm; drawing {:?}",
-                    t.std[0], t.std[1], t.std[2], t.drawing
-                )
-            })
-            .collect();
-        let text = format!(
-            "# tlpm calibrate: targets identified from {}\n{}",
-            path.display(),
-            targets_to_toml(&targets, &notes)
-        );
-        std::fs::write(out, text).map_err(|e| CliError::Input(format!("cannot write {}: {e}", out.display())))?;
-    }
-    if let Some(res) = &a.residuals {
-        let rows = c.residuals.iter().map(|r| (r.row, r.used, &r.before[..], &r.after[..]));
-        write_residual_rows(res, &c.residual_columns, rows)?;
-    }
-    let mut so = std::io::stdout().lock();
-    if a.json {
-        writeln!(so, "{}", serde_json::to_string_pretty(&to_json(&c)).unwrap_or_default())?;
-    } else {
-        print_table(&mut so, &c, a)?;
-    }
-    Ok(())
+    let targets: Vec<Target> =
+        c.targets.iter().map(|t| Target { name: t.name.clone(), position: t.position }).collect();
+    let notes: Vec<String> = c
+        .targets
+        .iter()
+        .map(|t| {
+            format!(
+                "identified; std [{:.2e}, {:.2e}, {:.2e}] mm; drawing {:?}",
+                t.std[0], t.std[1], t.std[2], t.drawing
+            )
+        })
+        .collect();
+    let text =
+        format!("# tlpm calibrate: targets identified from {}\n{}", path.display(), targets_to_toml(&targets, &notes));
+    std::fs::write(out, text).map_err(|e| CliError::Input(format!("cannot write {}: {e}", out.display())))
 }
 
 /// `--validate`: the geometry's predictions of fresh measurements.
 pub(super) fn validate_cmd(a: &CalibrateArgs, g: &Geometry, probe: &Probe) -> Result<(), CliError> {
     let path = a.input.as_deref().ok_or_else(|| CliError::Input("--validate needs --input MEAS.csv".into()))?;
     let (meas, unreadable) = super::read_rows(path, probe)?;
-    let mut v = validate(g, probe, &meas);
-    v.rows_rejected.extend(unreadable);
-    v.rows_rejected.sort_by_key(|r| r.0);
-    if v.rows_used == 0 {
-        let first = v.rows_rejected.first().map(|(r, w)| format!(": row {r}: {w}")).unwrap_or_default();
-        return Err(CliError::Input(format!("{}: no row could be predicted{first}", path.display())));
-    }
+    let v = match validate_rows(g, probe, a.sigma_mm, &meas, unreadable) {
+        Ok(v) => v,
+        Err(FitError::TooFewRows { rejected, .. }) => {
+            let first = rejected.first().map(|(r, w)| format!(": row {r}: {w}")).unwrap_or_default();
+            return Err(CliError::Input(format!("{}: no row could be predicted{first}", path.display())));
+        }
+        Err(e) => return Err(CliError::Input(e.to_string())),
+    };
     if let Some(res) = &a.residuals {
         let header: Vec<&str> = ["row"].into_iter().chain(v.columns.iter().map(String::as_str)).collect();
         let mut w = CsvOut::new(crate::cli::batch::open_output(&Some(res.to_path_buf()))?, &header)?;
@@ -247,14 +136,7 @@ pub(super) fn validate_cmd(a: &CalibrateArgs, g: &Geometry, probe: &Probe) -> Re
     }
     let mut so = std::io::stdout().lock();
     if a.json {
-        let mut m = Map::new();
-        m.insert("rows_used".into(), json!(v.rows_used));
-        m.insert("rows_rejected".into(), rejected_json(&v.rows_rejected));
-        for (k, x) in &v.figures {
-            m.insert(k.clone(), num(*x));
-        }
-        m.insert("fingerprint".into(), json!(format!("{:016x}", g.fingerprint())));
-        writeln!(so, "{}", serde_json::to_string_pretty(&Value::Object(m)).unwrap_or_default())?;
+        writeln!(so, "{}", serde_json::to_string_pretty(&validation_json(g, &v)).unwrap_or_default())?;
     } else {
         writeln!(so, "validation: {} rows predicted, {} rejected", v.rows_used, v.rows_rejected.len())?;
         for (k, x) in &v.figures {
