@@ -14,6 +14,26 @@ class GeometryError(TlpmError):
 
     key: str
 
+class CalibrationError(TlpmError):
+    """A calibration that gave no geometry."""
+
+class TooFewRowsError(CalibrationError):
+    """Too few usable rows: `usable`, `params`, `needed`, and `rejected` [(row, reason)]."""
+
+    usable: int
+    params: int
+    needed: int
+    rejected: List[Tuple[int, str]]
+
+class DivergedError(CalibrationError):
+    """The fit did not converge, or not to a geometry."""
+
+class RegistrationError(CalibrationError):
+    """The tracker's frame cannot be registered."""
+
+class TargetsError(CalibrationError):
+    """Reflector targets that cannot be used."""
+
 class Geometry:
     """A robot's geometry (immutable; pickles as its geometry file)."""
 
@@ -91,3 +111,29 @@ def options_bits(modes: Optional[Sequence[int]] = None) -> int:
 
 def set_result_types(fk_solutions: type, jacobian_result: type, check_result: type) -> None:
     """Sets the named result types (the package's `_types` module does, on import)."""
+
+def calibrate(
+    geometry: Geometry,
+    readings: np.ndarray,
+    measured: np.ndarray,
+    params: str,
+    targets: Optional[List[Tuple[str, Tuple[float, float, float]]]],
+    residual: Optional[str],
+    frame: str,
+    sigma_mm: float,
+    sigma_deg: float,
+    max_iterations: int,
+) -> Tuple[str, Geometry, List[str], List[int], List[bool], List[float], List[float]]:
+    """`tlpm calibrate --json` on arrays: the report (JSON), the geometry, the residuals."""
+
+def validate(
+    geometry: Geometry,
+    readings: np.ndarray,
+    measured: np.ndarray,
+    targets: Optional[List[Tuple[str, Tuple[float, float, float]]]],
+    sigma_mm: float,
+) -> Tuple[str, List[str], List[int], List[float]]:
+    """`tlpm calibrate --validate --json` on arrays: the report (JSON) and each row's errors."""
+
+def read_targets(path: str) -> List[Tuple[str, Tuple[float, float, float]]]:
+    """The targets of a `--targets` file (TargetsError if unreadable or invalid)."""
