@@ -18,7 +18,7 @@ pub fn rows_in<'py>(
         PyTypeError::new_err(format!("{name} must be a numpy array of shape (n, {cols}), got {t}"))
     })?;
     let py = a.py();
-    if !arr.dtype().is_equiv_to(&dtype::<f64>(py)) {
+    if !has_dtype::<f64>(py, arr) {
         return Err(PyTypeError::new_err(format!(
             "{name} must have dtype float64, got {} (use {name}.astype(np.float64))",
             arr.dtype()
@@ -41,6 +41,17 @@ pub fn rows_in<'py>(
     }
     let a = arr.cast::<PyArray<f64, numpy::IxDyn>>()?;
     Ok((numpy::PyArrayMethods::data(a) as *const f64, shape[0]))
+}
+
+/// Whether `a`'s elements are `T`s. NumPy's built-in descriptors are singletons, so an array
+/// made with `T`'s dtype holds that very descriptor: one pointer comparison, and numpy's
+/// equivalence test for the rest (a byte-swapped or other-spelled equivalent type).
+fn has_dtype<T: Element>(py: Python<'_>, a: &Bound<'_, PyUntypedArray>) -> bool {
+    let want = dtype::<T>(py);
+    // SAFETY: `a` is a live array (borrowed); its `descr` field is a pointer numpy keeps set.
+    #[allow(unsafe_code)]
+    let descr = unsafe { (*a.as_array_ptr()).fields.descr };
+    std::ptr::eq(descr.cast(), want.as_ptr()) || a.dtype().is_equiv_to(&want)
 }
 
 /// A numpy shape as Python prints it.
@@ -70,7 +81,7 @@ pub fn result<'py, T: Element>(
     let arr = given
         .cast::<PyUntypedArray>()
         .map_err(|_| PyTypeError::new_err(format!("out: {what} must be a numpy array")))?;
-    if !arr.dtype().is_equiv_to(&dtype::<T>(py)) {
+    if !has_dtype::<T>(py, arr) {
         return Err(PyTypeError::new_err(format!(
             "out: {what} must have dtype {}, got {}",
             dtype::<T>(py),

@@ -56,27 +56,46 @@ pub fn set_result_types(
 /// columns it receives.
 struct Want {
     name: &'static str,
-    shape: Vec<usize>,
+    shape: Shape,
     kind: Kind,
     block: usize,
     first: usize,
     cols: usize,
 }
 
-fn want(name: &'static str, shape: Vec<usize>, kind: Kind, block: usize, first: usize, cols: usize) -> Want {
-    Want { name, shape, kind, block, first, cols }
+/// An array shape of one to three dimensions (no allocation per call).
+#[derive(Clone, Copy)]
+struct Shape {
+    dims: [usize; 3],
+    ndim: usize,
+}
+
+impl Shape {
+    fn of(dims: &[usize]) -> Shape {
+        let mut d = [0; 3];
+        d[..dims.len()].copy_from_slice(dims);
+        Shape { dims: d, ndim: dims.len() }
+    }
+
+    fn dims(&self) -> &[usize] {
+        &self.dims[..self.ndim]
+    }
+}
+
+fn want(name: &'static str, shape: &[usize], kind: Kind, block: usize, first: usize, cols: usize) -> Want {
+    Want { name, shape: Shape::of(shape), kind, block, first, cols }
 }
 
 /// The arrays handed to the kernels' threads.
-struct Job {
-    sources: Vec<Source>,
+struct Job<'a> {
+    sources: &'a [Source],
     sinks: Vec<Sink>,
 }
 
 // SAFETY: the pointers address numpy buffers kept alive by the call's references to their
 // arrays for as long as the job runs (see `rows::run`).
 #[allow(unsafe_code)]
-unsafe impl Send for Job {}
+unsafe impl Send for Job<'_> {}
 
 impl Local {
     /// Runs `n` rows of `k` from `sources` into new (or `out`'s) arrays described by `wants`,
@@ -88,39 +107,38 @@ impl Local {
         k: Kernel,
         opts: &Options,
         n: usize,
-        sources: Vec<Source>,
+        sources: &[Source],
         wants: &[Want],
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Vec<Bound<'py, PyAny>>> {
-        let reuse: Option<Vec<Bound<'py, PyAny>>> = match out {
+        // `out`: the tuple (or named tuple) an earlier call returned.
+        let reuse = match out {
             None => None,
             Some(o) => {
-                let items: Vec<Bound<'py, PyAny>> = o
-                    .try_iter()
-                    .map_err(|_| PyTypeError::new_err("out must be the result of an earlier call (a tuple of arrays)"))?
-                    .collect::<PyResult<_>>()?;
-                if items.len() != wants.len() {
+                let t = o.cast::<PyTuple>().map_err(|_| {
+                    PyTypeError::new_err("out must be the result of an earlier call (a tuple of arrays)")
+                })?;
+                if t.len() != wants.len() {
                     return Err(PyValueError::new_err(format!(
                         "out must hold {} arrays (the result of an earlier call), got {}",
                         wants.len(),
-                        items.len()
+                        t.len()
                     )));
                 }
-                Some(items)
+                Some(t)
             }
         };
         let mut arrays = Vec::with_capacity(wants.len());
         let mut sinks = Vec::with_capacity(wants.len());
         for (i, w) in wants.iter().enumerate() {
-            let given = reuse.as_ref().map(|r| &r[i]);
+            let given = reuse.map(|t| t.get_borrowed_item(i)).transpose()?;
+            let given = given.as_deref();
             let (a, ptr) = match w.kind {
-                Kind::F64 => result::<f64>(py, w.name, &w.shape, given)?,
-                Kind::U32 => result::<u32>(py, w.name, &w.shape, given)?,
-                Kind::Bool => result::<bool>(py, w.name, &w.shape, given)?,
+                Kind::F64 => result::<f64>(py, w.name, w.shape.dims(), given)?,
+                Kind::U32 => result::<u32>(py, w.name, w.shape.dims(), given)?,
+                Kind::Bool => result::<bool>(py, w.name, w.shape.dims(), given)?,
             };
-            if let Some(r) = &reuse
-                && r[..i].iter().any(|b| b.is(&a))
-            {
+            if reuse.is_some() && arrays.iter().any(|b: &Bound<'py, PyAny>| b.is(&a)) {
                 return Err(PyValueError::new_err("out: the same array twice"));
             }
             arrays.push(a);
@@ -135,7 +153,7 @@ impl Local {
             // them alive until this returns.
             #[allow(unsafe_code)]
             unsafe {
-                rows::run(g, k, opts, n, &job.sources, &job.sinks)
+                rows::run(g, k, opts, n, job.sources, &job.sinks)
             };
         });
         Ok(arrays)
@@ -197,11 +215,11 @@ impl Local {
         let opts = modes_options(modes)?;
         let (p, n) = rows_in("poses", poses, 7, None)?;
         let wants = [
-            want("l", vec![n, 3], Kind::F64, 0, 0, 3),
-            want("phi", vec![n, 3], Kind::F64, 0, 3, 3),
-            want("status", vec![n], Kind::U32, 0, 6, 1),
+            want("l", &[n, 3], Kind::F64, 0, 0, 3),
+            want("phi", &[n, 3], Kind::F64, 0, 3, 3),
+            want("status", &[n], Kind::U32, 0, 6, 1),
         ];
-        let r = self.call(py, Kernel::Ik, &opts, n, vec![Source { ptr: p, cols: 7 }], &wants, out)?;
+        let r = self.call(py, Kernel::Ik, &opts, n, &[Source { ptr: p, cols: 7 }], &wants, out)?;
         PyTuple::new(py, r)
     }
 
@@ -223,19 +241,18 @@ impl Local {
             None => {
                 let slots = tlpm_core::batch::FK_SLOTS;
                 let wants = [
-                    want("poses", vec![n, slots, 7], Kind::F64, 0, 0, 7),
-                    want("slot_status", vec![n, slots], Kind::U32, 0, 7, 1),
-                    want("status", vec![n], Kind::U32, 1, 0, 1),
+                    want("poses", &[n, slots, 7], Kind::F64, 0, 0, 7),
+                    want("slot_status", &[n, slots], Kind::U32, 0, 7, 1),
+                    want("status", &[n], Kind::U32, 1, 0, 1),
                 ];
-                let r = self.call(py, Kernel::FkAll, &opts, n, vec![Source { ptr: x, cols: 6 }], &wants, out)?;
+                let r = self.call(py, Kernel::FkAll, &opts, n, &[Source { ptr: x, cols: 6 }], &wants, out)?;
                 result_type(py, &FK_SOLUTIONS, "FkSolutions")?.call1(PyTuple::new(py, r)?)
             }
             Some(h) => {
                 let (hp, _) = rows_in("hint", h, 7, Some(n))?;
-                let wants =
-                    [want("poses", vec![n, 7], Kind::F64, 0, 0, 7), want("status", vec![n], Kind::U32, 0, 7, 1)];
-                let sources = vec![Source { ptr: x, cols: 6 }, Source { ptr: hp, cols: 7 }];
-                let r = self.call(py, Kernel::FkTrack, &opts, n, sources, &wants, out)?;
+                let wants = [want("poses", &[n, 7], Kind::F64, 0, 0, 7), want("status", &[n], Kind::U32, 0, 7, 1)];
+                let sources = [Source { ptr: x, cols: 6 }, Source { ptr: hp, cols: 7 }];
+                let r = self.call(py, Kernel::FkTrack, &opts, n, &sources, &wants, out)?;
                 Ok(PyTuple::new(py, r)?.into_any())
             }
         }
@@ -252,10 +269,10 @@ impl Local {
     ) -> PyResult<Bound<'py, PyAny>> {
         let (p, n) = rows_in("poses", poses, 7, None)?;
         let names = ["det_jdir", "det_d", "det_b", "cond_jdir", "cond_orient"];
-        let mut wants = vec![want("J", vec![n, 6, 6], Kind::F64, 0, 0, 36)];
-        wants.extend(names.iter().enumerate().map(|(k, name)| want(name, vec![n], Kind::F64, 0, 36 + k, 1)));
-        wants.push(want("status", vec![n], Kind::U32, 0, 41, 1));
-        let r = self.call(py, Kernel::Jacobian, &Options::NONE, n, vec![Source { ptr: p, cols: 7 }], &wants, out)?;
+        let mut wants = vec![want("J", &[n, 6, 6], Kind::F64, 0, 0, 36)];
+        wants.extend(names.iter().enumerate().map(|(k, name)| want(name, &[n], Kind::F64, 0, 36 + k, 1)));
+        wants.push(want("status", &[n], Kind::U32, 0, 41, 1));
+        let r = self.call(py, Kernel::Jacobian, &Options::NONE, n, &[Source { ptr: p, cols: 7 }], &wants, out)?;
         result_type(py, &JACOBIAN_RESULT, "JacobianResult")?.call1(PyTuple::new(py, r)?)
     }
 
@@ -271,11 +288,11 @@ impl Local {
         let (p, n) = rows_in("poses", poses, 7, None)?;
         let names = ["theta1", "theta2", "dz", "ds", "dzs"];
         let mut wants: Vec<Want> =
-            names.iter().enumerate().map(|(k, name)| want(name, vec![n, 3], Kind::F64, 0, 3 * k, 3)).collect();
-        wants.push(want("angle_ok", vec![n], Kind::Bool, 0, 15, 1));
-        wants.push(want("distance_ok", vec![n], Kind::Bool, 0, 16, 1));
-        wants.push(want("status", vec![n], Kind::U32, 0, 17, 1));
-        let r = self.call(py, Kernel::Check, &Options::NONE, n, vec![Source { ptr: p, cols: 7 }], &wants, out)?;
+            names.iter().enumerate().map(|(k, name)| want(name, &[n, 3], Kind::F64, 0, 3 * k, 3)).collect();
+        wants.push(want("angle_ok", &[n], Kind::Bool, 0, 15, 1));
+        wants.push(want("distance_ok", &[n], Kind::Bool, 0, 16, 1));
+        wants.push(want("status", &[n], Kind::U32, 0, 17, 1));
+        let r = self.call(py, Kernel::Check, &Options::NONE, n, &[Source { ptr: p, cols: 7 }], &wants, out)?;
         result_type(py, &CHECK_RESULT, "CheckResult")?.call1(PyTuple::new(py, r)?)
     }
 }

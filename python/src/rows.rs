@@ -136,29 +136,52 @@ unsafe fn run_chunk(g: &Geometry, k: Kernel, opts: &Options, r0: usize, r1: usiz
         let rows = blocks[s.block].rows;
         let len = rows * m;
         let (first_row, cols) = (r0 * rows, s.cols);
-        for j in 0..cols {
-            let column = &out[base + (s.first + j) * len..base + (s.first + j + 1) * len];
-            match s.kind {
-                Kind::F64 => {
-                    let p = s.ptr as *mut f64;
-                    for (r, v) in column.iter().enumerate() {
-                        // SAFETY: element (first_row + r, j) of the sink.
-                        unsafe { *p.add((first_row + r) * cols + j) = *v };
-                    }
-                }
-                Kind::U32 => {
-                    let p = s.ptr as *mut u32;
-                    for (r, v) in column.iter().enumerate() {
-                        // SAFETY: as above; statuses are whole numbers below 2^32.
-                        unsafe { *p.add((first_row + r) * cols + j) = *v as u32 };
-                    }
-                }
-                Kind::Bool => {
-                    let p = s.ptr as *mut bool;
-                    for (r, v) in column.iter().enumerate() {
-                        // SAFETY: as above.
-                        unsafe { *p.add((first_row + r) * cols + j) = *v != 0.0 };
-                    }
+        // The sink's columns, interleaved row by row: the writes run straight through the
+        // caller's array (the chunk's columns are in cache).
+        let columns = &out[base + s.first * len..base + (s.first + cols) * len];
+        match s.kind {
+            Kind::F64 => {
+                // SAFETY: rows first_row..first_row + len of the (rows, cols) sink.
+                let dst =
+                    unsafe { std::slice::from_raw_parts_mut((s.ptr as *mut f64).add(first_row * cols), len * cols) };
+                interleave(columns, len, dst, |v| v);
+            }
+            Kind::U32 => {
+                // SAFETY: as above; statuses are whole numbers below 2^32.
+                let dst =
+                    unsafe { std::slice::from_raw_parts_mut((s.ptr as *mut u32).add(first_row * cols), len * cols) };
+                interleave(columns, len, dst, |v| v as u32);
+            }
+            Kind::Bool => {
+                // SAFETY: as above.
+                let dst =
+                    unsafe { std::slice::from_raw_parts_mut((s.ptr as *mut bool).add(first_row * cols), len * cols) };
+                interleave(columns, len, dst, |v| v != 0.0);
+            }
+        }
+    }
+}
+
+/// Writes `cols = dst.len() / len` columns of `len` values each (`columns`, one after the
+/// other) into `dst` row by row (`dst[r * cols + j] = columns[j * len + r]`).
+#[inline]
+fn interleave<T>(columns: &[f64], len: usize, dst: &mut [T], conv: impl Fn(f64) -> T) {
+    let cols = columns.len() / len.max(1);
+    match cols {
+        1 => dst.iter_mut().zip(columns).for_each(|(d, &v)| *d = conv(v)),
+        3 => {
+            let (a, rest) = columns.split_at(len);
+            let (b, c) = rest.split_at(len);
+            for (((row, &x), &y), &z) in dst.chunks_exact_mut(3).zip(a).zip(b).zip(c) {
+                row[0] = conv(x);
+                row[1] = conv(y);
+                row[2] = conv(z);
+            }
+        }
+        _ => {
+            for (r, row) in dst.chunks_exact_mut(cols).enumerate() {
+                for (j, d) in row.iter_mut().enumerate() {
+                    *d = conv(columns[j * len + r]);
                 }
             }
         }
