@@ -539,3 +539,117 @@ fn draw_robot(chart: &mut Chart3<'_, '_>, g: &Geometry, pose: &Pose) -> Result<(
     chart.draw_series(LineSeries::new([to(p), to(p + 80.0 * nrm)], BLACK.stroke_width(2))).map_err(err)?;
     Ok(())
 }
+
+/// The front of a design optimisation (`tlpm design optimize`): with two or more objectives
+/// the front's designs in the plane of the first two (their own senses and units), the knee
+/// and the base design marked; with one, the best value per generation and the base design's.
+pub fn front_png(
+    path: &Path,
+    run: &tlpm_design::Run,
+    front: &[tlpm_design::DesignResult],
+    base: &tlpm_design::DesignResult,
+    knee: &tlpm_design::DesignResult,
+    title: &str,
+) -> Result<(), PlotError> {
+    init_fonts();
+    let objectives = &run.problem.objectives;
+    let value = |r: &tlpm_design::DesignResult, k: usize| {
+        r.outcome.as_ref().ok().and_then(|ix| ix.get(objectives[k].index)).unwrap_or(f64::NAN)
+    };
+    let root = BitMapBackend::new(path, (900, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let label =
+        |k: usize| format!("{} {}", if objectives[k].maximize { "maximize" } else { "minimize" }, objectives[k].index);
+    let span = |v: &mut dyn Iterator<Item = f64>| {
+        let (lo, hi) =
+            v.filter(|x| x.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+        if lo > hi {
+            (0.0, 1.0)
+        } else {
+            let pad = ((hi - lo) * 0.08).max(hi.abs().max(1e-9) * 1e-3);
+            (lo - pad, hi + pad)
+        }
+    };
+    if objectives.len() >= 2 {
+        let pts: Vec<(f64, f64)> = front.iter().map(|r| (value(r, 0), value(r, 1))).collect();
+        let marks = [(value(base, 0), value(base, 1)), (value(knee, 0), value(knee, 1))];
+        let (x0, x1) = span(&mut pts.iter().chain(&marks).map(|p| p.0));
+        let (y0, y1) = span(&mut pts.iter().chain(&marks).map(|p| p.1));
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, (FONT, 20))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(err)?;
+        chart.configure_mesh().x_desc(label(0)).y_desc(label(1)).label_style((FONT, 13)).draw().map_err(err)?;
+        chart
+            .draw_series(
+                pts.iter().filter(|p| p.0.is_finite() && p.1.is_finite()).map(|&p| Circle::new(p, 4, BLUE.filled())),
+            )
+            .map_err(err)?
+            .label("front")
+            .legend(|(x, y)| Circle::new((x, y), 4, BLUE.filled()));
+        let (kx, ky) = marks[1];
+        chart
+            .draw_series(std::iter::once(TriangleMarker::new((kx, ky), 9, RED.filled())))
+            .map_err(err)?
+            .label("best.toml (knee)")
+            .legend(|(x, y)| TriangleMarker::new((x, y), 7, RED.filled()));
+        let (bx, by) = marks[0];
+        if bx.is_finite() && by.is_finite() {
+            chart
+                .draw_series(std::iter::once(Cross::new((bx, by), 8, BLACK.stroke_width(2))))
+                .map_err(err)?
+                .label("base design")
+                .legend(|(x, y)| Cross::new((x, y), 6, BLACK.stroke_width(2)));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font((FONT, 13))
+            .draw()
+            .map_err(err)?;
+    } else {
+        let pts: Vec<(f64, f64)> = run.history.iter().map(|g| (g.generation as f64, g.best[0])).collect();
+        let b = value(base, 0);
+        let (y0, y1) = span(&mut pts.iter().map(|p| p.1).chain(std::iter::once(b)));
+        let x1 = (run.history.len().max(2) - 1) as f64;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, (FONT, 20))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d(0.0..x1, y0..y1)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("generation")
+            .y_desc(format!("best feasible: {}", label(0)))
+            .label_style((FONT, 13))
+            .draw()
+            .map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied().filter(|p| p.1.is_finite()), BLUE.stroke_width(2)))
+            .map_err(err)?
+            .label("best of the generation")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+        if b.is_finite() {
+            chart
+                .draw_series(LineSeries::new(vec![(0.0, b), (x1, b)], BLACK.stroke_width(1)))
+                .map_err(err)?
+                .label("base design")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font((FONT, 13))
+            .draw()
+            .map_err(err)?;
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}

@@ -9,6 +9,7 @@ pub mod batch;
 pub mod bench;
 pub mod calibrate;
 pub mod demo;
+pub mod design;
 mod draw;
 pub mod soak;
 pub mod verify;
@@ -243,6 +244,12 @@ enum Command {
     /// joint readings (Levenberg–Marquardt, faer least squares), or with `--plan N` chooses
     /// where to measure. In process. See docs/calibration.md.
     Calibrate(calibrate::CalibrateArgs),
+    /// Optimal design: the design indices of a task for given designs (`evaluate`), and the
+    /// multi-objective search of a design space for the best (`optimize`); docs/design.md.
+    Design {
+        #[command(subcommand)]
+        command: design::DesignCommand,
+    },
     /// Checks ik, fk, jacobian and check against a directory of reference vectors (such as
     /// `tests/vectors/default`), in process or through a server whose geometry is the
     /// vectors'. Exit 1 when an op does not match.
@@ -400,6 +407,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
             analysis::cmd_sweep(&load_geometry(geometry.as_deref())?, &vary, &sample, output.as_ref(), max_designs)
         }
         Command::Calibrate(a) => calibrate::run(&a),
+        Command::Design { command } => design::run(&command),
         Command::Verify { dir, conn, ops, print_geometry } => {
             if let Some(bad) = ops.iter().find(|o| !verify::OPS.iter().any(|(name, _)| name == o)) {
                 return Err(CliError::Input(format!("--ops: `{bad}` is not one of ik, fk, jacobian, check")));

@@ -148,6 +148,16 @@ pub(crate) fn limb_readings_grad(
     limb_model_grad(x, sigma).readings(pose)
 }
 
+/// The gradients of limb `i`'s readings at the platform pose `pose` (base frame; x y z mm,
+/// qw qx qy qz) with respect to its nine parameters ([`PARAM_KEYS`], mm and radians): `(∂l_i,
+/// ∂φ_i)` (mm and radians per unit parameter). The calibration's own model and exact
+/// derivatives: how a parameter error moves the readings at a pose (and, through the forward
+/// Jacobian, the platform at fixed readings).
+pub fn reading_gradients(g: &Geometry, i: usize, pose: &[f64; 7]) -> ([f64; LIMB_PARAMS], [f64; LIMB_PARAMS]) {
+    let (l, phi) = limb_readings_grad(&limb_params(g, i), pose, f64::from(g.params().modes[i]));
+    (l.d, phi.d)
+}
+
 /// Row-major rotation of a unit quaternion (scalar first).
 pub(crate) fn rotation(x: &[f64; 7]) -> [[f64; 3]; 3] {
     let (w, a, b, c) = (x[3], x[4], x[5], x[6]);
