@@ -107,6 +107,7 @@ pub struct Nsga2 {
     population: Vec<Individual>,
     pending: Option<Vec<Vec<f64>>>,
     generation: usize,
+    archive: Vec<Individual>,
 }
 
 /// Whether `a` constrained-dominates `b`.
@@ -211,7 +212,7 @@ impl Nsga2 {
         let mut settings = settings;
         settings.population = settings.population.max(4).div_ceil(2) * 2;
         let rng = Rng(settings.seed ^ 0x5eed_0f_75a9_u64);
-        Nsga2 { lower, upper, settings, rng, population: vec![], pending: None, generation: 0 }
+        Nsga2 { lower, upper, settings, rng, population: vec![], pending: None, generation: 0, archive: vec![] }
     }
 
     /// The settings (the population rounded as used).
@@ -235,9 +236,27 @@ impl Nsga2 {
         &self.population
     }
 
-    /// The feasible members of the first front, in population order.
+    /// The feasible designs no evaluated design dominates: the search's non-dominated archive
+    /// over every generation (not only the last population, which keeps a bounded and
+    /// crowding-thinned part of it), in the order they were found.
     pub fn front(&self) -> Vec<&Individual> {
-        self.population.iter().filter(|i| i.rank == 0 && i.eval.feasible()).collect()
+        self.archive.iter().collect()
+    }
+
+    /// Adds the feasible evaluations of a generation to the archive: each one that no member
+    /// dominates (or equals) enters, and the members it dominates leave.
+    fn update_archive(&mut self, new: &[Individual]) {
+        for ind in new.iter().filter(|i| i.eval.feasible()) {
+            let o = &ind.eval.objectives;
+            if o.iter().any(|v| v.is_nan()) {
+                continue;
+            }
+            if self.archive.iter().any(|a| dominates(&a.eval, &ind.eval) || a.eval.objectives == *o) {
+                continue;
+            }
+            self.archive.retain(|a| !dominates(&ind.eval, &a.eval));
+            self.archive.push(Individual { rank: 0, crowding: 0.0, ..ind.clone() });
+        }
     }
 
     /// The designs to evaluate next: the random first population, then each generation's
@@ -285,8 +304,11 @@ impl Nsga2 {
     pub fn tell(&mut self, evals: Vec<Evaluation>) {
         let designs = self.pending.take().expect("tell follows ask");
         assert_eq!(designs.len(), evals.len(), "one evaluation per design asked");
+        let offspring: Vec<Individual> =
+            designs.into_iter().zip(evals).map(|(x, eval)| Individual { x, eval, rank: 0, crowding: 0.0 }).collect();
+        self.update_archive(&offspring);
         let mut all: Vec<Individual> = std::mem::take(&mut self.population);
-        all.extend(designs.into_iter().zip(evals).map(|(x, eval)| Individual { x, eval, rank: 0, crowding: 0.0 }));
+        all.extend(offspring);
         let n = self.settings.population;
         let refs: Vec<&Evaluation> = all.iter().map(|i| &i.eval).collect();
         let fs = fronts(&refs);
