@@ -211,7 +211,7 @@ impl Nsga2 {
         assert!(lower.iter().zip(&upper).all(|(l, u)| l.is_finite() && u.is_finite() && l <= u), "bounds l ≤ u");
         let mut settings = settings;
         settings.population = settings.population.max(4).div_ceil(2) * 2;
-        let rng = Rng(settings.seed ^ 0x5eed_0f_75a9_u64);
+        let rng = Rng(settings.seed ^ 0x005e_ed0f_75a9_u64);
         Nsga2 { lower, upper, settings, rng, population: vec![], pending: None, generation: 0, archive: vec![] }
     }
 
@@ -375,12 +375,11 @@ impl Nsga2 {
             let u = self.rng.unit();
             let child = |beta: f64| {
                 let alpha = 2.0 - beta.powf(-(eta + 1.0));
-                let bq = if u <= 1.0 / alpha {
+                if u <= 1.0 / alpha {
                     (u * alpha).powf(1.0 / (eta + 1.0))
                 } else {
                     (1.0 / (2.0 - u * alpha)).powf(1.0 / (eta + 1.0))
-                };
-                bq
+                }
             };
             let bq1 = child(1.0 + 2.0 * (a - lo) / (b - a));
             let bq2 = child(1.0 + 2.0 * (hi - b) / (b - a));

@@ -178,6 +178,10 @@ pub struct Generation {
     pub best: Vec<f64>,
 }
 
+/// Evaluates a generation's designs (each the varied keys' values), returning their results
+/// in order.
+pub type Evaluator<'a> = dyn FnMut(&Problem, &[Vec<f64>]) -> Vec<DesignResult> + 'a;
+
 /// A running optimisation: the search, every design evaluated, the history.
 pub struct Run {
     /// The problem.
@@ -254,11 +258,7 @@ impl Run {
 
     /// Runs every remaining generation, each generation's designs evaluated by `eval` (which
     /// returns their results in order); `progress(generation)` after each.
-    pub fn run_with(
-        &mut self,
-        eval: &mut dyn FnMut(&Problem, &[Vec<f64>]) -> Vec<DesignResult>,
-        progress: &mut dyn FnMut(&Generation),
-    ) {
+    pub fn run_with(&mut self, eval: &mut Evaluator<'_>, progress: &mut dyn FnMut(&Generation)) {
         while !self.done() {
             let xs = self.ask();
             let results = eval(&self.problem, &xs);

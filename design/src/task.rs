@@ -301,10 +301,13 @@ impl Task {
     }
 }
 
+/// A pose file's positions, or its whole poses (when it has quaternions).
+type PoseFile = (Vec<[f64; 3]>, Option<Vec<[f64; 7]>>);
+
 /// A pose file: a header naming x, y, z (and optionally qw, qx, qy, qz), a row each; the
 /// positions, or the whole poses when it names the quaternion. A row that does not parse, or
 /// a quaternion that is not of unit length, is an error naming its line.
-fn read_pose_file(path: &Path) -> Result<(Vec<[f64; 3]>, Option<Vec<[f64; 7]>>), String> {
+fn read_pose_file(path: &Path) -> Result<PoseFile, String> {
     let mut rdr = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .from_path(path)

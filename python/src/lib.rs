@@ -11,11 +11,14 @@
 //!   from the same functions).
 //! - `calibrate`, `validate`: `tlpm calibrate` and its `--validate` on arrays (the command's
 //!   own pipeline and `--json` report).
+//! - `DesignTask`, `evaluate_designs`, `DesignOptimizer`: the design indices of `tlpm design`
+//!   and its search as an ask/tell object (`tlpm.design`, on every core or a cluster).
 //! - `info_json`: the geometry and protocol tables of `tlpm info --json` (the package's op
 //!   numbers, row layouts and costs come from it).
 
 mod arrays;
 mod calib;
+mod design;
 mod geometry;
 mod local;
 mod rows;
@@ -88,5 +91,9 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(calib::calibrate, m)?)?;
     m.add_function(wrap_pyfunction!(calib::validate, m)?)?;
     m.add_function(wrap_pyfunction!(calib::read_targets, m)?)?;
+    m.add_class::<design::Task>()?;
+    m.add_class::<design::Optimizer>()?;
+    m.add_function(wrap_pyfunction!(design::design_index_names, m)?)?;
+    m.add_function(wrap_pyfunction!(design::evaluate_designs, m)?)?;
     Ok(())
 }

@@ -25,6 +25,7 @@ from ._protocol import MAX_BATCH, PROTOCOL_VERSION, ErrorCode, Op, Status
 from ._types import CheckResult, FkSolutions, JacobianResult
 from .analysis import PlaneMap, WorkspaceReport, map_plane, workspace
 from .calibration import CalibrationResult, Residuals, ValidationResult, calibrate, validate
+from . import design  # noqa: E402 (tlpm.design: the design indices and the search)
 from .client import Client, NoServer, ProtocolError, Refused, ServerGone, Timeout
 from .local import Local
 from .remote import GatewayGone, NoGateway, RemoteClient

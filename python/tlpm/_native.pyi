@@ -137,3 +137,66 @@ def validate(
 
 def read_targets(path: str) -> List[Tuple[str, Tuple[float, float, float]]]:
     """The targets of a `--targets` file (TargetsError if unreadable or invalid)."""
+
+class DesignTask:
+    """A design task (docs/design.md); pickles with its poses."""
+
+    @staticmethod
+    def load(path: str) -> "DesignTask":
+        """The task file at `path` (ValueError naming the key when it cannot be used)."""
+    @staticmethod
+    def from_toml(text: str, dir: Optional[str] = None) -> "DesignTask":
+        """The task of a task file's text; `dir` resolves a relative `positions.file`."""
+    @property
+    def poses(self) -> List[Tuple[float, float, float, float, float, float, float]]:
+        """The task's poses (base frame)."""
+    @property
+    def kappa_max(self) -> float:
+        """The usable criterion's bound."""
+    @property
+    def index_names(self) -> List[str]:
+        """The indices this task gives."""
+    def __len__(self) -> int: ...
+
+def design_index_names() -> List[str]:
+    """The thirteen design indices, in order."""
+
+def evaluate_designs(task: DesignTask, geometry: Geometry, keys: List[str], values: List[List[float]]) -> List[Any]:
+    """Per design: its thirteen index values, or (key, message) when it is not a robot."""
+
+class DesignOptimizer:
+    """The search of `tlpm design optimize` as an ask/tell object."""
+
+    def __init__(
+        self,
+        space: str,
+        task: DesignTask,
+        minimize: List[str],
+        maximize: List[str],
+        constraints: List[str],
+        population: int,
+        generations: int,
+        seed: int,
+        geometry: Optional[Geometry] = None,
+    ) -> None: ...
+    @property
+    def task(self) -> DesignTask: ...
+    @property
+    def base(self) -> Geometry: ...
+    @property
+    def keys(self) -> List[str]: ...
+    @property
+    def population(self) -> int: ...
+    @property
+    def done(self) -> bool: ...
+    def ask(self) -> List[List[float]]:
+        """The next generation's designs."""
+    def tell(self, results: List[Any]) -> None:
+        """Their results, in order (as evaluate_designs gives them)."""
+    def history(self) -> List[Tuple[int, int, int, float, List[float]]]: ...
+    def objectives(self) -> List[Tuple[str, bool]]: ...
+    def front(self) -> List[Tuple[List[float], List[float]]]: ...
+    def knee(self) -> Optional[Tuple[List[float], Geometry]]: ...
+    def infeasibility(self) -> str: ...
+    def write(self, dir: str) -> None:
+        """The command's files in `dir`."""

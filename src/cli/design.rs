@@ -136,6 +136,9 @@ fn progress_bar(len: u64, what: &str) -> ProgressBar {
     bar
 }
 
+/// One input row: its fields as given, and its values or why they cannot be read.
+type DesignRow = (Vec<String>, Result<Vec<f64>, String>);
+
 /// `tlpm design evaluate`.
 fn evaluate(task: &Path, input: &Path, geometry: Option<&Path>, output: Option<&Path>) -> Result<(), CliError> {
     let base = crate::backend::load_geometry(geometry)?;
@@ -156,7 +159,7 @@ fn evaluate(task: &Path, input: &Path, geometry: Option<&Path>, output: Option<&
     }
     let keys = check_keys(&header).map_err(|m| CliError::Input(format!("{}: {m}", input.display())))?;
     // Each row: its fields as given, and its values or why it cannot be read.
-    let mut rows: Vec<(Vec<String>, Result<Vec<f64>, String>)> = vec![];
+    let mut rows: Vec<DesignRow> = vec![];
     for (k, rec) in rdr.records().enumerate() {
         let line = k + 2;
         match rec {
@@ -256,6 +259,18 @@ pub fn problem(
     let base = geometry.map(|p| crate::backend::load_geometry(Some(p))).transpose()?;
     let space = Space::from_file(space, base).map_err(input_err)?;
     let task = Task::from_file(task).map_err(input_err)?;
+    problem_of(space, task, minimize, maximize, constraints)
+}
+
+/// The problem of a space, a task and the objective and constraint arguments (index names,
+/// `INDEX>=VALUE`), checked as the command checks them.
+pub fn problem_of(
+    space: Space,
+    task: Task,
+    minimize: &[String],
+    maximize: &[String],
+    constraints: &[String],
+) -> Result<Problem, CliError> {
     let avail = index_names(&task);
     let mut objectives = vec![];
     for (list, maximize) in [(minimize, false), (maximize, true)] {
@@ -298,20 +313,9 @@ fn optimize(a: OptimizeArgs<'_>) -> Result<(), CliError> {
     });
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
-    write_history(&a.out.join("history.csv"), &run)?;
-    let Some(knee) = run.knee() else {
-        return Err(CliError::Input(run.infeasibility()));
-    };
-    let front = run.front();
-    write_front(&a.out.join("front.csv"), &run, &front)?;
+    let written = write_run(&run, a.out)?;
+    let (knee, g, front, base) = (&written.knee, &written.geometry, &written.front, &written.base);
     let p = &run.problem;
-    let base_x: Vec<f64> = p.space.keys.iter().map(|k| value_of(p.space.base.params(), k)).collect();
-    let base = p.evaluate(&base_x);
-    let g = apply(p.space.base.params(), &p.space.keys, &knee.x).map_err(input_err)?;
-    write_best(&a.out.join("best.toml"), &run, &knee, &g)?;
-    let title = format!("design front: {} designs of {} evaluated", front.len(), run.archive.len());
-    crate::plot::front_png(&a.out.join("front.png"), &run, &front, &base, &knee, &title)
-        .map_err(|e| CliError::Input(format!("cannot draw {}: {e}", a.out.join("front.png").display())))?;
     println!(
         "optimize: {} generations × {} designs = {} evaluated in {secs:.2} s ({:.0} designs/s on {} threads); {} on the front",
         a.generations + 1,
@@ -324,14 +328,15 @@ fn optimize(a: OptimizeArgs<'_>) -> Result<(), CliError> {
     let names = p.space.names();
     let show = |x: &[f64]| names.iter().zip(x).map(|(k, v)| format!("{k}={v:.4}")).collect::<Vec<_>>().join(", ");
     println!("best (knee): {}", show(&knee.x));
+    println!("base design: {}", show(&base.x));
     for o in &p.objectives {
         let get = |r: &DesignResult| r.outcome.as_ref().ok().and_then(|ix| ix.get(o.index)).unwrap_or(f64::NAN);
         println!(
             "  {} {}: {:.6} (base design {:.6})",
             if o.maximize { "maximize" } else { "minimize" },
             o.index,
-            get(&knee),
-            get(&base)
+            get(knee),
+            get(base)
         );
     }
     println!(
@@ -340,6 +345,42 @@ fn optimize(a: OptimizeArgs<'_>) -> Result<(), CliError> {
         g.fingerprint()
     );
     Ok(())
+}
+
+/// What [`write_run`] wrote: the knee, its geometry (best.toml), the front and the base
+/// design's evaluation.
+pub struct Written {
+    /// The knee of the front.
+    pub knee: DesignResult,
+    /// Its complete geometry.
+    pub geometry: Geometry,
+    /// The front.
+    pub front: Vec<DesignResult>,
+    /// The base design (the space's base geometry's values of the varied keys), evaluated.
+    pub base: DesignResult,
+}
+
+/// Writes a finished run's files into `dir` (created if missing): history.csv, and with a
+/// feasible design front.csv, best.toml and front.png; without one, exit 1 with the run's
+/// infeasibility report (docs/design.md). The command and the Python package's
+/// `tlpm.design.optimize(out=…)` both write through it.
+pub fn write_run(run: &Run, dir: &Path) -> Result<Written, CliError> {
+    std::fs::create_dir_all(dir).map_err(|e| CliError::Input(format!("cannot create {}: {e}", dir.display())))?;
+    write_history(&dir.join("history.csv"), run)?;
+    let Some(knee) = run.knee() else {
+        return Err(CliError::Input(run.infeasibility()));
+    };
+    let front = run.front();
+    write_front(&dir.join("front.csv"), run, &front)?;
+    let p = &run.problem;
+    let base_x: Vec<f64> = p.space.keys.iter().map(|k| value_of(p.space.base.params(), k)).collect();
+    let base = p.evaluate(&base_x);
+    let geometry = apply(p.space.base.params(), &p.space.keys, &knee.x).map_err(input_err)?;
+    write_best(&dir.join("best.toml"), run, &knee, &geometry)?;
+    let title = format!("design front: {} designs of {} evaluated", front.len(), run.archive.len());
+    crate::plot::front_png(&dir.join("front.png"), run, &front, &base, &knee, &title)
+        .map_err(|e| CliError::Input(format!("cannot draw {}: {e}", dir.join("front.png").display())))?;
+    Ok(Written { knee, geometry, front, base })
 }
 
 fn write_history(path: &Path, run: &Run) -> Result<(), CliError> {
