@@ -24,7 +24,7 @@ pub enum DesignCommand {
     /// the input's columns, a column per index and a `status` (`ok`, or `invalid: …` naming
     /// the key of an impossible design), one row per design in input order.
     Evaluate {
-        /// The task file (TOML: kappa_max, [positions], [orientations]; docs/design.md).
+        /// The task file (TOML: kappa_max, the positions and orientations tables; docs/design.md).
         #[arg(long, value_name = "TASK.toml")]
         task: PathBuf,
         /// The designs (CSV; a header of scalar geometry keys, a row per design).
@@ -43,7 +43,7 @@ pub enum DesignCommand {
     /// objective), DIR/front.png and DIR/best.toml (the knee of the front, or the best design
     /// of a single objective: a complete geometry file). The same seed gives the same files.
     Optimize {
-        /// The space file (TOML: geometry = "base.toml" (optional), [vary] KEY = [low, high]).
+        /// The space file (TOML: an optional base `geometry = "base.toml"`, and a `vary` table of `KEY = [low, high]`).
         #[arg(long, value_name = "SPACE.toml")]
         space: PathBuf,
         /// The task file.
