@@ -5,7 +5,7 @@
 
 use crate::indices::{INDEX_NAMES, Indices, evaluate, index_names};
 use crate::keys::{DesignError, apply};
-use crate::nsga2::{Evaluation, Nsga2, Settings, hypervolume};
+use crate::nsga2::{Evaluation, Nsga2, Settings, dominates, hypervolume};
 use crate::space::Space;
 use crate::task::Task;
 
@@ -124,6 +124,11 @@ impl Problem {
             index_named(c.index, &avail)?;
         }
         Ok(Problem { space, task, objectives, constraints })
+    }
+
+    /// The base geometry's values of the varied keys (file units): the design one has.
+    pub fn base_values(&self) -> Vec<f64> {
+        self.space.keys.iter().map(|k| crate::keys::value_of(self.space.base.params(), k)).collect()
     }
 
     /// Evaluates one design (pure: the same design gives the same result anywhere).
@@ -284,7 +289,26 @@ impl Run {
     /// the ideal point of the front with each objective scaled to [0, 1] over the front.
     /// `None` without a feasible design.
     pub fn knee(&self) -> Option<DesignResult> {
+        self.knee_of(self.front())
+    }
+
+    /// The design to build instead of `base`: the knee ([`Run::knee`]) of the front's designs
+    /// that dominate `base` (better or equal in every objective, better in one; every
+    /// feasible design dominates an infeasible base), or of the whole front when none does.
+    pub fn best(&self, base: &DesignResult) -> Option<DesignResult> {
         let front = self.front();
+        let b = self.problem.evaluation(base);
+        let better: Vec<DesignResult> =
+            front.iter().filter(|r| dominates(&self.problem.evaluation(r), &b)).cloned().collect();
+        self.knee_of(if better.is_empty() { front } else { better })
+    }
+
+    /// [`Run::best`] over the base design ([`Problem::base_values`]): what best.toml holds.
+    pub fn best_design(&self) -> Option<DesignResult> {
+        self.best(&self.problem.evaluate(&self.problem.base_values()))
+    }
+
+    fn knee_of(&self, front: Vec<DesignResult>) -> Option<DesignResult> {
         let objs: Vec<Vec<f64>> = front.iter().map(|r| self.problem.evaluation(r).objectives).collect();
         let m = self.problem.objectives.len();
         let lo: Vec<f64> = (0..m).map(|k| objs.iter().map(|o| o[k]).fold(f64::INFINITY, f64::min)).collect();

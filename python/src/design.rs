@@ -306,10 +306,12 @@ impl Optimizer {
             .collect())
     }
 
-    /// The knee's values and its complete geometry; `None` without a feasible design.
+    /// best.toml's design (the knee of the front's designs that beat the base design in
+    /// every objective, or of the whole front) and its complete geometry; `None` without a
+    /// feasible design.
     fn knee(&self) -> PyResult<Option<(Vec<f64>, Geometry)>> {
         let run = self.lock()?;
-        let Some(k) = run.knee() else { return Ok(None) };
+        let Some(k) = run.best_design() else { return Ok(None) };
         let g = apply(run.problem.space.base.params(), &run.problem.space.keys, &k.x)
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
         Ok(Some((k.x, Geometry::of(g))))

@@ -11,7 +11,7 @@ use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use tlpm_core::Geometry;
 use tlpm_design::indices::index_names;
-use tlpm_design::keys::{apply, check_keys, value_of};
+use tlpm_design::keys::{apply, check_keys};
 use tlpm_design::nsga2::Settings;
 use tlpm_design::optimize::{Constraint, DesignResult, Objective, Problem, Run, index_named};
 use tlpm_design::{Space, Task};
@@ -40,8 +40,10 @@ pub enum DesignCommand {
     /// Searches a design space for the designs best at the objectives under the constraints
     /// (NSGA-II with constraint domination). Writes DIR/front.csv (the feasible Pareto
     /// designs), DIR/history.csv (per generation: hypervolume, feasible count, best of each
-    /// objective), DIR/front.png and DIR/best.toml (the knee of the front, or the best design
-    /// of a single objective: a complete geometry file). The same seed gives the same files.
+    /// objective), DIR/front.png and DIR/best.toml (the knee of the front's designs that beat
+    /// the base design in every objective, or of the whole front when none does; the best
+    /// design of a single objective: a complete geometry file). The same seed gives the same
+    /// files.
     Optimize {
         /// The space file (TOML: an optional base `geometry = "base.toml"`, and a `vary` table of `KEY = [low, high]`).
         #[arg(long, value_name = "SPACE.toml")]
@@ -327,7 +329,7 @@ fn optimize(a: OptimizeArgs<'_>) -> Result<(), CliError> {
     );
     let names = p.space.names();
     let show = |x: &[f64]| names.iter().zip(x).map(|(k, v)| format!("{k}={v:.4}")).collect::<Vec<_>>().join(", ");
-    println!("best (knee): {}", show(&knee.x));
+    println!("best.toml: {}", show(&knee.x));
     println!("base design: {}", show(&base.x));
     for o in &p.objectives {
         let get = |r: &DesignResult| r.outcome.as_ref().ok().and_then(|ix| ix.get(o.index)).unwrap_or(f64::NAN);
@@ -367,14 +369,13 @@ pub struct Written {
 pub fn write_run(run: &Run, dir: &Path) -> Result<Written, CliError> {
     std::fs::create_dir_all(dir).map_err(|e| CliError::Input(format!("cannot create {}: {e}", dir.display())))?;
     write_history(&dir.join("history.csv"), run)?;
-    let Some(knee) = run.knee() else {
+    let p = &run.problem;
+    let base = p.evaluate(&p.base_values());
+    let Some(knee) = run.best(&base) else {
         return Err(CliError::Input(run.infeasibility()));
     };
     let front = run.front();
     write_front(&dir.join("front.csv"), run, &front)?;
-    let p = &run.problem;
-    let base_x: Vec<f64> = p.space.keys.iter().map(|k| value_of(p.space.base.params(), k)).collect();
-    let base = p.evaluate(&base_x);
     let geometry = apply(p.space.base.params(), &p.space.keys, &knee.x).map_err(input_err)?;
     write_best(&dir.join("best.toml"), run, &knee, &geometry)?;
     let title = format!("design front: {} designs of {} evaluated", front.len(), run.archive.len());
