@@ -16,11 +16,12 @@
 //! - `info_json`: the geometry and protocol tables of `tlpm info --json` (the package's op
 //!   numbers, row layouts and costs come from it).
 
+mod analysis;
 mod arrays;
 mod calib;
 mod design;
 mod geometry;
-mod local;
+mod kernels;
 mod rows;
 
 use pyo3::prelude::*;
@@ -81,13 +82,13 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("RegistrationError", py.get_type::<RegistrationError>())?;
     m.add("TargetsError", py.get_type::<TargetsError>())?;
     m.add_class::<geometry::Geometry>()?;
-    m.add_class::<local::Local>()?;
+    m.add_class::<kernels::Kernels>()?;
     m.add_function(wrap_pyfunction!(geometry::info_json, m)?)?;
-    m.add_function(wrap_pyfunction!(local::workspace_report, m)?)?;
-    m.add_function(wrap_pyfunction!(local::map_report, m)?)?;
-    m.add_function(wrap_pyfunction!(local::kernel_seconds, m)?)?;
-    m.add_function(wrap_pyfunction!(local::set_result_types, m)?)?;
-    m.add_function(wrap_pyfunction!(local::options_bits, m)?)?;
+    m.add_function(wrap_pyfunction!(analysis::workspace_report, m)?)?;
+    m.add_function(wrap_pyfunction!(analysis::map_report, m)?)?;
+    m.add_function(wrap_pyfunction!(kernels::kernel_seconds, m)?)?;
+    m.add_function(wrap_pyfunction!(kernels::set_result_types, m)?)?;
+    m.add_function(wrap_pyfunction!(kernels::options_bits, m)?)?;
     m.add_function(wrap_pyfunction!(calib::calibrate, m)?)?;
     m.add_function(wrap_pyfunction!(calib::validate, m)?)?;
     m.add_function(wrap_pyfunction!(calib::read_targets, m)?)?;

@@ -440,7 +440,7 @@ fn write_best(path: &Path, run: &Run, knee: &DesignResult, g: &Geometry) -> Resu
         })
         .collect();
     let text = format!(
-        "# tlpm design optimize: the knee of the front ({}; seed {}, {} × {} designs)\n{}",
+        "# tlpm design optimize: the design to build ({}; seed {}, {} × {} designs)\n{}",
         objs.join(", "),
         run.settings().seed,
         run.settings().generations + 1,
