@@ -4,7 +4,7 @@
 pool of each worker held to one thread), in one run; the ratio two / one is the issue's
 target (≥ 1.6). Loopback only, no dashboard.
 
-Run: python python/bench_design.py [--designs 2048] [--repeats 3]
+Run: python python/bench_design.py [--designs 4096] [--chunk 256] [--repeats 3]
 """
 
 import argparse
@@ -25,9 +25,9 @@ TASK = "[positions]\nbox = { min = [-100, -100, 50], max = [100, 100, 200], reso
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--designs", type=int, default=2048)
+    ap.add_argument("--designs", type=int, default=4096)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--chunk", type=int, default=64)
+    ap.add_argument("--chunk", type=int, default=256)
     a = ap.parse_args()
     task = tlpm.design.Task.from_toml(TASK)
     rng = np.random.default_rng(1)
