@@ -364,65 +364,103 @@ fn figures_json(f: &[(String, f64)]) -> Value {
     Value::Object(f.iter().map(|(k, v)| (k.clone(), num(*v))).collect())
 }
 
+/// What every calibration report holds, whatever the data: the parameters, the fit's
+/// figures, the rows and the identified geometry.
+struct Summary<'a> {
+    params: &'a [ParamReport],
+    iterations: usize,
+    singular_values: &'a [f64],
+    condition: f64,
+    unidentifiable: &'a [String],
+    combinations: &'a [String],
+    outliers: &'a [usize],
+    rows_used: usize,
+    rows_rejected: &'a [Rejected],
+    sigma_ratio: f64,
+    geometry: &'a Geometry,
+}
+
+impl Summary<'_> {
+    /// The report: the shared fields, then `specific` (the residuals' figures, the frame, the
+    /// targets: what differs between the base-frame and the tracker calibrations).
+    fn json(&self, specific: Value) -> Value {
+        let ParamsJson { params, std, nominal, fixed } = params_json(self.params);
+        let mut m = match json!({
+            "params": params,
+            "std": std,
+            "nominal": nominal,
+            "iterations": self.iterations,
+            "singular_values": self.singular_values.iter().map(|&s| num(s)).collect::<Vec<_>>(),
+            "condition": num(self.condition),
+            "unidentifiable": self.unidentifiable,
+            "combinations": self.combinations,
+            "fixed": fixed,
+            "outliers": self.outliers,
+            "rows_used": self.rows_used,
+            "rows_rejected": rejected_json(self.rows_rejected),
+            "sigma_ratio": num(self.sigma_ratio),
+            "fingerprint": format!("{:016x}", self.geometry.fingerprint()),
+        }) {
+            Value::Object(m) => m,
+            _ => unreachable!("a JSON object literal"),
+        };
+        if let Value::Object(extra) = specific {
+            m.extend(extra);
+        }
+        Value::Object(m)
+    }
+}
+
+/// The [`Summary`] of a calibration result (`Calibration` and `TrackerCalibration` name these
+/// fields alike).
+macro_rules! summary {
+    ($c:expr) => {
+        Summary {
+            params: &$c.params,
+            iterations: $c.iterations,
+            singular_values: &$c.singular_values,
+            condition: $c.condition,
+            unidentifiable: &$c.unidentifiable,
+            combinations: &$c.combinations,
+            outliers: &$c.outliers,
+            rows_used: $c.rows_used,
+            rows_rejected: &$c.rows_rejected,
+            sigma_ratio: $c.sigma_ratio,
+            geometry: &$c.geometry,
+        }
+    };
+}
+
 /// The report of a base-frame calibration.
 fn base_json(c: &Calibration) -> Value {
-    let ParamsJson { params, std, nominal, fixed } = params_json(&c.params);
     let rms = |r: &tlpm_core::calib::Rms| json!({"l_mm": num(r.l_mm), "phi_deg": num(r.phi_deg)});
-    json!({
-        "params": params,
-        "std": std,
-        "nominal": nominal,
+    let frames = &c.geometry.params().frames;
+    summary!(c).json(json!({
         "rms_before": rms(&c.rms_before),
         "rms_after": rms(&c.rms_after),
-        "iterations": c.iterations,
-        "singular_values": c.singular_values.iter().map(|&s| num(s)).collect::<Vec<_>>(),
-        "condition": num(c.condition),
-        "unidentifiable": c.unidentifiable,
-        "combinations": c.combinations,
-        "fixed": fixed,
-        "outliers": c.outliers,
-        "rows_used": c.rows_used,
-        "rows_rejected": rejected_json(&c.rows_rejected),
-        "sigma_ratio": num(c.sigma_ratio),
-        "fingerprint": format!("{:016x}", c.geometry.fingerprint()),
         "residual": "inverse",
         "frame": {
             "fitted": false,
-            "base_in_world": frame_json(&c.geometry.params().frames.base_in_world),
+            "base_in_world": frame_json(&frames.base_in_world),
             "base_in_world_std": Value::Null,
-            "tool": frame_json(&c.geometry.params().frames.tool),
+            "tool": frame_json(&frames.tool),
             "tool_std": Value::Null,
         },
         "targets": Vec::<Value>::new(),
-    })
+    }))
 }
 
 /// The report of a tracker calibration.
 fn tracker_json(c: &TrackerCalibration) -> Value {
-    let ParamsJson { params, std, nominal, fixed } = params_json(&c.params);
     let (tool, tool_std) = match &c.frame.tool {
         Some((t, s)) => (frame_json(t), std_json(s)),
         None => (frame_json(&c.geometry.params().frames.tool), Value::Null),
     };
-    json!({
-        "params": params,
-        "std": std,
-        "nominal": nominal,
+    summary!(c).json(json!({
         "residual": residual_name(c.residual),
         "rms_before": figures_json(&c.rms_before),
         "rms_after": figures_json(&c.rms_after),
-        "iterations": c.iterations,
-        "singular_values": c.singular_values.iter().map(|&s| num(s)).collect::<Vec<_>>(),
-        "condition": num(c.condition),
-        "unidentifiable": c.unidentifiable,
         "convention": c.convention,
-        "combinations": c.combinations,
-        "fixed": fixed,
-        "outliers": c.outliers,
-        "rows_used": c.rows_used,
-        "rows_rejected": rejected_json(&c.rows_rejected),
-        "sigma_ratio": num(c.sigma_ratio),
-        "fingerprint": format!("{:016x}", c.geometry.fingerprint()),
         "frame": {
             "fitted": true,
             "base_in_world": frame_json(&c.frame.base_in_world),
@@ -436,5 +474,5 @@ fn tracker_json(c: &TrackerCalibration) -> Value {
             "std": t.std.map(num),
             "drawing": t.drawing.map(num),
         })).collect::<Vec<_>>(),
-    })
+    }))
 }
