@@ -127,6 +127,13 @@ int tlpm_client_geometry(tlpm_client *c, tlpm_geometry **out);
 /* IK: poses n x 7 -> l n x 3 (mm), phi n x 3 (rad), status n. */
 int tlpm_ik(const tlpm_geometry *g, const double *poses, size_t n, double *l, double *phi, uint32_t *status);
 int tlpm_client_ik(tlpm_client *c, const double *poses, size_t n, double *l, double *phi, uint32_t *status);
+/* IK with other working modes: modes points to 3 ints, each 1 or -1 (limb i's IK branch), or is
+ * NULL for the geometry's own; another value is TLPM_ERR_INVALID_ARGUMENT. Through a client the
+ * modes travel in the request (protocol version 5). */
+int tlpm_ik_modes(const tlpm_geometry *g, const double *poses, size_t n, const int *modes, double *l, double *phi,
+                  uint32_t *status);
+int tlpm_client_ik_modes(tlpm_client *c, const double *poses, size_t n, const int *modes, double *l, double *phi,
+                         uint32_t *status);
 
 /* Every assembly mode: inputs n x 6 -> poses n x 16 x 7 (slot s of row r at (16 r + s) * 7),
  * slot_status n x 16 (TLPM_STATUS_NO_ASSEMBLY: empty slot), status n. */

@@ -77,6 +77,11 @@ class Geometry {
     Status ik(const double* poses, std::size_t n, double* l, double* phi, std::uint32_t* status) const noexcept {
         return Status(tlpm_ik(g_, poses, n, l, phi, status));
     }
+    // IK with other working modes (three ints, each 1 or -1).
+    Status ik(const double* poses, std::size_t n, const int (&modes)[3], double* l, double* phi,
+              std::uint32_t* status) const noexcept {
+        return Status(tlpm_ik_modes(g_, poses, n, modes, l, phi, status));
+    }
     Status fk_all(const double* inputs, std::size_t n, double* poses, std::uint32_t* slot_status,
                   std::uint32_t* status) const noexcept {
         return Status(tlpm_fk_all(g_, inputs, n, poses, slot_status, status));
@@ -142,6 +147,10 @@ class Client {
     // The operations through the server (the same arguments as Geometry's).
     Status ik(const double* poses, std::size_t n, double* l, double* phi, std::uint32_t* status) noexcept {
         return Status(tlpm_client_ik(c_, poses, n, l, phi, status));
+    }
+    Status ik(const double* poses, std::size_t n, const int (&modes)[3], double* l, double* phi,
+              std::uint32_t* status) noexcept {
+        return Status(tlpm_client_ik_modes(c_, poses, n, modes, l, phi, status));
     }
     Status fk_all(const double* inputs, std::size_t n, double* poses, std::uint32_t* slot_status,
                   std::uint32_t* status) noexcept {

@@ -27,6 +27,7 @@ use std::ffi::{CStr, CString, c_char, c_int};
 use std::panic::AssertUnwindSafe;
 use std::time::Duration;
 use tlpm_core::Geometry;
+use tlpm_core::ops::Options;
 use tlpm_core::ops::{Kernel, Scratch};
 
 /// Success.
@@ -361,7 +362,7 @@ struct LocalScratch {
 
 /// Runs `n` rows of `layout` in process on `g`, in chunks of [`LOCAL_CHUNK_ROWS`] rows on this
 /// thread.
-fn run_local(g: &Geometry, layout: &Layout<'_>, n: usize) -> Result<(), Fail> {
+fn run_local(g: &Geometry, opts: &Options, layout: &Layout<'_>, n: usize) -> Result<(), Fail> {
     // Below a register's width of rows the per-pose code is cheaper than the batch kernel,
     // and gives the same bits.
     if n < SMALL_ROWS && layout.ik_per_pose(g, n) {
@@ -377,7 +378,7 @@ fn run_local(g: &Geometry, layout: &Layout<'_>, n: usize) -> Result<(), Fail> {
             input.resize(kernel.input_cols() * m, 0.0);
             out.resize(kernel.output_len(m), 0.0);
             layout.fill(r0, r1, input);
-            kernel.run(g, m, input, out, scratch);
+            kernel.run_split_with(g, opts, m, input, out, scratch, usize::MAX, &tlpm_core::ops::Serial);
             layout.read(r0, r1, out);
         }
     });
@@ -386,12 +387,12 @@ fn run_local(g: &Geometry, layout: &Layout<'_>, n: usize) -> Result<(), Fail> {
 
 /// Runs `n` rows of `layout` through the client's server (chunks of at most `MAX_BATCH` rows,
 /// two in flight, filled and read in shared memory).
-fn run_client(c: &mut tlpm_client, layout: &Layout<'_>, n: usize) -> Result<(), Fail> {
+fn run_client(c: &mut tlpm_client, opts: &Options, layout: &Layout<'_>, n: usize) -> Result<(), Fail> {
     let op = ::tlpm_client::Op::of(layout.kernel());
     ::tlpm_client::run_rows(
         &mut c.client,
         op,
-        &tlpm_core::ops::Options::NONE,
+        opts,
         n,
         |r0, r1, buf| layout.fill(r0, r1, buf),
         |r0, r1, resp| layout.read(r0, r1, resp),
@@ -410,7 +411,12 @@ enum Target {
 /// # Safety
 /// Every pointer of `layout` is NULL or points to its documented number of values for `n`
 /// rows; the target is NULL or live.
-unsafe fn run(target: Target, n: usize, layout: impl FnOnce() -> Result<Layout<'static>, Fail>) -> c_int {
+unsafe fn run(
+    target: Target,
+    opts: impl FnOnce() -> Result<Options, Fail>,
+    n: usize,
+    layout: impl FnOnce() -> Result<Layout<'static>, Fail>,
+) -> c_int {
     guard(|| {
         if n > MAX_ROWS {
             return Err(Fail::arg(format!("n = {n} is above the limit of {MAX_ROWS} rows")));
@@ -419,14 +425,16 @@ unsafe fn run(target: Target, n: usize, layout: impl FnOnce() -> Result<Layout<'
             Target::Local(g) => {
                 // SAFETY: NULL or a live geometry, by the caller's contract.
                 let g = unsafe { g.as_ref() }.ok_or_else(|| Fail::arg("the geometry is NULL"))?;
+                let opts = opts()?;
                 let layout = layout()?;
-                run_local(&g.g, &layout, n)
+                run_local(&g.g, &opts, &layout, n)
             }
             Target::Client(c) => {
                 // SAFETY: NULL or a live client, by the caller's contract.
                 let c = unsafe { client_arg(c) }?;
+                let opts = opts()?;
                 let layout = layout()?;
-                run_client(c, &layout, n)
+                run_client(c, &opts, &layout, n)
             }
         }
     })
@@ -447,7 +455,7 @@ macro_rules! op_pair {
         #[unsafe(no_mangle)]
         pub unsafe extern "C" fn $local(g: *const tlpm_geometry, $($in: *const f64,)* n: usize, $($out: $t),*) -> c_int {
             // SAFETY: the caller's contract, checked for NULLs and `n` by `Layout::new`.
-            unsafe { run(Target::Local(g), n, || Layout::new(Kind::$kind, n, &[$($in),*], &[$($out as *mut u8),*])) }
+            unsafe { run(Target::Local(g), || Ok(Options::NONE), n, || Layout::new(Kind::$kind, n, &[$($in),*], &[$($out as *mut u8),*])) }
         }
 
         $(#[$doc])*
@@ -459,7 +467,7 @@ macro_rules! op_pair {
         #[unsafe(no_mangle)]
         pub unsafe extern "C" fn $remote(c: *mut tlpm_client, $($in: *const f64,)* n: usize, $($out: $t),*) -> c_int {
             // SAFETY: the caller's contract, checked for NULLs and `n` by `Layout::new`.
-            unsafe { run(Target::Client(c), n, || Layout::new(Kind::$kind, n, &[$($in),*], &[$($out as *mut u8),*])) }
+            unsafe { run(Target::Client(c), || Ok(Options::NONE), n, || Layout::new(Kind::$kind, n, &[$($in),*], &[$($out as *mut u8),*])) }
         }
     };
 }
@@ -469,6 +477,75 @@ op_pair!(
     /// n×3 (rad), `status` n (`TLPM_STATUS_*` bits).
     tlpm_ik, tlpm_client_ik, Ik, (poses), (l: *mut f64, phi: *mut f64, status: *mut u32)
 );
+
+/// The options of `modes`: NULL for the geometry's own working modes, else three ints, each 1
+/// or -1.
+///
+/// # Safety
+/// `modes` is NULL or points to 3 readable ints.
+unsafe fn modes_options(modes: *const c_int) -> Result<Options, Fail> {
+    if modes.is_null() {
+        return Ok(Options::NONE);
+    }
+    // SAFETY: 3 ints, by the caller's contract.
+    let m = unsafe { std::slice::from_raw_parts(modes, 3) };
+    let three: [i8; 3] = std::array::from_fn(|i| if m[i] == 1 || m[i] == -1 { m[i] as i8 } else { 0 });
+    Options::with_modes(three).map_err(|_| {
+        Fail::arg(format!("modes must be three working modes, each 1 or -1, got [{}, {}, {}]", m[0], m[1], m[2]))
+    })
+}
+
+/// Inverse kinematics with other working modes than the geometry's: `modes` points to three
+/// ints, each 1 or -1 (limb i's IK branch σ_i), or is NULL for the geometry's own. The rest as
+/// [`tlpm_ik`]. A mode other than ±1 is `TLPM_ERR_INVALID_ARGUMENT`.
+///
+/// # Safety
+/// As [`tlpm_ik`]; `modes` is NULL or points to 3 ints.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn tlpm_ik_modes(
+    g: *const tlpm_geometry,
+    poses: *const f64,
+    n: usize,
+    modes: *const c_int,
+    l: *mut f64,
+    phi: *mut f64,
+    status: *mut u32,
+) -> c_int {
+    // SAFETY: the caller's contract, checked for NULLs and `n` by `Layout::new`.
+    unsafe {
+        run(
+            Target::Local(g),
+            || modes_options(modes),
+            n,
+            || Layout::new(Kind::Ik, n, &[poses], &[l as *mut u8, phi as *mut u8, status as *mut u8]),
+        )
+    }
+}
+
+/// [`tlpm_ik_modes`] through the client's server (the modes travel in the request).
+///
+/// # Safety
+/// As [`tlpm_client_ik`]; `modes` is NULL or points to 3 ints.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn tlpm_client_ik_modes(
+    c: *mut tlpm_client,
+    poses: *const f64,
+    n: usize,
+    modes: *const c_int,
+    l: *mut f64,
+    phi: *mut f64,
+    status: *mut u32,
+) -> c_int {
+    // SAFETY: the caller's contract, checked for NULLs and `n` by `Layout::new`.
+    unsafe {
+        run(
+            Target::Client(c),
+            || modes_options(modes),
+            n,
+            || Layout::new(Kind::Ik, n, &[poses], &[l as *mut u8, phi as *mut u8, status as *mut u8]),
+        )
+    }
+}
 
 op_pair!(
     /// Every assembly mode: `inputs` n×6 (l1..3 mm, phi1..3 rad) → `poses` n×16×7 (slot `s` of

@@ -98,6 +98,27 @@ int main(int argc, char **argv) {
     double l2[6], phi2[6];
     uint32_t st2[2];
     CHECK(tlpm_ik(g, two, 2, l2, phi2, st2) == TLPM_OK, "a batch with a NaN row");
+    /* Working modes: NULL and the geometry's own modes give tlpm_ik's bits, other modes other
+     * angles, a mode other than +-1 is refused. */
+    double mp[7 * 16], l0[48], p0[48], l1[48], p1[48], lm[48], pm[48];
+    uint32_t s0[16], s1[16], sm[16];
+    for (int r = 0; r < 16; r++) {
+        const double p[7] = {8.0 * r - 60, 3.0 * r - 20, 40.0 + 5 * r, 1, 0, 0, 0};
+        memcpy(mp + 7 * r, p, sizeof p);
+    }
+    const int own[3] = {1, 1, 1}, other[3] = {1, -1, 1}, bad_modes[3] = {1, 2, 1};
+    CHECK(tlpm_ik(g, mp, 16, l0, p0, s0) == TLPM_OK, "ik of 16 poses");
+    CHECK(tlpm_ik_modes(g, mp, 16, NULL, l1, p1, s1) == TLPM_OK && !memcmp(l0, l1, sizeof l0) &&
+              !memcmp(p0, p1, sizeof p0) && !memcmp(s0, s1, sizeof s0),
+          "NULL modes: the geometry's, bit for bit");
+    CHECK(tlpm_ik_modes(g, mp, 16, own, l1, p1, s1) == TLPM_OK && !memcmp(p0, p1, sizeof p0) && !memcmp(s0, s1, sizeof s0),
+          "the geometry's own modes, bit for bit");
+    CHECK(tlpm_ik_modes(g, mp, 16, other, lm, pm, sm) == TLPM_OK && memcmp(p0, pm, sizeof p0) != 0,
+          "other modes give other rotary angles");
+    double lb[48], pb[48];
+    uint32_t sb[16];
+    CHECK(tlpm_ik_modes(g, mp, 16, bad_modes, lb, pb, sb) == TLPM_ERR_INVALID_ARGUMENT, "a mode of 2 is refused");
+    CHECK(has(tlpm_last_error(), "modes"), "the message names the modes");
     CHECK(st2[0] == TLPM_STATUS_OK && (st2[1] & TLPM_STATUS_INVALID_INPUT), "the NaN row flagged: %u %u", st2[0],
           st2[1]);
 
@@ -168,6 +189,10 @@ int main(int argc, char **argv) {
         CHECK(tlpm_ik(g, poses, 64, mine, phis, sts) == TLPM_OK, "ik here");
         CHECK(!memcmp(mine, s.l, sizeof mine), "the same bits on both threads");
         CHECK(tlpm_client_ik(c, home, 1, l, phi, &st) == TLPM_OK, "the client still works on its thread");
+        CHECK(tlpm_client_ik_modes(c, mp, 16, other, lb, pb, sb) == TLPM_OK && !memcmp(lb, lm, sizeof lb) &&
+                  !memcmp(pb, pm, sizeof pb) && !memcmp(sb, sm, sizeof sb),
+              "other modes through the server: the in-process bits");
+        CHECK(tlpm_client_ik_modes(c, mp, 16, bad_modes, lb, pb, sb) == TLPM_ERR_INVALID_ARGUMENT, "a bad mode, refused before sending");
         tlpm_client_free(c);
     }
     tlpm_geometry_free(g);
