@@ -76,7 +76,14 @@ pub enum GatewayError {
     /// A bad endpoint or configuration, or an exposure refused ([`check_exposure`]).
     Config(ConfigError),
     /// Zenoh could not open the session (an endpoint in use, say) or declare the queryable.
-    Zenoh(String),
+    Zenoh {
+        /// What the gateway was doing (`open session`, `declare queryable KEY`).
+        what: String,
+        /// Zenoh's error.
+        source: zenoh::Error,
+    },
+    /// A worker thread could not be started (the operating system's refusal).
+    Spawn(std::io::Error),
     /// The permissions of a Unix socket it listens on could not be set.
     Socket {
         /// The socket file.
@@ -93,7 +100,8 @@ impl std::fmt::Display for GatewayError {
         match self {
             GatewayError::BadName(e) => write!(f, "invalid service name: {e}"),
             GatewayError::Config(e) => e.fmt(f),
-            GatewayError::Zenoh(e) => write!(f, "zenoh: {e}"),
+            GatewayError::Zenoh { what, source } => write!(f, "zenoh: {what}: {}", zenoh_message(&**source)),
+            GatewayError::Spawn(e) => write!(f, "cannot start a gateway worker: {e}"),
             GatewayError::Ipc(e) => e.fmt(f),
             GatewayError::Socket { path, .. } => write!(f, "cannot set the permissions of {}", path.display()),
         }
@@ -107,7 +115,8 @@ impl std::error::Error for GatewayError {
             GatewayError::Config(e) => Some(e),
             GatewayError::Ipc(e) => Some(e),
             GatewayError::Socket { source, .. } => Some(source),
-            GatewayError::Zenoh(_) => None,
+            GatewayError::Zenoh { source, .. } => Some(&**source),
+            GatewayError::Spawn(e) => Some(e),
         }
     }
 }
@@ -169,7 +178,7 @@ pub fn run(params: &GatewayParams, on_ready: impl FnOnce(&Ready)) -> Result<(), 
     if let Some(m) = umask {
         nix::sys::stat::umask(m);
     }
-    let session = session.map_err(|e| GatewayError::Zenoh(format!("open session: {}", zenoh_message(&*e))))?;
+    let session = session.map_err(|source| GatewayError::Zenoh { what: "open session".into(), source })?;
     for path in &sockets {
         use std::os::unix::fs::PermissionsExt;
         std::fs::set_permissions(path, std::fs::Permissions::from_mode(params.socket_mode & 0o777))
@@ -187,18 +196,16 @@ pub fn run(params: &GatewayParams, on_ready: impl FnOnce(&Ready)) -> Result<(), 
     let workers: Vec<_> = (0..params.workers.max(1))
         .map(|k| {
             let (rx, shared, service) = (rx.clone(), shared.clone(), params.service.clone());
-            std::thread::Builder::new()
-                .name(format!("tlpm-gw-{k}"))
-                .spawn(move || work(&service, &rx, &shared))
-                .expect("spawn a gateway worker")
+            std::thread::Builder::new().name(format!("tlpm-gw-{k}")).spawn(move || work(&service, &rx, &shared))
         })
-        .collect();
+        .collect::<Result<_, _>>()
+        .map_err(GatewayError::Spawn)?;
     let (sh, svc) = (shared.clone(), params.service.clone());
     let queryable = session
         .declare_queryable(&key)
         .callback(move |query| admit(query, &tx, &sh, &svc))
         .wait()
-        .map_err(|e| GatewayError::Zenoh(format!("declare queryable {key}: {}", zenoh_message(&*e))))?;
+        .map_err(|source| GatewayError::Zenoh { what: format!("declare queryable {key}"), source })?;
     on_ready(&Ready { key: key.clone(), listening });
     let mut last = Instant::now();
     while node.wait(Duration::from_millis(100)).is_ok() {

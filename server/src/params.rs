@@ -65,8 +65,8 @@ pub enum ServerError {
         /// The service name.
         service: String,
     },
-    /// The kernel helper threads could not be started.
-    Threads(String),
+    /// The kernel helper threads could not be started (the operating system's refusal).
+    Threads(std::sync::Arc<std::io::Error>),
     /// iceoryx2 failed.
     Ipc(IpcError),
 }
@@ -78,7 +78,7 @@ impl std::fmt::Display for ServerError {
             ServerError::AlreadyServed { service } => {
                 write!(f, "service `{service}` already has a live server; refusing to start a second one")
             }
-            ServerError::Threads(m) => write!(f, "kernel helper threads: {m}"),
+            ServerError::Threads(e) => write!(f, "kernel helper threads: {e}"),
             ServerError::Ipc(e) => e.fmt(f),
         }
     }
@@ -89,7 +89,8 @@ impl std::error::Error for ServerError {
         match self {
             ServerError::BadName(e) => Some(e),
             ServerError::Ipc(e) => Some(e),
-            _ => None,
+            ServerError::Threads(e) => Some(&**e),
+            ServerError::AlreadyServed { .. } => None,
         }
     }
 }

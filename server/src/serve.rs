@@ -306,7 +306,7 @@ pub fn serve_turns(
     // -10 it would take that core from the caller (the caller's own copy-in slowed so).
     // They stay warm as long as the serving thread polls after traffic.
     let helpers = Helpers::start(params.threads.saturating_sub(1), params.spin)
-        .map_err(|e| ServerError::Threads(e.to_string()))?;
+        .map_err(|e| ServerError::Threads(std::sync::Arc::new(e)))?;
     if params.nice != 0 {
         raise_priority(params.nice);
     }
