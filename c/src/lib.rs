@@ -495,56 +495,46 @@ unsafe fn modes_options(modes: *const c_int) -> Result<Options, Fail> {
     })
 }
 
-/// Inverse kinematics with other working modes than the geometry's: `modes` points to three
-/// ints, each 1 or -1 (limb i's IK branch σ_i), or is NULL for the geometry's own. The rest as
-/// [`tlpm_ik`]. A mode other than ±1 is `TLPM_ERR_INVALID_ARGUMENT`.
-///
-/// # Safety
-/// As [`tlpm_ik`]; `modes` is NULL or points to 3 ints.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn tlpm_ik_modes(
-    g: *const tlpm_geometry,
-    poses: *const f64,
-    n: usize,
-    modes: *const c_int,
-    l: *mut f64,
-    phi: *mut f64,
-    status: *mut u32,
-) -> c_int {
-    // SAFETY: the caller's contract, checked for NULLs and `n` by `Layout::new`.
-    unsafe {
-        run(
-            Target::Local(g),
-            || modes_options(modes),
-            n,
-            || Layout::new(Kind::Ik, n, &[poses], &[l as *mut u8, phi as *mut u8, status as *mut u8]),
-        )
-    }
+/// IK with working modes, in process and through a client: one body for both.
+macro_rules! ik_modes_pair {
+    ($($(#[$doc:meta])* $name:ident($t:ident: $ty:ty) => $variant:ident;)*) => {$(
+        $(#[$doc])*
+        #[unsafe(no_mangle)]
+        pub unsafe extern "C" fn $name(
+            $t: $ty,
+            poses: *const f64,
+            n: usize,
+            modes: *const c_int,
+            l: *mut f64,
+            phi: *mut f64,
+            status: *mut u32,
+        ) -> c_int {
+            // SAFETY: the caller's contract, checked for NULLs and `n` by `Layout::new`.
+            unsafe {
+                run(
+                    Target::$variant($t),
+                    || modes_options(modes),
+                    n,
+                    || Layout::new(Kind::Ik, n, &[poses], &[l as *mut u8, phi as *mut u8, status as *mut u8]),
+                )
+            }
+        }
+    )*};
 }
 
-/// [`tlpm_ik_modes`] through the client's server (the modes travel in the request).
-///
-/// # Safety
-/// As [`tlpm_client_ik`]; `modes` is NULL or points to 3 ints.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn tlpm_client_ik_modes(
-    c: *mut tlpm_client,
-    poses: *const f64,
-    n: usize,
-    modes: *const c_int,
-    l: *mut f64,
-    phi: *mut f64,
-    status: *mut u32,
-) -> c_int {
-    // SAFETY: the caller's contract, checked for NULLs and `n` by `Layout::new`.
-    unsafe {
-        run(
-            Target::Client(c),
-            || modes_options(modes),
-            n,
-            || Layout::new(Kind::Ik, n, &[poses], &[l as *mut u8, phi as *mut u8, status as *mut u8]),
-        )
-    }
+ik_modes_pair! {
+    /// Inverse kinematics with other working modes than the geometry's: `modes` points to
+    /// three ints, each 1 or -1 (limb i's IK branch σ_i), or is NULL for the geometry's own.
+    /// The rest as [`tlpm_ik`]. A mode other than ±1 is `TLPM_ERR_INVALID_ARGUMENT`.
+    ///
+    /// # Safety
+    /// As [`tlpm_ik`]; `modes` is NULL or points to 3 ints.
+    tlpm_ik_modes(g: *const tlpm_geometry) => Local;
+    /// [`tlpm_ik_modes`] through the client's server (the modes travel in the request).
+    ///
+    /// # Safety
+    /// As [`tlpm_client_ik`]; `modes` is NULL or points to 3 ints.
+    tlpm_client_ik_modes(c: *mut tlpm_client) => Client;
 }
 
 op_pair!(
