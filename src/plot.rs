@@ -575,14 +575,7 @@ pub fn front_png(
         let marks = [(value(base, 0), value(base, 1)), (value(knee, 0), value(knee, 1))];
         let (x0, x1) = span(&mut pts.iter().chain(&marks).map(|p| p.0));
         let (y0, y1) = span(&mut pts.iter().chain(&marks).map(|p| p.1));
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, (FONT, 20))
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(70)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(err)?;
-        chart.configure_mesh().x_desc(label(0)).y_desc(label(1)).label_style((FONT, 13)).draw().map_err(err)?;
+        let mut chart = front_axes(&root, title, x0..x1, y0..y1, &label(0), &label(1))?;
         chart
             .draw_series(
                 pts.iter().filter(|p| p.0.is_finite() && p.1.is_finite()).map(|&p| Circle::new(p, 4, BLUE.filled())),
@@ -604,32 +597,14 @@ pub fn front_png(
                 .label("base design")
                 .legend(|(x, y)| Cross::new((x, y), 6, BLACK.stroke_width(2)));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(err)?;
+        front_legend(&mut chart)?;
     } else {
         let pts: Vec<(f64, f64)> = run.history.iter().map(|g| (g.generation as f64, g.best[0])).collect();
         let b = value(base, 0);
         let (y0, y1) = span(&mut pts.iter().map(|p| p.1).chain(std::iter::once(b)));
         let x1 = (run.history.len().max(2) - 1) as f64;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, (FONT, 20))
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(70)
-            .build_cartesian_2d(0.0..x1, y0..y1)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("generation")
-            .y_desc(format!("best feasible: {}", label(0)))
-            .label_style((FONT, 13))
-            .draw()
-            .map_err(err)?;
+        let mut chart =
+            front_axes(&root, title, 0.0..x1, y0..y1, "generation", &format!("best feasible: {}", label(0)))?;
         chart
             .draw_series(LineSeries::new(pts.iter().copied().filter(|p| p.1.is_finite()), BLUE.stroke_width(2)))
             .map_err(err)?
@@ -642,14 +617,46 @@ pub fn front_png(
                 .label("base design")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(err)?;
+        front_legend(&mut chart)?;
     }
     root.present().map_err(err)?;
     Ok(())
+}
+
+/// The chart type of `front_png`: two `f64` axes on the bitmap.
+type FrontChart<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// A chart of `front_png`: the title, the axes and their labels.
+fn front_axes<'a, 'b>(
+    root: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    title: &str,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+    x_desc: &str,
+    y_desc: &str,
+) -> Result<FrontChart<'a, 'b>, PlotError> {
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, (FONT, 20))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x, y)
+        .map_err(err)?;
+    chart.configure_mesh().x_desc(x_desc).y_desc(y_desc).label_style((FONT, 13)).draw().map_err(err)?;
+    Ok(chart)
+}
+
+/// The legend of `front_png`'s series.
+fn front_legend<'a, 'b: 'a>(chart: &mut FrontChart<'a, 'b>) -> Result<(), PlotError> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font((FONT, 13))
+        .draw()
+        .map_err(err)
 }

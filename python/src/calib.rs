@@ -22,26 +22,31 @@ fn fit_error(py: Python<'_>, e: FitError) -> PyErr {
     match e {
         FitError::Options(m) => PyValueError::new_err(m),
         FitError::TooFewRows { usable, params, needed, rejected } => {
-            let mut text = msg;
-            for (row, why) in rejected.iter().take(10) {
-                text.push_str(&format!("\n  row {row}: {why}"));
-            }
-            if rejected.len() > 10 {
-                text.push_str(&format!("\n  … and {} more rejected rows", rejected.len() - 10));
-            }
-            let err = TooFewRowsError::new_err(text);
-            let v = err.value(py);
-            let _ = v.setattr("usable", usable);
-            let _ = v.setattr("params", params);
-            let _ = v.setattr("needed", needed);
-            let _ = v.setattr("rejected", rejected);
-            err
+            let text = format!("{msg}{}", fit::rejected_lines(&rejected));
+            too_few_error(py, text, (usable, params, needed), rejected)
         }
         FitError::Failed(CalError::Diverged(_)) => DivergedError::new_err(msg),
         FitError::Failed(CalError::Registration(_)) => RegistrationError::new_err(msg),
         FitError::Failed(CalError::Targets(_)) => TargetsError::new_err(msg),
         FitError::Failed(_) => CalibrationError::new_err(msg),
     }
+}
+
+/// `TooFewRowsError(text)` with its `usable`, `params` and `needed` counts and the `rejected`
+/// rows `(row, reason)` as attributes.
+fn too_few_error(
+    py: Python<'_>,
+    text: String,
+    (usable, params, needed): (usize, usize, usize),
+    rejected: Vec<(usize, String)>,
+) -> PyErr {
+    let err = TooFewRowsError::new_err(text);
+    let v = err.value(py);
+    let _ = v.setattr("usable", usable);
+    let _ = v.setattr("params", params);
+    let _ = v.setattr("needed", needed);
+    let _ = v.setattr("rejected", rejected);
+    err
 }
 
 /// The probe of a target list (none: a 6-DOF pose probe).
@@ -158,13 +163,7 @@ pub fn validate(
     let v = py.detach(|| fit::validate_rows(&g, &probe, sigma_mm, &meas, Vec::new())).map_err(|e| match e {
         FitError::TooFewRows { rejected, .. } => {
             let first = rejected.first().map(|(r, w)| format!(": row {r}: {w}")).unwrap_or_default();
-            let err = TooFewRowsError::new_err(format!("no row could be predicted{first}"));
-            let val = err.value(py);
-            let _ = val.setattr("usable", 0);
-            let _ = val.setattr("params", 0);
-            let _ = val.setattr("needed", 1);
-            let _ = val.setattr("rejected", rejected);
-            err
+            too_few_error(py, format!("no row could be predicted{first}"), (0, 0, 1), rejected)
         }
         e => fit_error(py, e),
     })?;

@@ -71,6 +71,16 @@ pub enum FitError {
     Failed(CalError),
 }
 
+/// The rows refused, for a message: the first ten, a line each (`\n  row R: reason`), and how
+/// many more.
+pub fn rejected_lines(rejected: &[Rejected]) -> String {
+    let mut text: String = rejected.iter().take(10).map(|(row, why)| format!("\n  row {row}: {why}")).collect();
+    if rejected.len() > 10 {
+        text.push_str(&format!("\n  … and {} more rejected rows", rejected.len() - 10));
+    }
+    text
+}
+
 /// Checks the stated noise of the residuals (`--sigma-mm`, `--sigma-deg`).
 pub fn check_sigmas(sigma_mm: f64, sigma_deg: f64) -> Result<(), FitError> {
     for (name, v) in [("sigma_mm", sigma_mm), ("sigma_deg", sigma_deg)] {
@@ -89,7 +99,6 @@ pub fn check_sigmas(sigma_mm: f64, sigma_deg: f64) -> Result<(), FitError> {
 pub struct Fit<'a> {
     nominal: &'a Geometry,
     probe: &'a Probe,
-    free: ParamSet,
     frame_named: bool,
     residual: Option<ResidualKind>,
     frame: FrameMode,
@@ -129,7 +138,7 @@ impl<'a> Fit<'a> {
             return Err(FitError::Options("--max-iterations must be at least 1".into()));
         }
         let opts = CalOptions { free, sigma_mm, sigma_deg, max_iterations, ..CalOptions::default() };
-        Ok(Fit { nominal, probe, free, frame_named, residual, frame, opts })
+        Ok(Fit { nominal, probe, frame_named, residual, frame, opts })
     }
 
     /// Calibrates from `meas` (rows numbered as the caller numbers them); `unreadable` are
@@ -193,11 +202,6 @@ impl<'a> Fit<'a> {
         c.rows_rejected.sort_by_key(|r| r.0);
         Ok(Fitted::Base(Box::new(c)))
     }
-
-    /// The limb parameters to identify.
-    pub fn free(&self) -> ParamSet {
-        self.free
-    }
 }
 
 impl Fitted {
@@ -206,14 +210,6 @@ impl Fitted {
         match self {
             Fitted::Base(c) => &c.geometry,
             Fitted::Tracker(c) => &c.geometry,
-        }
-    }
-
-    /// Rows the fit used.
-    pub fn rows_used(&self) -> usize {
-        match self {
-            Fitted::Base(c) => c.rows_used,
-            Fitted::Tracker(c) => c.rows_used,
         }
     }
 

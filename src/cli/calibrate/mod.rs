@@ -150,7 +150,7 @@ pub fn run(a: &CalibrateArgs) -> Result<(), CliError> {
     let path = a.input.as_deref().ok_or_else(|| CliError::Input("--input MEAS.csv is required".into()))?;
     let (meas, unreadable) = read_rows(path, &probe)?;
     let fitted = request.run(&meas, unreadable).map_err(|e| match e {
-        FitError::TooFewRows { usable, params, needed, rejected } => too_few(path, usable, params, needed, rejected),
+        FitError::TooFewRows { ref rejected, .. } => too_few(path, &e, rejected),
         FitError::Options(m) => CliError::Input(m),
         e => CliError::Input(format!("{}: {e}", path.display())),
     })?;
@@ -207,18 +207,8 @@ fn input(e: FitError) -> CliError {
 pub type Rejected = (usize, String);
 
 /// The exit-1 message of too few usable rows, with the first reasons.
-fn too_few(path: &Path, usable: usize, params: usize, needed: usize, rejected: Vec<Rejected>) -> CliError {
-    let mut msg = format!(
-        "{}: {usable} usable measurement rows for {params} parameters; at least {needed} are needed",
-        path.display()
-    );
-    for (row, why) in rejected.iter().take(10) {
-        msg.push_str(&format!("\n  row {row}: {why}"));
-    }
-    if rejected.len() > 10 {
-        msg.push_str(&format!("\n  … and {} more rejected rows", rejected.len() - 10));
-    }
-    CliError::Input(msg)
+fn too_few(path: &Path, e: &FitError, rejected: &[Rejected]) -> CliError {
+    CliError::Input(format!("{}: {e}{}", path.display(), fit::rejected_lines(rejected)))
 }
 
 /// Reads a measurement CSV: the readings and `probe`'s columns, found by a header that must
